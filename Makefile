@@ -1,0 +1,31 @@
+# resnet-mc: every target creates .venv and installs the project itself on a fresh machine.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+JOBS   ?= $(shell nproc 2>/dev/null || echo 2)
+
+.PHONY: help venv test lint reproduce bench clean
+
+help:
+	@echo "make test       create .venv, install resnet-mc[test], run the test suite"
+	@echo "make reproduce  run the paper's studies in full and write their reports"
+	@echo "make bench      kernel and pipeline benchmarks (prints a table)"
+	@echo "make lint       ruff"
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q tests
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+
+clean:
+	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache
