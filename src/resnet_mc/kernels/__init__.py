@@ -1,0 +1,41 @@
+"""Numba-jitted numerical core of resnet-mc: networks, plant and closed loop.
+
+Arrays and scalars in, arrays and scalars out: no I/O, no randomness, no configuration
+objects. The public functions below validate their arguments and call the jitted kernels;
+see ``docs/kernel-api.md`` for the contract and each module for the paper's equations.
+"""
+
+from resnet_mc.kernels.batched import DEFAULT_LANES
+from resnet_mc.kernels.closed_loop import ADAPTATION_LAWS, ESCAPE_NORM, METRIC_FIELDS
+from resnet_mc.kernels.network import (
+    GRADIENT_LAYOUTS,
+    NETWORK_KINDS,
+    NetworkLayout,
+    forward,
+    network_layout,
+    phi_prime,
+    phi_prime_t_e,
+)
+from resnet_mc.kernels.plant import plant_drift, regressor
+from resnet_mc.kernels.simulate import METHODS, RunMetrics, Trace, simulate, simulate_trace
+
+__all__ = [
+    "ADAPTATION_LAWS",
+    "DEFAULT_LANES",
+    "ESCAPE_NORM",
+    "GRADIENT_LAYOUTS",
+    "METHODS",
+    "METRIC_FIELDS",
+    "NETWORK_KINDS",
+    "NetworkLayout",
+    "RunMetrics",
+    "Trace",
+    "forward",
+    "network_layout",
+    "phi_prime",
+    "phi_prime_t_e",
+    "plant_drift",
+    "regressor",
+    "simulate",
+    "simulate_trace",
+]

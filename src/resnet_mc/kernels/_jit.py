@@ -1,0 +1,35 @@
+"""The one place where the kernels' compile-time choices live.
+
+Every kernel in :mod:`resnet_mc.kernels` is compiled through :func:`jit`, so a flag is
+changed here and nowhere else.
+
+- ``cache=True``: compiled machine code is written next to the source (or to
+  ``NUMBA_CACHE_DIR``) so a new process, e.g. a joblib worker, loads it instead of compiling.
+- ``fastmath=False``: results are compared by argmin over 10,000 runs and against an
+  independent numpy transcription; no reassociation or FMA contraction may change them.
+- ``error_model="numpy"``: a division by zero gives inf/nan like numpy instead of raising;
+  divergence is a normal outcome that the closed loop detects and records.
+- ``nogil=True``: kernels can run in threads (dask/ray thread workers) without the GIL.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numba
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+JIT_OPTIONS: dict[str, Any] = {
+    "cache": True,
+    "fastmath": False,
+    "nogil": True,
+    "error_model": "numpy",
+    "boundscheck": False,
+}
+
+
+def jit(func: F) -> F:
+    """Compile ``func`` with the project's :data:`JIT_OPTIONS` (``numba.njit``)."""
+    return numba.njit(**JIT_OPTIONS)(func)

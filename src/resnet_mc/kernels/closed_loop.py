@@ -1,0 +1,194 @@
+"""The Euler-integrated closed loop: control law, adaptation law, cost and RMS metrics.
+
+One step at t_i = i·dt (section Simulations of the paper):
+
+- reference x_d = 0.5 + sin(ω t_i), ẋ_d = ω cos(ω t_i); tracking error e = x − x_d (eq: e);
+- control u = ẋ_d − Φ(x; θ̂) − σ_e e − σ_s sgn(e) (eq:u), sgn(0) = 0;
+- adaptation θ̂̇ = γ Φ′ᵀe (eq:adaptation_law), with the e-modification −σ_θ‖e‖θ̂ or the
+  σ-modification −σ_θ θ̂ added (Remark rem:sigma mod);
+- x ← x + dt (f(x) + u) (eq: xDot), θ̂ ← θ̂ + dt θ̂̇.
+
+Metrics (left Riemann sums over i = 0 … N−1, the same sums the Euler steps use):
+J = Σ (q eᵢᵀeᵢ + r uᵢᵀuᵢ) dt; ‖e_rms‖ = sqrt(mean ‖eᵢ‖²), likewise ‖f̃_rms‖ with
+f̃ = f(x) − Φ(x; θ̂) and ‖u_rms‖; ‖e(T)‖ from the final state; e_tail_max = max ‖eᵢ‖ over
+2i ≥ N (the paper's ultimate bound); t_end = steps·dt.
+
+Divergence: after a step, if x or θ̂ holds a non-finite value, or ‖x‖ > 1e6 or ‖θ̂‖ > 1e6,
+the run stops with ``diverged`` set, ``steps`` the number of steps taken (that one included)
+and every other metric +inf. Kernels never raise on it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from resnet_mc.kernels._jit import jit
+from resnet_mc.kernels.network import _max_width, forward_kernel, reverse_kernel
+from resnet_mc.kernels.plant import drift_kernel
+
+ADAPTATION_LAWS: tuple[str, ...] = ("gradient", "e-mod", "sigma-mod")
+
+#: Column order of the metrics array every closed-loop kernel writes.
+METRIC_FIELDS: tuple[str, ...] = (
+    "cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end", "steps",
+    "diverged",
+)
+N_METRICS = len(METRIC_FIELDS)
+
+#: A run whose ‖x‖ or ‖θ̂‖ exceeds this has escaped (divergence threshold).
+ESCAPE_NORM = 1e6
+
+
+@jit
+def sgn(v):
+    """The signum function with sgn(0) = 0 (numpy.sign)."""
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return 0.0
+
+
+@jit
+def write_diverged(metrics, row, steps, dt):
+    """Fill ``metrics[row]`` for a run that escaped after ``steps`` steps."""
+    for c in range(6):
+        metrics[row, c] = np.inf
+    metrics[row, 6] = steps * dt
+    metrics[row, 7] = steps
+    metrics[row, 8] = 1.0
+
+
+@jit
+def write_finished(metrics, row, n_steps, dt, q_ee_r_uu, ee, ff, uu, e_final, tail):
+    """Fill ``metrics[row]`` for a run that reached t_final."""
+    metrics[row, 0] = q_ee_r_uu * dt
+    metrics[row, 1] = math.sqrt(ee / n_steps)
+    metrics[row, 2] = math.sqrt(ff / n_steps)
+    metrics[row, 3] = math.sqrt(uu / n_steps)
+    metrics[row, 4] = e_final
+    metrics[row, 5] = tail
+    metrics[row, 6] = n_steps * dt
+    metrics[row, 7] = n_steps
+    metrics[row, 8] = 0.0
+
+
+@jit
+def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
+               act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+               gradient_layout, q, r, record_every, weight_indices, rec_t, rec_norms, rec_e,
+               rec_x, rec_xd, rec_w, metrics, row):
+    """One closed-loop run, one step at a time (the per-run reference kernel).
+
+    Writes the run's metrics into ``metrics[row]`` (columns :data:`METRIC_FIELDS`).
+    With ``record_every = k > 0`` step i is recorded when ``i % k == 0`` into
+    ``rec_t[i // k]``, ``rec_norms[i // k] = (‖e‖, ‖f̃‖, ‖u‖)``, ``rec_e``, ``rec_x``,
+    ``rec_xd`` (n each) and ``rec_w = θ̂[weight_indices]``. Returns the number of recorded
+    samples. ``adaptation``: 0 gradient, 1 e-mod, 2 σ-mod; ``gradient_layout``: 0
+    consistent, 1 authors-code.
+    """
+    n = x0.shape[0]
+    n_weights = theta0.shape[0]
+    width = _max_width(fan_in, fan_out, n)
+    x = x0.copy()
+    theta = theta0.copy()
+    acts = np.zeros(act_offset[act_offset.shape[0] - 1])
+    block_out = np.zeros(n)
+    phi = np.zeros(n)
+    f = np.zeros(n)
+    y = np.zeros(6 * n)
+    e = np.zeros(n)
+    u = np.zeros(n)
+    xd = np.zeros(n)
+    xd_dot = np.zeros(n)
+    g_out = np.zeros(n)
+    g_z = np.zeros(width)
+    g_h = np.zeros(width)
+    step = dt * gamma
+    cost = 0.0
+    ee_sum = 0.0
+    ff_sum = 0.0
+    uu_sum = 0.0
+    tail = 0.0
+    n_rec = 0
+    for i in range(n_steps):
+        t = i * dt
+        for j in range(n):
+            wt = omega[j] * t
+            xd[j] = 0.5 + math.sin(wt)
+            xd_dot[j] = omega[j] * math.cos(wt)
+        ee = 0.0
+        for j in range(n):
+            e[j] = x[j] - xd[j]
+            ee += e[j] * e[j]
+        forward_kernel(x, theta, fan_in, fan_out, offset, block_start, shortcut, act_offset,
+                       acts, block_out, phi)
+        drift_kernel(A, x, y, f)
+        uu = 0.0
+        ff = 0.0
+        for j in range(n):
+            u[j] = xd_dot[j] - phi[j] - sigma_e * e[j] - sigma_s * sgn(e[j])
+            uu += u[j] * u[j]
+            ft = f[j] - phi[j]
+            ff += ft * ft
+        cost += q * ee + r * uu
+        ee_sum += ee
+        ff_sum += ff
+        uu_sum += uu
+        if 2 * i >= n_steps:
+            tail = max(tail, math.sqrt(ee))
+        if record_every > 0 and i % record_every == 0:
+            rec_t[n_rec] = t
+            rec_norms[n_rec, 0] = math.sqrt(ee)
+            rec_norms[n_rec, 1] = math.sqrt(ff)
+            rec_norms[n_rec, 2] = math.sqrt(uu)
+            for j in range(n):
+                rec_e[n_rec, j] = e[j]
+                rec_x[n_rec, j] = x[j]
+                rec_xd[n_rec, j] = xd[j]
+            for w in range(weight_indices.shape[0]):
+                rec_w[n_rec, w] = theta[weight_indices[w]]
+            n_rec += 1
+        if adaptation == 1:
+            decay = 1.0 - dt * sigma_theta * math.sqrt(ee)
+        elif adaptation == 2:
+            decay = 1.0 - dt * sigma_theta
+        else:
+            decay = 1.0
+        if n_weights > 0:
+            reverse_kernel(e, theta, fan_in, fan_out, offset, block_start, shortcut,
+                           act_offset, acts, gradient_layout, decay, step, g_out, g_z, g_h,
+                           theta)
+        xx = 0.0
+        for j in range(n):
+            x[j] += dt * (f[j] + u[j])
+            xx += x[j] * x[j]
+        tt = 0.0
+        for k in range(n_weights):
+            tt += theta[k] * theta[k]
+        if not (math.sqrt(xx) <= ESCAPE_NORM and math.sqrt(tt) <= ESCAPE_NORM):
+            write_diverged(metrics, row, i + 1, dt)
+            return n_rec
+    t = n_steps * dt
+    ee = 0.0
+    for j in range(n):
+        ej = x[j] - (0.5 + math.sin(omega[j] * t))
+        ee += ej * ej
+    write_finished(metrics, row, n_steps, dt, cost, ee_sum, ff_sum, uu_sum, math.sqrt(ee), tail)
+    return n_rec
+
+
+@jit
+def run_many_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
+                    act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+                    gradient_layout, q, r, metrics):
+    """:func:`run_kernel` for every row of ``theta0`` (B, P), no recording."""
+    empty_i = np.zeros(0, dtype=np.int64)
+    e1 = np.zeros(0)
+    e2 = np.zeros((0, 0))
+    for row in range(theta0.shape[0]):
+        run_kernel(A, x0, omega, theta0[row], fan_in, fan_out, offset, block_start, shortcut,
+                   act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+                   gradient_layout, q, r, 0, empty_i, e1, e2, e2, e2, e2, e2, metrics, row)

@@ -1,0 +1,69 @@
+"""The simulated plant of the paper's section Simulations.
+
+ẋ = f(x) + u (eq: xDot) with f(x) = A·y(x), A ∈ R^{n×6n} and the regressor
+y(x) = [x, tanh x, sin x, sech x, x⊙x, x⊙x⊙x] ∈ R^{6n}. The reference is
+x_d,i(t) = 0.5 + sin(ω_i t), so ẋ_d,i(t) = ω_i cos(ω_i t).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from resnet_mc.kernels._jit import jit
+
+
+@jit
+def regressor_kernel(x, y):
+    """y(x) = [x, tanh x, sin x, sech x, x⊙x, x⊙x⊙x] into ``y`` (6n,)."""
+    n = x.shape[0]
+    for j in range(n):
+        xj = x[j]
+        y[j] = xj
+        y[n + j] = math.tanh(xj)
+        y[2 * n + j] = math.sin(xj)
+        y[3 * n + j] = 1.0 / math.cosh(xj)
+        y[4 * n + j] = xj * xj
+        y[5 * n + j] = xj * xj * xj
+
+
+@jit
+def drift_kernel(A, x, y, out):
+    """f(x) = A·y(x) into ``out`` (n,); ``y`` (6n,) is scratch for the regressor."""
+    regressor_kernel(x, y)
+    n = out.shape[0]
+    m = y.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for k in range(m):
+            acc += A[i, k] * y[k]
+        out[i] = acc
+
+
+def _check(A: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    if x.ndim != 1:
+        raise ValueError(f"x must be a vector, got shape {x.shape}")
+    if A.shape != (x.shape[0], 6 * x.shape[0]):
+        raise ValueError(f"A must have shape ({x.shape[0]}, {6 * x.shape[0]}), got {A.shape}")
+    return A, x
+
+
+def regressor(x: np.ndarray) -> np.ndarray:
+    """The plant's regressor y(x) ∈ R^{6n}. Jit-compiled core."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    if x.ndim != 1:
+        raise ValueError(f"x must be a vector, got shape {x.shape}")
+    y = np.empty(6 * x.shape[0])
+    regressor_kernel(x, y)
+    return y
+
+
+def plant_drift(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The unknown drift f(x) = A·y(x). Jit-compiled core."""
+    A, x = _check(A, x)
+    out = np.empty(x.shape[0])
+    drift_kernel(A, x, np.empty(6 * x.shape[0]), out)
+    return out

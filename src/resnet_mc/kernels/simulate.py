@@ -1,0 +1,277 @@
+"""Public entry points of the closed loop: validate, preprocess, call the jitted kernels.
+
+:func:`simulate` runs a batch of Monte Carlo runs (one row of initial weights each) on one
+plant and returns their metrics; :func:`simulate_trace` re-runs one of them with its time
+series recorded. Both only check and convert their arguments before calling down to
+:func:`~resnet_mc.kernels.batched.batch_kernel` or
+:func:`~resnet_mc.kernels.closed_loop.run_kernel`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from resnet_mc.kernels.batched import DEFAULT_LANES, batch_kernel
+from resnet_mc.kernels.closed_loop import (
+    ADAPTATION_LAWS,
+    METRIC_FIELDS,
+    N_METRICS,
+    run_kernel,
+    run_many_kernel,
+)
+from resnet_mc.kernels.network import NetworkLayout, gradient_layout_code
+
+METHODS: tuple[str, ...] = ("batched", "per-run")
+
+
+class RunMetrics(NamedTuple):
+    """Per-run results; every field is an array with one entry per run (see closed_loop)."""
+
+    cost: np.ndarray
+    e_rms: np.ndarray
+    f_tilde_rms: np.ndarray
+    u_rms: np.ndarray
+    e_final: np.ndarray
+    e_tail_max: np.ndarray
+    t_end: np.ndarray
+    steps: np.ndarray
+    diverged: np.ndarray
+
+    @classmethod
+    def from_array(cls, metrics: np.ndarray) -> RunMetrics:
+        cols = {name: metrics[:, c].copy() for c, name in enumerate(METRIC_FIELDS)}
+        cols["steps"] = cols["steps"].astype(np.int64)
+        cols["diverged"] = cols["diverged"].astype(bool)
+        return cls(**cols)
+
+
+class Trace(NamedTuple):
+    """Time series of one run, sampled every ``record_every`` steps (i = 0, k, 2k, …)."""
+
+    t: np.ndarray
+    e_norm: np.ndarray
+    f_tilde_norm: np.ndarray
+    u_norm: np.ndarray
+    e: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    weights: np.ndarray
+    weight_indices: np.ndarray
+    metrics: RunMetrics
+
+
+class _Controller(NamedTuple):
+    dt: float
+    n_steps: int
+    sigma_e: float
+    sigma_s: float
+    gamma: float
+    adaptation: int
+    sigma_theta: float
+    gradient_layout: int
+    q: float
+    r: float
+
+
+def _finite(name: str, value: float, *, positive: bool = False, nonneg: bool = False) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and v <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonneg and v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+                gradient_layout, q, r) -> _Controller:
+    if adaptation not in ADAPTATION_LAWS:
+        raise ValueError(
+            f"adaptation must be one of {', '.join(ADAPTATION_LAWS)}; got {adaptation!r}"
+        )
+    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
+        raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
+    return _Controller(
+        dt=_finite("dt", dt, positive=True),
+        n_steps=int(n_steps),
+        sigma_e=_finite("sigma_e", sigma_e),
+        sigma_s=_finite("sigma_s", sigma_s),
+        gamma=_finite("gamma", gamma),
+        adaptation=ADAPTATION_LAWS.index(adaptation),
+        sigma_theta=_finite("sigma_theta", sigma_theta),
+        gradient_layout=gradient_layout_code(gradient_layout),
+        q=_finite("q", q),
+        r=_finite("r", r),
+    )
+
+
+def _plant(layout: NetworkLayout, A, x0, omega) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n = layout.n
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    x0 = np.ascontiguousarray(x0, dtype=np.float64)
+    omega = np.ascontiguousarray(omega, dtype=np.float64)
+    if A.shape != (n, 6 * n):
+        raise ValueError(f"A must have shape ({n}, {6 * n}), got {A.shape}")
+    if x0.shape != (n,):
+        raise ValueError(f"x0 must have shape ({n},), got {x0.shape}")
+    if omega.shape != (n,):
+        raise ValueError(f"omega must have shape ({n},), got {omega.shape}")
+    for name, arr in (("A", A), ("x0", x0), ("omega", omega)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite")
+    return A, x0, omega
+
+
+def _layout_args(layout: NetworkLayout) -> tuple:
+    return (layout.fan_in, layout.fan_out, layout.offset, layout.block_start,
+            layout.shortcut, layout.act_offset)
+
+
+def simulate(
+    layout: NetworkLayout,
+    A: np.ndarray,
+    x0: np.ndarray,
+    omega: np.ndarray,
+    theta0: np.ndarray,
+    *,
+    dt: float,
+    n_steps: int,
+    sigma_e: float,
+    sigma_s: float,
+    gamma: float,
+    adaptation: str = "gradient",
+    sigma_theta: float = 0.0,
+    gradient_layout: str = "consistent",
+    q: float = 1.0,
+    r: float = 0.01,
+    method: str = "batched",
+    lanes: int = DEFAULT_LANES,
+) -> RunMetrics:
+    """Simulate Monte Carlo runs of the closed loop on one plant.
+
+    Parameters
+    ----------
+    layout : NetworkLayout
+        The architecture (:func:`~resnet_mc.kernels.network.network_layout`).
+    A, x0, omega : ndarray
+        The plant (n × 6n), the initial state (n,) and the reference frequencies (n,).
+    theta0 : ndarray, shape (B, P) or (P,)
+        Initial weights, one row per run.
+    dt, n_steps : float, int
+        Euler step and number of steps (T = n_steps · dt).
+    sigma_e, sigma_s, gamma : float
+        Feedback gain, sliding-mode gain (0 turns it off) and adaptation gain Γ = γI.
+    adaptation : {"gradient", "e-mod", "sigma-mod"}
+    sigma_theta : float
+        Modification gain σ_θ (ignored by ``"gradient"``).
+    gradient_layout : {"consistent", "authors-code"}
+    q, r : float
+        Cost weights, Q = qI and R = rI.
+    method : {"batched", "per-run"}
+        The SIMD kernel over runs (fast; the pipeline's) or one run at a time (reference).
+        They give the same numbers.
+    lanes : int
+        Runs advanced together by the batched kernel.
+
+    Returns
+    -------
+    RunMetrics
+        One entry per row of ``theta0``. The core is jit-compiled.
+    """
+    ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+                      gradient_layout, q, r)
+    A, x0, omega = _plant(layout, A, x0, omega)
+    theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
+    if theta0.ndim == 1:
+        theta0 = theta0[None, :]
+    if theta0.ndim != 2 or theta0.shape[1] != layout.n_weights:
+        raise ValueError(
+            f"theta0 must have shape (runs, {layout.n_weights}) for this {layout.kind} network,"
+            f" got {theta0.shape}"
+        )
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    metrics = np.zeros((theta0.shape[0], N_METRICS))
+    if theta0.shape[0] == 0:
+        return RunMetrics.from_array(metrics)
+    if method == "batched":
+        if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
+            raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
+        batch_kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl,
+                     min(int(lanes), theta0.shape[0]), metrics)
+    else:
+        run_many_kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics)
+    return RunMetrics.from_array(metrics)
+
+
+def simulate_trace(
+    layout: NetworkLayout,
+    A: np.ndarray,
+    x0: np.ndarray,
+    omega: np.ndarray,
+    theta0: np.ndarray,
+    *,
+    dt: float,
+    n_steps: int,
+    sigma_e: float,
+    sigma_s: float,
+    gamma: float,
+    adaptation: str = "gradient",
+    sigma_theta: float = 0.0,
+    gradient_layout: str = "consistent",
+    q: float = 1.0,
+    r: float = 0.01,
+    record_every: int = 1,
+    weight_indices: np.ndarray | None = None,
+) -> Trace:
+    """Re-simulate one run with its time series recorded (for figures and ``mc trace``).
+
+    Samples steps i = 0, k, 2k, … (k = ``record_every``) before each update: t, ‖e‖,
+    ‖f̃‖, ‖u‖, e, x, x_d and θ̂[weight_indices] (default: the first ten weights, or all of
+    them if there are fewer). A diverged run's series stops at the last step it took.
+    Same arguments as :func:`simulate` for one run; the core is jit-compiled.
+    """
+    ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+                      gradient_layout, q, r)
+    A, x0, omega = _plant(layout, A, x0, omega)
+    theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
+    if theta0.shape != (layout.n_weights,):
+        raise ValueError(f"theta0 must have shape ({layout.n_weights},), got {theta0.shape}")
+    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) \
+            or record_every < 1:
+        raise ValueError(f"record_every must be a positive integer, got {record_every!r}")
+    if weight_indices is None:
+        weight_indices = np.arange(min(10, layout.n_weights), dtype=np.int64)
+    weight_indices = np.ascontiguousarray(weight_indices, dtype=np.int64)
+    if weight_indices.ndim != 1 or np.any(weight_indices < 0) \
+            or np.any(weight_indices >= max(layout.n_weights, 1)) \
+            or (layout.n_weights == 0 and weight_indices.size):
+        raise ValueError(f"weight_indices must be indices into the {layout.n_weights} weights")
+    k = int(record_every)
+    n_rec = (ctl.n_steps + k - 1) // k
+    n = layout.n
+    rec_t = np.zeros(n_rec)
+    rec_norms = np.zeros((n_rec, 3))
+    rec_e = np.zeros((n_rec, n))
+    rec_x = np.zeros((n_rec, n))
+    rec_xd = np.zeros((n_rec, n))
+    rec_w = np.zeros((n_rec, weight_indices.shape[0]))
+    metrics = np.zeros((1, N_METRICS))
+    got = run_kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, k, weight_indices,
+                     rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, metrics, 0)
+    return Trace(
+        t=rec_t[:got],
+        e_norm=rec_norms[:got, 0].copy(),
+        f_tilde_norm=rec_norms[:got, 1].copy(),
+        u_norm=rec_norms[:got, 2].copy(),
+        e=rec_e[:got],
+        x=rec_x[:got],
+        x_d=rec_xd[:got],
+        weights=rec_w[:got],
+        weight_indices=weight_indices,
+        metrics=RunMetrics.from_array(metrics),
+    )
