@@ -1,0 +1,86 @@
+"""The randomness convention: every random number of a study comes from here.
+
+A run is reproducible by any other tool from three integers and the study's settings:
+
+- **Plant** of draw ``plant_seed``: ``rng = numpy.random.default_rng(plant_seed)``, then, in
+  this order, ``A = rng.uniform(0, 0.1, (n, 6n))``, ``x0 = rng.uniform(0, 2, n)``,
+  ``omega = rng.uniform(0, 20, n)``.
+- **Initial weights** of Monte Carlo run ``seed``:
+  ``numpy.random.default_rng(seed).uniform(-a, a, P)`` with ``a = monte_carlo.weight_init``
+  and ``P`` the network's number of weights, in the kernels' flat layout (matrix by matrix in
+  network order, each matrix in C order; see :mod:`resnet_mc.kernels`).
+
+A plant may instead be given as numbers in a file (``plant.file``); it is then a
+:class:`Plant` too and no random number is drawn for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """One plant instance: ẋ = A·y(x) + u, x(0) = x0, reference x_d,i = 0.5 + sin(ω_i t).
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, 6n)
+    x0 : ndarray, shape (n,)
+    omega : ndarray, shape (n,)
+    """
+
+    A: np.ndarray = field(repr=False)
+    x0: np.ndarray = field(repr=False)
+    omega: np.ndarray = field(repr=False)
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return int(self.x0.shape[0])
+
+
+def draw_plant(plant_seed: int, n: int) -> Plant:
+    """Draw the plant of ``plant_seed`` (A, then x0, then omega from one generator).
+
+    Parameters
+    ----------
+    plant_seed : int
+        Seed of ``numpy.random.default_rng``.
+    n : int
+        State dimension.
+
+    Returns
+    -------
+    Plant
+    """
+    rng = np.random.default_rng(plant_seed)
+    A = rng.uniform(0.0, 0.1, (n, 6 * n))
+    x0 = rng.uniform(0.0, 2.0, n)
+    omega = rng.uniform(0.0, 20.0, n)
+    return Plant(A=A, x0=x0, omega=omega)
+
+
+def initial_weights(seeds: Sequence[int], n_weights: int, weight_init: float) -> np.ndarray:
+    """Initial weight vectors of the Monte Carlo runs ``seeds``, one row per run.
+
+    Parameters
+    ----------
+    seeds : sequence of int
+        Monte Carlo seeds; row ``k`` is ``default_rng(seeds[k]).uniform(-a, a, n_weights)``.
+    n_weights : int
+        P, the network's number of weights (0 for the ``none`` architecture).
+    weight_init : float
+        a, the half-width of the uniform distribution.
+
+    Returns
+    -------
+    ndarray, shape (len(seeds), n_weights), float64, C-contiguous
+    """
+    theta0 = np.empty((len(seeds), n_weights), dtype=np.float64)
+    for row, seed in enumerate(seeds):
+        theta0[row] = np.random.default_rng(seed).uniform(-weight_init, weight_init, n_weights)
+    return theta0

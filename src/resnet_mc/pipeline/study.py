@@ -1,0 +1,565 @@
+"""Study files: loading (tomllib), validation, the canonical form and its hash.
+
+A study file declares one Monte Carlo study: a plant, a horizon, controller gains, a cost,
+a range of seeds and one or more architectures. :func:`load_study` turns it into a frozen
+:class:`Study` or raises :class:`StudyError`, whose message names the file, the key and
+what is allowed. Every key is checked: an unknown key is an error, never ignored.
+
+The canonical form (:meth:`Study.canonical`) is the study with every default filled in and
+every architecture's controller resolved; two files that mean the same study have the same
+canonical form and therefore the same :attr:`Study.hash`. ``description`` is documentation
+and is left out of both.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import MISSING, asdict, dataclass, fields
+from functools import cached_property
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from resnet_mc.kernels import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS
+from resnet_mc.pipeline.randomness import Plant, draw_plant
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+_NAME_RULE = "letters, digits and _ . + - (not starting with a punctuation mark)"
+_REQUIRED: Any = object()
+
+
+class StudyError(ValueError):
+    """A study that cannot be run. ``str()`` is the message for the user.
+
+    Parameters
+    ----------
+    file : str
+        The study file (as the user named it).
+    key : str
+        Dotted key, e.g. ``simulation.dt`` or ``architecture[1] (resnet).width``.
+    message : str
+        What is wrong and what is allowed.
+    """
+
+    def __init__(self, file: str, key: str, message: str) -> None:
+        self.file, self.key, self.message = file, key, message
+        super().__init__(f"{file}: {key}: {message}" if key else f"{file}: {message}")
+
+
+# ------------------------------------------------------------------------------------------
+# the study as data
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Gains and adaptation law of the controller u = ẋ_d − Φ − σ_e e − σ_s sgn(e)."""
+
+    sigma_e: float
+    sigma_s: float
+    gamma: float
+    adaptation: str = "gradient"
+    sigma_theta: float = 0.0
+    gradient_layout: str = "consistent"
+
+
+@dataclass(frozen=True)
+class Architecture:
+    """One network of a study, with the controller it runs under.
+
+    ``blocks``, ``hidden_layers`` and ``width`` are ``None`` for ``kind = "none"``.
+    """
+
+    name: str
+    kind: str
+    blocks: int | None
+    hidden_layers: int | None
+    width: int | None
+    controller: Controller
+
+    def layout_args(self) -> dict[str, int]:
+        """Keyword arguments of :func:`resnet_mc.kernels.network_layout` (besides kind, n)."""
+        if self.kind == "none":
+            return {}
+        return {"blocks": self.blocks, "hidden_layers": self.hidden_layers, "width": self.width}
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Where the plant(s) come from: seeds ``[first, last)`` or numbers from a file."""
+
+    n: int
+    seeds: tuple[int, int] | None = None
+    file: str | None = None
+    data: Plant | None = None
+    sha256: str | None = None
+
+    def plant_seeds(self) -> list[int | None]:
+        """The plant seeds of the study (``[None]`` for a plant from a file)."""
+        return [None] if self.seeds is None else list(range(*self.seeds))
+
+    def plant(self, plant_seed: int | None) -> Plant:
+        """The plant of ``plant_seed`` (the file's plant for ``None``)."""
+        if plant_seed is None:
+            assert self.data is not None
+            return self.data
+        return draw_plant(plant_seed, self.n)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Explicit Euler on ``[0, t_final]`` with step ``dt``."""
+
+    t_final: float
+    dt: float
+
+    @property
+    def n_steps(self) -> int:
+        """Number of Euler steps (``t_final / dt``, an integer by validation)."""
+        return round(self.t_final / self.dt)
+
+
+@dataclass(frozen=True)
+class Cost:
+    """J = ∫ (q eᵀe + r uᵀu) dt."""
+
+    q: float = 1.0
+    r: float = 0.01
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """Monte Carlo seeds ``[first, last)`` and the initial-weight half-width."""
+
+    seeds: tuple[int, int]
+    weight_init: float
+
+    def seed_range(self) -> range:
+        """The Monte Carlo seeds."""
+        return range(*self.seeds)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file.
+
+    Attributes
+    ----------
+    name : str
+        Name of the study; its results live in ``<results>/<name>/``.
+    description : str
+    plant, simulation, cost, monte_carlo
+        The study-wide settings.
+    architectures : tuple of Architecture
+        In file order; names are unique.
+    path : str
+        The study file as the user named it (for messages).
+    text : str
+        The file's TOML text, stored with every result file.
+    """
+
+    name: str
+    description: str
+    plant: PlantSpec
+    simulation: Simulation
+    cost: Cost
+    monte_carlo: MonteCarlo
+    architectures: tuple[Architecture, ...]
+    path: str = ""
+    text: str = ""
+
+    def architecture(self, name: str) -> Architecture:
+        """The architecture called ``name`` (KeyError if none)."""
+        for arch in self.architectures:
+            if arch.name == name:
+                return arch
+        raise KeyError(name)
+
+    @property
+    def n_runs(self) -> int:
+        """Number of (architecture, plant seed, seed) triples of the whole study."""
+        return (
+            len(self.architectures)
+            * len(self.plant.plant_seeds())
+            * len(self.monte_carlo.seed_range())
+        )
+
+    def canonical(self) -> dict[str, Any]:
+        """Every setting that determines the rows, defaults filled in, as plain JSON data."""
+        plant: dict[str, Any] = {"n": self.plant.n}
+        if self.plant.seeds is not None:
+            plant["seeds"] = list(self.plant.seeds)
+        else:
+            plant["file"] = self.plant.file
+            plant["sha256"] = self.plant.sha256
+        architectures = []
+        for arch in self.architectures:
+            entry: dict[str, Any] = {"name": arch.name, "kind": arch.kind, **arch.layout_args()}
+            entry["controller"] = asdict(arch.controller)
+            architectures.append(entry)
+        return {
+            "name": self.name,
+            "plant": plant,
+            "simulation": asdict(self.simulation),
+            "cost": asdict(self.cost),
+            "monte_carlo": {
+                "seeds": list(self.monte_carlo.seeds),
+                "weight_init": self.monte_carlo.weight_init,
+            },
+            "architectures": architectures,
+        }
+
+    @cached_property
+    def hash(self) -> str:
+        """First 16 hex digits of the SHA-256 of the canonical form (as sorted JSON)."""
+        text = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def describe_changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """Human-readable differences between two canonical forms, one line per setting.
+
+    Architectures are matched by name, so a reordering is not a change.
+    """
+
+    def flatten(data: Mapping[str, Any]) -> dict[str, Any]:
+        flat: dict[str, Any] = {}
+
+        def walk(prefix: str, value: Any) -> None:
+            if isinstance(value, Mapping):
+                for key, item in value.items():
+                    walk(f"{prefix}.{key}" if prefix else key, item)
+            else:
+                flat[prefix] = value
+
+        rest = {k: v for k, v in data.items() if k != "architectures"}
+        walk("", rest)
+        for arch in data.get("architectures", []):
+            walk(f"architecture {arch['name']}", {k: v for k, v in arch.items() if k != "name"})
+        return flat
+
+    before, after = flatten(old), flatten(new)
+    names_before = {a["name"] for a in old.get("architectures", [])}
+    names_after = {a["name"] for a in new.get("architectures", [])}
+    lines = [f"architecture {name}: removed" for name in sorted(names_before - names_after)]
+    lines += [f"architecture {name}: added" for name in sorted(names_after - names_before)]
+    gone = {f"architecture {name}" for name in names_before ^ names_after}
+    for key in sorted(before.keys() | after.keys()):
+        if key.split(".")[0] in gone:
+            continue
+        if before.get(key, "(unset)") != after.get(key, "(unset)"):
+            lines.append(f"{key}: {_show(before.get(key, '(unset)'))} -> "
+                         f"{_show(after.get(key, '(unset)'))}")
+    return lines
+
+
+def _show(value: Any) -> str:
+    return json.dumps(value) if not isinstance(value, str) or value == "(unset)" else repr(value)
+
+
+# ------------------------------------------------------------------------------------------
+# validation
+# ------------------------------------------------------------------------------------------
+
+
+def _describe(value: Any) -> str:
+    """A TOML value and its type, for messages."""
+    kind = {
+        bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+        list: "an array", dict: "a table",
+    }.get(type(value), type(value).__name__)
+    text = json.dumps(value) if isinstance(value, str) else repr(value)
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    return f"{kind} ({text})" if not isinstance(value, dict | list) else kind
+
+
+class _Table:
+    """One TOML table under validation: typed getters that raise :class:`StudyError`."""
+
+    def __init__(self, data: Any, key: str, file: str, allowed: tuple[str, ...]) -> None:
+        self.key, self.file = key, file
+        if not isinstance(data, dict):
+            self.fail("", f"must be a table; got {_describe(data)}")
+        self.data: dict[str, Any] = data
+        for name in data:
+            if name not in allowed:
+                close = difflib.get_close_matches(name, allowed, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                where = f"[{key}]" if key else "the top level"
+                self.fail(name, f"unknown key{hint}; allowed in {where}: {', '.join(allowed)}")
+
+    def path(self, name: str) -> str:
+        return f"{self.key}.{name}" if self.key and name else (self.key or name)
+
+    def fail(self, name: str, message: str) -> NoReturn:
+        raise StudyError(self.file, self.path(name), message)
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def _get(self, name: str, default: Any, what: str, example: str) -> Any:
+        if name in self.data:
+            return self.data[name]
+        if default is _REQUIRED:
+            self.fail(name, f"missing; required: {what} (e.g. {name} = {example})")
+        return default
+
+    def number(self, name: str, default: Any = _REQUIRED, *, minimum: float | None = None,
+               positive: bool = False, example: str = "1.0") -> float:
+        value = self._get(name, default, "a number", example)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.fail(name, f"must be a number; got {_describe(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(name, f"must be a finite number; got {value}")
+        if positive and value <= 0:
+            self.fail(name, f"must be > 0; got {value!r}")
+        if minimum is not None and value < minimum:
+            self.fail(name, f"must be >= {minimum:g}; got {value!r}")
+        return value
+
+    def integer(self, name: str, default: Any = _REQUIRED, *, minimum: int = 1,
+                example: str = "10") -> int:
+        value = self._get(name, default, f"an integer >= {minimum}", example)
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(name, f"must be an integer >= {minimum}; got {_describe(value)}")
+        if value < minimum:
+            self.fail(name, f"must be an integer >= {minimum}; got {value}")
+        return value
+
+    def string(self, name: str, default: Any = _REQUIRED, *,
+               choices: tuple[str, ...] | None = None, example: str = '"text"') -> str:
+        allowed = f"one of {', '.join(choices)}" if choices else "a string"
+        value = self._get(name, default, allowed, example)
+        if not isinstance(value, str):
+            self.fail(name, f"must be {allowed}; got {_describe(value)}")
+        if choices and value not in choices:
+            self.fail(name, f"unknown value {value!r}; allowed: {', '.join(choices)}")
+        return value
+
+    def name(self, name: str) -> str:
+        value = self.string(name, example='"resnet"')
+        if not _NAME.match(value):
+            self.fail(name, f"{value!r} is not a valid name; use {_NAME_RULE}")
+        return value
+
+    def seed_range(self, name: str, *, count_means_range: bool, example: str) -> tuple[int, int]:
+        """``N`` (→ ``[0, N)`` or ``[N, N+1)``) or ``[first, last_exclusive]``."""
+        value = self._get(name, _REQUIRED, "an integer or [first, last_exclusive]", example)
+        single = "a count of seeds N (runs 0..N-1)" if count_means_range else "a seed"
+        allowed = f"{single} or [first, last_exclusive] with 0 <= first < last"
+        if isinstance(value, int) and not isinstance(value, bool):
+            if count_means_range and value >= 1:
+                return (0, value)
+            if not count_means_range and value >= 0:
+                return (value, value + 1)
+        elif (
+            isinstance(value, list) and len(value) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+            and 0 <= value[0] < value[1]
+        ):
+            return (value[0], value[1])
+        self.fail(name, f"must be {allowed}; got {_describe(value)}")
+
+    def table(self, name: str, allowed: tuple[str, ...], *, required: bool = True) -> _Table:
+        if name not in self.data:
+            if required:
+                self.fail(name, f"missing; required: a [{self.path(name)}] table "
+                                f"with keys {', '.join(allowed)}")
+            return _Table({}, self.path(name), self.file, allowed)
+        return _Table(self.data[name], self.path(name), self.file, allowed)
+
+
+_TOP_KEYS = ("name", "description", "plant", "simulation", "controller", "cost",
+             "monte_carlo", "architecture")
+_CONTROLLER_KEYS = tuple(f.name for f in fields(Controller))
+_ARCH_KEYS = ("name", "kind", "blocks", "hidden_layers", "width", *_CONTROLLER_KEYS)
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.toml`` study file. ``plant.file`` is relative to the file's folder.
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    StudyError
+        The file is missing, is not TOML, or breaks a rule; the message says which key and
+        what is allowed.
+    """
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise StudyError(file, "", "no such study file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(file, "", f"cannot read the study file ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(file, "", f"not valid TOML: {exc}") from None
+    return parse_study(data, file=file, text=text, base=Path(path).parent)
+
+
+def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
+                base: Path = Path(".")) -> Study:
+    """Validate the parsed TOML ``data`` of study ``file`` (see :func:`load_study`)."""
+    top = _Table(dict(data), "", file, _TOP_KEYS)
+    name = top.name("name")
+    description = top.string("description", "")
+    plant = _plant(top.table("plant", ("seed", "file", "n")), base)
+    simulation = _simulation(top.table("simulation", ("t_final", "dt")))
+    controller_table = top.table("controller", _CONTROLLER_KEYS)
+    controller = _controller(controller_table, None)
+    cost_table = top.table("cost", ("q", "r"), required=False)
+    cost = Cost(q=cost_table.number("q", Cost.q, minimum=0.0),
+                r=cost_table.number("r", Cost.r, minimum=0.0))
+    mc = top.table("monte_carlo", ("seeds", "weight_init"))
+    monte_carlo = MonteCarlo(
+        seeds=mc.seed_range("seeds", count_means_range=True, example="10000"),
+        weight_init=mc.number("weight_init", minimum=0.0, example="0.05"),
+    )
+    architectures = _architectures(top, controller, plant.n)
+    return Study(name=name, description=description, plant=plant, simulation=simulation,
+                 cost=cost, monte_carlo=monte_carlo, architectures=architectures,
+                 path=file, text=text)
+
+
+def _plant(table: _Table, base: Path) -> PlantSpec:
+    if table.has("seed") == table.has("file"):
+        table.fail("", "give exactly one of seed (a plant seed or [first, last_exclusive]) "
+                       'or file (e.g. file = "data/authors-plant.json")')
+    if table.has("seed"):
+        seeds = table.seed_range("seed", count_means_range=False, example="0")
+        return PlantSpec(n=table.integer("n"), seeds=seeds)
+    file = table.string("file", example='"data/authors-plant.json"')
+    plant, digest = _read_plant_file(table, base / file)
+    n = table.integer("n", plant.n)
+    if n != plant.n:
+        table.fail("n", f"plant.n = {n} does not fit {file}, whose plant has n = {plant.n} "
+                        f"(A is {plant.n}x{6 * plant.n}); remove plant.n or set it to {plant.n}")
+    return PlantSpec(n=n, file=file, data=plant, sha256=digest)
+
+
+def _read_plant_file(table: _Table, path: Path) -> tuple[Plant, str]:
+    """Load ``{"A": n x 6n, "omega": n, "xinit": n}`` from JSON; return it and its digest."""
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        table.fail("file", f"no such plant file: {path}")
+    except (OSError, ValueError) as exc:
+        table.fail("file", f"cannot read {path} as JSON ({exc})")
+    if not isinstance(raw, dict) or not {"A", "omega", "xinit"} <= raw.keys():
+        table.fail("file", f"{path} must be a JSON object with keys A (n x 6n), omega (n) and "
+                           "xinit (n)")
+    try:
+        A = np.array(raw["A"], dtype=np.float64)
+        omega = np.array(raw["omega"], dtype=np.float64).reshape(-1)
+        x0 = np.array(raw["xinit"], dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        table.fail("file", f"{path}: A, omega and xinit must hold numbers only")
+    n = x0.shape[0]
+    if n < 1 or A.shape != (n, 6 * n) or omega.shape != (n,):
+        table.fail("file", f"{path}: shapes do not fit: A {A.shape}, omega {omega.shape}, "
+                           f"xinit {x0.shape}; need A (n, 6n), omega (n,), xinit (n,)")
+    if not (np.isfinite(A).all() and np.isfinite(omega).all() and np.isfinite(x0).all()):
+        table.fail("file", f"{path}: A, omega and xinit must be finite numbers")
+    digest = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes()
+                                     for a in (A, x0, omega))).hexdigest()
+    return Plant(A=A, x0=x0, omega=omega), digest
+
+
+def _simulation(table: _Table) -> Simulation:
+    t_final = table.number("t_final", positive=True, example="10.0")
+    dt = table.number("dt", positive=True, example="1e-3")
+    if dt > t_final:
+        table.fail("dt", f"must not exceed simulation.t_final = {t_final!r}; got {dt!r}")
+    steps = t_final / dt
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        table.fail("dt", f"t_final / dt must be a whole number of steps; "
+                         f"{t_final!r} / {dt!r} = {steps!r}")
+    return Simulation(t_final=t_final, dt=dt)
+
+
+def _controller(table: _Table, base: Controller | None) -> Controller:
+    """Controller of ``table``; with ``base``, keys absent from ``table`` come from it."""
+
+    def default(name: str) -> Any:
+        if base is not None:
+            return getattr(base, name)
+        field_default = Controller.__dataclass_fields__[name].default
+        return _REQUIRED if field_default is MISSING else field_default
+
+    controller = Controller(
+        sigma_e=table.number("sigma_e", default("sigma_e"), minimum=0.0, example="2.0"),
+        sigma_s=table.number("sigma_s", default("sigma_s"), minimum=0.0, example="2.0"),
+        gamma=table.number("gamma", default("gamma"), minimum=0.0, example="1.0"),
+        adaptation=table.string("adaptation", default("adaptation"), choices=ADAPTATION_LAWS,
+                                example='"gradient"'),
+        sigma_theta=table.number("sigma_theta", default("sigma_theta"), minimum=0.0,
+                                 example="1.0"),
+        gradient_layout=table.string("gradient_layout", default("gradient_layout"),
+                                     choices=GRADIENT_LAYOUTS, example='"consistent"'),
+    )
+    if controller.adaptation == "gradient" and controller.sigma_theta != 0.0:
+        table.fail("sigma_theta", f"is {controller.sigma_theta!r} but adaptation = \"gradient\" "
+                                  "does not use it; set adaptation = \"e-mod\" or "
+                                  "\"sigma-mod\", or sigma_theta = 0.0")
+    return controller
+
+
+def _architectures(top: _Table, controller: Controller, n: int) -> tuple[Architecture, ...]:
+    entries = top.data.get("architecture")
+    if entries is None:
+        top.fail("architecture", "missing; required: at least one [[architecture]] table "
+                                 '(e.g. name = "resnet", kind = "resnet", blocks = 10, width = 10)')
+    if not isinstance(entries, list) or not entries:
+        top.fail("architecture", "must be one or more [[architecture]] tables; got "
+                                 f"{_describe(entries)}")
+    seen: set[str] = set()
+    result = []
+    for index, entry in enumerate(entries):
+        label = f"architecture[{index}]"
+        if isinstance(entry, dict) and isinstance(entry.get("name"), str):
+            label += f" ({entry['name']})"
+        arch = _architecture(_Table(entry, label, top.file, _ARCH_KEYS), controller, n)
+        if arch.name in seen:
+            raise StudyError(top.file, f"{label}.name",
+                             f"duplicate architecture name {arch.name!r}; names must be unique")
+        seen.add(arch.name)
+        result.append(arch)
+    return tuple(result)
+
+
+def _architecture(table: _Table, controller: Controller, n: int) -> Architecture:
+    name = table.name("name")
+    kind = table.string("kind", choices=NETWORK_KINDS, example='"resnet"')
+    controller = _controller(table, controller)
+    if kind == "none":
+        for key in ("blocks", "hidden_layers", "width"):
+            if table.has(key):
+                table.fail(key, 'kind = "none" has no network; remove this key')
+        return Architecture(name, kind, None, None, None, controller)
+    blocks = table.integer("blocks", 1)
+    hidden_layers = table.integer("hidden_layers", 1)
+    width = table.integer("width", n)
+    if kind == "shallow" and (blocks != 1 or hidden_layers != 1):
+        key = "blocks" if blocks != 1 else "hidden_layers"
+        table.fail(key, 'kind = "shallow" has one block of one hidden layer; set only width '
+                        '(the hidden neurons), or use kind = "fully-connected" for a deeper net')
+    return Architecture(name, kind, blocks, hidden_layers, width, controller)
