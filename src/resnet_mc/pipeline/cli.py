@@ -1,0 +1,142 @@
+"""The ``mc`` command line: ``mc run STUDY`` and ``mc status STUDY``.
+
+Errors a user can cause (a bad study file, a bad option, a results folder that belongs to
+another version of the study) print one message and exit with status 2, writing nothing.
+An interrupted run (Ctrl-C, SIGTERM) keeps every finished batch and exits with status 130.
+"""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+from typing import Annotated, NoReturn
+
+import joblib
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from resnet_mc.pipeline import runner, storage
+from resnet_mc.pipeline.storage import ResultsDir
+from resnet_mc.pipeline.study import Study, StudyError, load_study
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+app = typer.Typer(
+    help="Monte Carlo studies of Lyapunov-based ResNet adaptive control.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+)
+out = Console()
+err = Console(stderr=True)
+
+StudyArg = Annotated[Path, typer.Argument(help="Study file (TOML), e.g. studies/smoke.toml.",
+                                          show_default=False)]
+ResultsOpt = Annotated[Path, typer.Option("--results", help="Results root; the study's runs "
+                                          "go to RESULTS/<study name>/runs.")]
+
+
+def _fail(message: str) -> NoReturn:
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    raise typer.Exit(EXIT_USAGE)
+
+
+def _load(path: Path) -> Study:
+    try:
+        return load_study(path)
+    except StudyError as exc:
+        _fail(str(exc))
+
+
+def _parse_seeds(text: str) -> tuple[int, int]:
+    first, sep, last = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(first), int(last)
+    except ValueError:
+        _fail(f"--seeds {text!r}: expected A:B (seeds A to B-1), e.g. --seeds 0:100")
+
+
+def _interrupt_on_sigterm() -> None:
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+@app.command()
+def run(
+    study_file: StudyArg,
+    jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, show_default="all cores",
+                                             help="Worker processes.")] = None,
+    seeds: Annotated[str | None, typer.Option("--seeds", metavar="A:B",
+                                              help="Run only seeds A..B-1 of the study.")] = None,
+    arch: Annotated[list[str] | None, typer.Option("--arch", metavar="NAME",
+                                                   help="Run only this architecture "
+                                                        "(repeatable).")] = None,
+    results: ResultsOpt = Path("results"),
+    batch_size: Annotated[int | None, typer.Option("--batch-size", min=1,
+                                                   show_default="automatic",
+                                                   help="Seeds per batch (per file).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    force_new: Annotated[bool, typer.Option("--force-new", help="If the results folder holds "
+                                            "runs of a changed study, move them aside to "
+                                            "RESULTS/<study>/superseded/ and start afresh.")]
+    = False,
+) -> None:
+    """Run every missing (architecture, seed) pair of a study; resumes where it stopped."""
+    study = _load(study_file)
+    first, last = _parse_seeds(seeds) if seeds is not None else (None, None)
+    try:
+        seed_range = runner.select_seeds(study, first, last)
+    except ValueError as exc:
+        _fail(str(exc))
+    names = [a.name for a in study.architectures]
+    for name in arch or []:
+        if name not in names:
+            _fail(f"--arch {name!r}: {study_file} has no such architecture; "
+                  f"it has {', '.join(names)}")
+    selected = list(dict.fromkeys(arch)) if arch else names
+    jobs = jobs or joblib.cpu_count()
+    folder = ResultsDir.of(results, study.name)
+    _interrupt_on_sigterm()
+    reporter = None if quiet else runner.RichReporter(study.name, err)
+    try:
+        summary = runner.run_study(study, folder, jobs=jobs, seeds=seed_range,
+                                   architectures=selected, batch_size=batch_size,
+                                   force_new=force_new, reporter=reporter)
+    except storage.StorageError as exc:
+        _fail(str(exc))
+    if summary.moved_aside:
+        out.print(f"moved the old runs aside to {summary.moved_aside}", markup=False)
+    rate = summary.runs / summary.wall_s if summary.wall_s > 0 else 0.0
+    line = (f"{study.name}: {summary.runs} runs ({summary.diverged} diverged) in "
+            f"{summary.wall_s:.1f} s, {rate:.1f} runs/s; {summary.stored_before} of "
+            f"{summary.selected} were already stored; results in {folder.runs}")
+    if summary.interrupted:
+        err.print(f"interrupted — {line}. Run the same command again to resume.",
+                  highlight=False, markup=False, soft_wrap=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    out.print(line, highlight=False, markup=False, soft_wrap=True)
+
+
+@app.command()
+def status(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
+    """Runs done / diverged / missing per architecture."""
+    study = _load(study_file)
+    folder = ResultsDir.of(results, study.name)
+    try:
+        storage.check_study(folder, study)
+    except storage.StudyChanged as exc:
+        _fail(str(exc))
+    table = Table(title=f"{study.name} ({study.hash}) in {folder.root}")
+    for column in ("architecture", "done", "diverged", "missing", "total"):
+        table.add_column(column, justify="left" if column == "architecture" else "right")
+    for row in runner.study_status(study, folder):
+        table.add_row(row.architecture, str(row.done), str(row.diverged), str(row.missing),
+                      str(row.total))
+    out.print(table)

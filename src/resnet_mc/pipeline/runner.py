@@ -1,0 +1,396 @@
+"""Running a study: plan the missing runs, cut them into batches, run them with joblib.
+
+Three layers, as elsewhere in the project:
+
+- :func:`run_batch` is one unit of work, done by a worker: draw the batch's initial weights
+  and call :func:`resnet_mc.kernels.simulate` once with ``theta0`` of shape (B, P). A
+  :class:`BatchTask` carries plain values only (no paths), so any joblib backend can ship it;
+  the kernels are imported (and their cached machine code loaded) once per worker process.
+- :func:`execute` hands the tasks to ``joblib.Parallel``. The backend is whatever the
+  surrounding ``joblib.parallel_config`` says (loky processes by default).
+- :func:`run_study` is the orchestrator in the parent: guard the results folder, skip what
+  is stored, write each finished batch as one Parquet file, report progress.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+import warnings
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from functools import cache, lru_cache
+from typing import Any, Protocol
+
+import joblib
+import numpy as np
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    Task,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.text import Text
+
+from resnet_mc import kernels
+from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.randomness import Plant, initial_weights
+from resnet_mc.pipeline.storage import ResultsDir, RunKey
+from resnet_mc.pipeline.study import Architecture, Cost, Simulation, Study
+
+#: Largest batch the automatic batch size picks: the batched kernel's SIMD width, so a batch
+#: is one pass of its lanes (about 2 s for 64 paper-ResNet runs of 10 s at dt = 1e-3): big
+#: enough to amortise a task's overhead, small enough that progress moves often and an
+#: interrupted run loses little.
+MAX_AUTO_BATCH = kernels.DEFAULT_LANES
+
+
+@dataclass(frozen=True, eq=False)
+class BatchTask:
+    """One batch of runs that share every setting but the Monte Carlo seed."""
+
+    architecture: Architecture
+    plant_seed: int | None
+    plant: Plant
+    seeds: tuple[int, ...]
+    simulation: Simulation
+    cost: Cost
+    weight_init: float
+
+    @property
+    def keys(self) -> list[RunKey]:
+        """The (architecture, plant_seed, seed) of the batch's runs."""
+        return [(self.architecture.name, self.plant_seed, s) for s in self.seeds]
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """A finished batch: the kernels' metrics (arrays of shape (B,)) and its wall time."""
+
+    task: BatchTask
+    metrics: dict[str, np.ndarray]
+    wall_s: float
+
+
+@lru_cache(maxsize=64)
+def _layout(kind: str, n: int, args: tuple[tuple[str, int], ...]) -> kernels.NetworkLayout:
+    return kernels.network_layout(kind, n, **dict(args))
+
+
+def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
+    """Simulate the runs of ``task`` in one batched kernel call (runs in a worker).
+
+    Parameters
+    ----------
+    task : BatchTask
+    driver_pid : int, optional
+        Process id of the ``mc run`` that sent the task. In any other process (a worker),
+        a watchdog is started once that ends the worker when its parent dies, so that a
+        killed ``mc run`` leaves no idle workers behind.
+
+    Returns
+    -------
+    BatchResult
+    """
+    if driver_pid is not None and driver_pid != os.getpid():
+        _exit_with_parent()
+    arch, plant = task.architecture, task.plant
+    layout = _layout(arch.kind, plant.n, tuple(sorted(arch.layout_args().items())))
+    theta0 = initial_weights(task.seeds, layout.n_weights, task.weight_init)
+    controller = arch.controller
+    start = time.perf_counter()
+    metrics = kernels.simulate(
+        layout, plant.A, plant.x0, plant.omega, theta0,
+        dt=task.simulation.dt, n_steps=task.simulation.n_steps,
+        sigma_e=controller.sigma_e, sigma_s=controller.sigma_s, gamma=controller.gamma,
+        adaptation=controller.adaptation, sigma_theta=controller.sigma_theta,
+        gradient_layout=controller.gradient_layout,
+        q=task.cost.q, r=task.cost.r, method="batched",
+    )
+    wall_s = time.perf_counter() - start
+    return BatchResult(task, {k: np.asarray(v) for k, v in metrics._asdict().items()}, wall_s)
+
+
+@cache
+def _exit_with_parent() -> None:
+    """Start (once per process) a thread that ends this process when its parent is gone."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def execute(tasks: Iterable[BatchTask], jobs: int) -> Iterator[BatchResult]:
+    """Run ``tasks`` on ``jobs`` workers, yielding each batch as soon as it is done.
+
+    The joblib backend comes from the context (``joblib.parallel_config``); by default, loky
+    processes, which are reused from batch to batch, so each compiles (loads) the kernels
+    once. With ``jobs = 1`` the batches run in this process.
+    """
+    parallel = joblib.Parallel(n_jobs=jobs, return_as="generator_unordered", batch_size=1,
+                               pre_dispatch="2*n_jobs")
+    driver = os.getpid()
+    yield from parallel(joblib.delayed(run_batch)(task, driver_pid=driver) for task in tasks)
+
+
+# ------------------------------------------------------------------------------------------
+# planning
+# ------------------------------------------------------------------------------------------
+
+
+def auto_batch_size(n_missing_per_cell: int, jobs: int) -> int:
+    """Seeds per batch: at most :data:`MAX_AUTO_BATCH`, fewer so that every worker has work."""
+    return max(1, min(MAX_AUTO_BATCH, math.ceil(n_missing_per_cell / jobs)))
+
+
+def plan(study: Study, *, seeds: range, architectures: Sequence[str], done: set[RunKey],
+         batch_size: int | None, jobs: int) -> list[BatchTask]:
+    """The batches that run every missing (architecture, plant seed, seed) of the selection.
+
+    Batches are ordered seed-chunk first (chunk 0 of every architecture, then chunk 1, …),
+    so that a partial run covers all architectures alike.
+    """
+    cells = [(study.architecture(name), plant_seed)
+             for plant_seed in study.plant.plant_seeds() for name in architectures]
+    missing = {cell: [s for s in seeds if (cell[0].name, cell[1], s) not in done]
+               for cell in cells}
+    largest = max((len(m) for m in missing.values()), default=0)
+    size = batch_size or auto_batch_size(largest, jobs)
+    plants = {plant_seed: study.plant.plant(plant_seed) for plant_seed in study.plant.plant_seeds()}
+    tasks = []
+    for start in range(0, largest, size):
+        for arch, plant_seed in cells:
+            chunk = tuple(missing[(arch, plant_seed)][start:start + size])
+            if chunk:
+                tasks.append(BatchTask(
+                    architecture=arch, plant_seed=plant_seed,
+                    plant=plants[plant_seed], seeds=chunk, simulation=study.simulation,
+                    cost=study.cost, weight_init=study.monte_carlo.weight_init,
+                ))
+    return tasks
+
+
+def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
+    """The result rows of one batch, column by column (see :data:`storage.SCHEMA`)."""
+    task, m = result.task, result.metrics
+    size = len(task.seeds)
+
+    def repeat(value: Any) -> list[Any]:
+        return [value] * size
+
+    return {
+        "study": repeat(study.name),
+        "architecture": repeat(task.architecture.name),
+        "plant_seed": repeat(task.plant_seed),
+        "seed": np.asarray(task.seeds, dtype=np.int64),
+        "dt": np.full(size, study.simulation.dt),
+        "t_final": np.full(size, study.simulation.t_final),
+        "adaptation": repeat(task.architecture.controller.adaptation),
+        **{k: np.asarray(m[k], dtype=np.float64) for k in (
+            "cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end")},
+        "status": np.where(np.asarray(m["diverged"], dtype=bool), "diverged", "ok").tolist(),
+        "steps": np.asarray(m["steps"], dtype=np.int64),
+        "wall_s": np.full(size, result.wall_s / size),
+        "study_hash": repeat(study.hash),
+        "version": repeat(storage.package_version()),
+        "created_at": repeat(storage.now_utc()),
+    }
+
+
+# ------------------------------------------------------------------------------------------
+# orchestration
+# ------------------------------------------------------------------------------------------
+
+
+class Reporter(Protocol):
+    """What :func:`run_study` tells its caller while it runs (e.g. a progress bar)."""
+
+    def start(self, total: int, stored: int) -> None:
+        """``total`` runs selected, ``stored`` of them already stored (skipped)."""
+
+    def advance(self, runs: int, diverged: int) -> None:
+        """A batch of ``runs`` runs was written, ``diverged`` of them diverged."""
+
+    def stop(self) -> None:
+        """No more batches will come."""
+
+
+@dataclass
+class RunSummary:
+    """What one ``mc run`` did."""
+
+    selected: int = 0
+    stored_before: int = 0
+    runs: int = 0
+    diverged: int = 0
+    wall_s: float = 0.0
+    interrupted: bool = False
+    moved_aside: str | None = None
+
+
+def select_seeds(study: Study, first: int | None, last: int | None) -> range:
+    """The study's seeds, cut to ``[first, last)`` (``--seeds A:B``); ValueError if outside."""
+    full = study.monte_carlo.seed_range()
+    lo = full.start if first is None else first
+    hi = full.stop if last is None else last
+    if not (full.start <= lo < hi <= full.stop):
+        raise ValueError(f"--seeds {lo}:{hi} is not a non-empty part of the study's seeds "
+                         f"{full.start}:{full.stop}")
+    return range(lo, hi)
+
+
+def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | None = None,
+              architectures: Sequence[str] | None = None, batch_size: int | None = None,
+              force_new: bool = False, reporter: Reporter | None = None) -> RunSummary:
+    """Run every missing run of ``study`` (or of the selected seeds and architectures).
+
+    Parameters
+    ----------
+    study : Study
+    results : ResultsDir
+        The study's results folder.
+    jobs : int
+        Worker processes.
+    seeds : range, optional
+        A part of the study's seeds (default: all).
+    architectures : sequence of str, optional
+        Names of the architectures to run (default: all).
+    batch_size : int, optional
+        Seeds per batch (default: :func:`auto_batch_size`).
+    force_new : bool
+        Move stored runs of a different version of the study aside instead of refusing.
+    reporter : Reporter, optional
+
+    Returns
+    -------
+    RunSummary
+        ``interrupted`` is set when a KeyboardInterrupt stopped the run; every batch written
+        before it is complete, the batches in flight are lost.
+
+    Raises
+    ------
+    storage.StudyChanged
+        The folder holds runs of another version of the study (and not ``force_new``).
+    storage.StorageError
+        Another ``mc run`` holds the folder.
+    """
+    summary = RunSummary()
+    seeds = study.monte_carlo.seed_range() if seeds is None else seeds
+    names = [a.name for a in study.architectures] if architectures is None else architectures
+    with storage.lock(results):
+        if force_new:
+            try:
+                storage.check_study(results, study)
+            except storage.StudyChanged:
+                summary.moved_aside = str(storage.move_aside(results))
+        storage.check_study(results, study)
+        storage.write_manifest(results, study)
+        storage.remove_temporary_files(results)
+        done = storage.stored_keys(results)
+        selected = {(name, p, s) for name in names
+                    for p in study.plant.plant_seeds() for s in seeds}
+        summary.selected = len(selected)
+        summary.stored_before = len(selected & done)
+        tasks = plan(study, seeds=seeds, architectures=names, done=done,
+                     batch_size=batch_size, jobs=jobs)
+        if reporter:
+            reporter.start(summary.selected, summary.stored_before)
+        start = time.perf_counter()
+        batches = execute(tasks, jobs)
+        try:
+            for result in batches:
+                table = storage.make_table(batch_columns(study, result), study)
+                storage.write_batch(results, result.task.architecture.name, table)
+                diverged = int(np.count_nonzero(result.metrics["diverged"]))
+                summary.runs += table.num_rows
+                summary.diverged += diverged
+                if reporter:
+                    reporter.advance(table.num_rows, diverged)
+        except KeyboardInterrupt:
+            summary.interrupted = True
+        finally:
+            with warnings.catch_warnings():  # joblib warns about the batches we abandon
+                warnings.simplefilter("ignore")
+                batches.close()
+            summary.wall_s = time.perf_counter() - start
+            if reporter:
+                reporter.stop()
+    return summary
+
+
+class RichReporter:
+    """A rich progress bar: runs done / total, runs per second, elapsed and time left."""
+
+    def __init__(self, label: str, console: Console | None = None) -> None:
+        self.label = label
+        self.console = console or Console(stderr=True)
+        self.progress = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("runs"),
+            _RateColumn(),
+            TimeElapsedColumn(),
+            TextColumn("left"),
+            TimeRemainingColumn(),
+            console=self.console,
+        )
+        self.task: TaskID | None = None
+
+    def start(self, total: int, stored: int) -> None:
+        self.progress.start()
+        self.task = self.progress.add_task(self.label, total=total, completed=stored)
+
+    def advance(self, runs: int, diverged: int) -> None:
+        assert self.task is not None
+        self.progress.advance(self.task, runs)
+
+    def stop(self) -> None:
+        self.progress.stop()
+
+
+class _RateColumn(ProgressColumn):
+    """Runs per second, over rich's recent-speed window."""
+
+    def render(self, task: Task) -> Text:
+        speed = task.speed
+        return Text("" if speed is None else f"{speed:,.1f} runs/s", style="progress.data.speed")
+
+
+@dataclass(frozen=True)
+class ArchitectureStatus:
+    """Stored and missing runs of one architecture (``mc status``)."""
+
+    architecture: str
+    done: int
+    diverged: int
+    missing: int
+    total: int
+
+
+def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
+    """Runs done / diverged / missing per architecture of ``study`` in ``results``."""
+    table = storage.read_runs(results, [*storage.KEY_COLUMNS, "status"])
+    rows = zip(*(table.column(c).to_pylist() for c in table.column_names), strict=True)
+    diverged = {(a, p, s) for a, p, s, status in rows if status == "diverged"}
+    done = storage.stored_keys(results)
+    per_arch = len(study.plant.plant_seeds()) * len(study.monte_carlo.seed_range())
+    report = []
+    for arch in study.architectures:
+        n_done = sum(1 for key in done if key[0] == arch.name)
+        n_diverged = sum(1 for key in diverged if key[0] == arch.name)
+        report.append(ArchitectureStatus(arch.name, n_done, n_diverged, per_arch - n_done,
+                                         per_arch))
+    return report
