@@ -331,7 +331,13 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
 
 
 class RichReporter:
-    """A rich progress bar: runs done / total, runs per second, elapsed and time left."""
+    """A rich progress bar: runs done / total, diverged, runs per second, time left.
+
+    Where the console is not a terminal (a log file, CI), a plain line is printed every
+    :attr:`log_every_s` seconds instead.
+    """
+
+    log_every_s = 15.0
 
     def __init__(self, label: str, console: Console | None = None) -> None:
         self.label = label
@@ -340,7 +346,7 @@ class RichReporter:
             TextColumn("[bold]{task.description}"),
             BarColumn(),
             MofNCompleteColumn(),
-            TextColumn("runs"),
+            TextColumn("runs, {task.fields[diverged]} diverged"),
             _RateColumn(),
             TimeElapsedColumn(),
             TextColumn("left"),
@@ -348,14 +354,25 @@ class RichReporter:
             console=self.console,
         )
         self.task: TaskID | None = None
+        self.last_log = time.monotonic()
 
     def start(self, total: int, stored: int) -> None:
         self.progress.start()
-        self.task = self.progress.add_task(self.label, total=total, completed=stored)
+        self.task = self.progress.add_task(self.label, total=total, completed=stored,
+                                           diverged=0)
 
     def advance(self, runs: int, diverged: int) -> None:
         assert self.task is not None
-        self.progress.advance(self.task, runs)
+        task = self.progress.tasks[self.task]
+        self.progress.update(self.task, advance=runs, diverged=task.fields["diverged"] + diverged)
+        if not self.console.is_terminal and time.monotonic() - self.last_log >= self.log_every_s:
+            self.last_log = time.monotonic()
+            left = task.time_remaining
+            self.console.print(
+                f"{self.label}: {task.completed:.0f}/{task.total:.0f} runs, "
+                f"{task.fields['diverged']} diverged, {task.speed or 0:.1f} runs/s"
+                + ("" if left is None else f", {left / 60:.1f} min left"),
+                highlight=False, markup=False, soft_wrap=True)
 
     def stop(self) -> None:
         self.progress.stop()
