@@ -24,6 +24,14 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
+# The paper's studies in full (10,000 seeds per architecture); a second call resumes / reuses.
+# The report stage (mc report, issue 4) will be appended here.
+reproduce: $(STAMP)
+	$(BIN)/mc run studies/paper-table1.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/paper-emod.toml --jobs $(JOBS)
+	$(BIN)/mc status studies/paper-table1.toml
+	$(BIN)/mc status studies/paper-emod.toml
+
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 
