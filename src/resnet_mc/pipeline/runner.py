@@ -19,6 +19,7 @@ import os
 import threading
 import time
 import warnings
+from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import cache, lru_cache
@@ -64,11 +65,6 @@ class BatchTask:
     simulation: Simulation
     cost: Cost
     weight_init: float
-
-    @property
-    def keys(self) -> list[RunKey]:
-        """The (architecture, plant_seed, seed) of the batch's runs."""
-        return [(self.architecture.name, self.plant_seed, s) for s in self.seeds]
 
 
 @dataclass(frozen=True, eq=False)
@@ -298,13 +294,10 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         storage.check_study(results, study)
         storage.write_manifest(results, study)
         storage.remove_temporary_files(results)
-        done = storage.stored_keys(results)
-        selected = {(name, p, s) for name in names
-                    for p in study.plant.plant_seeds() for s in seeds}
-        summary.selected = len(selected)
-        summary.stored_before = len(selected & done)
-        tasks = plan(study, seeds=seeds, architectures=names, done=done,
+        tasks = plan(study, seeds=seeds, architectures=names, done=storage.stored_keys(results),
                      batch_size=batch_size, jobs=jobs)
+        summary.selected = len(names) * len(study.plant.plant_seeds()) * len(seeds)
+        summary.stored_before = summary.selected - sum(len(task.seeds) for task in tasks)
         if reporter:
             reporter.start(summary.selected, summary.stored_before)
         start = time.perf_counter()
@@ -399,15 +392,11 @@ class ArchitectureStatus:
 
 def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
     """Runs done / diverged / missing per architecture of ``study`` in ``results``."""
-    table = storage.read_runs(results, [*storage.KEY_COLUMNS, "status"])
-    rows = zip(*(table.column(c).to_pylist() for c in table.column_names), strict=True)
-    diverged = {(a, p, s) for a, p, s, status in rows if status == "diverged"}
-    done = storage.stored_keys(results)
-    per_arch = len(study.plant.plant_seeds()) * len(study.monte_carlo.seed_range())
-    report = []
-    for arch in study.architectures:
-        n_done = sum(1 for key in done if key[0] == arch.name)
-        n_diverged = sum(1 for key in diverged if key[0] == arch.name)
-        report.append(ArchitectureStatus(arch.name, n_done, n_diverged, per_arch - n_done,
-                                         per_arch))
-    return report
+    table = storage.read_runs(results, ["architecture", "status"])
+    done = Counter(table.column("architecture").to_pylist())
+    diverged = Counter(a for a, status in zip(table.column("architecture").to_pylist(),
+                                               table.column("status").to_pylist(), strict=True)
+                       if status == "diverged")
+    total = len(study.plant.plant_seeds()) * len(study.monte_carlo.seed_range())
+    return [ArchitectureStatus(a.name, done[a.name], diverged[a.name], total - done[a.name],
+                               total) for a in study.architectures]

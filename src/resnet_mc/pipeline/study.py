@@ -251,17 +251,16 @@ def describe_changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str
     lines = [f"architecture {name}: removed" for name in sorted(names_before - names_after)]
     lines += [f"architecture {name}: added" for name in sorted(names_after - names_before)]
     gone = {f"architecture {name}" for name in names_before ^ names_after}
+    unset = object()
     for key in sorted(before.keys() | after.keys()):
-        if key.split(".")[0] in gone:
-            continue
-        if before.get(key, "(unset)") != after.get(key, "(unset)"):
-            lines.append(f"{key}: {_show(before.get(key, '(unset)'))} -> "
-                         f"{_show(after.get(key, '(unset)'))}")
+        was, now = before.get(key, unset), after.get(key, unset)
+        if key.split(".")[0] not in gone and was != now:
+            lines.append(f"{key}: {_show(was)} -> {_show(now)}")
     return lines
 
 
 def _show(value: Any) -> str:
-    return json.dumps(value) if not isinstance(value, str) or value == "(unset)" else repr(value)
+    return json.dumps(value) if isinstance(value, str | int | float | list | None) else "(unset)"
 
 
 # ------------------------------------------------------------------------------------------
