@@ -77,8 +77,8 @@ class BatchResult:
 
 
 @lru_cache(maxsize=64)
-def _layout(kind: str, n: int, args: tuple[tuple[str, int], ...]) -> kernels.NetworkLayout:
-    return kernels.network_layout(kind, n, **dict(args))
+def _layout(arch: Architecture, n: int) -> kernels.NetworkLayout:
+    return kernels.network_layout(arch.kind, n, **arch.layout_args())
 
 
 def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
@@ -99,7 +99,7 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
     if driver_pid is not None and driver_pid != os.getpid():
         _exit_with_parent()
     arch, plant = task.architecture, task.plant
-    layout = _layout(arch.kind, plant.n, tuple(sorted(arch.layout_args().items())))
+    layout = _layout(arch, plant.n)
     theta0 = initial_weights(task.seeds, layout.n_weights, task.weight_init)
     controller = arch.controller
     start = time.perf_counter()
