@@ -33,3 +33,12 @@ JIT_OPTIONS: dict[str, Any] = {
 def jit(func: F) -> F:
     """Compile ``func`` with the project's :data:`JIT_OPTIONS` (``numba.njit``)."""
     return numba.njit(**JIT_OPTIONS)(func)
+
+
+def jit_inline(func: F) -> F:
+    """Like :func:`jit`, and inlined into its callers at Numba IR level.
+
+    Used for helpers that callers invoke with compile-time constant sizes, so that the
+    constants reach LLVM and the loops are unrolled and vectorized.
+    """
+    return numba.njit(inline="always", **JIT_OPTIONS)(func)

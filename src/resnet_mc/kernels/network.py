@@ -37,11 +37,11 @@ The fully-connected comparator is the same stack of blocks without the shortcut 
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
+from resnet_mc.kernels import elementary
 from resnet_mc.kernels._jit import jit
 
 NETWORK_KINDS: tuple[str, ...] = ("resnet", "fully-connected", "shallow", "none")
@@ -214,7 +214,7 @@ def forward_kernel(x, theta, fan_in, fan_out, offset, block_start, shortcut, act
                     acc = 0.0
                     for a in range(fi):
                         acc += theta[off + a * fo + b] * acts[h0 + a]
-                    acts[z0 + b] = math.tanh(acc)
+                    acts[z0 + b] = elementary.tanh(acc)
             else:
                 for b in range(fo):
                     acc = 0.0

@@ -7,23 +7,26 @@ x_d,i(t) = 0.5 + sin(ω_i t), so ẋ_d,i(t) = ω_i cos(ω_i t).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from resnet_mc.kernels import elementary
 from resnet_mc.kernels._jit import jit
 
 
 @jit
 def regressor_kernel(x, y):
-    """y(x) = [x, tanh x, sin x, sech x, x⊙x, x⊙x⊙x] into ``y`` (6n,)."""
+    """y(x) = [x, tanh x, sin x, sech x, x⊙x, x⊙x⊙x] into ``y`` (6n,).
+
+    tanh, sin and sech come from :mod:`~resnet_mc.kernels.elementary` (a few ulp from libm)
+    so that the batched kernel can vectorize the same arithmetic.
+    """
     n = x.shape[0]
     for j in range(n):
         xj = x[j]
         y[j] = xj
-        y[n + j] = math.tanh(xj)
-        y[2 * n + j] = math.sin(xj)
-        y[3 * n + j] = 1.0 / math.cosh(xj)
+        y[n + j] = elementary.tanh(xj)
+        y[2 * n + j] = elementary.sin(xj)
+        y[3 * n + j] = elementary.sech(xj)
         y[4 * n + j] = xj * xj
         y[5 * n + j] = xj * xj * xj
 

@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from resnet_mc.kernels.batched import DEFAULT_LANES, batch_kernel
+from resnet_mc.kernels.batched import DEFAULT_LANES, batch_kernel_for
 from resnet_mc.kernels.closed_loop import (
     ADAPTATION_LAWS,
     METRIC_FIELDS,
@@ -126,6 +126,23 @@ def _plant(layout: NetworkLayout, A, x0, omega) -> tuple[np.ndarray, np.ndarray,
     return A, x0, omega
 
 
+def _hidden_width(layout: NetworkLayout) -> int:
+    """The hidden width w of a layout whose matrices are n×w, w×w, …, w×n per block."""
+    if layout.n_matrices == 0:
+        return layout.n
+    w = int(layout.fan_out[0])
+    for p in range(layout.n_blocks):
+        first, last = int(layout.block_start[p]), int(layout.block_start[p + 1]) - 1
+        for m in range(first, last + 1):
+            want = (layout.n if m == first else w, layout.n if m == last else w)
+            if (int(layout.fan_in[m]), int(layout.fan_out[m])) != want:
+                raise ValueError(
+                    "the batched kernel needs blocks of n×w, w×w, …, w×n matrices as built "
+                    "by network_layout; use method='per-run' for other layouts"
+                )
+    return w
+
+
 def _layout_args(layout: NetworkLayout) -> tuple:
     return (layout.fan_in, layout.fan_out, layout.offset, layout.block_start,
             layout.shortcut, layout.act_offset)
@@ -201,8 +218,8 @@ def simulate(
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
-        batch_kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl,
-                     min(int(lanes), theta0.shape[0]), metrics)
+        kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes))
+        kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics)
     else:
         run_many_kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics)
     return RunMetrics.from_array(metrics)

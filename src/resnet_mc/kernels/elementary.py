@@ -1,0 +1,147 @@
+"""tanh, sech, sin and exp written in plain arithmetic, so that they vectorize.
+
+The closed loop evaluates about 130 transcendental functions per run and step (the
+hidden layers' tanh and the plant's tanh, sin, sech). Numba lowers ``math.tanh`` and
+friends to scalar libm calls that stop LLVM from vectorizing the loop across runs and cost
+7–11 ns each; these versions are branch-free polynomial evaluations with a small table
+lookup, which LLVM turns into SIMD code. They are accurate to a few units in the last place
+(tests/kernels/test_elementary.py measures it against numpy), and every kernel — per-run
+and batched alike — uses them, so both kernels stay bit-identical.
+
+Methods (classic Cody–Waite range reduction, Taylor polynomials on the reduced range):
+
+- expm1 / exp on x ≤ 0: x = k·ln2 + r, |r| ≤ ln2/2, expm1(r) by its Taylor series to r¹³
+  (truncation < 2e-17 relative), 2^k from a table; expm1(x) = 2^k·expm1(r) + (2^k − 1).
+- tanh(x) = −expm1(−2|x|) / (2 + expm1(−2|x|)) with the sign of x: no cancellation anywhere.
+- sech(x) = 2e^{−|x|} / (1 + e^{−2|x|}).
+- sin(x): x = k·π/2 + r with π/2 split in three parts (exact k·part for |k| < 2²⁰, i.e. the
+  whole range |x| ≤ 1e6 a live run can reach), then the sine or cosine series of r by k mod 4.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from resnet_mc.kernels._jit import jit
+
+#: Arguments below this are treated as this (e^-745 is the last subnormal before 0).
+_EXP_FLOOR = -745.0
+#: 2^-k for k = 0 … 1075 (subnormals and 0 at the end), indexed by -k.
+_POW2_NEG = np.ldexp(1.0, -np.arange(0, 1076)).astype(np.float64)
+_INV_LN2 = 1.4426950408889634
+_LN2_HI = 0.6931471806019545  # ln 2 rounded to 32 significant bits: k·_LN2_HI is exact
+_LN2_LO = -4.2009150726810846e-11
+# 1/k! for k = 2 … 13
+_E2 = 0.5
+_E3 = 0.16666666666666666
+_E4 = 0.041666666666666664
+_E5 = 0.008333333333333333
+_E6 = 0.001388888888888889
+_E7 = 0.0001984126984126984
+_E8 = 2.48015873015873e-05
+_E9 = 2.7557319223985893e-06
+_E10 = 2.755731922398589e-07
+_E11 = 2.505210838544172e-08
+_E12 = 2.08767569878681e-09
+_E13 = 1.6059043836821613e-10
+
+_TWO_OVER_PI = 0.6366197723675814
+_PIO2_1 = 1.5707963267341256  # π/2 in three parts of 33, 33 and 53 bits
+_PIO2_2 = 6.077100506303966e-11
+_PIO2_3 = 2.0222662487959506e-21
+# sine series: (-1)^j / (2j+1)!, j = 1 … 8
+_S3 = -0.16666666666666666
+_S5 = 0.008333333333333333
+_S7 = -0.0001984126984126984
+_S9 = 2.7557319223985893e-06
+_S11 = -2.505210838544172e-08
+_S13 = 1.6059043836821613e-10
+_S15 = -7.647163731819816e-13
+_S17 = 2.8114572543455206e-15
+# cosine series: (-1)^j / (2j)!, j = 2 … 8
+_C4 = 0.041666666666666664
+_C6 = -0.001388888888888889
+_C8 = 2.48015873015873e-05
+_C10 = -2.755731922398589e-07
+_C12 = 2.08767569878681e-09
+_C14 = -1.1470745597729725e-11
+_C16 = 4.779477332387385e-14
+
+
+@jit
+def _reduce_exp(x):
+    """x (≤ 0) = k·ln2 + r: returns (2^k, expm1(r))."""
+    x = max(x, _EXP_FLOOR)
+    kf = math.floor(x * _INV_LN2 + 0.5)
+    r = (x - kf * _LN2_HI) - kf * _LN2_LO
+    p = _E13
+    p = p * r + _E12
+    p = p * r + _E11
+    p = p * r + _E10
+    p = p * r + _E9
+    p = p * r + _E8
+    p = p * r + _E7
+    p = p * r + _E6
+    p = p * r + _E5
+    p = p * r + _E4
+    p = p * r + _E3
+    p = p * r + _E2
+    return _POW2_NEG[int(-kf)], r + r * r * p
+
+
+@jit
+def expm1_negative(x):
+    """e^x − 1 for x ≤ 0 (relative error of a few ulp)."""
+    s, q = _reduce_exp(x)
+    return s * q + (s - 1.0)
+
+
+@jit
+def exp_negative(x):
+    """e^x for x ≤ 0 (relative error of a few ulp; 0 below -745)."""
+    s, q = _reduce_exp(x)
+    return s + s * q
+
+
+@jit
+def tanh(x):
+    """tanh(x) = −expm1(−2|x|) / (2 + expm1(−2|x|)) with the sign of x."""
+    m = expm1_negative(-2.0 * abs(x))
+    return math.copysign(-m / (2.0 + m), x)
+
+
+@jit
+def sech(x):
+    """sech(x) = 1 / cosh(x) = 2e^{−|x|} / (1 + e^{−2|x|})."""
+    t = exp_negative(-abs(x))
+    return 2.0 * t / (1.0 + t * t)
+
+
+@jit
+def sin(x):
+    """sin(x) for |x| ≲ 1e6 by three-part π/2 reduction and the sine/cosine series."""
+    kf = math.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - kf * _PIO2_1) - kf * _PIO2_2) - kf * _PIO2_3
+    r2 = r * r
+    ps = _S17
+    ps = ps * r2 + _S15
+    ps = ps * r2 + _S13
+    ps = ps * r2 + _S11
+    ps = ps * r2 + _S9
+    ps = ps * r2 + _S7
+    ps = ps * r2 + _S5
+    ps = ps * r2 + _S3
+    sine = r + r * r2 * ps
+    pc = _C16
+    pc = pc * r2 + _C14
+    pc = pc * r2 + _C12
+    pc = pc * r2 + _C10
+    pc = pc * r2 + _C8
+    pc = pc * r2 + _C6
+    pc = pc * r2 + _C4
+    cosine = (1.0 - 0.5 * r2) + r2 * r2 * pc
+    quadrant = int(kf) & 3
+    v = cosine if quadrant & 1 else sine
+    return -v if quadrant & 2 else v
