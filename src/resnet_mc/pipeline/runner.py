@@ -47,11 +47,11 @@ from resnet_mc.pipeline.randomness import Plant, initial_weights
 from resnet_mc.pipeline.storage import ResultsDir, RunKey
 from resnet_mc.pipeline.study import Architecture, Cost, Simulation, Study
 
-#: Largest batch the automatic batch size picks: the batched kernel's SIMD width, so a batch
-#: is one pass of its lanes (about 2 s for 64 paper-ResNet runs of 10 s at dt = 1e-3): big
-#: enough to amortise a task's overhead, small enough that progress moves often and an
-#: interrupted run loses little.
-MAX_AUTO_BATCH = kernels.DEFAULT_LANES
+#: Largest batch the automatic batch size picks: four times the batched kernel's lanes, so
+#: its work queue keeps the lanes busy while runs finish or escape at different times (about
+#: 2.5 s for 128 paper-ResNet runs of 10 s at dt = 1e-3): big enough to amortise a task's
+#: overhead, small enough that progress moves often and an interrupted run loses little.
+MAX_AUTO_BATCH = 4 * kernels.DEFAULT_LANES
 
 
 @dataclass(frozen=True, eq=False)
