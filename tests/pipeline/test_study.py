@@ -31,7 +31,8 @@ def test_shipped_studies_load():
                for a in table1.architectures}
     assert weights == {"resnet": 2000, "fully-connected": 2000, "shallow-10": 200,
                        "shallow-100": 2000, "none": 0}
-    assert table1.simulation.n_steps == 10_000
+    assert (table1.simulation.t_final, table1.simulation.dt) == (10.0, 5e-4)
+    assert table1.simulation.n_steps == 20_000
     assert len(table1.monte_carlo.seed_range()) == 10_000
 
     emod = load_study(STUDIES / "paper-emod.toml").architecture("resnet").controller
