@@ -182,9 +182,7 @@ def test_paper_plant_resnet_matches_naive():
     import json
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[3] / "shared" / "data" / "authors-plant.json"
-    if not path.exists():
-        pytest.skip(f"{path} not available")
+    path = Path(__file__).resolve().parents[2] / "studies" / "data" / "authors-plant.json"
     data = json.loads(path.read_text())
     A, omega, x0 = (np.asarray(data[k], dtype=float) for k in ("A", "omega", "xinit"))
     kw = dict(blocks=2, hidden_layers=1, width=10)
