@@ -32,6 +32,11 @@ reproduce: $(STAMP)
 	$(BIN)/mc status studies/paper-table1.toml
 	$(BIN)/mc status studies/paper-emod.toml
 
+# Kernel and pipeline benchmarks (a few minutes; not part of `make test`): prints the tables
+# and writes benchmarks/results/latest.md and latest.json. BENCH_ARGS=--quick: a smoke pass.
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench.py $(BENCH_ARGS)
+
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 

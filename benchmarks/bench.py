@@ -1,0 +1,1024 @@
+"""Kernel and pipeline benchmarks of resnet-mc (``make bench``; issue 5).
+
+Run ``make bench`` (or ``.venv/bin/python benchmarks/bench.py``; about 4 minutes on two
+cores); ``--quick`` (``make bench BENCH_ARGS=--quick``) is a smoke pass of about 20 s whose
+numbers mean nothing. It prints a report of markdown tables and writes it to
+``benchmarks/results/latest.md`` and ``latest.json`` (``--out`` for another folder).
+``--only kernels|compile|mc`` and ``--arch NAME`` narrow it down while tuning a kernel.
+Everything is measured in one run, interleaved repeat by repeat, and medians are reported,
+so that the ratios hold on a noisy shared machine (the load average is printed with them).
+
+What is measured
+----------------
+*Kernels*, for each paper architecture (resnet, fully-connected, shallow-10, shallow-100,
+none) on the paper plant (seed 0, n = 10), dt = 1e-3:
+
+- the per-run kernel ``simulate(..., method="per-run")``;
+- the batched kernel ``simulate(..., method="batched", lanes=L)`` for every L of the lane
+  sweep (each L is a separately compiled kernel, warmed up before timing), and its best L;
+- the plain-numpy reference of the tests, ``tests/kernels/naive.py`` (builds Φ′ explicitly),
+  on a short horizon.
+
+Each is timed as µs per simulated step of one run (wall time / Euler steps actually taken,
+summed over the runs) and scaled to ms per run of the paper's T = 10 s (10,000 steps).
+σ_e = 5 instead of the paper's 2, because the fully-connected net, shallow-10 and ``none``
+escape within about 0.4 s at σ_e = 2 on this plant; the gains do not change the work per
+step, and the per-step cost counts only steps actually taken either way.
+
+*Compilation*: the first call of each kernel in a fresh process with an empty
+``NUMBA_CACHE_DIR`` (cold: compiles) and again with that cache populated (warm: loads).
+
+*Pipeline*: the real ``mc run STUDY --jobs N --results TMP --quiet`` in a subprocess on a
+fixed study (the paper's settings, ResNet only), for each N: wall time, runs/s (from the
+process wall time and from mc's own summary line, which excludes the interpreter start) and
+peak memory of the process tree (:class:`TreeMemory`: sums of RSS and of PSS over mc and its
+workers, sampled every 0.1 s from /proc, and the sum of each process's own peak RSS).
+
+Flop count per Euler step and run (:func:`flop_count`)
+------------------------------------------------------
+Arithmetic of the contract's equations (docs/kernel-api.md), a fused multiply-add counted as
+two flops. Not counted: transcendental functions (reported separately: one tanh per hidden
+neuron, plus tanh, sin and sech of each state, i.e. 3n; the reference x_d, ẋ_d is
+tabulated once for all runs), and the divergence bookkeeping (‖x‖², ‖θ̂‖²).
+
+- forward pass Φ(x; θ̂): 2·fan_in·fan_out per matrix (= 2P), plus n per block for the
+  shortcut η + Φ_p (ResNet);
+- reverse pass and update (gradient law): backward signal V·g, 2P; tanh′ g·(1 − h²), 3 per
+  hidden neuron; shortcut g_out += g_h, n per block (ResNet); scaled inputs dt·γ·h,
+  fan_in per matrix; update θ̂ += (dt·γ·h) ⊗ g, 2P (e-mod and σ-mod: one more per weight);
+- plant and control: regressor x², x³, 3n; f = A·y(x), 2·n·6n; e = x − x_d, n;
+  u = ẋ_d − Φ − σ_e·e − σ_s·sgn e, 5n; f̃ = f − Φ, n; ‖e‖², ‖u‖², ‖f̃‖², 6n;
+  x + dt·(f + u), 3n; the cost and RMS sums, 7.
+
+Paper ResNet (P = 2,000, 100 hidden neurons, 10 blocks): 4,100 + 8,600 + 1,397 = 14,097
+flop and 130 transcendentals per step, i.e. 1.41·10⁸ flop per 10 s run (issue 5: ≈ 14,100).
+
+Peak assumption (:func:`peak_assumption`)
+-----------------------------------------
+f64 peak of one core = FMA units × f64 lanes per vector × 2 flop per FMA × clock. Lanes
+come from the CPU flags (avx512f: 8, avx/avx2: 4, else 2), the clock from ``cpu MHz`` in
+/proc/cpuinfo (under a hypervisor that is the nominal clock; turbo is not visible), the
+FMA units are assumed to be 2 (Xeon Scalable; ``--fma-units``). Sapphire Rapids at 2.6 GHz:
+2 × 8 × 2 × 2.6 = 83.2 GFLOP/s. ``--ghz`` or ``--peak-gflops`` override it; a one-thread
+numpy DGEMM is measured beside it as the rate tuned code reaches in practice.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Everything here is timed on one core: keep BLAS (numpy reference, DGEMM) single-threaded.
+# Subprocesses (mc run, the compile probe) get the caller's environment unchanged.
+_CALLER_ENV = dict(os.environ)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import datetime  # noqa: E402
+import importlib.util  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import re  # noqa: E402
+import shutil  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+import tomllib  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+from dataclasses import asdict, dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+from types import ModuleType  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from resnet_mc.kernels import DEFAULT_LANES, NetworkLayout, network_layout, simulate  # noqa: E402
+from resnet_mc.pipeline.randomness import draw_plant, initial_weights  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+NAIVE_PATH = ROOT / "tests" / "kernels" / "naive.py"
+PROBE_PATH = Path(__file__).resolve().parent / "compile_probe.py"
+DEFAULT_OUT = Path(__file__).resolve().parent / "results"
+PAPER_STUDY = ROOT / "studies" / "paper-table1.toml"
+
+#: The paper's horizon: T = 10 s at dt = 1e-3.
+PAPER_T_FINAL = 10.0
+DT = 1e-3
+PAPER_STEPS = round(PAPER_T_FINAL / DT)
+N_STATE = 10
+
+
+# ------------------------------------------------------------------------------------------
+# what is benchmarked
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Arch:
+    """A paper architecture: a name and the arguments of ``network_layout``."""
+
+    name: str
+    kind: str
+    layout: dict[str, int] = field(default_factory=dict)
+
+    def build(self, n: int = N_STATE) -> NetworkLayout:
+        return network_layout(self.kind, n, **self.layout)
+
+    @property
+    def hidden_width(self) -> int:
+        """The hidden width w the batched kernel is compiled for (n for ``none``)."""
+        return self.layout.get("width", N_STATE)
+
+
+PAPER_ARCHITECTURES: tuple[Arch, ...] = (
+    Arch("resnet", "resnet", {"blocks": 10, "hidden_layers": 1, "width": 10}),
+    Arch("fully-connected", "fully-connected", {"blocks": 10, "hidden_layers": 1, "width": 10}),
+    Arch("shallow-10", "shallow", {"width": 10}),
+    Arch("shallow-100", "shallow", {"width": 100}),
+    Arch("none", "none"),
+)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Plant and gains of the kernel timings (the paper's, except σ_e; see the docstring)."""
+
+    plant_seed: int = 0
+    dt: float = DT
+    sigma_e: float = 5.0
+    sigma_s: float = 2.0
+    gamma: float = 1.0
+    weight_init: float = 0.05
+
+    def kwargs(self) -> dict[str, float]:
+        return {"dt": self.dt, "sigma_e": self.sigma_e, "sigma_s": self.sigma_s,
+                "gamma": self.gamma}
+
+
+@dataclass(frozen=True)
+class Config:
+    """Sizes of one benchmark pass."""
+
+    mode: str
+    kernel_steps: int          # horizon of the kernel timings, in steps of dt
+    per_run_runs: int          # runs per call of the per-run kernel
+    batched_runs: int          # runs per call of the batched kernel (a multiple of each L)
+    lanes: tuple[int, ...]     # lane sweep of the batched kernel
+    naive_steps: int           # horizon of the numpy reference (one run)
+    repeats: int               # repeats of every kernel timing (median)
+    compile_repeats: int       # cold and warm compile probes each
+    compile_all: bool          # probe every distinct batched kernel, not only the ResNet's
+    mc_seeds: int
+    mc_t_final: float
+    mc_jobs: tuple[int, ...]
+    mc_repeats: int
+    dgemm_size: int
+    overlap_compile: bool      # run the first cold probe beside the kernel timings (quick)
+
+
+FULL = Config(mode="full", kernel_steps=2000, per_run_runs=8, batched_runs=128,
+              lanes=(8, 16, 32, 64), naive_steps=40, repeats=3, compile_repeats=3,
+              compile_all=True, mc_seeds=256, mc_t_final=PAPER_T_FINAL, mc_jobs=(1, 2),
+              mc_repeats=3, dgemm_size=1024, overlap_compile=False)
+QUICK = Config(mode="quick", kernel_steps=20, per_run_runs=2, batched_runs=DEFAULT_LANES,
+               lanes=(DEFAULT_LANES,), naive_steps=2, repeats=1, compile_repeats=1,
+               compile_all=False, mc_seeds=8, mc_t_final=0.02, mc_jobs=(1, 2), mc_repeats=1,
+               dgemm_size=128, overlap_compile=True)
+
+
+def log(message: str) -> None:
+    print(f"[bench] {message}", file=sys.stderr, flush=True)
+
+
+def median(values: Sequence[float]) -> float:
+    return float(statistics.median(values))
+
+
+# ------------------------------------------------------------------------------------------
+# flop count and peak
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FlopCount:
+    """Floating-point operations per Euler step of one run (see the module docstring)."""
+
+    forward: int
+    reverse_update: int
+    plant_control: int
+    transcendental: int
+
+    @property
+    def total(self) -> int:
+        return self.forward + self.reverse_update + self.plant_control
+
+
+def flop_count(layout: NetworkLayout, adaptation: str = "gradient") -> FlopCount:
+    """The documented flop count per step of ``layout`` (module docstring, "Flop count")."""
+    n = int(layout.n)
+    fan_in = [int(v) for v in layout.fan_in]
+    fan_out = [int(v) for v in layout.fan_out]
+    starts = [int(v) for v in layout.block_start]
+    firsts = set(starts[:-1])
+    P = sum(a * b for a, b in zip(fan_in, fan_out, strict=True))
+    hidden = sum(fan_in[m] for m in range(len(fan_in)) if m not in firsts)
+    shortcut_adds = n * (len(starts) - 1) if layout.shortcut and fan_in else 0
+    forward = 2 * P + shortcut_adds
+    update = 2 * P + (P if adaptation in ("e-mod", "sigma-mod") else 0)
+    reverse_update = 2 * P + 3 * hidden + shortcut_adds + sum(fan_in) + update
+    plant_control = 2 * n * 6 * n + 3 * n + n + 5 * n + n + 6 * n + 3 * n + 7
+    return FlopCount(forward, reverse_update, plant_control, hidden + 3 * n)
+
+
+@dataclass(frozen=True)
+class Peak:
+    """The f64 peak of one core assumed for "% of peak", and how it was arrived at."""
+
+    cpu_model: str
+    gflops: float | None
+    description: str
+
+
+def _cpuinfo() -> tuple[str, set[str], float | None]:
+    model, flags, mhz = platform.processor() or platform.machine(), set(), None
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return model, flags, mhz
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        key, value = key.strip(), value.strip()
+        if key == "model name":
+            model = value
+        elif key == "flags":
+            flags = set(value.split())
+        elif key == "cpu MHz" and mhz is None:
+            mhz = float(value)
+        if key == "" and flags:  # end of the first processor's block
+            break
+    return model, flags, mhz
+
+
+def peak_assumption(fma_units: int = 2, ghz: float | None = None,
+                    peak_gflops: float | None = None) -> Peak:
+    """f64 peak per core from the CPU flags and clock (see the module docstring)."""
+    model, flags, mhz = _cpuinfo()
+    if peak_gflops is not None:
+        return Peak(model, peak_gflops, f"{peak_gflops:.1f} GFLOP/s per core (--peak-gflops)")
+    if "avx512f" in flags:
+        lanes, isa = 8, "AVX-512"
+    elif "avx2" in flags or "avx" in flags:
+        lanes, isa = 4, "AVX2" if "avx2" in flags else "AVX"
+    else:
+        lanes, isa = 2, "SSE2"
+    fma = "fma" in flags
+    units = fma_units if fma else 1
+    clock_source = "--ghz" if ghz is not None else "cpu MHz in /proc/cpuinfo"
+    if ghz is None and mhz is not None:
+        ghz = mhz / 1000.0
+    if ghz is None:
+        return Peak(model, None, "unknown clock (pass --ghz or --peak-gflops)")
+    gflops = units * lanes * 2 * ghz
+    how = (f"{units} FMA unit{'s' if units > 1 else ''} × {lanes} f64 lanes ({isa}) × "
+           f"2 flop/FMA × {ghz:.2f} GHz" if fma else
+           f"{lanes} f64 lanes ({isa}) × (1 add + 1 mul) × {ghz:.2f} GHz")
+    return Peak(model, gflops, f"{how} = {gflops:.1f} GFLOP/s per core (clock: {clock_source})")
+
+
+def measure_dgemm(size: int, repeats: int) -> float:
+    """GFLOP/s of a one-thread numpy DGEMM of size × size matrices (median of repeats)."""
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((size, size)), rng.standard_normal((size, size))
+    a @ b
+    times = []
+    for _ in range(max(repeats, 3)):
+        start = time.perf_counter()
+        a @ b
+        times.append(time.perf_counter() - start)
+    return 2.0 * size**3 / median(times) / 1e9
+
+
+# ------------------------------------------------------------------------------------------
+# kernel timings
+# ------------------------------------------------------------------------------------------
+
+
+def load_naive() -> ModuleType:
+    """The tests' plain-numpy reference (``tests/kernels/naive.py``), imported by path."""
+    spec = importlib.util.spec_from_file_location("resnet_mc_bench_naive", NAIVE_PATH)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"cannot load {NAIVE_PATH}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(module)
+    return module
+
+
+@dataclass
+class Timing:
+    """Repeated timings of one (architecture, method); steps and divergences of one call."""
+
+    seconds: list[float] = field(default_factory=list)
+    steps: int = 0
+    runs: int = 0
+    diverged: int = 0
+
+    @property
+    def us_per_step(self) -> float:
+        return median(self.seconds) / self.steps * 1e6
+
+
+class KernelCase:
+    """One architecture on the benchmark plant: layout, initial weights and timed calls."""
+
+    def __init__(self, arch: Arch, controller: Controller, max_runs: int):
+        self.arch = arch
+        self.layout = arch.build()
+        self.controller = controller
+        plant = draw_plant(controller.plant_seed, N_STATE)
+        self.plant = (plant.A, plant.x0, plant.omega)
+        self.theta0 = initial_weights(range(max_runs), self.layout.n_weights,
+                                      controller.weight_init)
+
+    def simulate(self, method: str, lanes: int, runs: int, steps: int) -> tuple[float, int, int]:
+        """Wall seconds, Euler steps taken (all runs) and runs diverged of one call."""
+        start = time.perf_counter()
+        metrics = simulate(self.layout, *self.plant, self.theta0[:runs], n_steps=steps,
+                           method=method, lanes=lanes, **self.controller.kwargs())
+        seconds = time.perf_counter() - start
+        return seconds, int(metrics.steps.sum()), int(metrics.diverged.sum())
+
+    def naive(self, naive: ModuleType, steps: int) -> tuple[float, int, int]:
+        """The same for one run of the numpy reference."""
+        net = naive.from_layout(self.layout)
+        start = time.perf_counter()
+        metrics = naive.simulate(net, *self.plant, self.theta0[0], n_steps=steps,
+                                 **self.controller.kwargs())
+        seconds = time.perf_counter() - start
+        return seconds, int(metrics.steps), int(metrics.diverged)
+
+
+@dataclass
+class KernelResult:
+    """All timings of one architecture."""
+
+    arch: str
+    n_weights: int
+    flops: FlopCount
+    per_run: Timing
+    batched: dict[int, Timing]
+    naive: Timing
+
+    @property
+    def best_lanes(self) -> int:
+        return min(self.batched, key=lambda lanes: self.batched[lanes].us_per_step)
+
+    @property
+    def best_batched(self) -> Timing:
+        return self.batched[self.best_lanes]
+
+
+def _record(timing: Timing, sample: tuple[float, int, int], runs: int) -> None:
+    seconds, steps, diverged = sample
+    timing.seconds.append(seconds)
+    timing.steps, timing.runs, timing.diverged = steps, runs, diverged
+
+
+def measure_kernels(archs: Sequence[Arch], config: Config,
+                    controller: Controller) -> list[KernelResult]:
+    """Time every (architecture, method), interleaved repeat by repeat."""
+    naive = load_naive()
+    max_runs = max(config.per_run_runs, config.batched_runs)
+    cases = [KernelCase(arch, controller, max_runs) for arch in archs]
+    results = [KernelResult(c.arch.name, c.layout.n_weights, flop_count(c.layout), Timing(),
+                            {lanes: Timing() for lanes in config.lanes}, Timing())
+               for c in cases]
+    log("kernels: warming up (compiles each lane count once on a cold Numba cache)")
+    start = time.perf_counter()
+    for case in cases:
+        case.simulate("per-run", DEFAULT_LANES, 1, 2)
+        for lanes in config.lanes:
+            case.simulate("batched", lanes, 1, 2)
+    log(f"kernels: warm-up took {time.perf_counter() - start:.1f} s")
+    for rep in range(config.repeats):
+        log(f"kernels: repeat {rep + 1}/{config.repeats}")
+        for case, res in zip(cases, results, strict=True):
+            _record(res.per_run, case.simulate("per-run", DEFAULT_LANES, config.per_run_runs,
+                                               config.kernel_steps), config.per_run_runs)
+            for lanes in config.lanes:
+                _record(res.batched[lanes],
+                        case.simulate("batched", lanes, config.batched_runs,
+                                      config.kernel_steps), config.batched_runs)
+            _record(res.naive, case.naive(naive, config.naive_steps), 1)
+    return results
+
+
+# ------------------------------------------------------------------------------------------
+# compile time
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass
+class CompileResult:
+    """First-call seconds of one kernel (or of the import) in fresh processes."""
+
+    label: str
+    cold_s: list[float] = field(default_factory=list)
+    warm_s: list[float] = field(default_factory=list)
+
+
+def compile_targets(archs: Sequence[Arch], every_kernel: bool) -> list[dict[str, Any]]:
+    """One target per distinct batched kernel (n, w, L = DEFAULT_LANES), then the per-run one.
+
+    Architectures with the same hidden width share a batched kernel; the per-run kernel is
+    one for every layout. Without ``every_kernel`` (quick) only the first batched kernel, the
+    pipeline's for the ResNet, is probed.
+    """
+    groups: dict[int, list[Arch]] = {}
+    for arch in archs:
+        groups.setdefault(arch.hidden_width, []).append(arch)
+    targets = []
+    for width, members in groups.items():
+        names = ", ".join(a.name for a in members)
+        targets.append({"label": f"batched kernel n={N_STATE} w={width} L={DEFAULT_LANES} "
+                                 f"({names})",
+                        "kind": members[0].kind, "layout": members[0].layout,
+                        "method": "batched", "lanes": DEFAULT_LANES})
+        if not every_kernel:
+            return targets
+    first = archs[0]
+    targets.append({"label": "per-run kernel (every layout)", "kind": first.kind,
+                    "layout": first.layout, "method": "per-run", "lanes": DEFAULT_LANES})
+    return targets
+
+
+class CompileProbe:
+    """The compile probe (``compile_probe.py``) in a subprocess with its own Numba cache."""
+
+    def __init__(self, targets: list[dict[str, Any]], cache_dir: Path):
+        env = dict(_CALLER_ENV, NUMBA_CACHE_DIR=str(cache_dir))
+        self.start = time.perf_counter()
+        self.proc = subprocess.Popen([sys.executable, str(PROBE_PATH), json.dumps(targets)],
+                                     env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)
+
+    def result(self) -> dict[str, Any]:
+        out, err = self.proc.communicate()
+        if self.proc.returncode != 0:
+            raise RuntimeError(f"compile probe failed ({self.proc.returncode}):\n{err}")
+        data = json.loads(out.strip().splitlines()[-1])
+        data["process_s"] = time.perf_counter() - self.start
+        return data
+
+
+class CompileBench:
+    """Cold (empty cache) and warm (populated cache) first calls, ``repeats`` of each."""
+
+    def __init__(self, targets: list[dict[str, Any]], repeats: int):
+        self.targets = targets
+        self.repeats = repeats
+        self._tmp = tempfile.TemporaryDirectory(prefix="resnet-mc-bench-numba-")
+        self._dirs: list[Path] = []
+        self._first: CompileProbe | None = None
+
+    def _new_dir(self) -> Path:
+        path = Path(self._tmp.name) / f"cold{len(self._dirs)}"
+        path.mkdir()
+        self._dirs.append(path)
+        return path
+
+    def start(self) -> None:
+        """Launch the first cold probe (it may run beside other work)."""
+        log("compile: cold probe 1 (a fresh NUMBA_CACHE_DIR: compiles every kernel)")
+        self._first = CompileProbe(self.targets, self._new_dir())
+
+    def finish(self) -> list[CompileResult]:
+        if self._first is None:
+            self.start()
+        assert self._first is not None
+        runs = [("cold", self._first.result())]
+        try:
+            for rep in range(1, self.repeats):
+                log(f"compile: cold probe {rep + 1}/{self.repeats}")
+                runs.append(("cold", CompileProbe(self.targets, self._new_dir()).result()))
+            for rep in range(self.repeats):
+                log(f"compile: warm probe {rep + 1}/{self.repeats}")
+                runs.append(("warm", CompileProbe(self.targets, self._dirs[-1]).result()))
+        finally:
+            self._tmp.cleanup()
+        labels = ["import resnet_mc.kernels (numba included)",
+                  *(t["label"] for t in self.targets),
+                  "whole probe process (interpreter start to exit)"]
+        results = {label: CompileResult(label) for label in labels}
+        for kind, data in runs:
+            values = [data["import_s"], *(data["first_call_s"][t["label"]]
+                                          for t in self.targets), data["process_s"]]
+            for label, value in zip(labels, values, strict=True):
+                getattr(results[label], f"{kind}_s").append(value)
+        return list(results.values())
+
+
+# ------------------------------------------------------------------------------------------
+# mc run
+# ------------------------------------------------------------------------------------------
+
+MC_STUDY = """\
+# resnet-mc benchmark study: the paper's Table I settings, ResNet only.
+name = "bench"
+description = "make bench: mc run throughput"
+
+[plant]
+seed = 0
+n = 10
+
+[simulation]
+t_final = {t_final!r}
+dt = {dt!r}
+
+[controller]
+sigma_e = 2.0
+sigma_s = 2.0
+gamma = 1.0
+
+[cost]
+q = 1.0
+r = 0.01
+
+[monte_carlo]
+seeds = {seeds}
+weight_init = 0.05
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 10
+hidden_layers = 1
+width = 10
+"""
+
+SUMMARY = re.compile(r"(\d+) runs \((\d+) diverged\) in ([\d.]+) s, ([\d.]+) runs/s")
+
+
+@dataclass
+class ProcessStats:
+    """One finished subprocess tree: wall time, output and peak memory (MB; None: no /proc)."""
+
+    returncode: int
+    wall_s: float
+    cpu_s: float | None
+    stdout: str
+    stderr: str
+    peak_tree_rss_mb: float | None
+    peak_tree_pss_mb: float | None
+    sum_process_peak_rss_mb: float | None
+
+
+def _proc_children() -> dict[int, list[int]]:
+    children: dict[int, list[int]] = {}
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = Path(entry.path, "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rpartition(")")[2].split()[1])
+        children.setdefault(ppid, []).append(int(entry.name))
+    return children
+
+
+def _proc_fields_kb(path: str, keys: tuple[str, ...]) -> dict[str, int]:
+    """The ``key: N kB`` lines of a /proc file ({} if the process is gone)."""
+    found: dict[str, int] = {}
+    try:
+        for line in Path(path).read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key in keys:
+                found[key] = int(value.split()[0])
+    except (OSError, ValueError, IndexError):
+        return {}
+    return found
+
+
+class TreeMemory:
+    """Peak memory of a process and its descendants, from samples of /proc.
+
+    ``rss`` / ``pss``: the largest sum over the tree seen in one sample (PSS splits shared
+    pages, e.g. the numba and pyarrow libraries, among the processes that map them).
+    ``hwm``: each process's own peak RSS (VmHWM, exact); their sum bounds the tree's peak
+    RSS from above, spikes shorter than the sampling interval included.
+    """
+
+    available = Path("/proc/self/smaps_rollup").exists()
+
+    def __init__(self, root: int):
+        self.root = root
+        self.rss = self.pss = 0
+        self.hwm: dict[int, int] = {}
+
+    def sample(self) -> None:
+        children = _proc_children()
+        stack, rss, pss = [self.root], 0, 0
+        while stack:
+            pid = stack.pop()
+            stack.extend(children.get(pid, ()))
+            rollup = _proc_fields_kb(f"/proc/{pid}/smaps_rollup", ("Rss", "Pss"))
+            rss, pss = rss + rollup.get("Rss", 0), pss + rollup.get("Pss", 0)
+            hwm = _proc_fields_kb(f"/proc/{pid}/status", ("VmHWM",)).get("VmHWM", 0)
+            self.hwm[pid] = max(self.hwm.get(pid, 0), hwm)
+        self.rss, self.pss = max(self.rss, rss), max(self.pss, pss)
+
+
+def _children_cpu_s() -> float | None:
+    """User + system CPU seconds of every reaped descendant of this process so far."""
+    try:
+        import resource
+    except ImportError:
+        return None
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_tree(cmd: list[str], env: dict[str, str], cwd: Path,
+             interval: float = 0.1) -> ProcessStats:
+    """Run ``cmd`` and sample its process tree's memory until it exits.
+
+    ``cpu_s`` is the CPU time of the tree: every process that mc reaps (its workers) is
+    counted in mc's, which is counted in ours when we reap it.
+    """
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        cpu_before = _children_cpu_s()
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=out, stderr=err, text=True)
+        memory = TreeMemory(proc.pid)
+        while TreeMemory.available and proc.poll() is None:
+            memory.sample()
+            time.sleep(interval)
+        proc.wait()
+        wall = time.perf_counter() - start
+        cpu_after = _children_cpu_s()
+        cpu = None if cpu_before is None or cpu_after is None else cpu_after - cpu_before
+        out.seek(0)
+        err.seek(0)
+
+        def mb(kb: int) -> float | None:
+            return kb / 1024.0 if TreeMemory.available else None
+
+        return ProcessStats(proc.returncode, wall, cpu, out.read(), err.read(), mb(memory.rss),
+                            mb(memory.pss), mb(sum(memory.hwm.values())))
+
+
+@dataclass
+class McResult:
+    """Repeated ``mc run`` of the benchmark study with one ``--jobs``."""
+
+    jobs: int
+    seeds: int
+    t_final: float
+    wall_s: list[float] = field(default_factory=list)
+    cpu_s: list[float] = field(default_factory=list)
+    cli_runs_per_s: list[float] = field(default_factory=list)
+    peak_tree_rss_mb: list[float] = field(default_factory=list)
+    peak_tree_pss_mb: list[float] = field(default_factory=list)
+    sum_process_peak_rss_mb: list[float] = field(default_factory=list)
+    diverged: int = 0
+
+
+def mc_command() -> list[str]:
+    script = Path(sys.executable).parent / "mc"
+    if script.exists():
+        return [str(script)]
+    found = shutil.which("mc")
+    if found is None:
+        raise FileNotFoundError("the mc command is not installed (pip install -e .)")
+    return [found]
+
+
+def measure_mc(config: Config) -> list[McResult]:
+    """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results."""
+    results = [McResult(jobs, config.mc_seeds, config.mc_t_final) for jobs in config.mc_jobs]
+    with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-mc-") as tmp:
+        study = Path(tmp) / "bench.toml"
+        study.write_text(MC_STUDY.format(t_final=config.mc_t_final, dt=DT,
+                                         seeds=config.mc_seeds))
+        for rep in range(config.mc_repeats):
+            for res in results:
+                log(f"mc run: --jobs {res.jobs}, repeat {rep + 1}/{config.mc_repeats}")
+                out_dir = Path(tmp) / f"results-{res.jobs}-{rep}"
+                cmd = mc_command() + ["run", str(study), "--jobs", str(res.jobs),
+                                      "--results", str(out_dir), "--quiet"]
+                stats = run_tree(cmd, _CALLER_ENV, ROOT)
+                if stats.returncode != 0:
+                    raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
+                                       f"{stats.stdout}\n{stats.stderr}")
+                match = SUMMARY.search(stats.stdout)
+                if match is None or int(match[1]) != config.mc_seeds:
+                    raise RuntimeError(f"unexpected mc output:\n{stats.stdout}")
+                res.wall_s.append(stats.wall_s)
+                if stats.cpu_s is not None:
+                    res.cpu_s.append(stats.cpu_s)
+                res.cli_runs_per_s.append(float(match[4]))
+                res.diverged = int(match[2])
+                for name in ("peak_tree_rss_mb", "peak_tree_pss_mb", "sum_process_peak_rss_mb"):
+                    value = getattr(stats, name)
+                    if value is not None:
+                        getattr(res, name).append(value)
+                shutil.rmtree(out_dir, ignore_errors=True)
+    return results
+
+
+# ------------------------------------------------------------------------------------------
+# report
+# ------------------------------------------------------------------------------------------
+
+
+def fmt(value: float | None, digits: int = 2) -> str:
+    if value is None or not np.isfinite(value):
+        return "n/a"
+    if abs(value) >= 1000:
+        return f"{value:,.0f}"
+    return f"{value:.{digits}f}"
+
+
+def md_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A markdown table, padded so that it also reads as plain text."""
+    widths = [max(len(h), *(len(r[c]) for r in rows)) for c, h in enumerate(headers)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(
+            cell.ljust(w) if c == 0 else cell.rjust(w)
+            for c, (cell, w) in enumerate(zip(cells, widths, strict=True))) + " |"
+
+    sep = "|" + "|".join(("-" * (w + 1) + ":") if c else (":" + "-" * (w + 1))
+                         for c, w in enumerate(widths)) + "|"
+    return "\n".join([line(headers), sep, *(line(r) for r in rows)])
+
+
+KERNEL_COLUMNS = (
+    "architecture", "P", "flop/step", "per-run µs/step", "per-run ms/run", "batched L",
+    "batched µs/step", "batched ms/run", "numpy µs/step", "numpy ms/run",
+    "per-run/batched", "numpy/per-run", "numpy/batched", "per-run GFLOP/s",
+    "per-run % peak", "batched GFLOP/s", "batched % peak",
+)
+COMPILE_COLUMNS = ("first call", "cold s (empty cache)", "warm s (cached)")
+MC_COLUMNS = ("mc run", "seeds × T", "wall s", "CPU s", "runs/s (wall)", "runs/s (mc)",
+              "vs --jobs 1", "10,000 runs", "peak RSS MB (tree)", "peak PSS MB (tree)",
+              "Σ process peak RSS MB")
+
+
+def gflops(flops: int, us_per_step: float) -> float:
+    return flops / (us_per_step * 1e3)
+
+
+def percent_of_peak(gflops_: float, peak: Peak) -> str:
+    return fmt(100 * gflops_ / peak.gflops, 1) if peak.gflops else "n/a"
+
+
+def _max_or_na(values: Sequence[float]) -> str:
+    return fmt(max(values), 0) if values else "n/a"
+
+
+def kernel_rows(results: Sequence[KernelResult], peak: Peak) -> list[list[str]]:
+    rows = []
+    for r in results:
+        per, bat, nv = r.per_run.us_per_step, r.best_batched.us_per_step, r.naive.us_per_step
+        g_per, g_bat = gflops(r.flops.total, per), gflops(r.flops.total, bat)
+        rows.append([
+            r.arch, str(r.n_weights), f"{r.flops.total:,}",
+            fmt(per, 3), fmt(per * PAPER_STEPS / 1e3, 1), str(r.best_lanes),
+            fmt(bat, 3), fmt(bat * PAPER_STEPS / 1e3, 1),
+            fmt(nv, 0), fmt(nv * PAPER_STEPS / 1e3, 0),
+            fmt(per / bat, 1), fmt(nv / per, 0), fmt(nv / bat, 0),
+            fmt(g_per, 2), percent_of_peak(g_per, peak), fmt(g_bat, 2),
+            percent_of_peak(g_bat, peak),
+        ])
+    return rows
+
+
+def lane_rows(results: Sequence[KernelResult], lanes: Sequence[int]) -> list[list[str]]:
+    return [[r.arch, *(fmt(r.batched[lanes_].us_per_step, 3) for lanes_ in lanes),
+             str(r.best_lanes)] for r in results]
+
+
+def compile_rows(results: Sequence[CompileResult]) -> list[list[str]]:
+    return [[r.label, fmt(median(r.cold_s), 2), fmt(median(r.warm_s), 3)] for r in results]
+
+
+def mc_rows(results: Sequence[McResult]) -> list[list[str]]:
+    base = next((r for r in results if r.jobs == 1), None)
+    rows = []
+    for r in results:
+        rate_mc = median(r.cli_runs_per_s)
+        speedup = rate_mc / median(base.cli_runs_per_s) if base else None
+        rows.append([
+            f"--jobs {r.jobs}", f"{r.seeds} × {r.t_final:g} s", fmt(median(r.wall_s), 2),
+            fmt(median(r.cpu_s), 2) if r.cpu_s else "n/a",
+            fmt(r.seeds / median(r.wall_s), 1), fmt(rate_mc, 1),
+            f"{speedup:.2f}×" if speedup else "n/a", f"{10_000 / rate_mc:.0f} s",
+            _max_or_na(r.peak_tree_rss_mb), _max_or_na(r.peak_tree_pss_mb),
+            _max_or_na(r.sum_process_peak_rss_mb),
+        ])
+    return rows
+
+
+def _git_revision() -> str:
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                             capture_output=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=ROOT, text=True, capture_output=True).stdout.strip()
+        return rev + (" (+ uncommitted changes)" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+@dataclass
+class Report:
+    """Everything one ``make bench`` measured."""
+
+    config: Config
+    controller: Controller
+    peak: Peak
+    dgemm_gflops: float
+    machine: dict[str, Any]
+    kernels: list[KernelResult]
+    compile: list[CompileResult]
+    mc: list[McResult]
+    paper_study_dt: float | None = None
+
+    def markdown(self) -> str:
+        c, m = self.config, self.machine
+        parts = [
+            f"# resnet-mc benchmark ({c.mode})",
+            "",
+            f"{m['date']} · commit {m['git']} · {m['cpu']}, {m['cores']} cores · "
+            f"load average {m['load_before']} before, {m['load_after']} after · "
+            f"Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}",
+            "",
+            f"- f64 peak assumed: {self.peak.description}; measured one-thread numpy DGEMM "
+            f"({c.dgemm_size}²): {self.dgemm_gflops:.1f} GFLOP/s.",
+        ]
+        if self.kernels:
+            ct = self.controller
+            parts += [
+                f"- Kernels: paper plant (seed {ct.plant_seed}, n = {N_STATE}), dt = {ct.dt:g},"
+                f" σ_e = {ct.sigma_e:g}, σ_s = {ct.sigma_s:g}, γ = {ct.gamma:g}, weights "
+                f"U(±{ct.weight_init:g}); {c.kernel_steps} steps of {c.per_run_runs} runs "
+                f"(per-run) and of {c.batched_runs} runs (batched), numpy reference "
+                f"{c.naive_steps} steps of one run; µs per Euler step of one run, ms per "
+                f"run scaled to T = {PAPER_T_FINAL:g} s ({PAPER_STEPS:,} steps); medians of "
+                f"{c.repeats}, one core.",
+                "- flop/step as documented in benchmarks/bench.py (forward 2P + shortcuts, "
+                "reverse + update 4P + tanh′ + inputs + shortcuts, plant and control "
+                "12n² + 19n + 7; transcendentals not counted).",
+            ]
+            diverged = [f"{r.arch} ({r.per_run.diverged + r.best_batched.diverged})"
+                        for r in self.kernels if r.per_run.diverged or r.best_batched.diverged]
+            if diverged:
+                parts.append(f"- Runs that escaped (counted by steps taken): "
+                             f"{', '.join(diverged)}.")
+            parts += ["", "## Kernels", "", md_table(KERNEL_COLUMNS,
+                                                     kernel_rows(self.kernels, self.peak))]
+            parts += ["", "## Batched kernel: µs per step by lane count L", "",
+                      md_table(["architecture", *(f"L={lanes}" for lanes in c.lanes), "best L"],
+                               lane_rows(self.kernels, c.lanes))]
+        if self.compile:
+            parts += ["", f"## First call in a fresh process (median of {c.compile_repeats}; "
+                          "a call is 2 steps of 2 runs)", "",
+                      md_table(COMPILE_COLUMNS, compile_rows(self.compile))]
+        if self.mc:
+            parts += ["", f"## mc run (paper settings, ResNet only, dt = {DT:g}; median of "
+                          f"{c.mc_repeats})", "", md_table(MC_COLUMNS, mc_rows(self.mc)), "",
+                      "- runs/s (mc) is mc's own summary line (without the interpreter start);"
+                      " 10,000 runs: the time for 10,000 ResNet runs at that rate; CPU s: mc "
+                      "and its workers; memory: see TreeMemory in benchmarks/bench.py."]
+            if self.paper_study_dt is not None and self.paper_study_dt != DT:
+                ratio = DT / self.paper_study_dt
+                parts.append(f"- {PAPER_STUDY.relative_to(ROOT)} runs at its default dt = "
+                             f"{self.paper_study_dt:g}: {ratio:g}× the steps of dt = {DT:g}, "
+                             f"so about {ratio:g}× these times.")
+        return "\n".join(parts) + "\n"
+
+    def to_json(self) -> dict[str, Any]:
+        def kernel(r: KernelResult) -> dict[str, Any]:
+            return {"arch": r.arch, "n_weights": r.n_weights,
+                    "flops": {**asdict(r.flops), "total": r.flops.total},
+                    "per_run": {**asdict(r.per_run), "us_per_step": r.per_run.us_per_step},
+                    "batched": {str(lanes): {**asdict(t), "us_per_step": t.us_per_step}
+                                for lanes, t in r.batched.items()},
+                    "best_lanes": r.best_lanes,
+                    "naive": {**asdict(r.naive), "us_per_step": r.naive.us_per_step}}
+
+        return {"config": asdict(self.config), "controller": asdict(self.controller),
+                "peak": asdict(self.peak), "dgemm_gflops": self.dgemm_gflops,
+                "machine": self.machine, "paper_steps": PAPER_STEPS,
+                "kernels": [kernel(r) for r in self.kernels],
+                "compile": [asdict(r) for r in self.compile],
+                "mc": [asdict(r) for r in self.mc], "paper_study_dt": self.paper_study_dt}
+
+
+def _paper_study_dt() -> float | None:
+    """The default dt of studies/paper-table1.toml (None if it cannot be read)."""
+    try:
+        with PAPER_STUDY.open("rb") as fh:
+            return float(tomllib.load(fh)["simulation"]["dt"])
+    except (OSError, KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
+        return None
+
+
+def _load_average() -> str:
+    try:
+        return " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
+# ------------------------------------------------------------------------------------------
+# command line
+# ------------------------------------------------------------------------------------------
+
+SECTIONS = ("kernels", "compile", "mc")
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="tiny sizes, one repeat: a smoke pass")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help="folder for latest.md and latest.json (default: benchmarks/results)")
+    p.add_argument("--only", action="append", choices=SECTIONS,
+                   help="run only this section (repeatable)")
+    p.add_argument("--arch", action="append", choices=[a.name for a in PAPER_ARCHITECTURES],
+                   help="kernel timings of this architecture only (repeatable)")
+    p.add_argument("--repeats", type=int, help="repeats of every timing (default: 3; quick 1)")
+    p.add_argument("--lanes", type=int, nargs="+", help="lane sweep of the batched kernel")
+    p.add_argument("--sigma-e", type=float, default=Controller.sigma_e,
+                   help="σ_e of the kernel timings (default 5; the paper's 2 lets some "
+                        "architectures escape early)")
+    p.add_argument("--fma-units", type=int, default=2, help="FMA units per core (default 2)")
+    p.add_argument("--ghz", type=float, help="core clock for the peak (default: /proc/cpuinfo)")
+    p.add_argument("--peak-gflops", type=float, help="f64 peak per core, overrides the rest")
+    return p.parse_args(argv)
+
+
+def build_config(args: argparse.Namespace) -> Config:
+    config = QUICK if args.quick else FULL
+    changes: dict[str, Any] = {}
+    if args.repeats is not None:
+        changes.update(repeats=args.repeats, compile_repeats=args.repeats,
+                       mc_repeats=args.repeats)
+    if args.lanes:
+        lanes = tuple(sorted(set(args.lanes)))
+        changes.update(lanes=lanes, batched_runs=max(config.batched_runs, *lanes))
+    if changes:
+        config = Config(**{**asdict(config), **changes})
+    return config
+
+
+def run(argv: Sequence[str] | None = None,
+        emit: Callable[[str], None] = print) -> Report:
+    """Run the benchmark, print the report and write ``latest.md`` / ``latest.json``."""
+    args = parse_args(argv)
+    config = build_config(args)
+    sections = set(args.only or SECTIONS)
+    archs = [a for a in PAPER_ARCHITECTURES if not args.arch or a.name in args.arch]
+    controller = Controller(sigma_e=args.sigma_e)
+    machine = {"date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+               "git": _git_revision(), "cpu": _cpuinfo()[0], "cores": os.cpu_count(),
+               "load_before": _load_average(), "python": platform.python_version(),
+               "numpy": np.__version__, "numba": numba.__version__}
+    peak = peak_assumption(args.fma_units, args.ghz, args.peak_gflops)
+    log(f"{config.mode} pass; peak assumed: {peak.description}")
+
+    compile_bench = None
+    if "compile" in sections:
+        compile_bench = CompileBench(compile_targets(archs, config.compile_all),
+                                     config.compile_repeats)
+        if config.overlap_compile:
+            compile_bench.start()
+    dgemm = measure_dgemm(config.dgemm_size, config.repeats)
+    kernels = measure_kernels(archs, config, controller) if "kernels" in sections else []
+    compiled: list[CompileResult] = []
+    if compile_bench is not None and not config.overlap_compile:
+        compiled = compile_bench.finish()  # alone, so that the timings stay clean
+    mc = measure_mc(config) if "mc" in sections else []
+    if compile_bench is not None and config.overlap_compile:
+        compiled = compile_bench.finish()
+    machine["load_after"] = _load_average()
+
+    report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc,
+                    _paper_study_dt())
+    text = report.markdown()
+    emit(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "latest.md").write_text(text)
+    (args.out / "latest.json").write_text(json.dumps(report.to_json(), indent=1) + "\n")
+    log(f"wrote {args.out / 'latest.md'} and {args.out / 'latest.json'}")
+    return report
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,112 @@
+"""`make bench` in its --quick smoke mode: every table, row and column is there.
+
+The numbers of a quick pass mean nothing; this only checks that the benchmark runs end to
+end (kernels, numpy reference, compile probes, the real ``mc run``) and reports all of it.
+About 20 s on a warm Numba cache.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+BENCH = ROOT / "benchmarks" / "bench.py"
+
+ARCHITECTURES = ("resnet", "fully-connected", "shallow-10", "shallow-100", "none")
+KERNEL_COLUMNS = (
+    "architecture", "P", "flop/step", "per-run µs/step", "per-run ms/run", "batched L",
+    "batched µs/step", "batched ms/run", "numpy µs/step", "numpy ms/run",
+    "per-run/batched", "numpy/per-run", "numpy/batched", "per-run GFLOP/s",
+    "per-run % peak", "batched GFLOP/s", "batched % peak",
+)
+MC_COLUMNS = ("mc run", "wall s", "runs/s (wall)", "runs/s (mc)", "vs --jobs 1",
+              "peak RSS MB (tree)", "peak PSS MB (tree)", "Σ process peak RSS MB")
+NUMBER = re.compile(r"^[\d,]+(\.\d+)?(×| s)?$")
+
+
+def tables(markdown: str) -> dict[str, list[list[str]]]:
+    """Each markdown table of the report under its section title: header row, then rows."""
+    out: dict[str, list[list[str]]] = {}
+    title = ""
+    for line in markdown.splitlines():
+        if line.startswith("## "):
+            title = line[3:]
+        elif line.startswith("|") and not line.startswith("|:") and not line.startswith("|-"):
+            out.setdefault(title, []).append([c.strip() for c in line.strip("|").split("|")])
+    return out
+
+
+def section(found: dict[str, list[list[str]]], prefix: str) -> list[list[str]]:
+    matches = [rows for title, rows in found.items() if title.startswith(prefix)]
+    assert len(matches) == 1, f"no single section {prefix!r} in {list(found)}"
+    return matches[0]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory) -> tuple[str, str, dict]:
+    out = tmp_path_factory.mktemp("bench")
+    proc = subprocess.run([sys.executable, str(BENCH), "--quick", "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout, (out / "latest.md").read_text(), \
+        json.loads((out / "latest.json").read_text())
+
+
+def test_quick_report_has_every_row_and_column(quick_run):
+    stdout, markdown, _ = quick_run
+    assert stdout.strip() == markdown.strip()
+    assert "GFLOP/s per core" in markdown  # the peak assumption is stated
+    found = tables(markdown)
+
+    kernels = section(found, "Kernels")
+    assert tuple(kernels[0]) == KERNEL_COLUMNS
+    assert [row[0] for row in kernels[1:]] == list(ARCHITECTURES)
+    for row in kernels[1:]:
+        assert len(row) == len(KERNEL_COLUMNS)
+        for cell in row[1:]:
+            assert NUMBER.match(cell), (row[0], cell)
+
+    lanes = section(found, "Batched kernel")
+    assert lanes[0][0] == "architecture" and lanes[0][-1] == "best L"
+    assert [row[0] for row in lanes[1:]] == list(ARCHITECTURES)
+
+    compiled = section(found, "First call")
+    assert compiled[0] == ["first call", "cold s (empty cache)", "warm s (cached)"]
+    labels = [row[0] for row in compiled[1:]]
+    assert labels[0].startswith("import resnet_mc.kernels")
+    assert labels[1].startswith("batched kernel n=10 w=10")  # quick: the ResNet's only
+    assert labels[-1].startswith("whole probe process")
+    for row in compiled[1:]:
+        assert all(NUMBER.match(cell) for cell in row[1:]), row
+
+    mc = section(found, "mc run")
+    assert all(column in mc[0] for column in MC_COLUMNS)
+    assert [row[0] for row in mc[1:]] == ["--jobs 1", "--jobs 2"]
+    for row in mc[1:]:
+        assert len(row) == len(mc[0])
+        assert all(NUMBER.match(cell) for cell in row[2:]), row
+
+
+def test_flop_count_is_the_documented_one(quick_run):
+    """Issue 5: ≈ 14,100 flop (forward ≈ 4,100, reverse + update ≈ 8,600) and ≈ 130
+    transcendentals per step for the paper ResNet."""
+    report = quick_run[2]
+    flops = {k["arch"]: k["flops"] for k in report["kernels"]}
+    assert flops["resnet"]["forward"] == 4100
+    assert flops["resnet"]["reverse_update"] == 8600
+    assert flops["resnet"]["total"] == 14097
+    assert flops["resnet"]["transcendental"] == 130
+    assert flops["none"]["total"] == flops["none"]["plant_control"]
+    assert {k["arch"]: k["n_weights"] for k in report["kernels"]} == {
+        "resnet": 2000, "fully-connected": 2000, "shallow-10": 200, "shallow-100": 2000,
+        "none": 0}
+    for kernel in report["kernels"]:
+        assert kernel["per_run"]["diverged"] == 0, kernel["arch"]
+        assert kernel["per_run"]["steps"] == report["config"]["kernel_steps"] * \
+            report["config"]["per_run_runs"]
