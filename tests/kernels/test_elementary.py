@@ -73,7 +73,7 @@ def test_edges():
     tanh = _evaluate(elementary.tanh, np.array([0.0, -0.0, 20.0, -20.0, 1e300, np.inf, -np.inf]))
     np.testing.assert_array_equal(tanh, [0.0, -0.0, 1.0, -1.0, 1.0, 1.0, -1.0])
     assert np.signbit(tanh[1]) and not np.signbit(tanh[0])
-    sech = _evaluate(elementary.sech, np.array([0.0, 800.0, -800.0, np.inf]))
+    sech = _evaluate(elementary.sech, np.array([0.0, 800.0, -800.0, np.inf]))  # e^-800: 0
     np.testing.assert_array_equal(sech, [1.0, 0.0, 0.0, 0.0])
     sin = _evaluate(elementary.sin, np.array([0.0, -0.0, 1e-300]))
     np.testing.assert_array_equal(sin, [0.0, -0.0, 1e-300])

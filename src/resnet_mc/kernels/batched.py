@@ -8,21 +8,24 @@ vector operation across runs.
 How it is made fast
 -------------------
 - The kernel is built per (n, w, lanes) with those sizes as compile-time constants
-  (:func:`batch_kernel_for`): loops over a matrix's rows are unrolled in chunks of at most
-  16 and the loop over lanes has a constant trip count, which lets LLVM keep partial sums in
-  registers and prove that the rows of θ it streams through do not overlap.
+  (:func:`batch_kernel_for`): the loops over a matrix's rows and columns are unrolled in
+  chunks and the loop over lanes has a constant trip count.
+- Every per-lane array is flat, (row, lane) row-major, indexed with unsigned integers: row
+  distances are then compile-time multiples of the lane count and no negative-index
+  wrap-around hides the address pattern, so LLVM can prove that the rows of θ it streams
+  through do not overlap and vectorizes nearly every loop (checked with its remarks).
+- The backward signal g_h = V g_z, the weight update and ‖θ̂‖² are one pass over θ (a few
+  rows at a time, few enough for LLVM's runtime alias checks), after the forward pass's
+  read: θ is streamed twice per step, the minimum for a forward then a reverse pass.
 - Work queue: a lane whose run finishes or escapes takes the next run of the batch at once,
   so lanes never idle while runs are left (diverging architectures cost only the steps they
   actually take). Lanes therefore sit at different times; the reference x_d(t_i), ẋ_d(t_i)
   shared by all runs is tabulated once per call and gathered per lane.
-- Per weight and step the kernel streams θ three times (forward read; backward read, which
-  also accumulates ‖θ̂‖²; update), the minimum for a forward pass followed by a reverse pass.
 - tanh, sin and sech are :mod:`~resnet_mc.kernels.elementary`'s vectorizable versions.
 
 Every lane performs exactly the floating-point operations of the per-run kernel in the same
-order, so the two agree bit for bit. The one difference is where ‖θ̂‖ is summed for the
-divergence test: here while the next step reads θ̂ (a run whose weights escape is stopped
-with the same step count), which could only matter for a norm within rounding of 1e6.
+order, so the two agree bit for bit (tested); only ‖θ̂‖², used for the divergence test
+alone, is summed in another order.
 """
 
 from __future__ import annotations
@@ -39,85 +42,136 @@ from resnet_mc.kernels.closed_loop import ESCAPE_NORM, write_diverged, write_fin
 DEFAULT_LANES = 32
 
 
-def _chunking(size: int) -> tuple[int, int, int]:
+def _chunking(size: int, largest: int) -> tuple[int, int, int]:
     """Split a loop of ``size`` into ``count`` chunks of ``chunk`` plus ``rest``.
 
-    Chunks of at most 16 iterations are unrolled by LLVM, which lets it vectorize the loop
-    over lanes around them with the partial sum held in a register.
+    LLVM fully unrolls such short constant loops, which lets it vectorize the loop over
+    lanes around them with the partial sums held in registers.
     """
-    chunk = min(size, 16)
+    chunk = min(size, largest)
     return size // chunk, chunk, size % chunk
 
 
+#: Rows of a weight matrix handled by one pass of the fused backward/update loop. Kept small
+#: so that the loop touches few enough distinct rows of θ for LLVM's runtime alias checks.
+_ROWS_PER_PASS = 2
+#: Columns (forward: rows) per unrolled chunk.
+_CHUNK = 16
+
+
 @jit_inline
-def _matvec_chunk(theta, off, fo, b, acts, h0, a0, width, dst, d0, first, lanes):
-    """dst[d0 + b, :] (+)= Σ_{a0 ≤ a < a0 + width} V[a, b] acts[h0 + a, :]."""
+def _u(index):
+    """An index as uint64: Numba adds no negative-index wrap-around to unsigned indices,
+    which keeps the address an affine function of the lane for LLVM's vectorizer."""
+    return np.uint64(index)
+
+
+@jit_inline
+def _matvec_chunk(theta, off, fo, b, acts, h0, a0, width, zbuf, first, lanes):
+    """zbuf[b, :] (+)= Σ_{a0 ≤ a < a0 + width} V[a, b] acts[h0 + a, :]  (flat arrays)."""
     for s in range(lanes):
-        acc = 0.0 if first else dst[d0 + b, s]
+        acc = 0.0 if first else zbuf[b * lanes + s]
         for a in range(width):
-            acc += theta[off + (a0 + a) * fo + b, s] * acts[h0 + a0 + a, s]
-        dst[d0 + b, s] = acc
+            acc += theta[_u((off + (a0 + a) * fo + b) * lanes + s)] \
+                * acts[_u((h0 + a0 + a) * lanes + s)]
+        zbuf[b * lanes + s] = acc
 
 
 @jit_inline
-def _forward_matrix(theta, off, fo, acts, h0, dst, d0, hidden, n_chunks, chunk, rest,
-                    lanes):
-    """dst[d0 + b, s] = Σ_a V[a, b] acts[h0 + a, s] (a in order from 0.0); tanh if hidden.
+def _forward_matrix(theta, off, fo, acts, h0, zbuf, n_chunks, chunk, rest, lanes):
+    """zbuf[b, s] = Σ_a V[a, b] acts[h0 + a, s] (a in order from 0.0) for b < fo.
 
     Called with compile-time constant sizes so the chunk loops are unrolled.
     """
     for b in range(fo):
         for c in range(n_chunks):
-            _matvec_chunk(theta, off, fo, b, acts, h0, c * chunk, chunk, dst, d0, c == 0,
-                          lanes)
+            _matvec_chunk(theta, off, fo, b, acts, h0, c * chunk, chunk, zbuf, c == 0, lanes)
         if rest > 0:
-            _matvec_chunk(theta, off, fo, b, acts, h0, n_chunks * chunk, rest, dst, d0,
-                          False, lanes)
-    if hidden:
-        for b in range(fo):
-            for s in range(lanes):
-                dst[d0 + b, s] = elementary.tanh(dst[d0 + b, s])
+            _matvec_chunk(theta, off, fo, b, acts, h0, n_chunks * chunk, rest, zbuf, False,
+                          lanes)
 
 
 @jit_inline
-def _backprop_chunk(theta, row, b0, width, g_z, g_h, tt, a, first, lanes):
-    """g_h[a] (+)= Σ_{b0 ≤ b < b0 + width} V[a, b] g_z[b];  tt += Σ V[a, b]²."""
+def _fused_rows(theta, off, fo, a0, rows, b0, width, sig, hs0, dec0, acc, tt0, first,
+                lanes):
+    """For rows a0 … a0+rows-1 and columns b0 … b0+width-1 of the matrix at ``off``:
+
+    g_h[a] (+)= Σ_b V[a, b] g_z[b] with the current V, then V[a, b] ← decay·V + hs[a]·g_z[b],
+    and tt += Σ V_new². ``sig`` holds g_z (rows 0…), hs (rows hs0…) and the decay (row
+    dec0); ``acc`` holds g_h (rows 0…) and tt (row tt0). Flat arrays, lane-contiguous.
+    """
     for s in range(lanes):
-        gh = 0.0 if first else g_h[a, s]
+        dec = sig[dec0 * lanes + s]
         t_acc = 0.0
-        for b in range(width):
-            v = theta[row + b0 + b, s]
-            gh += v * g_z[b0 + b, s]
-            t_acc += v * v
-        g_h[a, s] = gh
-        tt[s] += t_acc
+        for a in range(rows):
+            gh = 0.0 if first else acc[(a0 + a) * lanes + s]
+            ha = sig[(hs0 + a0 + a) * lanes + s]
+            for b in range(width):
+                i = _u((off + (a0 + a) * fo + b0 + b) * lanes + s)
+                v = theta[i]
+                gz = sig[(b0 + b) * lanes + s]
+                gh += v * gz
+                nv = dec * v + ha * gz
+                theta[i] = nv
+                t_acc += nv * nv
+            acc[(a0 + a) * lanes + s] = gh
+        acc[tt0 * lanes + s] += t_acc
 
 
 @jit_inline
-def _backprop_update_matrix(theta, off, fi, fo, hs, g_z, g_h, decay, tt, gradient_layout,
-                            n_chunks, chunk, rest, lanes):
-    """Backward signal g_h = V g_z of the current V, then V ← decay·V + hs ⊗ g_z.
+def _backprop_rows(theta, off, fo, a0, rows, b0, width, sig, acc, first, lanes):
+    """g_h[a] (+)= Σ_b V[a, b] g_z[b] for rows a0 … a0+rows-1 (no update)."""
+    for s in range(lanes):
+        for a in range(rows):
+            gh = 0.0 if first else acc[(a0 + a) * lanes + s]
+            for b in range(width):
+                gh += theta[_u((off + (a0 + a) * fo + b0 + b) * lanes + s)] \
+                    * sig[(b0 + b) * lanes + s]
+            acc[(a0 + a) * lanes + s] = gh
+
+
+@jit_inline
+def _backprop_update_matrix(theta, off, fi, fo, sig, hs0, dec0, acc, tt0, gradient_layout,
+                            n_chunks, chunk, rest, n_row_passes, row_rest, lanes):
+    """Backward signal g_h = V g_z of the current V, fused with V ← decay·V + hs ⊗ g_z.
 
     ``hs[a, s]`` = dt·γ·(input a of this matrix). The sums over b run in order from 0.0,
-    as in the per-run kernel; ``tt`` collects ‖V‖² of the weights read (those of this step).
-    ``gradient_layout`` 1 writes the update block transposed (the authors' wiring).
-    Called with compile-time constant sizes.
+    exactly as in the per-run kernel. ``gradient_layout`` 1 writes the update block
+    transposed (the authors' wiring), which lands on other weights than the ones read and
+    so takes a second pass. Called with compile-time constant sizes.
     """
+    if gradient_layout == 0:
+        for rp in range(n_row_passes + (1 if row_rest > 0 else 0)):
+            a0 = rp * _ROWS_PER_PASS
+            if rp < n_row_passes:
+                for c in range(n_chunks):
+                    _fused_rows(theta, off, fo, a0, _ROWS_PER_PASS, c * chunk, chunk, sig,
+                                hs0, dec0, acc, tt0, c == 0, lanes)
+                if rest > 0:
+                    _fused_rows(theta, off, fo, a0, _ROWS_PER_PASS, n_chunks * chunk, rest,
+                                sig, hs0, dec0, acc, tt0, False, lanes)
+            else:
+                for c in range(n_chunks):
+                    _fused_rows(theta, off, fo, a0, row_rest, c * chunk, chunk, sig, hs0,
+                                dec0, acc, tt0, c == 0, lanes)
+                if rest > 0:
+                    _fused_rows(theta, off, fo, a0, row_rest, n_chunks * chunk, rest, sig,
+                                hs0, dec0, acc, tt0, False, lanes)
+        return
     for a in range(fi):
-        row = off + a * fo
         for c in range(n_chunks):
-            _backprop_chunk(theta, row, c * chunk, chunk, g_z, g_h, tt, a, c == 0, lanes)
+            _backprop_rows(theta, off, fo, a, 1, c * chunk, chunk, sig, acc, c == 0, lanes)
         if rest > 0:
-            _backprop_chunk(theta, row, n_chunks * chunk, rest, g_z, g_h, tt, a, False,
-                            lanes)
+            _backprop_rows(theta, off, fo, a, 1, n_chunks * chunk, rest, sig, acc, False,
+                           lanes)
     for a in range(fi):
         for b in range(fo):
-            if gradient_layout == 0:
-                k = off + a * fo + b
-            else:
-                k = off + b * fi + a
+            k = off + b * fi + a
             for s in range(lanes):
-                theta[k, s] = decay[s] * theta[k, s] + hs[a, s] * g_z[b, s]
+                nv = sig[dec0 * lanes + s] * theta[_u(k * lanes + s)] \
+                    + sig[(hs0 + a) * lanes + s] * sig[b * lanes + s]
+                theta[_u(k * lanes + s)] = nv
+                acc[tt0 * lanes + s] += nv * nv
 
 
 @jit
@@ -156,10 +210,16 @@ def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES):
 
 
 def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time loop
-    NC_N, CH_N, R_N = _chunking(N)  # loops over n entries
-    NC_W, CH_W, R_W = _chunking(W)  # loops over w entries
+    # (count, chunk, rest) of the unrolled loops, for loops over n and over w entries
+    NC_N, CH_N, R_N = _chunking(N, _CHUNK)
+    NC_W, CH_W, R_W = _chunking(W, _CHUNK)
+    RP_N, RR_N = N // _ROWS_PER_PASS, N % _ROWS_PER_PASS
+    RP_W, RR_W = W // _ROWS_PER_PASS, W % _ROWS_PER_PASS
     N6 = 6 * N
     BIG = max(N, W)
+    HS0 = BIG  # sig rows: g_z [0, BIG), hs [BIG, 2 BIG), decay 2 BIG
+    DEC0 = 2 * BIG
+    TT0 = BIG  # acc rows: g_h [0, BIG), ‖θ̂‖² BIG
 
     @jit
     def batch_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
@@ -170,34 +230,37 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
         Columns of ``metrics`` are :data:`~resnet_mc.kernels.closed_loop.METRIC_FIELDS`;
         arguments as in :func:`~resnet_mc.kernels.closed_loop.run_kernel`. ``fan_in`` and
         ``fan_out`` must follow the n×w, w×w, w×n pattern the kernel was built for.
+        Every per-lane array is flat, row-major (row, lane), so that row distances are
+        compile-time multiples of the lane count.
         """
         n_runs = theta0.shape[0]
         n_weights = theta0.shape[1]
         n_blocks = block_start.shape[0] - 1
         xd_tab, xd_dot_tab = reference_table(omega, dt, n_steps)
-        theta = np.zeros((n_weights, L))
-        x = np.zeros((N, L))
-        e = np.zeros((N, L))
-        u = np.zeros((N, L))
-        phi = np.zeros((N, L))
-        f = np.zeros((N, L))
-        y = np.zeros((N6, L))
-        acts = np.zeros((act_offset[act_offset.shape[0] - 1], L))
-        block_out = np.zeros((N, L))
-        g_out = np.zeros((N, L))
-        g_z = np.zeros((BIG, L))
-        g_h = np.zeros((BIG, L))
-        hs = np.zeros((BIG, L))
-        sums = np.zeros((5, L))  # per lane: Σ(q‖e‖²+r‖u‖²), Σ‖e‖², Σ‖f̃‖², Σ‖u‖², tail max
+        theta = np.zeros(n_weights * L)
+        x = np.zeros(N * L)
+        e = np.zeros(N * L)
+        xd = np.zeros(N * L)
+        xd_dot = np.zeros(N * L)
+        u = np.zeros(N * L)
+        phi = np.zeros(N * L)
+        f = np.zeros(N * L)
+        y = np.zeros(N6 * L)
+        acts = np.zeros(act_offset[act_offset.shape[0] - 1] * L)
+        zbuf = np.zeros(BIG * L)
+        g_out = np.zeros(N * L)
+        sig = np.zeros((2 * BIG + 1) * L)
+        acc = np.zeros((BIG + 1) * L)
+        sums = np.zeros(5 * L)  # per lane: Σ(q‖e‖²+r‖u‖²), Σ‖e‖², Σ‖f̃‖², Σ‖u‖², tail max
         ee = np.zeros(L)
         uu = np.zeros(L)
         ff = np.zeros(L)
         xx = np.zeros(L)
-        tt = np.zeros(L)
-        decay = np.ones(L)
         lane_step = np.zeros(L, dtype=np.int64)  # steps taken by the lane's run
         lane_run = np.full(L, -1, dtype=np.int64)  # -1: idle
         step = dt * gamma
+        for s in range(L):
+            sig[DEC0 * L + s] = 1.0
         next_run = 0
         live = 0
         # ---- fill the lanes ----
@@ -205,190 +268,179 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
             if next_run < n_runs:
                 lane_run[s] = next_run
                 for k in range(n_weights):
-                    theta[k, s] = theta0[next_run, k]
+                    theta[k * L + s] = theta0[next_run, k]
                 next_run += 1
                 live += 1
             for j in range(N):
-                x[j, s] = x0[j]
+                x[j * L + s] = x0[j]
         while live > 0:
             # ---- reference, tracking error ----
             for s in range(L):
                 ee[s] = 0.0
                 uu[s] = 0.0
                 ff[s] = 0.0
+            for s in range(L):  # gather each lane's x_d(t), ẋ_d(t)
+                row = lane_step[s]
+                for j in range(N):
+                    xd[j * L + s] = xd_tab[row, j]
+                    xd_dot[j * L + s] = xd_dot_tab[row, j]
             for j in range(N):
                 for s in range(L):
-                    ej = x[j, s] - xd_tab[lane_step[s], j]
-                    e[j, s] = ej
+                    ej = x[j * L + s] - xd[j * L + s]
+                    e[j * L + s] = ej
                     ee[s] += ej * ej
             # ---- forward pass Φ(x; θ) ----
-            for j in range(N):
-                for s in range(L):
-                    phi[j, s] = 0.0 if n_blocks == 0 else x[j, s]
+            for i in range(N * L):
+                phi[i] = 0.0 if n_blocks == 0 else x[i]
             for p in range(n_blocks):
                 first = block_start[p]
                 last = block_start[p + 1] - 1
-                a0 = act_offset[first]
-                for j in range(N):
-                    for s in range(L):
-                        acts[a0 + j, s] = phi[j, s]
+                a0 = act_offset[first] * L
+                for i in range(N * L):
+                    acts[_u(a0 + i)] = phi[i]
                 for m in range(first, last + 1):
-                    if m == first:  # n x w, hidden
-                        _forward_matrix(theta, offset[m], W, acts, act_offset[m], acts,
-                                        act_offset[m + 1], True, NC_N, CH_N, R_N, L)
-                    elif m < last:  # w x w, hidden
-                        _forward_matrix(theta, offset[m], W, acts, act_offset[m], acts,
-                                        act_offset[m + 1], True, NC_W, CH_W, R_W, L)
-                    else:  # w x n, linear
-                        _forward_matrix(theta, offset[m], N, acts, act_offset[m],
-                                        block_out, 0, False, NC_W, CH_W, R_W, L)
+                    if m == first:  # n x w
+                        _forward_matrix(theta, offset[m], W, acts, act_offset[m], zbuf,
+                                        NC_N, CH_N, R_N, L)
+                    elif m < last:  # w x w
+                        _forward_matrix(theta, offset[m], W, acts, act_offset[m], zbuf,
+                                        NC_W, CH_W, R_W, L)
+                    else:  # w x n
+                        _forward_matrix(theta, offset[m], N, acts, act_offset[m], zbuf,
+                                        NC_W, CH_W, R_W, L)
+                    if m < last:  # hidden layer: φ = tanh(Vᵀ h)
+                        z0 = act_offset[m + 1] * L
+                        for i in range(W * L):
+                            acts[_u(z0 + i)] = elementary.tanh(zbuf[i])
                 if shortcut:
-                    for j in range(N):
-                        for s in range(L):
-                            phi[j, s] += block_out[j, s]
+                    for i in range(N * L):
+                        phi[i] += zbuf[i]
                 else:
-                    for j in range(N):
-                        for s in range(L):
-                            phi[j, s] = block_out[j, s]
+                    for i in range(N * L):
+                        phi[i] = zbuf[i]
             # ---- plant f = A y(x) ----
+            for i in range(N * L):
+                xj = x[i]
+                y[i] = xj
+                y[N * L + i] = elementary.tanh(xj)
+                y[2 * N * L + i] = elementary.sin(xj)
+                y[3 * N * L + i] = elementary.sech(xj)
+                y[4 * N * L + i] = xj * xj
+                y[5 * N * L + i] = xj * xj * xj
             for j in range(N):
                 for s in range(L):
-                    xj = x[j, s]
-                    y[j, s] = xj
-                    y[N + j, s] = elementary.tanh(xj)
-                    y[2 * N + j, s] = elementary.sin(xj)
-                    y[3 * N + j, s] = elementary.sech(xj)
-                    y[4 * N + j, s] = xj * xj
-                    y[5 * N + j, s] = xj * xj * xj
-            for j in range(N):
-                for s in range(L):
-                    f[j, s] = 0.0
+                    f[j * L + s] = 0.0
                 for k in range(N6):
                     ajk = A[j, k]
                     for s in range(L):
-                        f[j, s] += ajk * y[k, s]
+                        f[j * L + s] += ajk * y[k * L + s]
             # ---- control law and running sums ----
             for j in range(N):
                 for s in range(L):
-                    ej = e[j, s]
+                    ej = e[j * L + s]
                     sg = 1.0 if ej > 0.0 else (-1.0 if ej < 0.0 else 0.0)
-                    uj = xd_dot_tab[lane_step[s], j] - phi[j, s] - sigma_e * ej \
-                        - sigma_s * sg
-                    u[j, s] = uj
+                    uj = xd_dot[j * L + s] - phi[j * L + s] - sigma_e * ej - sigma_s * sg
+                    u[j * L + s] = uj
                     uu[s] += uj * uj
-                    ft = f[j, s] - phi[j, s]
+                    ft = f[j * L + s] - phi[j * L + s]
                     ff[s] += ft * ft
             for s in range(L):
-                sums[0, s] += q * ee[s] + r * uu[s]
-                sums[1, s] += ee[s]
-                sums[2, s] += ff[s]
-                sums[3, s] += uu[s]
+                sums[s] += q * ee[s] + r * uu[s]
+                sums[L + s] += ee[s]
+                sums[2 * L + s] += ff[s]
+                sums[3 * L + s] += uu[s]
                 if 2 * lane_step[s] >= n_steps:
-                    sums[4, s] = max(sums[4, s], math.sqrt(ee[s]))
-            # ---- adaptation law: reverse pass and update ----
+                    sums[4 * L + s] = max(sums[4 * L + s], math.sqrt(ee[s]))
+            # ---- adaptation law: reverse pass fused with the update ----
             if adaptation == 1:
                 for s in range(L):
-                    decay[s] = 1.0 - dt * sigma_theta * math.sqrt(ee[s])
+                    sig[DEC0 * L + s] = 1.0 - dt * sigma_theta * math.sqrt(ee[s])
             elif adaptation == 2:
                 for s in range(L):
-                    decay[s] = 1.0 - dt * sigma_theta
+                    sig[DEC0 * L + s] = 1.0 - dt * sigma_theta
             for s in range(L):
-                tt[s] = 0.0
-            for j in range(N):
-                for s in range(L):
-                    g_out[j, s] = e[j, s]
+                acc[TT0 * L + s] = 0.0
+            for i in range(N * L):
+                g_out[i] = e[i]
             for p in range(n_blocks - 1, -1, -1):
                 first = block_start[p]
                 last = block_start[p + 1] - 1
-                for j in range(N):
-                    for s in range(L):
-                        g_z[j, s] = g_out[j, s]
+                for i in range(N * L):
+                    sig[i] = g_out[i]  # g_z of the block's last matrix
                 for m in range(last, first - 1, -1):
-                    h0 = act_offset[m]
+                    h0 = act_offset[m] * L
                     fi = fan_in[m]
-                    for a in range(fi):
-                        for s in range(L):
-                            hs[a, s] = step * acts[h0 + a, s]
-                    if m == first:
-                        _backprop_update_matrix(theta, offset[m], N, W, hs, g_z, g_h, decay,
-                                                tt, gradient_layout, NC_W, CH_W, R_W, L)
-                    elif m < last:
-                        _backprop_update_matrix(theta, offset[m], W, W, hs, g_z, g_h, decay,
-                                                tt, gradient_layout, NC_W, CH_W, R_W, L)
-                    else:
-                        _backprop_update_matrix(theta, offset[m], W, N, hs, g_z, g_h, decay,
-                                                tt, gradient_layout, NC_N, CH_N, R_N, L)
-                    if m > first:
-                        for a in range(fi):
-                            for s in range(L):
-                                h = acts[h0 + a, s]
-                                g_z[a, s] = g_h[a, s] * (1.0 - h * h)
+                    for i in range(fi * L):
+                        sig[HS0 * L + i] = step * acts[_u(h0 + i)]
+                    if m == first:  # n x w
+                        _backprop_update_matrix(theta, offset[m], N, W, sig, HS0, DEC0, acc,
+                                                TT0, gradient_layout, NC_W, CH_W, R_W, RP_N,
+                                                RR_N, L)
+                    elif m < last:  # w x w
+                        _backprop_update_matrix(theta, offset[m], W, W, sig, HS0, DEC0, acc,
+                                                TT0, gradient_layout, NC_W, CH_W, R_W, RP_W,
+                                                RR_W, L)
+                    else:  # w x n
+                        _backprop_update_matrix(theta, offset[m], W, N, sig, HS0, DEC0, acc,
+                                                TT0, gradient_layout, NC_N, CH_N, R_N, RP_W,
+                                                RR_W, L)
+                    if m > first:  # through the tanh that made this matrix's input
+                        for i in range(fi * L):
+                            h = acts[_u(h0 + i)]
+                            sig[i] = acc[i] * (1.0 - h * h)
                 if shortcut:
-                    for j in range(N):
-                        for s in range(L):
-                            g_out[j, s] += g_h[j, s]
+                    for i in range(N * L):
+                        g_out[i] += acc[i]
                 else:
-                    for j in range(N):
-                        for s in range(L):
-                            g_out[j, s] = g_h[j, s]
+                    for i in range(N * L):
+                        g_out[i] = acc[i]
             # ---- Euler step of the plant ----
             for s in range(L):
                 xx[s] = 0.0
             for j in range(N):
                 for s in range(L):
-                    xj = x[j, s] + dt * (f[j, s] + u[j, s])
-                    x[j, s] = xj
+                    xj = x[j * L + s] + dt * (f[j * L + s] + u[j * L + s])
+                    x[j * L + s] = xj
                     xx[s] += xj * xj
             # ---- per lane: escaped, finished, or go on; refill from the queue ----
             for s in range(L):
                 i = lane_step[s]  # the step just taken
-                done = False
+                escaped = not (math.sqrt(xx[s]) <= ESCAPE_NORM
+                               and math.sqrt(acc[TT0 * L + s]) <= ESCAPE_NORM)
                 if lane_run[s] < 0:
-                    # idle lane: keep its dummy state bounded
-                    if not (math.sqrt(xx[s]) <= ESCAPE_NORM
-                            and math.sqrt(tt[s]) <= ESCAPE_NORM):
-                        done = True
-                elif i > 0 and not math.sqrt(tt[s]) <= ESCAPE_NORM:
-                    # the θ̂ read in this step came out of step i - 1
-                    write_diverged(metrics, lane_run[s], i, dt)
-                    done = True
-                elif not math.sqrt(xx[s]) <= ESCAPE_NORM:
+                    done = escaped  # idle lane: only keep its dummy state bounded
+                elif escaped:
                     write_diverged(metrics, lane_run[s], i + 1, dt)
                     done = True
                 elif i + 1 == n_steps:
-                    t2 = 0.0
-                    for k in range(n_weights):
-                        t2 += theta[k, s] * theta[k, s]
-                    if not math.sqrt(t2) <= ESCAPE_NORM:
-                        write_diverged(metrics, lane_run[s], n_steps, dt)
-                    else:
-                        eT = 0.0
-                        for j in range(N):
-                            ej = x[j, s] - xd_tab[n_steps, j]
-                            eT += ej * ej
-                        write_finished(metrics, lane_run[s], n_steps, dt, sums[0, s],
-                                       sums[1, s], sums[2, s], sums[3, s], math.sqrt(eT),
-                                       sums[4, s])
+                    eT = 0.0
+                    for j in range(N):
+                        ej = x[j * L + s] - xd_tab[n_steps, j]
+                        eT += ej * ej
+                    write_finished(metrics, lane_run[s], n_steps, dt, sums[s], sums[L + s],
+                                   sums[2 * L + s], sums[3 * L + s], math.sqrt(eT),
+                                   sums[4 * L + s])
                     done = True
                 else:
                     lane_step[s] = i + 1
+                    done = False
                 if done:
                     if lane_run[s] >= 0:
                         live -= 1
                     lane_step[s] = 0
                     for c in range(5):
-                        sums[c, s] = 0.0
+                        sums[c * L + s] = 0.0
                     for j in range(N):
-                        x[j, s] = x0[j]
+                        x[j * L + s] = x0[j]
                     if next_run < n_runs:
                         lane_run[s] = next_run
                         for k in range(n_weights):
-                            theta[k, s] = theta0[next_run, k]
+                            theta[k * L + s] = theta0[next_run, k]
                         next_run += 1
                         live += 1
                     else:
                         lane_run[s] = -1
                         for k in range(n_weights):
-                            theta[k, s] = 0.0
+                            theta[k * L + s] = 0.0
 
     return batch_kernel

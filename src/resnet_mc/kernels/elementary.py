@@ -11,7 +11,9 @@ and batched alike — uses them, so both kernels stay bit-identical.
 Methods (classic Cody–Waite range reduction, Taylor polynomials on the reduced range):
 
 - expm1 / exp on x ≤ 0: x = k·ln2 + r, |r| ≤ ln2/2, expm1(r) by its Taylor series to r¹³
-  (truncation < 2e-17 relative), 2^k from a table; expm1(x) = 2^k·expm1(r) + (2^k − 1).
+  (truncation < 2e-17 relative), 2^k built from its bits (no table: a data-dependent load
+  would stop LLVM from vectorizing the loops around it); expm1(x) = 2^k·expm1(r) + (2^k − 1).
+  Below x = −708 (where e^x leaves the normal range) exp returns 0 and expm1 returns −1.
 - tanh(x) = −expm1(−2|x|) / (2 + expm1(−2|x|)) with the sign of x: no cancellation anywhere.
 - sech(x) = 2e^{−|x|} / (1 + e^{−2|x|}).
 - sin(x): x = k·π/2 + r with π/2 split in three parts (exact k·part for |k| < 2²⁰, i.e. the
@@ -22,14 +24,27 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from resnet_mc.kernels._jit import jit
 
-#: Arguments below this are treated as this (e^-745 is the last subnormal before 0).
-_EXP_FLOOR = -745.0
-#: 2^-k for k = 0 … 1075 (subnormals and 0 at the end), indexed by -k.
-_POW2_NEG = np.ldexp(1.0, -np.arange(0, 1076)).astype(np.float64)
+#: Below this, e^x is not a normal double: exp flushes to 0 (and expm1 to −1).
+_EXP_FLOOR = -708.0
+
+
+@intrinsic
+def _float64_from_bits(typingctx, bits):
+    """Reinterpret an int64 as the float64 with the same bits (an LLVM bitcast)."""
+    if bits != types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(types.int64), codegen
+
 _INV_LN2 = 1.4426950408889634
 _LN2_HI = 0.6931471806019545  # ln 2 rounded to 32 significant bits: k·_LN2_HI is exact
 _LN2_LO = -4.2009150726810846e-11
@@ -72,9 +87,9 @@ _C16 = 4.779477332387385e-14
 
 @jit
 def _reduce_exp(x):
-    """x (≤ 0) = k·ln2 + r: returns (2^k, expm1(r))."""
+    """x (≤ 0) = k·ln2 + r: returns (2^k, expm1(r)); x is clamped to −708 first."""
     x = max(x, _EXP_FLOOR)
-    kf = math.floor(x * _INV_LN2 + 0.5)
+    kf = math.floor(x * _INV_LN2 + 0.5)  # -1021 ≤ k ≤ 0: 2^k is a normal number
     r = (x - kf * _LN2_HI) - kf * _LN2_LO
     p = _E13
     p = p * r + _E12
@@ -88,21 +103,21 @@ def _reduce_exp(x):
     p = p * r + _E4
     p = p * r + _E3
     p = p * r + _E2
-    return _POW2_NEG[int(-kf)], r + r * r * p
+    return _float64_from_bits((int(kf) + 1023) << 52), r + r * r * p
 
 
 @jit
 def expm1_negative(x):
     """e^x − 1 for x ≤ 0 (relative error of a few ulp)."""
     s, q = _reduce_exp(x)
-    return s * q + (s - 1.0)
+    return -1.0 if x < _EXP_FLOOR else s * q + (s - 1.0)
 
 
 @jit
 def exp_negative(x):
-    """e^x for x ≤ 0 (relative error of a few ulp; 0 below -745)."""
+    """e^x for x ≤ 0 (relative error of a few ulp; 0 below -708)."""
     s, q = _reduce_exp(x)
-    return s + s * q
+    return 0.0 if x < _EXP_FLOOR else s + s * q
 
 
 @jit
