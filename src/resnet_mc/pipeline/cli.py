@@ -1,4 +1,4 @@
-"""The ``mc`` command line: ``mc run STUDY`` and ``mc status STUDY``.
+"""The ``mc`` command line: ``mc run``, ``mc status``, ``mc report`` and ``mc trace`` STUDY.
 
 Errors a user can cause (a bad study file, a bad option, a results folder that belongs to
 another version of the study) print one message and exit with status 2, writing nothing.
@@ -17,10 +17,13 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from resnet_mc.pipeline import report as reporting
 from resnet_mc.pipeline import runner, storage
+from resnet_mc.pipeline import trace as tracing
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Study, StudyError, load_study
 
+EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
@@ -140,3 +143,112 @@ def status(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
         table.add_row(row.architecture, str(row.done), str(row.diverged), str(row.missing),
                       str(row.total))
     out.print(table)
+
+
+@app.command()
+def report(
+    study_file: StudyArg,
+    results: ResultsOpt = Path("results"),
+    weights_from: Annotated[str | None, typer.Option(
+        "--weights-from", metavar="STUDY",
+        help="Re-run the best ResNet initial weights of this study (a file, or the name of a "
+             "study stored under --results) under STUDY's settings, for figure 4 (default: "
+             "as the paper does, from the reference data, e.g. paper-table1 for paper-emod)."
+    )] = None,
+) -> None:
+    """Table I, distributions, figures and index.md from the stored runs of a study."""
+    study = _load(study_file)
+    try:
+        with err.status("report", spinner="dots") as spinner:
+            made = reporting.build_report(
+                study, results, weights_from=weights_from,
+                status=lambda line: spinner.update(f"{study.name}: {line}"))
+    except reporting.ReportError as exc:
+        _fail(str(exc))
+    # Table I needs about 85 columns; a pipe or a log gets them rather than 80.
+    console = out if out.is_terminal else Console(width=max(out.width, 100))
+    console.print(reporting.rich_table1(made))
+    for line in made.comparison:
+        out.print(f"- {line}", highlight=False, markup=False, soft_wrap=True)
+    for note in made.notes:
+        err.print(f"note: {note}", highlight=False, markup=False, soft_wrap=True)
+    failed = [c for c in made.checks if not c.passed]
+    for check in failed:
+        err.print(f"[bold red]check failed:[/] {escape(check.what)}: stored {check.quantity} "
+                  f"{check.stored!r}, re-simulated {check.resimulated!r}", highlight=False,
+                  soft_wrap=True)
+    out.print(f"report: {made.index} ({len(made.files)} files in {made.folder})",
+              highlight=False, markup=False, soft_wrap=True)
+    if failed:
+        raise typer.Exit(EXIT_CHECK_FAILED)
+
+
+@app.command()
+def trace(
+    study_file: StudyArg,
+    arch: Annotated[str, typer.Option("--arch", metavar="NAME", show_default=False,
+                                      help="Architecture of the study.")],
+    seed: Annotated[int, typer.Option("--seed", metavar="S", min=0, show_default=False,
+                                      help="Monte Carlo seed (initial weights).")],
+    plant_seed: Annotated[int | None, typer.Option(
+        "--plant-seed", metavar="P", min=0, show_default="the study's plant",
+        help="Plant seed (needed when the study has several).")] = None,
+    output: Annotated[Path | None, typer.Option(
+        "--output", "-o", metavar="FILE.parquet",
+        show_default="RESULTS/<study>/traces/<arch>-seed<S>.parquet",
+        help="Where to write the time series.")] = None,
+    results: ResultsOpt = Path("results"),
+    record_every: Annotated[int, typer.Option("--every", metavar="K", min=1,
+                                              help="Record every K-th step.")] = 1,
+    weights: Annotated[str, typer.Option(
+        "--weights", metavar="N|all",
+        help="Weight estimates to record, spread evenly over the network.")] = str(
+        tracing.DEFAULT_WEIGHTS),
+) -> None:
+    """Re-simulate one run with recording on; write its time series as Parquet."""
+    study = _load(study_file)
+    names = [a.name for a in study.architectures]
+    if arch not in names:
+        _fail(f"--arch {arch!r}: {study_file} has no such architecture; it has "
+              f"{', '.join(names)}")
+    if weights != "all" and not (weights.isdigit()):
+        _fail(f"--weights {weights!r}: expected a count of weights (e.g. 10) or all")
+    try:
+        plant = tracing.check_plant_seed(study, plant_seed)
+    except tracing.TraceError as exc:
+        _fail(str(exc))
+    recording = tracing.resimulate(study, arch, seed, plant, record_every=record_every,
+                                   weights=None if weights == "all" else int(weights))
+    if output is None:
+        suffix = "" if plant_seed is None else f"-plant{plant}"
+        output = ResultsDir.of(results, study.name).root / "traces" / \
+            f"{arch}-seed{seed}{suffix}.parquet"
+    table = tracing.trace_table(study, arch, seed, plant, recording)
+    try:
+        tracing.write_trace(table, output)
+    except OSError as exc:
+        _fail(f"cannot write {output}: {exc}")
+    m = recording.metrics
+    status = (f"diverged at t = {m.t_end[0]:.4g} s" if m.diverged[0]
+              else f"J = {m.cost[0]:.6g}, ‖e_rms‖ = {m.e_rms[0]:.4g}")
+    stored = _stored_cost(study, results, arch, plant, seed)
+    if stored is not None:
+        same = tracing.same_cost(stored, float(m.cost[0]))
+        status += "; equals the stored run" if same else f"; stored J was {stored!r}"
+    out.print(f"{study.name} {arch} seed {seed}: {status}; {table.num_rows} steps x "
+              f"{table.num_columns} columns -> {output}", highlight=False, markup=False,
+              soft_wrap=True)
+
+
+def _stored_cost(study: Study, results: Path, arch: str, plant: int | None,
+                 seed: int) -> float | None:
+    """The stored J of a run, if its study's results hold it (and are of this study)."""
+    folder = ResultsDir.of(results, study.name)
+    manifest = storage.read_manifest(folder)
+    if manifest is None or manifest.get("hash") != study.hash:
+        return None
+    rows = storage.read_runs(folder, ["architecture", "plant_seed", "seed", "cost"]).to_pylist()
+    for row in rows:
+        if (row["architecture"], row["plant_seed"], row["seed"]) == (arch, plant, seed):
+            return float(row["cost"])
+    return None

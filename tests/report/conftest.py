@@ -1,0 +1,136 @@
+"""Shared helpers of the report tests: small studies and the real ``mc`` command."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+
+#: Three plant draws of a small loop with a weak feedback gain and no sliding-mode term, so
+#: that the robust controller alone (and with it the fully-connected net, whose output is
+#: nearly zero) diverges in every run on plants 0 and 1, and finishes on plant 2.
+PLANTS_STUDY = """\
+name = "plants"
+
+[plant]
+seed = [0, 3]
+n = 4
+
+[simulation]
+t_final = 1.0
+dt = 1e-3
+
+[controller]
+sigma_e = 0.5
+sigma_s = 0.0
+gamma = 1.0
+
+[monte_carlo]
+seeds = 4
+weight_init = 0.05
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "fully-connected"
+kind = "fully-connected"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "shallow-8"
+kind = "shallow"
+width = 8
+
+[[architecture]]
+name = "none"
+kind = "none"
+"""
+
+#: The smoke study's ResNet under e-modification (the paper's e-mod settings).
+EMOD_STUDY = """\
+name = "smoke-emod"
+
+[plant]
+seed = 0
+n = 4
+
+[simulation]
+t_final = 1.0
+dt = 1e-3
+
+[controller]
+sigma_e = 20.0
+sigma_s = 0.0
+gamma = 1.0
+adaptation = "e-mod"
+sigma_theta = 1.0
+
+[monte_carlo]
+seeds = 8
+weight_init = 0.05
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 3
+width = 4
+"""
+
+
+def run_mc(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """Run the installed ``mc ARGS`` to completion and capture its output."""
+    script = shutil.which("mc", path=str(Path(sys.executable).parent))
+    if script is None:
+        pytest.fail("the mc console script is not installed; run pip install -e '.[test]'")
+    env = dict(os.environ, COLUMNS="200")
+    return subprocess.run([script, *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def run_ok(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    """``mc ARGS``, which must succeed."""
+    done = run_mc(*args)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done
+
+
+@pytest.fixture(scope="session")
+def smoke(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess[str]]:
+    """The smoke study run and reported: (study file, results root, mc report's output)."""
+    results = tmp_path_factory.mktemp("smoke") / "results"
+    study = STUDIES / "smoke.toml"
+    run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
+    return study, results, run_ok("report", study, "--results", results)
+
+
+@pytest.fixture(scope="session")
+def emod(smoke, tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess[str]]:
+    """The e-mod variant of smoke, reported with the smoke study's best ResNet weights."""
+    smoke_study, results, _ = smoke
+    study = tmp_path_factory.mktemp("emod") / "smoke-emod.toml"
+    study.write_text(EMOD_STUDY)
+    run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
+    return study, results, run_ok("report", study, "--results", results,
+                                  "--weights-from", smoke_study)
+
+
+@pytest.fixture(scope="session")
+def plants(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess[str]]:
+    """The three-plant study run and reported."""
+    folder = tmp_path_factory.mktemp("plants")
+    study = folder / "plants.toml"
+    study.write_text(PLANTS_STUDY)
+    results = folder / "results"
+    run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
+    return study, results, run_ok("report", study, "--results", results)
