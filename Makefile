@@ -5,11 +5,12 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 JOBS   ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: help venv test lint reproduce bench clean
+.PHONY: help venv test lint reproduce report bench clean
 
 help:
 	@echo "make test       create .venv, install resnet-mc[test], run the test suite"
 	@echo "make reproduce  run the paper's studies in full and write their reports"
+	@echo "make report     re-write the reports of the stored runs (Table I last)"
 	@echo "make bench      kernel and pipeline benchmarks (prints a table)"
 	@echo "make lint       ruff"
 
@@ -24,13 +25,20 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
-# The paper's studies in full (10,000 seeds per architecture); a second call resumes / reuses.
-# The report stage (mc report, issue 4) will be appended here.
+# The paper's studies in full (10,000 seeds per architecture) and the robustness study (20
+# plant draws x 1,000 seeds), then their reports, Table I last. A second call reuses every
+# stored run (mc run only runs what is missing) and only re-reports.
 reproduce: $(STAMP)
 	$(BIN)/mc run studies/paper-table1.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/paper-emod.toml --jobs $(JOBS)
-	$(BIN)/mc status studies/paper-table1.toml
-	$(BIN)/mc status studies/paper-emod.toml
+	$(BIN)/mc run studies/robustness.toml --jobs $(JOBS)
+	$(MAKE) --no-print-directory report
+
+# The reports of the stored runs (results/<study>/report/), ending with Table I.
+report: $(STAMP)
+	$(BIN)/mc report studies/robustness.toml
+	$(BIN)/mc report studies/paper-emod.toml
+	$(BIN)/mc report studies/paper-table1.toml
 
 # Kernel and pipeline benchmarks (a few minutes; not part of `make test`): prints the tables
 # and writes benchmarks/results/latest.md and latest.json. BENCH_ARGS=--quick: a smoke pass.
