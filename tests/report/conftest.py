@@ -6,9 +6,13 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
+
+from resnet_mc.pipeline.cli import app
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
@@ -96,6 +100,23 @@ def run_mc(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProce
     env = dict(os.environ, COLUMNS="200")
     return subprocess.run([script, *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, env=env)
+
+
+@dataclass
+class Invoked:
+    """What an in-process ``mc`` call returned (as :func:`run_mc`'s result reads)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def invoke(*args: str | Path) -> Invoked:
+    """``mc ARGS`` in this process (typer's runner): the same CLI without a start-up."""
+    result = CliRunner().invoke(app, [str(a) for a in args], env={"COLUMNS": "200"})
+    if result.exception and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return Invoked(result.exit_code, result.stdout, result.stderr)
 
 
 def run_ok(*args: str | Path) -> subprocess.CompletedProcess[str]:

@@ -1,4 +1,8 @@
-"""``mc report`` and ``mc trace`` end to end: the real CLI, the real Parquet, the files."""
+"""``mc report`` and ``mc trace`` end to end: the real CLI, the real Parquet, the files.
+
+The studies are run and reported by the installed ``mc`` in a subprocess (session
+fixtures); the other calls go through the same CLI in this process, to save start-ups.
+"""
 
 from __future__ import annotations
 
@@ -16,7 +20,7 @@ from resnet_mc.pipeline.storage import ResultsDir, read_runs
 from resnet_mc.pipeline.study import load_study
 from resnet_mc.pipeline.tables import SUMMARY_METRICS
 
-from .conftest import run_mc, run_ok
+from .conftest import invoke
 
 TABLES = ["table1.md", "table1.csv", "table1.tex", "summary.md", "summary.csv",
           "improvement.csv", "index.md"]
@@ -100,9 +104,9 @@ def test_trace_writes_the_time_series(smoke, tmp_path):
     study_file, results, _ = smoke
     study = load_study(study_file)
     out = tmp_path / "resnet.parquet"
-    done = run_ok("trace", study_file, "--arch", "resnet", "--seed", "3", "-o", out,
+    done = invoke("trace", study_file, "--arch", "resnet", "--seed", "3", "-o", out,
                   "--results", results)
-    assert "equals the stored run" in done.stdout
+    assert done.returncode == 0 and "equals the stored run" in done.stdout
     table = pq.read_table(out)
     n = study.plant.n
     weights = trace.spread_weight_indices(
@@ -122,12 +126,12 @@ def test_trace_writes_the_time_series(smoke, tmp_path):
     assert b"resnet_mc.trace" in pq.read_schema(out).metadata
 
     sparse = tmp_path / "none.parquet"
-    run_ok("trace", study_file, "--arch", "none", "--seed", "0", "-o", sparse, "--every", "10",
-           "--weights", "all", "--results", results)
+    assert invoke("trace", study_file, "--arch", "none", "--seed", "0", "-o", sparse,
+                  "--every", "10", "--weights", "all", "--results", results).returncode == 0
     table = pq.read_table(sparse)
     assert table.num_rows == math.ceil(study.simulation.n_steps / 10)
     assert not [c for c in table.column_names if c.startswith("theta_")]
-    default = run_ok("trace", study_file, "--arch", "shallow-8", "--seed", "1",
+    default = invoke("trace", study_file, "--arch", "shallow-8", "--seed", "1",
                      "--results", results)
     assert (results / "smoke" / "traces" / "shallow-8-seed1.parquet").exists(), default.stdout
 
@@ -139,19 +143,19 @@ def test_trace_writes_the_time_series(smoke, tmp_path):
 ])
 def test_trace_user_errors(smoke, args, message):
     study_file, results, _ = smoke
-    done = run_mc("trace", study_file, *args, "--results", results)
+    done = invoke("trace", study_file, *args, "--results", results)
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
 
 
 def test_report_user_errors(smoke, tmp_path):
     study_file, results, _ = smoke
-    empty = run_mc("report", study_file, "--results", tmp_path / "nothing")
+    empty = invoke("report", study_file, "--results", tmp_path / "nothing")
     assert empty.returncode == 2 and "no runs of smoke are stored" in empty.stderr
     changed = tmp_path / "smoke.toml"
     changed.write_text(study_file.read_text().replace("sigma_e = 2.0", "sigma_e = 3.0"))
-    refused = run_mc("report", changed, "--results", results)
+    refused = invoke("report", changed, "--results", results)
     assert refused.returncode == 2 and "sigma_e" in refused.stderr
-    missing = run_mc("report", study_file, "--results", results, "--weights-from", "nope")
+    missing = invoke("report", study_file, "--results", results, "--weights-from", "nope")
     assert missing.returncode == 2 and "no study 'nope' is stored" in missing.stderr
     assert "Traceback" not in empty.stderr + refused.stderr + missing.stderr
 

@@ -202,6 +202,12 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
         ``weights_from`` that is not stored or does not fit.
     """
     say = status or (lambda line: None)
+    swept = getattr(study, "grid_columns", ())  # studies with a [sweep] (grid points)
+    if swept:
+        raise ReportError(f"{study.path or study.name} sweeps {', '.join(swept)}: mc report "
+                          "does not report a study with a [sweep] yet (Table I would mix its "
+                          "grid points); read its Parquet rows, which have a column per swept "
+                          "setting (see the README's pandas and DuckDB examples)")
     results = ResultsDir.of(results_root, study.name)
     try:
         storage.check_study(results, study)
