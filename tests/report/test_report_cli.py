@@ -206,3 +206,13 @@ def test_report_over_plants_with_diverged_architectures(plants):
     index = (folder / "index.md").read_text()
     assert "diverged in every run on" in index and "MISMATCH" not in index
     assert "over 3 plant draws" in done.stdout
+
+
+def test_swept_study_is_refused_not_mixed(smoke, tmp_path):
+    study_file, results, _ = smoke
+    swept = tmp_path / "swept.toml"
+    text = study_file.read_text().replace('name = "smoke"', 'name = "swept"')
+    swept.write_text(text.replace("sigma_e = 2.0\n", "") + "\n[sweep]\nsigma_e = [2.0, 4.0]\n")
+    for command in (["report", swept], ["trace", swept, "--arch", "resnet", "--seed", "0"]):
+        done = invoke(*command, "--results", results)
+        assert done.returncode == 2 and "sweeps sigma_e" in done.stderr, done.stderr

@@ -213,6 +213,10 @@ def trace(
               f"{', '.join(names)}")
     if weights != "all" and not (weights.isdigit()):
         _fail(f"--weights {weights!r}: expected a count of weights (e.g. 10) or all")
+    if study.grid_columns:
+        _fail(f"{study_file} sweeps {', '.join(study.grid_columns)}: mc trace does not "
+              "re-simulate one grid point of a sweep yet; write that point as a study "
+              "without [sweep] and trace it")
     try:
         plant = tracing.check_plant_seed(study, plant_seed)
     except tracing.TraceError as exc:

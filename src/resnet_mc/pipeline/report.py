@@ -202,7 +202,7 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
         ``weights_from`` that is not stored or does not fit.
     """
     say = status or (lambda line: None)
-    swept = getattr(study, "grid_columns", ())  # studies with a [sweep] (grid points)
+    swept = study.grid_columns
     if swept:
         raise ReportError(f"{study.path or study.name} sweeps {', '.join(swept)}: mc report "
                           "does not report a study with a [sweep] yet (Table I would mix its "

@@ -803,7 +803,8 @@ def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.Da
             f"{len(study.monte_carlo.seed_range())} seeds each. Per architecture: on how many "
             "plants it diverged in every run, on how many its best J is below the robust "
             "controller alone (or it finished a run where that diverged), and medians over "
-            "the plants (of the best J and ‖e_rms‖: over the plants where it finished a run).", "", md_table(header, body, [False] + [True] * 7), ""]
+            "the plants (of the best J and ‖e_rms‖: over the plants where it finished a run).",
+            "", md_table(header, body, [False] + [True] * 7), ""]
     if len(spread):
         names = labels(study)
         header = ["vs", "statistic", "metric", "plants compared", "ResNet better", "median",
