@@ -1,9 +1,15 @@
 """resnet-mc: Monte Carlo reproduction of Lyapunov-based ResNet adaptive control."""
 
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from resnet_mc._numba_cache import ensure_writable_cache
 
 try:
     __version__ = version("resnet-mc")
 except PackageNotFoundError:  # running from a source tree without install
     __version__ = "0.0.0+unknown"
+
+# Before any kernel is imported: Numba needs a writable cache folder (read-only installs).
+ensure_writable_cache(Path(__file__).parent)
 
