@@ -8,7 +8,7 @@ JOBS   ?= $(shell nproc 2>/dev/null || echo 2)
 .PHONY: help venv test lint reproduce report bench clean
 
 help:
-	@echo "make test       create .venv, install resnet-mc[test], run the test suite"
+	@echo "make test       create .venv, install resnet-mc[test,dask], run the test suite"
 	@echo "make reproduce  run the paper's studies in full and write their reports"
 	@echo "make report     re-write the reports of the stored runs (Table I last)"
 	@echo "make bench      kernel and pipeline benchmarks (prints a table)"
@@ -17,7 +17,7 @@ help:
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,dask]'
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -3,6 +3,7 @@
 Errors a user can cause (a bad study file, a bad option, a results folder that belongs to
 another version of the study) print one message and exit with status 2, writing nothing.
 An interrupted run (Ctrl-C, SIGTERM) keeps every finished batch and exits with status 130.
+A run stopped by a worker process lost under a batch keeps every finished batch and exits 1.
 """
 
 from __future__ import annotations
@@ -11,14 +12,13 @@ import signal
 from pathlib import Path
 from typing import Annotated, NoReturn
 
-import joblib
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from resnet_mc.pipeline import backends, runner, storage
 from resnet_mc.pipeline import report as reporting
-from resnet_mc.pipeline import runner, storage
 from resnet_mc.pipeline import trace as tracing
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Study, StudyError, load_study
@@ -26,6 +26,7 @@ from resnet_mc.pipeline.study import Study, StudyError, load_study
 EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_WORKER_LOST = 1
 
 app = typer.Typer(
     help="Monte Carlo studies of Lyapunov-based ResNet adaptive control.",
@@ -64,6 +65,14 @@ def _parse_seeds(text: str) -> tuple[int, int]:
         _fail(f"--seeds {text!r}: expected A:B (seeds A to B-1), e.g. --seeds 0:100")
 
 
+def _worker_lost(exc: BaseException) -> NoReturn:
+    err.print(f"[bold red]error:[/] a worker process was lost under a batch "
+              f"({type(exc).__name__}: {escape(str(exc))}). Every batch written before is "
+              "kept; run the same command again to run the rest.",
+              highlight=False, soft_wrap=True)
+    raise typer.Exit(EXIT_WORKER_LOST)
+
+
 def _interrupt_on_sigterm() -> None:
     def handler(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
@@ -90,6 +99,15 @@ def run(
                                             "runs of a changed study, move them aside to "
                                             "RESULTS/<study>/superseded/ and start afresh.")]
     = False,
+    backend: Annotated[str, typer.Option("--backend", metavar="|".join(backends.BACKENDS),
+                                         help="Where the batches run: local processes (loky), "
+                                              "a Dask or a Ray cluster.")] = "loky",
+    scheduler: Annotated[str | None, typer.Option(
+        "--scheduler", metavar="ADDRESS", show_default="a local cluster",
+        help="Running Dask scheduler to use, e.g. tcp://host:8786 (--backend dask).")] = None,
+    ray_address: Annotated[str | None, typer.Option(
+        "--ray-address", metavar="ADDRESS", show_default="a local instance",
+        help="Running Ray cluster to use, e.g. host:6379 (--backend ray).")] = None,
 ) -> None:
     """Run every missing (architecture, seed) pair of a study; resumes where it stopped."""
     study = _load(study_file)
@@ -104,16 +122,26 @@ def run(
             _fail(f"--arch {name!r}: {study_file} has no such architecture; "
                   f"it has {', '.join(names)}")
     selected = list(dict.fromkeys(arch)) if arch else names
-    jobs = jobs or joblib.cpu_count()
     folder = ResultsDir.of(results, study.name)
     _interrupt_on_sigterm()
     reporter = None if quiet else runner.RichReporter(study.name, err)
     try:
-        summary = runner.run_study(study, folder, jobs=jobs, seeds=seed_range,
-                                   architectures=selected, batch_size=batch_size,
-                                   force_new=force_new, reporter=reporter)
-    except storage.StorageError as exc:
+        with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
+                                  ray_address=ray_address) as workers:
+            if not quiet:
+                err.print(f"{study.name}: {workers.description}", highlight=False,
+                          markup=False, soft_wrap=True)
+            try:
+                summary = runner.run_study(study, folder, jobs=workers.count, seeds=seed_range,
+                                           architectures=selected, batch_size=batch_size,
+                                           force_new=force_new, reporter=reporter)
+            except workers.lost as exc:
+                _worker_lost(exc)
+    except (backends.BackendError, storage.StorageError) as exc:
         _fail(str(exc))
+    except KeyboardInterrupt:  # while a cluster starts or stops: nothing was lost
+        err.print("interrupted", highlight=False, markup=False)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
     if summary.moved_aside:
         out.print(f"moved the old runs aside to {summary.moved_aside}", markup=False)
     rate = summary.runs / summary.wall_s if summary.wall_s > 0 else 0.0

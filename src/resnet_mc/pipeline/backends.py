@@ -1,0 +1,242 @@
+"""Where the batches run: joblib's loky processes, a Dask cluster or a Ray cluster.
+
+``mc run --backend NAME`` enters :func:`use_backend` around the whole run. The runner
+itself only ever calls ``joblib.Parallel`` without naming a backend, so the one code path
+of :func:`resnet_mc.pipeline.runner.execute` serves every backend: joblib takes the backend
+from the surrounding ``joblib.parallel_config`` entered here. Workers only simulate and
+return a batch's metrics; the driver (``mc run``) alone writes Parquet, so workers need no
+access to the results folder.
+
+- ``loky`` (default): local worker processes, reused from batch to batch.
+- ``dask``: joblib's Dask backend on a ``distributed.Client``, connected to a running
+  scheduler (``--scheduler tcp://host:8786``) or to a ``distributed.LocalCluster`` of worker
+  *processes*, one thread each, started for the run.
+- ``ray``: Ray's joblib backend (``ray.util.joblib.register_ray``), on a running cluster
+  (``--ray-address``) or on a local Ray instance started for the run.
+
+Every worker process is a long-lived Python process that loads the compiled kernels (from
+Numba's cache) the first time it runs a batch and reuses them for every later batch. The
+worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
+so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
+they are started (see the README).
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import os
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future
+from contextlib import contextmanager
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+import joblib
+from joblib.externals.loky.process_executor import TerminatedWorkerError
+
+#: ``--backend`` choices.
+BACKENDS: tuple[str, ...] = ("loky", "dask", "ray")
+
+#: The module each optional backend needs, and the extra of resnet-mc that installs it.
+_REQUIRES: dict[str, tuple[str, str]] = {"dask": ("distributed", "dask"), "ray": ("ray", "ray")}
+
+#: Environment of the worker processes started here: one thread per library (joblib's list
+#: of thread-count variables, Numba's included), so that parallelism comes from processes only.
+THREAD_ENV: dict[str, str] = {
+    var: "1" for var in (
+        "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+        "VECLIB_MAXIMUM_THREADS", "NUMBA_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+    )
+}
+
+#: Seconds to wait for a running Dask cluster to have a worker.
+WAIT_FOR_WORKERS_S = 30.0
+
+
+class BackendError(RuntimeError):
+    """A backend that cannot be used as asked; ``str()`` is the user's message."""
+
+
+@dataclass(frozen=True)
+class Workers:
+    """The workers of one ``mc run``, as :func:`use_backend` set them up.
+
+    Attributes
+    ----------
+    count : int
+        Worker processes (joblib's ``n_jobs``, and what the automatic batch size divides by).
+    description : str
+        For the user: which backend, where, how many workers.
+    lost : tuple of exception types
+        What joblib raises when a worker process dies under a batch (and the backend gave
+        up on it): the batches written before are kept, a rerun does the rest.
+    """
+
+    count: int
+    description: str
+    lost: tuple[type[BaseException], ...]
+
+
+def require(backend: str) -> ModuleType:
+    """Import the package ``backend`` needs, or say which extra of resnet-mc installs it."""
+    module, extra = _REQUIRES[backend]
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise BackendError(
+            f"--backend {backend} needs the {module!r} package, which is not installed: "
+            f"pip install 'resnet-mc[{extra}]'") from exc
+
+
+@contextmanager
+def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None = None,
+                ray_address: str | None = None) -> Iterator[Workers]:
+    """Make ``backend`` the joblib backend of the block; start a local cluster if needed.
+
+    Parameters
+    ----------
+    backend : {"loky", "dask", "ray"}
+    jobs : int, optional
+        Worker processes of a local cluster (default: all cores). With ``scheduler`` the
+        Dask cluster's worker threads decide; with ``ray_address``, at most ``jobs`` Ray
+        workers are used (default: the cluster's CPUs).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``backend="dask"`` only).
+    ray_address : str, optional
+        Address of a running Ray cluster (``backend="ray"`` only).
+
+    Yields
+    ------
+    Workers
+
+    Raises
+    ------
+    BackendError
+        The backend's package is missing, an address was given to another backend, or the
+        cluster cannot be reached. A local cluster started here is shut down on exit.
+    """
+    if backend not in BACKENDS:
+        raise BackendError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if scheduler is not None and backend != "dask":
+        raise BackendError(f"--scheduler is the address of a Dask scheduler; it needs "
+                           f"--backend dask, not --backend {backend}")
+    if ray_address is not None and backend != "ray":
+        raise BackendError(f"--ray-address is the address of a Ray cluster; it needs "
+                           f"--backend ray, not --backend {backend}")
+    if backend == "loky":
+        count = jobs or joblib.cpu_count()
+        with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
+            yield Workers(count, f"{count} local worker processes (loky)",
+                          (TerminatedWorkerError,))
+    elif backend == "dask":
+        with _dask(jobs, scheduler) as workers:
+            yield workers
+    else:
+        with _ray(jobs, ray_address) as workers:
+            yield workers
+
+
+@contextmanager
+def _dask(jobs: int | None, scheduler: str | None) -> Iterator[Workers]:
+    distributed = require("dask")
+    from joblib._dask import DaskDistributedBackend
+
+    class LostWorkerAwareDaskBackend(DaskDistributedBackend):
+        """joblib's Dask backend (``backend="dask"``), raising when the cluster gives up.
+
+        joblib hands a batch's outcome to ``Parallel`` through the callback of
+        :meth:`submit`, which its Dask backend calls only for a finished task: a task that the
+        scheduler failed (``KilledWorker``, its workers died under it) would leave
+        ``Parallel`` waiting for ever. Here that error reaches the callback too.
+        """
+
+        def submit(self, func: Any, callback: Callable[[Any], None] | None = None) -> Future:
+            future = super().submit(func, callback)
+
+            def on_error(done: Future) -> None:
+                if callback is not None and not done.cancelled() and done.exception():
+                    callback(done.exception())
+
+            future.add_done_callback(on_error)
+            return future
+
+    cluster = None
+    try:
+        if scheduler is None:
+            # Worker processes (not threads), one thread each, on the loopback interface.
+            cluster = distributed.LocalCluster(
+                n_workers=jobs or joblib.cpu_count(), threads_per_worker=1, processes=True,
+                host="127.0.0.1", dashboard_address=None, env=THREAD_ENV,
+                silence_logs=logging.ERROR)
+            client = distributed.Client(cluster, set_as_default=False)
+            where = "a local Dask cluster"
+        else:
+            client = distributed.Client(scheduler, set_as_default=False)
+            where = f"the Dask scheduler at {scheduler}"
+    except (OSError, ValueError) as exc:  # unreachable or malformed address
+        if cluster is not None:
+            cluster.close()
+        raise BackendError(f"--scheduler {scheduler}: cannot connect: {exc}") from exc
+    try:
+        try:
+            client.wait_for_workers(1, timeout=WAIT_FOR_WORKERS_S)
+        except TimeoutError as exc:
+            raise BackendError(f"{where} has no worker after {WAIT_FOR_WORKERS_S:.0f} s") \
+                from exc
+        count = sum(client.ncores().values())
+        with joblib.parallel_config(backend=LostWorkerAwareDaskBackend(client=client)):
+            yield Workers(count, f"{count} worker threads of {where}",
+                          (distributed.KilledWorker, TerminatedWorkerError))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+@contextmanager
+def _ray(jobs: int | None, address: str | None) -> Iterator[Workers]:
+    ray = require("ray")
+    from ray.exceptions import RayActorError, WorkerCrashedError
+    from ray.util.joblib.ray_backend import RayBackend
+
+    class GeneratorRayBackend(RayBackend):
+        """Ray's joblib backend (``ray.util.joblib``), handing each batch over when done.
+
+        joblib refuses ``return_as="generator_unordered"`` for every backend built on a
+        ``multiprocessing.Pool``, Ray's included, because the pipes of multiprocessing can
+        deadlock when a generator is dropped unfinished. Ray's pool is a set of actors whose
+        results come through Ray's object store, and ``terminate()`` kills the actors.
+        """
+
+        supports_return_generator = True
+
+    options = {"include_dashboard": False, "log_to_driver": False,
+               "logging_level": logging.WARNING, "runtime_env": {"env_vars": THREAD_ENV}}
+    address = address or os.environ.get("RAY_ADDRESS") or None  # as ray.init reads it
+    sigterm = signal.getsignal(signal.SIGTERM)
+    try:
+        if address is None:
+            ray.init(num_cpus=jobs or joblib.cpu_count(), **options)
+            where = "a local Ray instance"
+        else:
+            ray.init(address=address, **options)
+            where = f"the Ray cluster at {address}"
+    except (ConnectionError, ValueError) as exc:
+        raise BackendError(f"--ray-address {address}: cannot connect: {exc}") from exc
+    finally:  # ray.init sets a SIGTERM handler that exits at once; keep the caller's
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, sigterm)
+    # Ray's pool logs a warning for joblib's (unused) multiprocessing context argument.
+    logging.getLogger("ray.util.multiprocessing.pool").setLevel(logging.ERROR)
+    try:
+        count = jobs or int(ray.cluster_resources().get("CPU", 1))
+        with joblib.parallel_config(backend=GeneratorRayBackend()):
+            yield Workers(count, f"{count} workers of {where}",
+                          (RayActorError, WorkerCrashedError, TerminatedWorkerError))
+    finally:
+        ray.shutdown()
+
