@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime
 
 import duckdb
@@ -12,12 +13,13 @@ import pytest
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.storage import SCHEMA, ResultsDir
-from resnet_mc.pipeline.study import load_study
+from resnet_mc.pipeline.study import PARAMETER_COLUMNS, SWEEPABLE, load_study
 
 EXPECTED_COLUMNS = [
-    "study", "architecture", "plant_seed", "seed", "dt", "t_final", "adaptation", "cost",
-    "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end", "status", "steps",
-    "wall_s", "study_hash", "version", "created_at",
+    "study", "architecture", "plant_seed", "seed", "dt", "t_final", "adaptation",
+    "sigma_e", "sigma_s", "gamma", "sigma_theta", "gradient_layout", "weight_init", "q", "r",
+    "cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end", "status",
+    "steps", "wall_s", "study_hash", "version", "created_at",
 ]
 
 
@@ -26,7 +28,10 @@ def _columns(study, architecture: str, seeds: list[int]) -> dict:
     return {
         "study": [study.name] * size, "architecture": [architecture] * size,
         "plant_seed": [3] * size, "seed": seeds, "dt": [1e-3] * size, "t_final": [0.3] * size,
-        "adaptation": ["gradient"] * size,
+        "adaptation": ["gradient"] * size, "sigma_e": [2.0] * size, "sigma_s": [2.0] * size,
+        "gamma": [1.0] * size, "sigma_theta": [0.0] * size,
+        "gradient_layout": ["consistent"] * size, "weight_init": [0.05] * size,
+        "q": [1.0] * size, "r": [0.01] * size,
         **{k: [float(s) for s in seeds] for k in ("cost", "e_rms", "f_tilde_rms", "u_rms",
                                                   "e_final", "e_tail_max", "t_end")},
         "status": ["ok"] * size, "steps": [300] * size, "wall_s": [0.1] * size,
@@ -48,6 +53,8 @@ def folder(tmp_path, tiny):
 
 def test_schema_columns_are_the_issue_list():
     assert SCHEMA.names == EXPECTED_COLUMNS
+    assert set(PARAMETER_COLUMNS) <= set(SCHEMA.names)
+    assert set(SWEEPABLE) - {"plant_seed"} == set(PARAMETER_COLUMNS)
 
 
 def test_batch_file_has_schema_and_study_toml(folder):
@@ -60,6 +67,7 @@ def test_batch_file_has_schema_and_study_toml(folder):
     metadata = pq.read_schema(files[0]).metadata
     assert metadata[storage.META_STUDY_TOML].decode() == study.text
     assert metadata[storage.META_STUDY_HASH].decode() == study.hash
+    assert metadata[storage.META_SCHEMA_VERSION].decode() == str(storage.SCHEMA_VERSION)
 
 
 def test_make_table_rejects_wrong_columns(tiny):
@@ -140,3 +148,25 @@ def test_read_runs_of_empty_folder(tmp_path):
     table = storage.read_runs(ResultsDir.of(tmp_path, "nothing"))
     assert table.num_rows == 0 and table.schema.names == EXPECTED_COLUMNS
     assert isinstance(table, pa.Table)
+
+
+def test_folder_of_another_schema_version_is_refused(folder):
+    """A manifest without ``schema`` is version 1 (before the setting columns)."""
+    study, results = folder
+    manifest = json.loads(results.manifest.read_text())
+    del manifest["schema"]
+    results.manifest.write_text(json.dumps(manifest))
+    with pytest.raises(storage.SchemaChanged, match=r"results schema version 1; .* writes "
+                                                     r"version 2.*--force-new"):
+        storage.check_study(results, study)
+
+
+def test_batch_file_of_another_schema_version_is_not_read(folder):
+    study, results = folder
+    [path, *_] = storage.batch_files(results, "resnet")
+    table = pq.read_table(path)
+    old = table.drop_columns(["sigma_e", "weight_init"]).replace_schema_metadata(
+        {k: v for k, v in table.schema.metadata.items() if k != storage.META_SCHEMA_VERSION})
+    pq.write_table(old, path)
+    with pytest.raises(storage.SchemaChanged, match=r"written with results schema version 1"):
+        storage.read_runs(results)

@@ -144,6 +144,10 @@ def run(
         raise typer.Exit(EXIT_INTERRUPTED) from None
     if summary.moved_aside:
         out.print(f"moved the old runs aside to {summary.moved_aside}", markup=False)
+    if summary.new_grid_points:
+        out.print(f"{study.path} has {summary.new_grid_points} grid point(s) more than the "
+                  f"runs stored in {folder.root}; running them, resuming the others",
+                  highlight=False, markup=False, soft_wrap=True)
     rate = summary.runs / summary.wall_s if summary.wall_s > 0 else 0.0
     line = (f"{study.name}: {summary.runs} runs ({summary.diverged} diverged) in "
             f"{summary.wall_s:.1f} s, {rate:.1f} runs/s; {summary.stored_before} of "
@@ -157,7 +161,7 @@ def run(
 
 @app.command()
 def status(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
-    """Runs done / diverged / missing per architecture."""
+    """Runs done / diverged / missing per grid point (of a sweep) and architecture."""
     study = _load(study_file)
     folder = ResultsDir.of(results, study.name)
     try:
@@ -165,11 +169,13 @@ def status(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
     except storage.StudyChanged as exc:
         _fail(str(exc))
     table = Table(title=f"{study.name} ({study.hash}) in {folder.root}")
-    for column in ("architecture", "done", "diverged", "missing", "total"):
-        table.add_column(column, justify="left" if column == "architecture" else "right")
+    for column in (*study.grid_columns, "architecture", "done", "diverged", "missing", "total"):
+        table.add_column(column, justify="right" if column in ("done", "diverged", "missing",
+                                                               "total") else "left")
     for row in runner.study_status(study, folder):
-        table.add_row(row.architecture, str(row.done), str(row.diverged), str(row.missing),
-                      str(row.total))
+        values = [f"{v:g}" if isinstance(v, float) else str(v) for _, v in row.grid_point]
+        table.add_row(*values, row.architecture, str(row.done), str(row.diverged),
+                      str(row.missing), str(row.total))
     out.print(table)
 
 

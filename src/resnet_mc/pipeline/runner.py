@@ -56,7 +56,11 @@ MAX_AUTO_BATCH = 4 * kernels.DEFAULT_LANES
 
 @dataclass(frozen=True, eq=False)
 class BatchTask:
-    """One batch of runs that share every setting but the Monte Carlo seed."""
+    """One batch of runs that share every setting but the Monte Carlo seed.
+
+    The settings are those of grid point ``point`` (an index into ``study.grid_points()``;
+    0 for a study without a sweep).
+    """
 
     architecture: Architecture
     plant_seed: int | None
@@ -65,6 +69,7 @@ class BatchTask:
     simulation: Simulation
     cost: Cost
     weight_init: float
+    point: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,35 +158,45 @@ def auto_batch_size(n_missing_per_cell: int, jobs: int) -> int:
 
 def plan(study: Study, *, seeds: range, architectures: Sequence[str], done: set[RunKey],
          batch_size: int | None, jobs: int) -> list[BatchTask]:
-    """The batches that run every missing (architecture, plant seed, seed) of the selection.
+    """The batches that run every missing (grid point, architecture, plant seed, seed) of the
+    selection; ``done`` holds the stored runs' :func:`storage.key_columns` values.
 
-    Batches are ordered seed-chunk first (chunk 0 of every architecture, then chunk 1, …),
-    so that a partial run covers all architectures alike.
+    Batches are ordered seed-chunk first (chunk 0 of every grid point and architecture, then
+    chunk 1, …), so that a partial run covers all grid points and architectures alike.
     """
-    cells = [(study.architecture(name), plant_seed)
+    cells = [(point, point.study.architecture(name), plant_seed)
+             for point in study.grid_points()
              for plant_seed in study.plant.plant_seeds() for name in architectures]
-    missing = {cell: [s for s in seeds if (cell[0].name, cell[1], s) not in done]
+    missing = {cell: [s for s in seeds
+                      if (*dict(cell[0].values).values(), cell[1].name, cell[2], s) not in done]
                for cell in cells}
     largest = max((len(m) for m in missing.values()), default=0)
     size = batch_size or auto_batch_size(largest, jobs)
     plants = {plant_seed: study.plant.plant(plant_seed) for plant_seed in study.plant.plant_seeds()}
     tasks = []
     for start in range(0, largest, size):
-        for arch, plant_seed in cells:
-            chunk = tuple(missing[(arch, plant_seed)][start:start + size])
+        for cell in cells:
+            point, arch, plant_seed = cell
+            chunk = tuple(missing[cell][start:start + size])
             if chunk:
                 tasks.append(BatchTask(
                     architecture=arch, plant_seed=plant_seed,
-                    plant=plants[plant_seed], seeds=chunk, simulation=study.simulation,
-                    cost=study.cost, weight_init=study.monte_carlo.weight_init,
+                    plant=plants[plant_seed], seeds=chunk, simulation=point.study.simulation,
+                    cost=point.study.cost, weight_init=point.study.monte_carlo.weight_init,
+                    point=point.index,
                 ))
     return tasks
 
 
 def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
-    """The result rows of one batch, column by column (see :data:`storage.SCHEMA`)."""
+    """The result rows of one batch, column by column (see :data:`storage.SCHEMA`).
+
+    The setting columns are the settings the batch ran with (its task's), and
+    ``study_hash`` is the hash of its grid point.
+    """
     task, m = result.task, result.metrics
     size = len(task.seeds)
+    controller = task.architecture.controller
 
     def repeat(value: Any) -> list[Any]:
         return [value] * size
@@ -191,15 +206,21 @@ def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
         "architecture": repeat(task.architecture.name),
         "plant_seed": repeat(task.plant_seed),
         "seed": np.asarray(task.seeds, dtype=np.int64),
-        "dt": np.full(size, study.simulation.dt),
-        "t_final": np.full(size, study.simulation.t_final),
-        "adaptation": repeat(task.architecture.controller.adaptation),
+        "dt": np.full(size, task.simulation.dt),
+        "t_final": np.full(size, task.simulation.t_final),
+        "adaptation": repeat(controller.adaptation),
+        **{k: np.full(size, getattr(controller, k), dtype=np.float64)
+           for k in ("sigma_e", "sigma_s", "gamma", "sigma_theta")},
+        "gradient_layout": repeat(controller.gradient_layout),
+        "weight_init": np.full(size, task.weight_init),
+        "q": np.full(size, task.cost.q),
+        "r": np.full(size, task.cost.r),
         **{k: np.asarray(m[k], dtype=np.float64) for k in (
             "cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end")},
         "status": np.where(np.asarray(m["diverged"], dtype=bool), "diverged", "ok").tolist(),
         "steps": np.asarray(m["steps"], dtype=np.int64),
         "wall_s": np.full(size, result.wall_s / size),
-        "study_hash": repeat(study.hash),
+        "study_hash": repeat(study.grid_points()[task.point].hash),
         "version": repeat(storage.package_version()),
         "created_at": repeat(storage.now_utc()),
     }
@@ -234,6 +255,7 @@ class RunSummary:
     wall_s: float = 0.0
     interrupted: bool = False
     moved_aside: str | None = None
+    new_grid_points: int = 0
 
 
 def select_seeds(study: Study, first: int | None, last: int | None) -> range:
@@ -291,12 +313,14 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
                 storage.check_study(results, study)
             except storage.StudyChanged:
                 summary.moved_aside = str(storage.move_aside(results))
-        storage.check_study(results, study)
+        summary.new_grid_points = storage.check_study(results, study)
         storage.write_manifest(results, study)
         storage.remove_temporary_files(results)
-        tasks = plan(study, seeds=seeds, architectures=names, done=storage.stored_keys(results),
+        done = storage.stored_keys(results, storage.key_columns(study))
+        tasks = plan(study, seeds=seeds, architectures=names, done=done,
                      batch_size=batch_size, jobs=jobs)
-        summary.selected = len(names) * len(study.plant.plant_seeds()) * len(seeds)
+        summary.selected = (study.sweep.n_points * len(names) * len(study.plant.plant_seeds())
+                            * len(seeds))
         summary.stored_before = summary.selected - sum(len(task.seeds) for task in tasks)
         if reporter:
             reporter.start(summary.selected, summary.stored_before)
@@ -304,7 +328,8 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         batches = execute(tasks, jobs)
         try:
             for result in batches:
-                table = storage.make_table(batch_columns(study, result), study)
+                point = study.grid_points()[result.task.point].study
+                table = storage.make_table(batch_columns(study, result), point)
                 storage.write_batch(results, result.task.architecture.name, table)
                 diverged = int(np.count_nonzero(result.metrics["diverged"]))
                 summary.runs += table.num_rows
@@ -381,22 +406,33 @@ class _RateColumn(ProgressColumn):
 
 @dataclass(frozen=True)
 class ArchitectureStatus:
-    """Stored and missing runs of one architecture (``mc status``)."""
+    """Stored and missing runs of one architecture at one grid point (``mc status``).
+
+    ``grid_point`` holds the point's swept values, ``(key, value)`` in sweep order; ``()``
+    for a study without a sweep.
+    """
 
     architecture: str
     done: int
     diverged: int
     missing: int
     total: int
+    grid_point: tuple[tuple[str, Any], ...] = ()
 
 
 def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
-    """Runs done / diverged / missing per architecture of ``study`` in ``results``."""
-    table = storage.read_runs(results, ["architecture", "status"])
-    done = Counter(table.column("architecture").to_pylist())
-    diverged = Counter(a for a, status in zip(table.column("architecture").to_pylist(),
-                                               table.column("status").to_pylist(), strict=True)
-                       if status == "diverged")
+    """Runs done / diverged / missing per grid point and architecture of ``study``."""
+    columns = [*study.grid_columns, "architecture", "status"]
+    table = storage.read_runs(results, columns)
+    cells = list(zip(*(table.column(c).to_pylist() for c in columns[:-1]), strict=True))
+    done = Counter(cells)
+    diverged = Counter(cell for cell, status in zip(cells, table.column("status").to_pylist(),
+                                                    strict=True) if status == "diverged")
     total = len(study.plant.plant_seeds()) * len(study.monte_carlo.seed_range())
-    return [ArchitectureStatus(a.name, done[a.name], diverged[a.name], total - done[a.name],
-                               total) for a in study.architectures]
+    rows = []
+    for point in study.grid_points():
+        for arch in study.architectures:
+            cell = (*dict(point.values).values(), arch.name)
+            rows.append(ArchitectureStatus(arch.name, done[cell], diverged[cell],
+                                           total - done[cell], total, point.values))
+    return rows

@@ -39,6 +39,9 @@ from resnet_mc.pipeline.study import Study, describe_changes
 #: One row per run. ``architecture`` is dictionary-encoded, the type readers give the hive
 #: partition column ``architecture=<name>``, so that the file column and the folder name
 #: merge cleanly (pandas, pyarrow and DuckDB). ``plant_seed`` is null for a plant from a file.
+#: Every setting a sweep may vary (:data:`resnet_mc.pipeline.study.PARAMETER_COLUMNS`) has a
+#: column, swept or not, so rows group by any of them; ``study_hash`` is the hash of the
+#: row's grid point (the study's hash for a study without a sweep).
 SCHEMA = pa.schema(
     [
         pa.field("study", pa.string(), nullable=False),
@@ -48,6 +51,14 @@ SCHEMA = pa.schema(
         pa.field("dt", pa.float64(), nullable=False),
         pa.field("t_final", pa.float64(), nullable=False),
         pa.field("adaptation", pa.string(), nullable=False),
+        pa.field("sigma_e", pa.float64(), nullable=False),
+        pa.field("sigma_s", pa.float64(), nullable=False),
+        pa.field("gamma", pa.float64(), nullable=False),
+        pa.field("sigma_theta", pa.float64(), nullable=False),
+        pa.field("gradient_layout", pa.string(), nullable=False),
+        pa.field("weight_init", pa.float64(), nullable=False),
+        pa.field("q", pa.float64(), nullable=False),
+        pa.field("r", pa.float64(), nullable=False),
         pa.field("cost", pa.float64(), nullable=False),
         pa.field("e_rms", pa.float64(), nullable=False),
         pa.field("f_tilde_rms", pa.float64(), nullable=False),
@@ -64,14 +75,27 @@ SCHEMA = pa.schema(
     ]
 )
 
-#: Columns that identify a run: no two rows of a results folder share them.
+#: Version of :data:`SCHEMA`, recorded in every batch file and manifest. A results folder of
+#: another version is refused (:class:`SchemaChanged`), never mixed or half read.
+#: 1: the first schema; 2: the setting columns sigma_e … r, study_hash per grid point.
+SCHEMA_VERSION = 2
+
+#: Columns that identify a run within a grid point; with the study's grid columns in front
+#: (:func:`key_columns`), no two rows of a results folder share them.
 KEY_COLUMNS: tuple[str, ...] = ("architecture", "plant_seed", "seed")
 
 #: File-metadata keys of every batch file.
 META_STUDY_TOML = b"resnet_mc.study_toml"
 META_STUDY_HASH = b"resnet_mc.study_hash"
+META_SCHEMA_VERSION = b"resnet_mc.schema_version"
 
-RunKey = tuple[str, int | None, int]
+#: The values of :func:`key_columns` of one run: (*grid values, architecture, plant_seed, seed).
+RunKey = tuple[Any, ...]
+
+
+def key_columns(study: Study) -> tuple[str, ...]:
+    """The columns that identify a run of ``study``: its grid columns, then :data:`KEY_COLUMNS`."""
+    return (*study.grid_columns, *KEY_COLUMNS)
 
 
 class StorageError(RuntimeError):
@@ -80,6 +104,10 @@ class StorageError(RuntimeError):
 
 class StudyChanged(StorageError):
     """The results folder holds runs of different settings of the same study name."""
+
+
+class SchemaChanged(StudyChanged):
+    """The results folder was written with another :data:`SCHEMA_VERSION`."""
 
 
 @dataclass(frozen=True)
@@ -149,6 +177,9 @@ def make_table(columns: Mapping[str, Any], study: Study) -> pa.Table:
     columns : mapping
         One array-like per column of :data:`SCHEMA` (all the same length).
     study : Study
+        The study of the batch's grid point (``point.study``; the study itself without a
+        sweep): its hash goes into the metadata, with the file's TOML and
+        :data:`SCHEMA_VERSION`.
 
     Raises
     ------
@@ -162,7 +193,8 @@ def make_table(columns: Mapping[str, Any], study: Study) -> pa.Table:
     arrays = [pa.array(columns[f.name], type=f.type) if not pa.types.is_dictionary(f.type)
               else pa.array(columns[f.name], type=pa.string()).dictionary_encode()
               for f in SCHEMA]
-    metadata = {META_STUDY_TOML: study.text.encode(), META_STUDY_HASH: study.hash.encode()}
+    metadata = {META_STUDY_TOML: study.text.encode(), META_STUDY_HASH: study.hash.encode(),
+                META_SCHEMA_VERSION: str(SCHEMA_VERSION).encode()}
     return pa.Table.from_arrays(arrays, schema=SCHEMA.with_metadata(metadata))
 
 
@@ -217,20 +249,40 @@ def remove_temporary_files(results: ResultsDir) -> int:
 
 
 def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table:
-    """All stored rows (or ``columns`` of them) as one table in :data:`SCHEMA` order."""
+    """All stored rows (or ``columns`` of them) as one table in :data:`SCHEMA` order.
+
+    Raises
+    ------
+    SchemaChanged
+        A batch file was written with another :data:`SCHEMA_VERSION`.
+    """
     files = batch_files(results)
     columns = list(SCHEMA.names) if columns is None else columns
     schema = pa.schema([SCHEMA.field(c) for c in columns])
     if not files:
         return schema.empty_table()
-    return pa.concat_tables(pq.read_table(path, columns=columns) for path in files).cast(schema)
+    return pa.concat_tables(_read_batch(path, columns) for path in files).cast(schema)
 
 
-def stored_keys(results: ResultsDir) -> set[RunKey]:
-    """The (architecture, plant_seed, seed) of every stored row."""
-    table = read_runs(results, list(KEY_COLUMNS))
-    columns = [table.column(c).to_pylist() for c in KEY_COLUMNS]
-    return set(zip(*columns, strict=True))
+def _read_batch(path: Path, columns: list[str]) -> pa.Table:
+    """``columns`` of one batch file, after checking its schema version."""
+    file = pq.ParquetFile(path)
+    version = (file.schema_arrow.metadata or {}).get(META_SCHEMA_VERSION, b"1").decode()
+    if version != str(SCHEMA_VERSION):
+        raise SchemaChanged(f"{path} was written with results schema version {version}; this "
+                            f"resnet-mc ({package_version()}) reads version {SCHEMA_VERSION}. "
+                            f"{_SCHEMA_ADVICE}")
+    return file.read(columns=columns)
+
+
+def stored_keys(results: ResultsDir, columns: tuple[str, ...] = KEY_COLUMNS) -> set[RunKey]:
+    """The values of ``columns`` (default: architecture, plant_seed, seed) of every stored row.
+
+    Pass :func:`key_columns` of a swept study to tell its grid points apart.
+    """
+    table = read_runs(results, list(columns))
+    values = [table.column(c).to_pylist() for c in columns]
+    return set(zip(*values, strict=True))
 
 
 # ------------------------------------------------------------------------------------------
@@ -246,20 +298,60 @@ def read_manifest(results: ResultsDir) -> dict[str, Any] | None:
         return None
 
 
-def check_study(results: ResultsDir, study: Study) -> None:
+_SCHEMA_ADVICE = ("Rows of two schema versions are never mixed: run the study again with "
+                  "--force-new (moves the old runs to <results>/<study>/superseded/), use "
+                  "another --results folder, or read the old folder with the resnet-mc "
+                  "version that wrote it.")
+
+
+def stored_points(manifest: Mapping[str, Any]) -> set[str]:
+    """The grid-point hashes a manifest records (its own hash for a study without a sweep)."""
+    points = manifest.get("points")
+    if isinstance(points, list):
+        return {point["hash"] for point in points}
+    return {manifest.get("hash")}
+
+
+def check_study(results: ResultsDir, study: Study) -> int:
     """Refuse a results folder that holds another version of ``study``.
+
+    The guard works per grid point: a study whose grid points include every grid point the
+    folder records (a sweep given more values; a key newly swept over values that include
+    its old setting) may run into it: its new grid points are run, the recorded ones
+    resumed. Any other change is refused.
+
+    Returns
+    -------
+    int
+        The number of grid points of ``study`` the folder's manifest does not know yet (0
+        for the same study or an empty folder).
 
     Raises
     ------
+    SchemaChanged
+        The folder was written with another :data:`SCHEMA_VERSION`.
     StudyChanged
         With every changed setting in the message and how to proceed.
     """
     manifest = read_manifest(results)
-    if manifest is None or manifest.get("hash") == study.hash:
-        if manifest is None and batch_files(results):
+    if manifest is None:
+        if batch_files(results):
             raise StudyChanged(f"{results.root} holds runs but no study.json; it was not "
                                "written by mc run. Use --force-new to move them aside.")
-        return
+        return 0
+    schema = manifest.get("schema", 1)
+    if schema != SCHEMA_VERSION:
+        raise SchemaChanged(
+            f"{results.root} was written by resnet-mc {manifest.get('version', '(unknown)')} "
+            f"with results schema version {schema}; this resnet-mc ({package_version()}) "
+            f"writes version {SCHEMA_VERSION}, whose rows also hold the settings sigma_e, "
+            f"sigma_s, gamma, sigma_theta, gradient_layout, weight_init, q and r. "
+            f"{_SCHEMA_ADVICE}")
+    if manifest.get("hash") == study.hash:
+        return 0
+    points = {point.hash for point in study.grid_points()}
+    if stored_points(manifest) <= points:
+        return len(points - stored_points(manifest))
     changes = describe_changes(manifest.get("canonical", {}), study.canonical())
     listed = "\n".join(f"  {line}" for line in changes) or "  (settings differ)"
     raise StudyChanged(
@@ -271,19 +363,31 @@ def check_study(results: ResultsDir, study: Study) -> None:
 
 
 def write_manifest(results: ResultsDir, study: Study) -> None:
-    """Record ``study`` as the owner of the folder (atomically; keeps an existing one)."""
-    if results.manifest.exists():
+    """Record ``study`` as the owner of the folder (atomically).
+
+    An existing manifest of the same study is kept. One of a study that ``study`` extends
+    (:func:`check_study` let it in) is replaced; its hash is kept in ``extends``. The
+    manifest lists every grid point (``points``: hash and swept values) and the
+    :data:`SCHEMA_VERSION` of the rows.
+    """
+    old = read_manifest(results)
+    if old is not None and old.get("hash") == study.hash:
         return
     results.root.mkdir(parents=True, exist_ok=True)
     manifest = {
         "study": study.name,
         "hash": study.hash,
+        "schema": SCHEMA_VERSION,
         "canonical": study.canonical(),
+        "points": [{"hash": point.hash, "values": point.as_dict()}
+                   for point in study.grid_points()],
         "toml": study.text,
         "source": study.path,
         "version": package_version(),
         "created_at": now_utc().isoformat(),
     }
+    if old is not None:
+        manifest["extends"] = [*old.get("extends", []), old.get("hash")]
     temporary = results.root / ".study.json.tmp"
     temporary.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     os.replace(temporary, results.manifest)
