@@ -45,9 +45,10 @@ def dask_cluster():
     import dask
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                           host="127.0.0.1", dashboard_address=None,
-                                           silence_logs=logging.CRITICAL)
+        cluster = distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.CRITICAL)
     client = distributed.Client(cluster)
     yield cluster, client
     client.close()
@@ -160,6 +161,7 @@ def test_kernels_import_and_cache_from_a_read_only_install(tmp_path, home):
          sys.executable, code], capture_output=True, text=True, timeout=120, env=env)
     assert done.returncode == 0, done.stderr
     assert float(done.stdout) == pytest.approx(0.46211715726000974)
-    expected = user / ".cache" / "numba" if home == "writable" else tmp / f"resnet-mc-numba-{os.getuid()}"
+    private = tmp / f"resnet-mc-numba-{os.getuid()}"
+    expected = user / ".cache" / "numba" if home == "writable" else private
     assert list(expected.rglob("elementary.tanh-*.nbi")), list(tmp_path.rglob("*.nbi"))
     assert not list(site.rglob("*.nbi"))

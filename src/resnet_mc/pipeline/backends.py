@@ -167,10 +167,12 @@ def _dask(jobs: int | None, scheduler: str | None) -> Iterator[Workers]:
     cluster = None
     try:
         if scheduler is None:
-            # Worker processes (not threads), one thread each, on the loopback interface.
+            # Worker processes (not threads), one thread each, on the loopback interface; no
+            # dashboard, and the scheduler's HTTP endpoints on a free port.
             cluster = distributed.LocalCluster(
                 n_workers=jobs or joblib.cpu_count(), threads_per_worker=1, processes=True,
                 host="127.0.0.1", dashboard_address=None, env=THREAD_ENV,
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                 silence_logs=logging.ERROR)
             client = distributed.Client(cluster, set_as_default=False)
             where = "a local Dask cluster"
