@@ -81,6 +81,9 @@ class Reference:
         The paper's ultimate bound on ‖e(t)‖.
     weights_from : str or None
         The study whose best ResNet initial weights the paper re-simulates under this one.
+    settings : mapping
+        The paper's value of a setting a sweep may vary (``sigma_e`` -> 2.0, ...), to mark it
+        in a sensitivity report.
     """
 
     values: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
@@ -88,6 +91,7 @@ class Reference:
     ultimate_bound: float | None = None
     weights_from: str | None = None
     source: str = ""
+    settings: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def empty(self) -> bool:
@@ -99,6 +103,14 @@ def reference_text() -> str:
     return (resources.files("resnet_mc") / "data" / "paper_reference.toml").read_text("utf-8")
 
 
+def paper_claim(text: str | None = None) -> dict[str, float]:
+    """The paper's decrease of each norm, ResNet vs the fully-connected DNN, in percent
+    (the reference file's ``[improvement]``), whatever the study: what a sweep tests."""
+    data = tomllib.loads(reference_text() if text is None else text)
+    claim = data.get("improvement", {})
+    return {m: float(claim[m]) for m in PAPER_METRICS if m in claim}
+
+
 def load_reference(study_name: str, text: str | None = None) -> Reference:
     """The paper's numbers for the study called ``study_name`` (from ``text``, or the file)."""
     data = tomllib.loads(reference_text() if text is None else text)
@@ -106,12 +118,12 @@ def load_reference(study_name: str, text: str | None = None) -> Reference:
     values = {k: {m: float(v[m]) for m in PAPER_METRICS if m in v}
               for k, v in entry.items() if isinstance(v, dict)}
     claim = data.get("improvement", {})
-    improvement = ({m: float(claim[m]) for m in PAPER_METRICS if m in claim}
-                   if study_name in claim.get("studies", []) else {})
+    improvement = (paper_claim(text) if study_name in claim.get("studies", []) else {})
     bound = entry.get("ultimate_bound")
     return Reference(values=values, improvement=improvement,
                      ultimate_bound=None if bound is None else float(bound),
-                     weights_from=entry.get("weights_from"), source=data.get("source", ""))
+                     weights_from=entry.get("weights_from"), source=data.get("source", ""),
+                     settings={k: float(v) for k, v in data.get("settings", {}).items()})
 
 
 # ------------------------------------------------------------------------------------------
