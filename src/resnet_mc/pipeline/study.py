@@ -659,16 +659,18 @@ def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
     first: Study | None = None
     for values in sweep.combinations():
         try:
-            point = _point(top, values, plant, name=name, description=description, file=file,
+            point = _point(top, values, plant, name=name, description=description, path=file,
                            text=text)
         except StudyError as exc:
             raise _at_point(exc, values, sweep) from None
-        first = first or point
+        if first is None:
+            first = point
     assert first is not None
     return replace(first, sweep=sweep)
 
 
-def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, **study: Any) -> Study:
+def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: str,
+           description: str, path: str, text: str) -> Study:
     """The study of one grid point: the tables with the swept ``values`` filled in."""
 
     def table(name: str, *, required: bool = True) -> _Table:
@@ -687,8 +689,9 @@ def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, **study: An
         weight_init=mc.number("weight_init", minimum=0.0, example="0.05"),
     )
     architectures = _architectures(top, controller, plant.n)
-    return Study(plant=plant, simulation=simulation, cost=cost, monte_carlo=monte_carlo,
-                 architectures=architectures, path=study.pop("file"), **study)
+    return Study(name=name, description=description, plant=plant, simulation=simulation,
+                 cost=cost, monte_carlo=monte_carlo, architectures=architectures, path=path,
+                 text=text)
 
 
 def _at_point(exc: StudyError, values: Mapping[str, Any], sweep: Sweep) -> StudyError:
