@@ -25,11 +25,13 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
-# The paper's studies in full (10,000 seeds per architecture) and the robustness study (20
-# plant draws x 1,000 seeds), then their reports, Table I last. A second call reuses every
+# The paper's studies in full (10,000 seeds per architecture), the sigma_e sweep (sensitivity:
+# 7 gains x 10 plant draws x 200 seeds; its report is still to come) and the robustness study
+# (20 plant draws x 1,000 seeds), then their reports, Table I last. A second call reuses every
 # stored run (mc run only runs what is missing) and only re-reports.
 reproduce: $(STAMP)
 	$(BIN)/mc run studies/paper-table1.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/sensitivity.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/paper-emod.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/robustness.toml --jobs $(JOBS)
 	$(MAKE) --no-print-directory report
