@@ -10,9 +10,14 @@ access to the results folder.
 - ``loky`` (default): local worker processes, reused from batch to batch.
 - ``dask``: joblib's Dask backend on a ``distributed.Client``, connected to a running
   scheduler (``--scheduler tcp://host:8786``) or to a ``distributed.LocalCluster`` of worker
-  *processes*, one thread each, started for the run.
-- ``ray``: Ray's joblib backend (``ray.util.joblib.register_ray``), on a running cluster
-  (``--ray-address``) or on a local Ray instance started for the run.
+  *processes*, one thread each, started for the run. A subclass lets a batch that the
+  scheduler gave up on (``KilledWorker``) end the run instead of hanging it.
+- ``ray``: Ray's joblib backend (``ray.util.joblib``), on a running cluster
+  (``--ray-address``) or on a local Ray instance started for the run; a subclass allows the
+  runner's ``return_as="generator_unordered"``.
+
+With one worker (``jobs = 1``, or a cluster of one thread) joblib runs the batches in the
+driver, whatever the backend.
 
 Every worker process is a long-lived Python process that loads the compiled kernels (from
 Numba's cache) the first time it runs a batch and reuses them for every later batch. The
@@ -179,10 +184,12 @@ def _dask(jobs: int | None, scheduler: str | None) -> Iterator[Workers]:
         else:
             client = distributed.Client(scheduler, set_as_default=False)
             where = f"the Dask scheduler at {scheduler}"
-    except (OSError, ValueError) as exc:  # unreachable or malformed address
+    except (OSError, ValueError) as exc:  # unreachable or malformed address, no free port
         if cluster is not None:
             cluster.close()
-        raise BackendError(f"--scheduler {scheduler}: cannot connect: {exc}") from exc
+        what = "cannot start a local Dask cluster" if scheduler is None else \
+            f"--scheduler {scheduler}: cannot connect"
+        raise BackendError(f"{what}: {exc}") from exc
     try:
         try:
             client.wait_for_workers(1, timeout=WAIT_FOR_WORKERS_S)
@@ -192,7 +199,7 @@ def _dask(jobs: int | None, scheduler: str | None) -> Iterator[Workers]:
         count = sum(client.ncores().values())
         with joblib.parallel_config(backend=LostWorkerAwareDaskBackend(client=client)):
             yield Workers(count, f"{count} worker threads of {where}",
-                          (distributed.KilledWorker, TerminatedWorkerError))
+                          (distributed.KilledWorker,))
     finally:
         client.close()
         if cluster is not None:
@@ -230,7 +237,7 @@ def _ray(jobs: int | None, address: str | None) -> Iterator[Workers]:
     except (ConnectionError, ValueError) as exc:
         raise BackendError(f"--ray-address {address}: cannot connect: {exc}") from exc
     finally:  # ray.init sets a SIGTERM handler that exits at once; keep the caller's
-        if threading.current_thread() is threading.main_thread():
+        if sigterm is not None and threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGTERM, sigterm)
     # Ray's pool logs a warning for joblib's (unused) multiprocessing context argument.
     logging.getLogger("ray.util.multiprocessing.pool").setLevel(logging.ERROR)
@@ -238,7 +245,7 @@ def _ray(jobs: int | None, address: str | None) -> Iterator[Workers]:
         count = jobs or int(ray.cluster_resources().get("CPU", 1))
         with joblib.parallel_config(backend=GeneratorRayBackend()):
             yield Workers(count, f"{count} workers of {where}",
-                          (RayActorError, WorkerCrashedError, TerminatedWorkerError))
+                          (RayActorError, WorkerCrashedError))
     finally:
         ray.shutdown()
 
