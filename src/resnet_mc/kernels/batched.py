@@ -175,6 +175,23 @@ def _backprop_update_matrix(theta, off, fi, fo, sig, hs0, dec0, acc, tt0, gradie
 
 
 @jit
+def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, lanes):
+    """Put run ``run`` (its initial weights and state, zero sums) into lane ``s``.
+
+    ``run = -1`` leaves the lane idle, with zero weights: it keeps stepping with the others
+    (the loops run over all lanes) but is never written out.
+    """
+    lane_run[s] = run
+    lane_step[s] = 0
+    for c in range(5):
+        sums[c * lanes + s] = 0.0
+    for j in range(x0.shape[0]):
+        x[j * lanes + s] = x0[j]
+    for k in range(theta0.shape[1]):
+        theta[k * lanes + s] = theta0[run, k] if run >= 0 else 0.0
+
+
+@jit
 def reference_table(omega, dt, n_steps):
     """x_d(t_i) and ẋ_d(t_i) for i = 0 … n_steps, shape (n_steps + 1, n) each.
 
@@ -261,18 +278,12 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
         step = dt * gamma
         for s in range(L):
             sig[DEC0 * L + s] = 1.0
-        next_run = 0
-        live = 0
         # ---- fill the lanes ----
         for s in range(L):
-            if next_run < n_runs:
-                lane_run[s] = next_run
-                for k in range(n_weights):
-                    theta[k * L + s] = theta0[next_run, k]
-                next_run += 1
-                live += 1
-            for j in range(N):
-                x[j * L + s] = x0[j]
+            _start_lane(s, s if s < n_runs else -1, theta0, x0, theta, x, sums, lane_step,
+                        lane_run, L)
+        next_run = min(L, n_runs)
+        live = next_run
         while live > 0:
             # ---- reference, tracking error ----
             for s in range(L):
@@ -427,20 +438,12 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
                 if done:
                     if lane_run[s] >= 0:
                         live -= 1
-                    lane_step[s] = 0
-                    for c in range(5):
-                        sums[c * L + s] = 0.0
-                    for j in range(N):
-                        x[j * L + s] = x0[j]
                     if next_run < n_runs:
-                        lane_run[s] = next_run
-                        for k in range(n_weights):
-                            theta[k * L + s] = theta0[next_run, k]
+                        _start_lane(s, next_run, theta0, x0, theta, x, sums, lane_step,
+                                    lane_run, L)
                         next_run += 1
                         live += 1
                     else:
-                        lane_run[s] = -1
-                        for k in range(n_weights):
-                            theta[k * L + s] = 0.0
+                        _start_lane(s, -1, theta0, x0, theta, x, sums, lane_step, lane_run, L)
 
     return batch_kernel
