@@ -208,11 +208,12 @@ def test_report_over_plants_with_diverged_architectures(plants):
     assert "over 3 plant draws" in done.stdout
 
 
-def test_swept_study_is_refused_not_mixed(smoke, tmp_path):
+def test_trace_refuses_a_swept_study(smoke, tmp_path):
+    """mc trace re-simulates one grid point only from a study without a sweep (mc report
+    reports a sweep: test_sensitivity.py)."""
     study_file, results, _ = smoke
     swept = tmp_path / "swept.toml"
     text = study_file.read_text().replace('name = "smoke"', 'name = "swept"')
     swept.write_text(text.replace("sigma_e = 2.0\n", "") + "\n[sweep]\nsigma_e = [2.0, 4.0]\n")
-    for command in (["report", swept], ["trace", swept, "--arch", "resnet", "--seed", "0"]):
-        done = invoke(*command, "--results", results)
-        assert done.returncode == 2 and "sweeps sigma_e" in done.stderr, done.stderr
+    done = invoke("trace", swept, "--arch", "resnet", "--seed", "0", "--results", results)
+    assert done.returncode == 2 and "sweeps sigma_e" in done.stderr, done.stderr

@@ -190,7 +190,8 @@ def report(
              "as the paper does, from the reference data, e.g. paper-table1 for paper-emod)."
     )] = None,
 ) -> None:
-    """Table I, distributions, figures and index.md from the stored runs of a study."""
+    """Table I, distributions, figures and index.md from the stored runs of a study; for a
+    swept study, the sensitivity report (per grid point and plant draw)."""
     study = _load(study_file)
     try:
         with err.status("report", spinner="dots") as spinner:

@@ -4,7 +4,9 @@
 (:mod:`~resnet_mc.pipeline.tables`), re-simulates the runs the figures show with recording
 on (:mod:`~resnet_mc.pipeline.trace`), checking that each reproduces its stored J, draws the
 figures (:mod:`~resnet_mc.pipeline.figures`) and writes everything, with an ``index.md``
-that links it all, into ``<results>/<study>/report/``.
+that links it all, into ``<results>/<study>/report/``. A study with a ``[sweep]`` gets the
+sensitivity report instead (:mod:`~resnet_mc.pipeline.sensitivity`): the same statistics
+per grid point and plant draw, and figures against each swept setting.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from rich import box
 from rich.table import Table
 
 from resnet_mc.kernels import Trace
-from resnet_mc.pipeline import figures, storage, trace
+from resnet_mc.pipeline import figures, sensitivity, storage, trace
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Architecture, Study, StudyError, load_study, parse_study
 from resnet_mc.pipeline.tables import (
@@ -40,6 +42,7 @@ from resnet_mc.pipeline.tables import (
     improvements,
     labels,
     load_reference,
+    paper_claim,
     plant_keys,
     read_frame,
     robustness,
@@ -135,6 +138,9 @@ class Report:
     notes: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     robustness: tuple[pd.DataFrame, pd.DataFrame] | None = None
+    #: A swept study's (table, improvement spread, divergence spread); see
+    #: :mod:`~resnet_mc.pipeline.sensitivity`.
+    sensitivity: tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame] | None = None
 
     @property
     def index(self) -> Path:
@@ -202,12 +208,6 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
         ``weights_from`` that is not stored or does not fit.
     """
     say = status or (lambda line: None)
-    swept = study.grid_columns
-    if swept:
-        raise ReportError(f"{study.path or study.name} sweeps {', '.join(swept)}: mc report "
-                          "does not report a study with a [sweep] yet (Table I would mix its "
-                          "grid points); read its Parquet rows, which have a column per swept "
-                          "setting (see the README's pandas and DuckDB examples)")
     results = ResultsDir.of(results_root, study.name)
     try:
         storage.check_study(results, study)
@@ -217,6 +217,12 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
     if frame.empty:
         raise ReportError(f"no runs of {study.name} are stored in {results.runs}; run them "
                           f"first: mc run {study.path or study.name}")
+    if study.grid_columns:
+        if weights_from is not None:
+            raise ReportError(f"--weights-from: {study.path or study.name} sweeps "
+                              f"{', '.join(study.grid_columns)}; its report (sensitivity) "
+                              "re-runs no other study's weights")
+        return _sensitivity_report(study, results, frame, say)
     reference = load_reference(study.name)
     folder = results.root / "report"
     folder.mkdir(parents=True, exist_ok=True)
@@ -568,6 +574,320 @@ def _md_table_only(report: Report) -> str:
 
 
 # ------------------------------------------------------------------------------------------
+# a swept study: the sensitivity report
+# ------------------------------------------------------------------------------------------
+
+
+def _sensitivity_report(study: Study, results: ResultsDir, frame: pd.DataFrame,
+                        say: Callable[[str], None]) -> Report:
+    """The report of a study with a ``[sweep]``: sensitivity.md / .csv, the spread over
+    plant draws, figures against each swept setting, the re-simulation checks, index.md.
+
+    The paper's claim (its decrease of the norms, ResNet vs the fully-connected DNN) is
+    what a sweep tests, so it is quoted whatever the study's name.
+    """
+    reference = replace(load_reference(study.name), improvement=paper_claim())
+    folder = results.root / "report"
+    folder.mkdir(parents=True, exist_ok=True)
+    say("tables per grid point")
+    table = sensitivity.sensitivity_table(study, frame, reference)
+    spread = sensitivity.improvement_spread(study, table, reference)
+    divergence = sensitivity.divergence_spread(study, table)
+    lines = sensitivity.claim_lines(study, spread, divergence, reference)
+    report = Report(study, folder, [], lines, notes=_sweep_coverage_notes(study, table),
+                    sensitivity=(table, spread, divergence))
+
+    say("re-simulating the best ResNet run of each grid point")
+    resnet = _resnet_of(study)
+    if resnet is not None:
+        for point in study.grid_points():
+            mine = table[(table["architecture"] == resnet.name)
+                         & table["best_seed"].notna().to_numpy()]
+            for key, value in point.values:
+                mine = mine[mine[key] == value]
+            if not len(mine):
+                continue
+            rec = mine.iloc[0]  # its first plant draw with a finished run
+            plant = None if pd.isna(rec["plant_seed"]) else int(rec["plant_seed"])
+            seed = int(rec["best_seed"])
+            tr = trace.resimulate(point.study, resnet.name, seed, plant, weights=0)
+            report.checks.append(Check(f"{point.label}: {_what(resnet.name, seed, plant)}",
+                                       float(rec["best_cost"]), float(tr.metrics.cost[0])))
+
+    say("writing tables")
+    files = report.files
+    (folder / "sensitivity.md").write_text(
+        sensitivity.sensitivity_markdown(study, table, spread, divergence, lines),
+        encoding="utf-8")
+    files += [folder / "sensitivity.md", write_csv(table, folder / "sensitivity.csv"),
+              write_csv(spread, folder / "sensitivity_spread.csv"),
+              write_csv(divergence, folder / "sensitivity_divergence.csv")]
+    say("drawing the figures")
+    figure_list = _sensitivity_figures(study, spread, divergence, reference, folder)
+    files += [p for _, _, paths in figure_list for p in paths]
+    report.index.write_text(_sensitivity_index(report, figure_list, frame, spread),
+                            encoding="utf-8")
+    files.append(report.index)
+    return report
+
+
+def _sweep_coverage_notes(study: Study, table: pd.DataFrame) -> list[str]:
+    expected = len(study.monte_carlo.seed_range()) * len(study.plant.plant_seeds())
+    points = study.grid_points()
+    per_point = table.groupby([*study.grid_columns, "architecture"], sort=False)["runs"].sum()
+    short = [(p, a.name, int(per_point.get((*p.as_dict().values(), a.name), 0)))
+             for p in points for a in study.architectures]
+    counts = {n for _, _, n in short}
+    short = [(p, name, n) for p, name, n in short if n < expected]
+    if not short:
+        return []
+    if len(counts) == 1:
+        return [f"Partial study: {short[0][2]} of {expected} runs per grid point and "
+                "architecture are stored; this report is of those (mc run completes the "
+                "study)."]
+    shown = "; ".join(f"{sensitivity.point_text(p)}, {name}: {n} of {expected}"
+                      for p, name, n in short[:8])
+    more = f" and {len(short) - 8} more" if len(short) > 8 else ""
+    return [f"Partial study: runs stored per grid point and architecture: {shown}{more}; this "
+            "report is of those (mc run completes the study)."]
+
+
+def _sweep_slices(study: Study) -> list[tuple[str, list, list, str]]:
+    """Per swept key and combination of the other swept keys' values: (key, its values in
+    increasing order, the grid points at them, the combination's label ('' if none))."""
+    slices = []
+    points = study.grid_points()
+    for key in study.grid_columns:
+        others = [k for k in study.grid_columns if k != key]
+        combos = list(dict.fromkeys(tuple((k, p.as_dict()[k]) for k in others)
+                                    for p in points))
+        for combo in combos:
+            at = [p for p in points if all(p.as_dict()[k] == v for k, v in combo)]
+            at.sort(key=lambda p: _sort_key(p.as_dict()[key]))
+            label = ", ".join(f"{sensitivity.symbol(k)} = {sensitivity.show(v)}"
+                              for k, v in combo)
+            slices.append((key, [p.as_dict()[key] for p in at], at, label))
+    return slices
+
+
+def _sort_key(value) -> tuple:
+    return (0, float(value), "") if isinstance(value, int | float) else (1, 0.0, str(value))
+
+
+def _stem(kind: str, key: str, label: str) -> str:
+    suffix = "".join(c if c.isalnum() or c in "._=" else "-" for c in
+                     label.replace(" = ", "=").replace(", ", "-"))
+    for greek, latin in (("σ", "sigma"), ("γ", "gamma"), ("θ", "theta")):
+        suffix = suffix.replace(greek, latin)
+    return f"sensitivity-{kind}-{key}" + (f"-{suffix}" if suffix else "")
+
+
+def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.DataFrame,
+                         reference: Reference, folder: Path
+                         ) -> list[tuple[str, str, list[Path]]]:
+    """The improvement and the divergence against each swept setting."""
+    made: list[tuple[str, str, list[Path]]] = []
+    names = labels(study)
+    styles = _styles(study)
+    pair = sensitivity.versus(study)
+    n_plants = len(study.plant.plant_seeds())
+    low, high = (f"p{b}_pct" for b in sensitivity.BAND)
+    band = f"{sensitivity.BAND[0]}–{sensitivity.BAND[1]} %"
+    for key, values, points, label in _sweep_slices(study):
+        numeric = all(isinstance(v, int | float) for v in values)
+        x = [float(v) for v in values] if numeric else list(range(len(values)))
+        ticks = None if numeric else [str(v) for v in values]
+        sym = sensitivity.symbol(key)
+        at = f" at {label}" if label else ""
+        paper = reference.settings.get(key)
+        mark = ((paper, f"the paper's {sym} = {paper:g}")
+                if numeric and paper is not None and min(x) <= paper <= max(x) else None)
+        index = [p.index for p in points]
+
+        def series(frame: pd.DataFrame, column: str, idx: list[int] = index) -> list[float]:
+            by = frame.set_index("point")[column]
+            return [float(by.get(i, math.nan)) for i in idx]
+
+        def decrease(frame: pd.DataFrame, column: str) -> list[float]:
+            """A decrease over plant draws, where both finished on at least half of them
+            (a median of fewer would stand for the plant draws that were not compared)."""
+            enough = [2 * c >= n_plants for c in series(frame, "plants_compared")]
+            return [v if ok else math.nan
+                    for v, ok in zip(series(frame, column), enough, strict=True)]
+
+        if pair is not None:
+            resnet, others = pair
+            dense = next((o for o in others
+                          if study.architecture(o).kind == "fully-connected"), None)
+            panels = []
+            notes = None
+            for metric in sensitivity.METRICS:
+                lines = []
+                for other in others:
+                    sel = spread[(spread["versus"] == other) & (spread["metric"] == metric)]
+                    best = sel[sel["statistic"] == "best"]
+                    median = sel[sel["statistic"] == "median"]
+                    if other == dense:
+                        lines.append(figures.SweepLine(
+                            f"vs {names[other]}, best-J (median, {band})", styles[other],
+                            decrease(best, "median_pct"), decrease(best, low),
+                            decrease(best, high), linestyle="-"))
+                        lines.append(figures.SweepLine(
+                            f"vs {names[other]}, median runs (median, {band})",
+                            styles[other], decrease(median, "median_pct"),
+                            decrease(median, low), decrease(median, high), open_markers=True,
+                            linestyle=(0, (1, 1.5))))
+                        notes = [f"{int(c)}/{n_plants}"
+                                 for c in series(best, "plants_compared")]
+                    else:
+                        lines.append(figures.SweepLine(
+                            f"vs {names[other]}, best-J (median)", styles[other],
+                            decrease(best, "median_pct")))
+                hlines = [(0.0, "_zero", figures.Style("#000000", "-"))]
+                claim = reference.improvement.get(metric)
+                if claim is not None and dense is not None:
+                    hlines.append((claim, "the paper's decrease (one plant draw)",
+                                   figures.Style("#555555", "--")))
+                panels.append(figures.SweepPanel(
+                    "decrease, %", lines, hlines,
+                    title=f"{sensitivity.METRIC_NAMES[metric]}: the ResNet's decrease"))
+            stem = _stem("improvement", key, label)
+            made.append((stem,
+                         f"Decrease of ‖e_rms‖ and ‖f̃_rms‖ from each network to the ResNet "
+                         f"against {sym}{at}: for each grid point the median over the plant "
+                         f"draws where both runs compared finished, and (fully-connected) the "
+                         f"{band} band over them, drawn where those are at least half the "
+                         "plant draws (sensitivity.md has every one); filled markers: the "
+                         "best-J runs, open: the "
+                         "median runs; dashed: the paper's decrease (its one plant draw). "
+                         "Under each value: the plant draws where both the ResNet and the "
+                         "fully-connected DNN finished a run, of all (on the others one of "
+                         "them diverged in every run; see the divergence figure).",
+                         figures.save(figures.sweep_figure(
+                             x, sym if notes is None else f"{sym} (under it: plant draws "
+                                                          "compared)", panels,
+                             f"ResNet's decrease of the norms vs {sym}{at}", mark=mark,
+                             ticklabels=ticks, ticknotes=notes), folder, stem)))
+        runs_lines, plant_lines = [], []
+        for arch in study.architectures:
+            sel = divergence[divergence["architecture"] == arch.name]
+            pct = [100 * v for v in series(sel, "diverged_share")]
+            runs_lines.append(figures.SweepLine(
+                names[arch.name], styles[arch.name], pct,
+                [100 * v for v in series(sel, "plant_share_p" + str(sensitivity.BAND[0]))],
+                [100 * v for v in series(sel, "plant_share_p" + str(sensitivity.BAND[1]))],
+                whiskers=True))
+            plant_lines.append(figures.SweepLine(
+                names[arch.name], styles[arch.name],
+                [100 * v for v in series(sel, "share_plants_all_diverged")]))
+        stem = _stem("diverged", key, label)
+        made.append((stem,
+                     f"Divergence against {sym}{at}: above, the share of each architecture's "
+                     f"runs that diverged (all plant draws together; whiskers: {band} of the "
+                     "share on each plant draw, the curves set slightly apart); below, the "
+                     "share of plant draws on which every run diverged.",
+                     figures.save(figures.sweep_figure(
+                         x, sym, [figures.SweepPanel("runs, %", runs_lines, ylim=(-3, 103),
+                                                     title="runs diverged"),
+                                  figures.SweepPanel("plant draws, %", plant_lines,
+                                                     ylim=(-3, 103),
+                                                     title="plant draws on which every run "
+                                                           "diverged")],
+                         f"Divergence vs {sym}{at}", mark=mark, ticklabels=ticks),
+                         folder, stem)))
+    return made
+
+
+def _sensitivity_index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
+                       frame: pd.DataFrame, spread: pd.DataFrame) -> str:
+    study = report.study
+    versions = sorted(set(frame["version"]))
+    created = pd.to_datetime(frame["created_at"])
+    grid = "; ".join(f"{sensitivity.symbol(k)} ∈ {{"
+                     f"{', '.join(sensitivity.show(v) for v in study.sweep.values(k))}}}"
+                     for k in study.grid_columns)
+    text = [f"# Report: {study.name}", "", study.description or "", "",
+            f"- study hash `{study.hash}`, a sweep of {len(study.grid_points())} grid points "
+            f"({grid}) × {len(study.plant.plant_seeds())} plant draws × "
+            f"{len(study.monte_carlo.seed_range())} seeds × {len(study.architectures)} "
+            f"architectures; {len(frame)} runs stored "
+            f"({int((frame['status'] != 'ok').sum())} diverged), written "
+            f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC",
+            f"- runs made by resnet-mc {', '.join(versions)}",
+            f"- report made by resnet-mc {storage.package_version()} on "
+            f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC", ""]
+    if report.notes:
+        text += ["**Notes**", ""] + [f"- {n}" for n in report.notes] + [""]
+    text += ["## Tables", "",
+             "- [Sensitivity](sensitivity.md) ([CSV](sensitivity.csv)): per grid point, plant "
+             "draw and architecture: runs, diverged share, best-J and median ‖e_rms‖ and "
+             "‖f̃_rms‖, the ResNet's decrease from each other network's",
+             "- [Over plant draws](sensitivity_spread.csv): per grid point, the spread of the "
+             "decrease over the plant draws; [divergence](sensitivity_divergence.csv) per grid "
+             "point and architecture", "",
+             "## What the sweep shows about the paper's claim", ""]
+    text += [f"- {line}" for line in report.comparison] + ["", f"_{sensitivity.BEST_OF_N}_", ""]
+    pair = sensitivity.versus(study)
+    dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
+    if pair is not None and dense is not None:
+        rows = spread[(spread["versus"] == dense) & (spread["metric"] == "e_rms")]
+        text += ["## ResNet vs the fully-connected DNN, ‖e_rms‖, over plant draws", "",
+                 sensitivity.spread_markdown(study, rows, dense), ""]
+    text += ["## Figures", ""]
+    for stem, caption, _paths in figure_list:
+        text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", "",
+                 f"[PNG]({stem}.png) · [PDF]({stem}.pdf)", ""]
+    text += ["## Checks", "",
+             "The ResNet's best-J run of each grid point (on its first plant draw with a "
+             "finished run) was re-simulated from its seeds; its J must equal the stored one "
+             f"(relative difference ≤ {trace.COST_RTOL:g}).", ""]
+    text += [f"- {c.what}: stored {c.quantity} {c.stored!r}, re-simulated {c.resimulated!r}: "
+             + ("same" if c.relative_difference == 0 else
+                f"relative difference {c.relative_difference:.2e}")
+             + ("" if c.passed else " **MISMATCH**") for c in report.checks] + [""]
+    text += ["The paper's numbers come from `resnet_mc/data/paper_reference.toml`.", "",
+             "## Study settings", "", f"From `{study.path}`:", "", "```toml",
+             study.text.rstrip(), "```", ""]
+    return "\n".join(text)
+
+
+def _rich_sensitivity(report: Report) -> Table:
+    """The ResNet vs the fully-connected DNN per grid point, for the terminal."""
+    study = report.study
+    _, spread, divergence = report.sensitivity
+    keys = list(study.grid_columns)
+    dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
+    n = len(study.plant.plant_seeds())
+    rows = spread[(spread["versus"] == dense) & (spread["metric"] == "e_rms")
+                  & (spread["statistic"] == "best")] if dense is not None else spread.iloc[:0]
+    if not len(rows):
+        table = Table(title=f"{study.name}: runs diverged per grid point (sensitivity.md)")
+        for column in [*map(sensitivity.symbol, keys), "architecture", "diverged"]:
+            table.add_column(column)
+        for rec in divergence.to_dict("records"):
+            table.add_row(*[sensitivity.show(rec[k]) for k in keys], rec["label"],
+                          f"{100 * rec['diverged_share']:.1f} %")
+        return table
+    table = Table(title=f"{study.name}: ResNet vs fully-connected, best-J ‖e_rms‖, over {n} "
+                        "plant draws per grid point (all in sensitivity.md)",
+                  box=box.SIMPLE_HEAD)
+    lo, hi = sensitivity.BAND
+    for column in [*map(sensitivity.symbol, keys), "FC all diverged", "both finished",
+                   "ResNet lower", "median decrease", f"p{lo}", f"p{hi}", "advantage"]:
+        table.add_column(column, justify="right")
+    for rec in rows.to_dict("records"):
+        fc = divergence[(divergence["point"] == rec["point"])
+                        & (divergence["architecture"] == dense)].iloc[0]
+        table.add_row(*[sensitivity.show(rec[k]) for k in keys],
+                      f"{fc['plants_all_diverged']}/{n}", str(rec["plants_compared"]),
+                      str(rec["plants_resnet_lower"]),
+                      *[fmt(rec[c], 1) + (" %" if math.isfinite(rec[c]) else "")
+                        for c in ("median_pct", f"p{lo}_pct", f"p{hi}_pct")],
+                      f"{rec['plants_advantage']}/{rec['plants']}")
+    return table
+
+
+# ------------------------------------------------------------------------------------------
 # the terminal
 # ------------------------------------------------------------------------------------------
 
@@ -575,6 +895,8 @@ def _md_table_only(report: Report) -> str:
 def rich_table1(report: Report) -> Table:
     """Table I for the terminal (the across-plants table for a study over many plants)."""
     study = report.study
+    if report.sensitivity is not None:
+        return _rich_sensitivity(report)
     if report.robustness is not None:
         archs, _ = report.robustness
         table = Table(title=f"{study.name}: over {len(study.plant.plant_seeds())} plant draws "
