@@ -26,9 +26,9 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
 # The paper's studies in full (10,000 seeds per architecture), the sigma_e sweep (sensitivity:
-# 7 gains x 10 plant draws x 200 seeds; its report is still to come) and the robustness study
-# (20 plant draws x 1,000 seeds), then their reports, Table I last. A second call reuses every
-# stored run (mc run only runs what is missing) and only re-reports.
+# 7 gains x 10 plant draws x 200 seeds) and the robustness study (20 plant draws x 1,000
+# seeds), then their reports (the sweep's: sensitivity.md), Table I last. A second call
+# reuses every stored run (mc run only runs what is missing) and only re-reports.
 reproduce: $(STAMP)
 	$(BIN)/mc run studies/paper-table1.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/sensitivity.toml --jobs $(JOBS)
@@ -40,6 +40,7 @@ reproduce: $(STAMP)
 report: $(STAMP)
 	$(BIN)/mc report studies/robustness.toml
 	$(BIN)/mc report studies/paper-emod.toml
+	$(BIN)/mc report studies/sensitivity.toml
 	$(BIN)/mc report studies/paper-table1.toml
 
 # Kernel and pipeline benchmarks (a few minutes; not part of `make test`): prints the tables
