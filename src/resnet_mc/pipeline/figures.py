@@ -406,6 +406,8 @@ def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], 
                 names = [f"{name}\n{note}" for name, note in zip(names, ticknotes, strict=True)]
             bottom.set_xticks(xs, names)
             bottom.minorticks_off()
+            if ticklabels is not None:  # categories: room for the first and last label
+                bottom.set_xlim(xs.min() - 0.5, xs.max() + 0.5)
         bottom.set_xlabel(xlabel)
         handles, labels = [], []
         for ax in axes[:, 0]:
