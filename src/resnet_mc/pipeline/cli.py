@@ -4,6 +4,7 @@ Errors a user can cause (a bad study file, a bad option, a results folder that b
 another version of the study) print one message and exit with status 2, writing nothing.
 An interrupted run (Ctrl-C, SIGTERM) keeps every finished batch and exits with status 130.
 A run stopped by a worker process lost under a batch keeps every finished batch and exits 1.
+A report whose re-simulated runs do not reproduce the stored J is written but exits with 1.
 """
 
 from __future__ import annotations
