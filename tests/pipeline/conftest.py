@@ -51,8 +51,10 @@ name = "none"
 kind = "none"
 """
 
-#: Long enough to be interrupted: the paper's ResNet over 5 s, run in batches of 2 seeds
-#: (about 0.2 s each, a dozen of them); `none` diverges at these gains, quickly.
+#: Long enough to be interrupted: the paper's ResNet over 20 s, run in batches of 2 seeds
+#: (a dozen of them, each a full pass of the batched kernel's lanes, ≈ 0.4 s on a quiet
+#: core); `none` diverges at these gains, quickly. At 5 s the whole run could end before a
+#: signal sent after the second batch file was handled.
 SLOW_STUDY = """\
 name = "slow"
 
@@ -61,7 +63,7 @@ seed = 0
 n = 10
 
 [simulation]
-t_final = 5.0
+t_final = 20.0
 dt = 1e-3
 
 [controller]
