@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import shutil
 import subprocess
 import sys
@@ -106,9 +107,19 @@ def run_mc(*args: str | Path, cwd: Path | None = None,
 
 
 def start_mc(*args: str | Path) -> subprocess.Popen[str]:
-    """Start ``mc ARGS`` in the background (for interruption tests)."""
+    """Start ``mc ARGS`` in the background (for interruption tests).
+
+    SIGINT is reset to its default in the child: a test suite started as a background job
+    (``cmd &``) inherits SIGINT ignored, and so would mc, which then could not be
+    interrupted the way a user at a terminal interrupts it.
+    """
     return subprocess.Popen([*mc_command(), *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=_env())
+                            stderr=subprocess.PIPE, text=True, env=_env(),
+                            preexec_fn=_default_sigint)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _env() -> dict[str, str]:
