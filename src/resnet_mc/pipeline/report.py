@@ -556,10 +556,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
              "Each figure's run was re-simulated with recording on from its seeds; its J (for a "
              "diverged run: its time of divergence) must equal the stored one (relative "
              f"difference ≤ {trace.COST_RTOL:g}).", ""]
-    text += [f"- {c.what}: stored {c.quantity} {c.stored!r}, re-simulated {c.resimulated!r}: "
-             + ("same" if c.relative_difference == 0 else
-                f"relative difference {c.relative_difference:.2e}")
-             + ("" if c.passed else " **MISMATCH**") for c in report.checks] + [""]
+    text += _check_lines(report.checks)
     if not reference.empty:
         text += [f"The paper's numbers come from `resnet_mc/data/paper_reference.toml` "
                  f"({reference.source}).", ""]
@@ -841,10 +838,7 @@ def _sensitivity_index(report: Report, figure_list: Sequence[tuple[str, str, lis
              "The ResNet's best-J run of each grid point (on its first plant draw with a "
              "finished run) was re-simulated from its seeds; its J must equal the stored one "
              f"(relative difference ≤ {trace.COST_RTOL:g}).", ""]
-    text += [f"- {c.what}: stored {c.quantity} {c.stored!r}, re-simulated {c.resimulated!r}: "
-             + ("same" if c.relative_difference == 0 else
-                f"relative difference {c.relative_difference:.2e}")
-             + ("" if c.passed else " **MISMATCH**") for c in report.checks] + [""]
+    text += _check_lines(report.checks)
     text += ["The paper's numbers come from `resnet_mc/data/paper_reference.toml`.", "",
              "## Study settings", "", f"From `{study.path}`:", "", "```toml",
              study.text.rstrip(), "```", ""]
@@ -939,3 +933,11 @@ def rich_table1(report: Report) -> Table:
                                                        for m in PAPER_METRICS], "",
                           style="dim")
     return table
+
+
+def _check_lines(checks: list[Check]) -> list[str]:
+    """One markdown bullet per re-simulation check (stored vs re-simulated), then a blank."""
+    return [f"- {c.what}: stored {c.quantity} {c.stored!r}, re-simulated {c.resimulated!r}: "
+            + ("same" if c.relative_difference == 0 else
+               f"relative difference {c.relative_difference:.2e}")
+            + ("" if c.passed else " **MISMATCH**") for c in checks] + [""]
