@@ -10,8 +10,9 @@ and batched alike — uses them, so both kernels stay bit-identical.
 
 Methods (classic Cody–Waite range reduction, Taylor polynomials on the reduced range):
 
-- expm1 / exp on x ≤ 0: x = k·ln2 + r, |r| ≤ ln2/2, expm1(r) by its Taylor series to r¹³
-  (truncation < 2e-17 relative), 2^k built from its bits (no table: a data-dependent load
+- expm1 / exp on x ≤ 0: x = k·ln2 + r, |r| ≤ ln2/2, expm1(r) = r + r·c/(2 − c) with
+  fdlibm's degree-5 Remez polynomial in r² for c (error < 2⁻⁵⁹; it replaced a Taylor series
+  to r¹³ that cost 30 % more), 2^k built from its bits (no table: a data-dependent load
   would stop LLVM from vectorizing the loops around it); expm1(x) = 2^k·expm1(r) + (2^k − 1).
   Below x = −708 (where e^x leaves the normal range) exp returns 0 and expm1 returns −1.
 - tanh(x) = −expm1(−2|x|) / (2 + expm1(−2|x|)) with the sign of x: no cancellation anywhere.
@@ -48,19 +49,13 @@ def _float64_from_bits(typingctx, bits):
 _INV_LN2 = 1.4426950408889634
 _LN2_HI = 0.6931471806019545  # ln 2 rounded to 32 significant bits: k·_LN2_HI is exact
 _LN2_LO = -4.2009150726810846e-11
-# 1/k! for k = 2 … 13
-_E2 = 0.5
-_E3 = 0.16666666666666666
-_E4 = 0.041666666666666664
-_E5 = 0.008333333333333333
-_E6 = 0.001388888888888889
-_E7 = 0.0001984126984126984
-_E8 = 2.48015873015873e-05
-_E9 = 2.7557319223985893e-06
-_E10 = 2.755731922398589e-07
-_E11 = 2.505210838544172e-08
-_E12 = 2.08767569878681e-09
-_E13 = 1.6059043836821613e-10
+# Remez coefficients of R(r²) = r·(e^r + 1)/(e^r − 1) = 2 + P1 r² + … + P5 r¹⁰ on
+# |r| ≤ ln2/2, error below 2⁻⁵⁹ (fdlibm / FreeBSD msun e_exp.c)
+_P1 = 1.66666666666666019037e-01
+_P2 = -2.77777777770155933842e-03
+_P3 = 6.61375632143793436117e-05
+_P4 = -1.65339022054652515390e-06
+_P5 = 4.13813679705723846039e-08
 
 _TWO_OVER_PI = 0.6366197723675814
 _PIO2_1 = 1.5707963267341256  # π/2 in three parts of 33, 33 and 53 bits
@@ -87,23 +82,22 @@ _C16 = 4.779477332387385e-14
 
 @jit
 def _reduce_exp(x):
-    """x (≤ 0) = k·ln2 + r: returns (2^k, expm1(r)); x is clamped to −708 first."""
+    """x (≤ 0) = k·ln2 + r: returns (2^k, expm1(r)); x is clamped to −708 first.
+
+    expm1(r) = r + r·c/(2 − c) with c = r − r²·(P1 + … + P5 r⁸), fdlibm's form: one short
+    polynomial and a division instead of a long Taylor series.
+    """
     x = max(x, _EXP_FLOOR)
     kf = math.floor(x * _INV_LN2 + 0.5)  # -1021 ≤ k ≤ 0: 2^k is a normal number
     r = (x - kf * _LN2_HI) - kf * _LN2_LO
-    p = _E13
-    p = p * r + _E12
-    p = p * r + _E11
-    p = p * r + _E10
-    p = p * r + _E9
-    p = p * r + _E8
-    p = p * r + _E7
-    p = p * r + _E6
-    p = p * r + _E5
-    p = p * r + _E4
-    p = p * r + _E3
-    p = p * r + _E2
-    return _float64_from_bits((int(kf) + 1023) << 52), r + r * r * p
+    z = r * r
+    p = _P5
+    p = p * z + _P4
+    p = p * z + _P3
+    p = p * z + _P2
+    p = p * z + _P1
+    c = r - z * p
+    return _float64_from_bits((int(kf) + 1023) << 52), r + r * c / (2.0 - c)
 
 
 @jit
