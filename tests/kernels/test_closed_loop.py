@@ -312,6 +312,32 @@ def test_batched_equals_per_run_modifications(adaptation):
                          METHOD_RTOL)
 
 
+def test_weights_escaping_at_the_threshold_stop_both_kernels_at_the_same_step():
+    """‖θ̂‖ crossing 1e6 by a hair: the batched kernel tracks a rigorous bound of ‖θ̂‖ and sums
+    θ̂² only near the threshold, in the per-run kernel's order, so that every run stops at
+    the same step in both (and the ones that never cross run to the end)."""
+    layout, _ = nets("resnet", 4, dict(blocks=2, hidden_layers=1, width=5))
+    prob = make_problem(4, seed=3)
+    base = random_theta(layout.n_weights, seed=3, scale=0.3)
+    margins = [-1e-3, 1e-10, 1e-9, 3e-9, 1e-8, 3e-8, 1e-7, 1e-6, 1.0]
+    theta0 = np.tile(base, (len(margins), 1))
+    theta0[:, 0] = 0.0
+    rest = np.sqrt(np.sum(theta0 ** 2, axis=1))
+    # one huge first-layer weight: its tanh saturates, so x stays bounded while ‖θ̂‖ sits
+    # just below 1e6 and the other weights' updates decide when it crosses
+    theta0[:, 0] = np.sqrt((1e6 - np.array(margins)) ** 2 - rest ** 2)
+    kw_sim = {**SIM, "n_steps": 300}
+    batched = simulate(layout, *prob, theta0, method="batched", **kw_sim)
+    per_run = simulate(layout, *prob, theta0, method="per-run", **kw_sim)
+    np.testing.assert_array_equal(batched.steps, per_run.steps)
+    np.testing.assert_array_equal(batched.diverged, per_run.diverged)
+    assert_metrics_close(batched, per_run, 0.0)
+    assert batched.steps[0] == 1  # above the threshold from the start
+    assert 1 < batched.steps[1] < batched.steps[-2] == kw_sim["n_steps"]  # crossings later
+    assert len(set(batched.steps[1:-2].tolist())) > 3
+    assert not batched.diverged[-1]
+
+
 def test_vector_theta0_is_batch_of_one():
     layout, _ = nets("resnet", 3, dict(blocks=2, hidden_layers=1, width=3))
     prob = make_problem(3, seed=1)

@@ -14,9 +14,17 @@ How it is made fast
   distances are then compile-time multiples of the lane count and no negative-index
   wrap-around hides the address pattern, so LLVM can prove that the rows of θ it streams
   through do not overlap and vectorizes nearly every loop (checked with its remarks).
-- The backward signal g_h = V g_z, the weight update and ‖θ̂‖² are one pass over θ (a few
-  rows at a time, few enough for LLVM's runtime alias checks), after the forward pass's
-  read: θ is streamed twice per step, the minimum for a forward then a reverse pass.
+- The backward signal g_h = V g_z and the weight update are one pass over θ (a few rows at
+  a time, few enough for LLVM's runtime alias checks), after the forward pass's read: θ is
+  streamed twice per step, the minimum for a forward then a reverse pass. With the plain
+  gradient law the exact product 1·θ̂ is skipped.
+- ‖θ̂‖ (the divergence test) is not summed every step: each lane carries a rigorous upper
+  bound, |decay|·bound + ‖Δθ̂‖ with ‖Δθ̂‖² = Σ over matrices of ‖hs‖²‖g_z‖² (each update is
+  the outer product hs ⊗ g_z), widened for rounding. Only a bound near the threshold costs
+  the exact sum, taken in the per-run kernel's order, so both kernels stop every run at
+  the same step.
+- Lane arrays start on 64-byte boundaries, so that no 512-bit load splits a cache line
+  (:mod:`resnet_mc._numba_target` lets LLVM use 512-bit vectors where the CPU has them).
 - Work queue: a lane whose run finishes or escapes takes the next run of the batch at once,
   so lanes never idle while runs are left (diverging architectures cost only the steps they
   actually take). Lanes therefore sit at different times; the reference x_d(t_i), ẋ_d(t_i)
@@ -24,8 +32,7 @@ How it is made fast
 - tanh, sin and sech are :mod:`~resnet_mc.kernels.elementary`'s vectorizable versions.
 
 Every lane performs exactly the floating-point operations of the per-run kernel in the same
-order, so the two agree bit for bit (tested); only ‖θ̂‖², used for the divergence test
-alone, is summed in another order.
+order, so the two agree bit for bit (tested).
 """
 
 from __future__ import annotations
@@ -57,6 +64,16 @@ def _chunking(size: int, largest: int) -> tuple[int, int, int]:
 _ROWS_PER_PASS = 2
 #: Columns (forward: rows) per unrolled chunk.
 _CHUNK = 16
+#: Lane arrays start on a multiple of this many doubles (64 bytes).
+_ALIGN_DOUBLES = 8
+#: Outputs of a matrix–vector product computed together in the forward pass.
+_COLS_PER_PASS = 2
+#: Factor covering the rounding in one step's update of θ̂ and in its bound (relative
+#: errors of order (width + 3)·2⁻⁵³, far below 1e-12 for any width this package builds).
+_BOUND_GROWTH = 1.0 + 1e-12
+#: A bound of ‖θ̂‖ below this proves that the exact sum of squares is below ESCAPE_NORM²,
+#: whatever its rounding (relative n_weights·2⁻⁵³ < 1e-9).
+_SURELY_INSIDE = ESCAPE_NORM * (1.0 - 1e-9)
 
 
 @jit_inline
@@ -67,55 +84,83 @@ def _u(index):
 
 
 @jit_inline
-def _matvec_chunk(theta, off, fo, b, acts, h0, a0, width, zbuf, first, lanes):
-    """zbuf[b, :] (+)= Σ_{a0 ≤ a < a0 + width} V[a, b] acts[h0 + a, :]  (flat arrays)."""
+def _drift_chunk(A, j, k0, width, y, f, first, lanes):
+    """f[j, :] (+)= Σ_{k0 ≤ k < k0 + width} A[j, k] y[k, :]: the plant's f = A y(x), in the
+    per-run kernel's order."""
     for s in range(lanes):
-        acc = 0.0 if first else zbuf[b * lanes + s]
-        for a in range(width):
-            acc += theta[_u((off + (a0 + a) * fo + b) * lanes + s)] \
-                * acts[_u((h0 + a0 + a) * lanes + s)]
-        zbuf[b * lanes + s] = acc
+        acc = 0.0 if first else f[_u(j * lanes + s)]
+        for k in range(width):
+            acc += A[j, k0 + k] * y[_u((k0 + k) * lanes + s)]
+        f[_u(j * lanes + s)] = acc
 
 
 @jit_inline
-def _forward_matrix(theta, off, fo, acts, h0, zbuf, n_chunks, chunk, rest, lanes):
+def _matvec_block(theta, off, fo, b0, cols, acts, h0, a0, width, zbuf, first, lanes):
+    """zbuf[b, :] (+)= Σ_{a0 ≤ a < a0 + width} V[a, b] acts[h0 + a, :] for b0 ≤ b < b0 + cols.
+
+    Lanes outermost: each lane's inputs are loaded once for ``cols`` outputs, whose partial
+    sums stay in registers. Flat arrays, lane-contiguous.
+    """
+    for s in range(lanes):
+        for b in range(cols):
+            acc = 0.0 if first else zbuf[_u((b0 + b) * lanes + s)]
+            for a in range(width):
+                acc += theta[_u((off + (a0 + a) * fo + b0 + b) * lanes + s)] \
+                    * acts[_u((h0 + a0 + a) * lanes + s)]
+            zbuf[_u((b0 + b) * lanes + s)] = acc
+
+
+@jit_inline
+def _forward_columns(theta, off, fo, b0, cols, acts, h0, zbuf, n_chunks, chunk, rest, lanes):
+    """Columns b0 … b0+cols-1 of the product, the sum over a in chunks, in order from 0.0."""
+    for c in range(n_chunks):
+        _matvec_block(theta, off, fo, b0, cols, acts, h0, c * chunk, chunk, zbuf, c == 0,
+                      lanes)
+    if rest > 0:
+        _matvec_block(theta, off, fo, b0, cols, acts, h0, n_chunks * chunk, rest, zbuf, False,
+                      lanes)
+
+
+@jit_inline
+def _forward_matrix(theta, off, fo, acts, h0, zbuf, n_chunks, chunk, rest, n_col_blocks,
+                    col_rest, lanes):
     """zbuf[b, s] = Σ_a V[a, b] acts[h0 + a, s] (a in order from 0.0) for b < fo.
 
     Called with compile-time constant sizes so the chunk loops are unrolled.
     """
-    for b in range(fo):
-        for c in range(n_chunks):
-            _matvec_chunk(theta, off, fo, b, acts, h0, c * chunk, chunk, zbuf, c == 0, lanes)
-        if rest > 0:
-            _matvec_chunk(theta, off, fo, b, acts, h0, n_chunks * chunk, rest, zbuf, False,
-                          lanes)
+    for cb in range(n_col_blocks):
+        _forward_columns(theta, off, fo, cb * _COLS_PER_PASS, _COLS_PER_PASS, acts, h0, zbuf,
+                         n_chunks, chunk, rest, lanes)
+    if col_rest > 0:
+        _forward_columns(theta, off, fo, n_col_blocks * _COLS_PER_PASS, col_rest, acts, h0,
+                         zbuf, n_chunks, chunk, rest, lanes)
 
 
 @jit_inline
-def _fused_rows(theta, off, fo, a0, rows, b0, width, sig, hs0, dec0, acc, tt0, first,
+def _fused_rows(theta, off, fo, a0, rows, b0, width, sig, hs0, dec0, acc, first, unit_decay,
                 lanes):
     """For rows a0 … a0+rows-1 and columns b0 … b0+width-1 of the matrix at ``off``:
 
-    g_h[a] (+)= Σ_b V[a, b] g_z[b] with the current V, then V[a, b] ← decay·V + hs[a]·g_z[b],
-    and tt += Σ V_new². ``sig`` holds g_z (rows 0…), hs (rows hs0…) and the decay (row
-    dec0); ``acc`` holds g_h (rows 0…) and tt (row tt0). Flat arrays, lane-contiguous.
+    g_h[a] (+)= Σ_b V[a, b] g_z[b] with the current V, then V[a, b] ← decay·V + hs[a]·g_z[b]
+    (``unit_decay``: decay = 1, whose product 1·V = V is exact and skipped). ``sig`` holds
+    g_z (rows 0…), hs (rows hs0…) and the decay (row dec0); ``acc`` holds g_h (rows 0…).
+    Flat arrays, lane-contiguous.
     """
     for s in range(lanes):
-        dec = sig[dec0 * lanes + s]
-        t_acc = 0.0
+        dec = sig[_u(dec0 * lanes + s)]
         for a in range(rows):
-            gh = 0.0 if first else acc[(a0 + a) * lanes + s]
-            ha = sig[(hs0 + a0 + a) * lanes + s]
+            gh = 0.0 if first else acc[_u((a0 + a) * lanes + s)]
+            ha = sig[_u((hs0 + a0 + a) * lanes + s)]
             for b in range(width):
                 i = _u((off + (a0 + a) * fo + b0 + b) * lanes + s)
                 v = theta[i]
-                gz = sig[(b0 + b) * lanes + s]
+                gz = sig[_u((b0 + b) * lanes + s)]
                 gh += v * gz
-                nv = dec * v + ha * gz
-                theta[i] = nv
-                t_acc += nv * nv
-            acc[(a0 + a) * lanes + s] = gh
-        acc[tt0 * lanes + s] += t_acc
+                if unit_decay:
+                    theta[i] = v + ha * gz
+                else:
+                    theta[i] = dec * v + ha * gz
+            acc[_u((a0 + a) * lanes + s)] = gh
 
 
 @jit_inline
@@ -123,40 +168,61 @@ def _backprop_rows(theta, off, fo, a0, rows, b0, width, sig, acc, first, lanes):
     """g_h[a] (+)= Σ_b V[a, b] g_z[b] for rows a0 … a0+rows-1 (no update)."""
     for s in range(lanes):
         for a in range(rows):
-            gh = 0.0 if first else acc[(a0 + a) * lanes + s]
+            gh = 0.0 if first else acc[_u((a0 + a) * lanes + s)]
             for b in range(width):
                 gh += theta[_u((off + (a0 + a) * fo + b0 + b) * lanes + s)] \
-                    * sig[(b0 + b) * lanes + s]
-            acc[(a0 + a) * lanes + s] = gh
+                    * sig[_u((b0 + b) * lanes + s)]
+            acc[_u((a0 + a) * lanes + s)] = gh
 
 
 @jit_inline
-def _backprop_update_matrix(theta, off, fi, fo, sig, hs0, dec0, acc, tt0, gradient_layout,
-                            n_chunks, chunk, rest, n_row_passes, row_rest, lanes):
+def _update_norm_squared(fi, fo, sig, hs0, acc, dd0, lanes):
+    """acc[dd0] += ‖hs‖²·‖g_z‖², the squared Frobenius norm of this matrix's update hs ⊗ g_z.
+
+    Summed over the matrices it is ‖Δθ̂‖², which bounds how far ‖θ̂‖ can move in one step
+    (see the divergence test in :func:`batch_kernel_for`).
+    """
+    for s in range(lanes):
+        hh = 0.0
+        for a in range(fi):
+            h = sig[_u((hs0 + a) * lanes + s)]
+            hh += h * h
+        gg = 0.0
+        for b in range(fo):
+            g = sig[_u(b * lanes + s)]
+            gg += g * g
+        acc[_u(dd0 * lanes + s)] += hh * gg
+
+
+@jit_inline
+def _backprop_update_matrix(theta, off, fi, fo, sig, hs0, dec0, acc, dd0, gradient_layout,
+                            unit_decay, n_chunks, chunk, rest, n_row_passes, row_rest, lanes):
     """Backward signal g_h = V g_z of the current V, fused with V ← decay·V + hs ⊗ g_z.
 
     ``hs[a, s]`` = dt·γ·(input a of this matrix). The sums over b run in order from 0.0,
     exactly as in the per-run kernel. ``gradient_layout`` 1 writes the update block
     transposed (the authors' wiring), which lands on other weights than the ones read and
-    so takes a second pass. Called with compile-time constant sizes.
+    so takes a second pass. Adds ‖hs‖²‖g_z‖² to ``acc[dd0]``. Called with compile-time
+    constant sizes.
     """
+    _update_norm_squared(fi, fo, sig, hs0, acc, dd0, lanes)
     if gradient_layout == 0:
         for rp in range(n_row_passes + (1 if row_rest > 0 else 0)):
             a0 = rp * _ROWS_PER_PASS
-            if rp < n_row_passes:
+            if rp < n_row_passes:  # two copies, so that the row count is a constant
                 for c in range(n_chunks):
                     _fused_rows(theta, off, fo, a0, _ROWS_PER_PASS, c * chunk, chunk, sig,
-                                hs0, dec0, acc, tt0, c == 0, lanes)
+                                hs0, dec0, acc, c == 0, unit_decay, lanes)
                 if rest > 0:
                     _fused_rows(theta, off, fo, a0, _ROWS_PER_PASS, n_chunks * chunk, rest,
-                                sig, hs0, dec0, acc, tt0, False, lanes)
+                                sig, hs0, dec0, acc, False, unit_decay, lanes)
             else:
                 for c in range(n_chunks):
                     _fused_rows(theta, off, fo, a0, row_rest, c * chunk, chunk, sig, hs0,
-                                dec0, acc, tt0, c == 0, lanes)
+                                dec0, acc, c == 0, unit_decay, lanes)
                 if rest > 0:
                     _fused_rows(theta, off, fo, a0, row_rest, n_chunks * chunk, rest, sig,
-                                hs0, dec0, acc, tt0, False, lanes)
+                                hs0, dec0, acc, False, unit_decay, lanes)
         return
     for a in range(fi):
         for c in range(n_chunks):
@@ -168,14 +234,25 @@ def _backprop_update_matrix(theta, off, fi, fo, sig, hs0, dec0, acc, tt0, gradie
         for b in range(fo):
             k = off + b * fi + a
             for s in range(lanes):
-                nv = sig[dec0 * lanes + s] * theta[_u(k * lanes + s)] \
-                    + sig[(hs0 + a) * lanes + s] * sig[b * lanes + s]
-                theta[_u(k * lanes + s)] = nv
-                acc[tt0 * lanes + s] += nv * nv
+                theta[_u(k * lanes + s)] = sig[_u(dec0 * lanes + s)] * theta[_u(k * lanes + s)] \
+                    + sig[_u((hs0 + a) * lanes + s)] * sig[_u(b * lanes + s)]
 
 
 @jit
-def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, lanes):
+def _zeros_aligned(size):
+    """np.zeros(size) starting on a 64-byte boundary (a cache line; Numba aligns to 32).
+
+    A lane row of 8 doubles then never straddles two cache lines, which matters for
+    512-bit loads and stores.
+    """
+    buf = np.zeros(size + _ALIGN_DOUBLES)
+    first = ((-buf.ctypes.data) % (8 * _ALIGN_DOUBLES)) // 8
+    return buf[first:first + size]
+
+
+@jit
+def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, theta_bound,
+                lanes):
     """Put run ``run`` (its initial weights and state, zero sums) into lane ``s``.
 
     ``run = -1`` leaves the lane idle, with zero weights: it keeps stepping with the others
@@ -183,6 +260,7 @@ def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, lanes):
     """
     lane_run[s] = run
     lane_step[s] = 0
+    theta_bound[s] = np.inf  # no bound yet: the first step computes ‖θ̂‖ itself
     for c in range(5):
         sums[c * lanes + s] = 0.0
     for j in range(x0.shape[0]):
@@ -232,11 +310,58 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
     NC_W, CH_W, R_W = _chunking(W, _CHUNK)
     RP_N, RR_N = N // _ROWS_PER_PASS, N % _ROWS_PER_PASS
     RP_W, RR_W = W // _ROWS_PER_PASS, W % _ROWS_PER_PASS
+    CP_N, CR_N = N // _COLS_PER_PASS, N % _COLS_PER_PASS
+    CP_W, CR_W = W // _COLS_PER_PASS, W % _COLS_PER_PASS
     N6 = 6 * N
+    NC_Y, CH_Y, R_Y = _chunking(N6, _CHUNK)
     BIG = max(N, W)
     HS0 = BIG  # sig rows: g_z [0, BIG), hs [BIG, 2 BIG), decay 2 BIG
     DEC0 = 2 * BIG
-    TT0 = BIG  # acc rows: g_h [0, BIG), ‖θ̂‖² BIG
+    DD0 = BIG  # acc rows: g_h [0, BIG), ‖Δθ̂‖² BIG
+
+    @jit_inline
+    def reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start, shortcut,
+                     act_offset, step, gradient_layout, unit_decay):
+        """θ̂ ← decay·θ̂ + dt·γ·Φ′ᵀe for every lane, as one reverse pass over the network.
+
+        Leaves ‖Δθ̂‖² in ``acc[DD0]`` (zeroed by the caller). ``unit_decay`` (a constant at
+        each call site) drops the exact product 1·θ̂ of the plain gradient law.
+        """
+        n_blocks = block_start.shape[0] - 1
+        for i in range(N * L):
+            g_out[i] = e[i]
+        for p in range(n_blocks - 1, -1, -1):
+            first = block_start[p]
+            last = block_start[p + 1] - 1
+            for i in range(N * L):
+                sig[i] = g_out[i]  # g_z of the block's last matrix
+            for m in range(last, first - 1, -1):
+                h0 = act_offset[m] * L
+                fi = fan_in[m]
+                for i in range(fi * L):
+                    sig[HS0 * L + i] = step * acts[_u(h0 + i)]
+                if m == first:  # n x w
+                    _backprop_update_matrix(theta, offset[m], N, W, sig, HS0, DEC0, acc,
+                                            DD0, gradient_layout, unit_decay, NC_W, CH_W,
+                                            R_W, RP_N, RR_N, L)
+                elif m < last:  # w x w
+                    _backprop_update_matrix(theta, offset[m], W, W, sig, HS0, DEC0, acc,
+                                            DD0, gradient_layout, unit_decay, NC_W, CH_W,
+                                            R_W, RP_W, RR_W, L)
+                else:  # w x n
+                    _backprop_update_matrix(theta, offset[m], W, N, sig, HS0, DEC0, acc,
+                                            DD0, gradient_layout, unit_decay, NC_N, CH_N,
+                                            R_N, RP_W, RR_W, L)
+                if m > first:  # through the tanh that made this matrix's input
+                    for i in range(fi * L):
+                        h = acts[_u(h0 + i)]
+                        sig[i] = acc[i] * (1.0 - h * h)
+            if shortcut:
+                for i in range(N * L):
+                    g_out[i] += acc[i]
+            else:
+                for i in range(N * L):
+                    g_out[i] = acc[i]
 
     @jit
     def batch_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
@@ -254,20 +379,20 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
         n_weights = theta0.shape[1]
         n_blocks = block_start.shape[0] - 1
         xd_tab, xd_dot_tab = reference_table(omega, dt, n_steps)
-        theta = np.zeros(n_weights * L)
-        x = np.zeros(N * L)
-        e = np.zeros(N * L)
-        xd = np.zeros(N * L)
-        xd_dot = np.zeros(N * L)
-        u = np.zeros(N * L)
-        phi = np.zeros(N * L)
-        f = np.zeros(N * L)
-        y = np.zeros(N6 * L)
-        acts = np.zeros(act_offset[act_offset.shape[0] - 1] * L)
-        zbuf = np.zeros(BIG * L)
-        g_out = np.zeros(N * L)
-        sig = np.zeros((2 * BIG + 1) * L)
-        acc = np.zeros((BIG + 1) * L)
+        theta = _zeros_aligned(n_weights * L)
+        x = _zeros_aligned(N * L)
+        e = _zeros_aligned(N * L)
+        xd = _zeros_aligned(N * L)
+        xd_dot = _zeros_aligned(N * L)
+        u = _zeros_aligned(N * L)
+        phi = _zeros_aligned(N * L)
+        f = _zeros_aligned(N * L)
+        y = _zeros_aligned(N6 * L)
+        acts = _zeros_aligned(act_offset[act_offset.shape[0] - 1] * L)
+        zbuf = _zeros_aligned(BIG * L)
+        g_out = _zeros_aligned(N * L)
+        sig = _zeros_aligned((2 * BIG + 1) * L)
+        acc = _zeros_aligned((BIG + 1) * L)
         sums = np.zeros(5 * L)  # per lane: Σ(q‖e‖²+r‖u‖²), Σ‖e‖², Σ‖f̃‖², Σ‖u‖², tail max
         ee = np.zeros(L)
         uu = np.zeros(L)
@@ -275,13 +400,14 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
         xx = np.zeros(L)
         lane_step = np.zeros(L, dtype=np.int64)  # steps taken by the lane's run
         lane_run = np.full(L, -1, dtype=np.int64)  # -1: idle
+        theta_bound = np.zeros(L)  # per lane: an upper bound of ‖θ̂‖ (see below)
         step = dt * gamma
         for s in range(L):
             sig[DEC0 * L + s] = 1.0
         # ---- fill the lanes ----
         for s in range(L):
             _start_lane(s, s if s < n_runs else -1, theta0, x0, theta, x, sums, lane_step,
-                        lane_run, L)
+                        lane_run, theta_bound, L)
         next_run = min(L, n_runs)
         live = next_run
         while live > 0:
@@ -312,13 +438,13 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
                 for m in range(first, last + 1):
                     if m == first:  # n x w
                         _forward_matrix(theta, offset[m], W, acts, act_offset[m], zbuf,
-                                        NC_N, CH_N, R_N, L)
+                                        NC_N, CH_N, R_N, CP_W, CR_W, L)
                     elif m < last:  # w x w
                         _forward_matrix(theta, offset[m], W, acts, act_offset[m], zbuf,
-                                        NC_W, CH_W, R_W, L)
+                                        NC_W, CH_W, R_W, CP_W, CR_W, L)
                     else:  # w x n
                         _forward_matrix(theta, offset[m], N, acts, act_offset[m], zbuf,
-                                        NC_W, CH_W, R_W, L)
+                                        NC_W, CH_W, R_W, CP_N, CR_N, L)
                     if m < last:  # hidden layer: φ = tanh(Vᵀ h)
                         z0 = act_offset[m + 1] * L
                         for i in range(W * L):
@@ -339,12 +465,10 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
                 y[4 * N * L + i] = xj * xj
                 y[5 * N * L + i] = xj * xj * xj
             for j in range(N):
-                for s in range(L):
-                    f[j * L + s] = 0.0
-                for k in range(N6):
-                    ajk = A[j, k]
-                    for s in range(L):
-                        f[j * L + s] += ajk * y[k * L + s]
+                for c in range(NC_Y):
+                    _drift_chunk(A, j, c * CH_Y, CH_Y, y, f, c == 0, L)
+                if R_Y > 0:
+                    _drift_chunk(A, j, NC_Y * CH_Y, R_Y, y, f, False, L)
             # ---- control law and running sums ----
             for j in range(N):
                 for s in range(L):
@@ -370,41 +494,13 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
                 for s in range(L):
                     sig[DEC0 * L + s] = 1.0 - dt * sigma_theta
             for s in range(L):
-                acc[TT0 * L + s] = 0.0
-            for i in range(N * L):
-                g_out[i] = e[i]
-            for p in range(n_blocks - 1, -1, -1):
-                first = block_start[p]
-                last = block_start[p + 1] - 1
-                for i in range(N * L):
-                    sig[i] = g_out[i]  # g_z of the block's last matrix
-                for m in range(last, first - 1, -1):
-                    h0 = act_offset[m] * L
-                    fi = fan_in[m]
-                    for i in range(fi * L):
-                        sig[HS0 * L + i] = step * acts[_u(h0 + i)]
-                    if m == first:  # n x w
-                        _backprop_update_matrix(theta, offset[m], N, W, sig, HS0, DEC0, acc,
-                                                TT0, gradient_layout, NC_W, CH_W, R_W, RP_N,
-                                                RR_N, L)
-                    elif m < last:  # w x w
-                        _backprop_update_matrix(theta, offset[m], W, W, sig, HS0, DEC0, acc,
-                                                TT0, gradient_layout, NC_W, CH_W, R_W, RP_W,
-                                                RR_W, L)
-                    else:  # w x n
-                        _backprop_update_matrix(theta, offset[m], W, N, sig, HS0, DEC0, acc,
-                                                TT0, gradient_layout, NC_N, CH_N, R_N, RP_W,
-                                                RR_W, L)
-                    if m > first:  # through the tanh that made this matrix's input
-                        for i in range(fi * L):
-                            h = acts[_u(h0 + i)]
-                            sig[i] = acc[i] * (1.0 - h * h)
-                if shortcut:
-                    for i in range(N * L):
-                        g_out[i] += acc[i]
-                else:
-                    for i in range(N * L):
-                        g_out[i] = acc[i]
+                acc[DD0 * L + s] = 0.0
+            if adaptation == 0:  # two call sites, so that unit_decay is a constant
+                reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start,
+                             shortcut, act_offset, step, gradient_layout, True)
+            else:
+                reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start,
+                             shortcut, act_offset, step, gradient_layout, False)
             # ---- Euler step of the plant ----
             for s in range(L):
                 xx[s] = 0.0
@@ -416,8 +512,19 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
             # ---- per lane: escaped, finished, or go on; refill from the queue ----
             for s in range(L):
                 i = lane_step[s]  # the step just taken
-                escaped = not (math.sqrt(xx[s]) <= ESCAPE_NORM
-                               and math.sqrt(acc[TT0 * L + s]) <= ESCAPE_NORM)
+                # ‖θ̂‖ ≤ |decay|·(bound before) + ‖Δθ̂‖, rounding included (_BOUND_GROWTH);
+                # only a bound near the threshold costs the exact sum, taken over θ̂ in
+                # the per-run kernel's order, so both decide alike to the last bit
+                bound = (abs(sig[DEC0 * L + s]) * theta_bound[s]
+                         + math.sqrt(acc[DD0 * L + s])) * _BOUND_GROWTH
+                if not bound <= _SURELY_INSIDE:
+                    tt = 0.0
+                    for k in range(n_weights):
+                        tk = theta[_u(k * L + s)]
+                        tt += tk * tk
+                    bound = math.sqrt(tt)
+                theta_bound[s] = bound
+                escaped = not (math.sqrt(xx[s]) <= ESCAPE_NORM and bound <= ESCAPE_NORM)
                 if lane_run[s] < 0:
                     done = escaped  # idle lane: only keep its dummy state bounded
                 elif escaped:
@@ -440,10 +547,11 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
                         live -= 1
                     if next_run < n_runs:
                         _start_lane(s, next_run, theta0, x0, theta, x, sums, lane_step,
-                                    lane_run, L)
+                                    lane_run, theta_bound, L)
                         next_run += 1
                         live += 1
                     else:
-                        _start_lane(s, -1, theta0, x0, theta, x, sums, lane_step, lane_run, L)
+                        _start_lane(s, -1, theta0, x0, theta, x, sums, lane_step, lane_run,
+                                    theta_bound, L)
 
     return batch_kernel
