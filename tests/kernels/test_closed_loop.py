@@ -440,3 +440,27 @@ def test_simulate_trace_default_weights_and_none():
     assert tr.weights.shape == (50, tr.weight_indices.size)
     assert tr.weight_indices.dtype == np.int64
     np.testing.assert_array_equal(tr.weights[0], theta0[tr.weight_indices])
+
+
+def test_a_new_process_loads_the_batched_kernel_from_numbas_cache(tmp_path):
+    """Compiled once, then loaded: a kernel whose cache key changed per process (say, a
+    jitted closure among its free variables) would recompile in every worker."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np\n"
+            "from resnet_mc.kernels import network_layout\n"
+            "from resnet_mc.kernels.batched import batch_kernel_for\n"
+            "lay = network_layout('resnet', 2, blocks=1, hidden_layers=1, width=3)\n"
+            "k = batch_kernel_for(2, 3, 8)\n"
+            "m = np.zeros((1, 9))\n"
+            "k(np.zeros((2, 12)), np.ones(2), np.ones(2), np.zeros((1, lay.n_weights)),\n"
+            "  lay.fan_in, lay.fan_out, lay.offset, lay.block_start, lay.shortcut,\n"
+            "  lay.act_offset, 1e-3, 3, 2.0, 2.0, 1.0, 0, 0.0, 0, 1.0, 0.01, m)\n"
+            "print(sum(k.stats.cache_hits.values()), sum(k.stats.cache_misses.values()))\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, check=True).stdout.split() for _ in range(2)]
+    assert runs[0] == ["0", "1"]  # compiled and saved
+    assert runs[1] == ["1", "0"]  # loaded

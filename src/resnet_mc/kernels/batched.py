@@ -287,6 +287,55 @@ def reference_table(omega, dt, n_steps):
     return xd, xd_dot
 
 
+@jit_inline
+def _reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start, shortcut,
+                  act_offset, step, gradient_layout, unit_decay, N, W, L, HS0, DEC0, DD0,
+                  NC_N, CH_N, R_N, NC_W, CH_W, R_W, RP_N, RR_N, RP_W, RR_W):
+    """θ̂ ← decay·θ̂ + dt·γ·Φ′ᵀe for every lane, as one reverse pass over the network.
+
+    Leaves ‖Δθ̂‖² in ``acc[DD0]`` (zeroed by the caller). ``unit_decay`` (a constant at
+    each call site) drops the exact product 1·θ̂ of the plain gradient law. The trailing
+    arguments are the kernel's compile-time sizes (module level, not a closure of
+    :func:`_make_batch_kernel`: a jitted closure would change the kernel's cache key in
+    every process, and Numba's cache would never hit).
+    """
+    n_blocks = block_start.shape[0] - 1
+    for i in range(N * L):
+        g_out[i] = e[i]
+    for p in range(n_blocks - 1, -1, -1):
+        first = block_start[p]
+        last = block_start[p + 1] - 1
+        for i in range(N * L):
+            sig[i] = g_out[i]  # g_z of the block's last matrix
+        for m in range(last, first - 1, -1):
+            h0 = act_offset[m] * L
+            fi = fan_in[m]
+            for i in range(fi * L):
+                sig[HS0 * L + i] = step * acts[_u(h0 + i)]
+            if m == first:  # n x w
+                _backprop_update_matrix(theta, offset[m], N, W, sig, HS0, DEC0, acc,
+                                        DD0, gradient_layout, unit_decay, NC_W, CH_W,
+                                        R_W, RP_N, RR_N, L)
+            elif m < last:  # w x w
+                _backprop_update_matrix(theta, offset[m], W, W, sig, HS0, DEC0, acc,
+                                        DD0, gradient_layout, unit_decay, NC_W, CH_W,
+                                        R_W, RP_W, RR_W, L)
+            else:  # w x n
+                _backprop_update_matrix(theta, offset[m], W, N, sig, HS0, DEC0, acc,
+                                        DD0, gradient_layout, unit_decay, NC_N, CH_N,
+                                        R_N, RP_W, RR_W, L)
+            if m > first:  # through the tanh that made this matrix's input
+                for i in range(fi * L):
+                    h = acts[_u(h0 + i)]
+                    sig[i] = acc[i] * (1.0 - h * h)
+        if shortcut:
+            for i in range(N * L):
+                g_out[i] += acc[i]
+        else:
+            for i in range(N * L):
+                g_out[i] = acc[i]
+
+
 _KERNELS: dict[tuple[int, int, int], object] = {}
 
 
@@ -318,50 +367,6 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
     HS0 = BIG  # sig rows: g_z [0, BIG), hs [BIG, 2 BIG), decay 2 BIG
     DEC0 = 2 * BIG
     DD0 = BIG  # acc rows: g_h [0, BIG), ‖Δθ̂‖² BIG
-
-    @jit_inline
-    def reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start, shortcut,
-                     act_offset, step, gradient_layout, unit_decay):
-        """θ̂ ← decay·θ̂ + dt·γ·Φ′ᵀe for every lane, as one reverse pass over the network.
-
-        Leaves ‖Δθ̂‖² in ``acc[DD0]`` (zeroed by the caller). ``unit_decay`` (a constant at
-        each call site) drops the exact product 1·θ̂ of the plain gradient law.
-        """
-        n_blocks = block_start.shape[0] - 1
-        for i in range(N * L):
-            g_out[i] = e[i]
-        for p in range(n_blocks - 1, -1, -1):
-            first = block_start[p]
-            last = block_start[p + 1] - 1
-            for i in range(N * L):
-                sig[i] = g_out[i]  # g_z of the block's last matrix
-            for m in range(last, first - 1, -1):
-                h0 = act_offset[m] * L
-                fi = fan_in[m]
-                for i in range(fi * L):
-                    sig[HS0 * L + i] = step * acts[_u(h0 + i)]
-                if m == first:  # n x w
-                    _backprop_update_matrix(theta, offset[m], N, W, sig, HS0, DEC0, acc,
-                                            DD0, gradient_layout, unit_decay, NC_W, CH_W,
-                                            R_W, RP_N, RR_N, L)
-                elif m < last:  # w x w
-                    _backprop_update_matrix(theta, offset[m], W, W, sig, HS0, DEC0, acc,
-                                            DD0, gradient_layout, unit_decay, NC_W, CH_W,
-                                            R_W, RP_W, RR_W, L)
-                else:  # w x n
-                    _backprop_update_matrix(theta, offset[m], W, N, sig, HS0, DEC0, acc,
-                                            DD0, gradient_layout, unit_decay, NC_N, CH_N,
-                                            R_N, RP_W, RR_W, L)
-                if m > first:  # through the tanh that made this matrix's input
-                    for i in range(fi * L):
-                        h = acts[_u(h0 + i)]
-                        sig[i] = acc[i] * (1.0 - h * h)
-            if shortcut:
-                for i in range(N * L):
-                    g_out[i] += acc[i]
-            else:
-                for i in range(N * L):
-                    g_out[i] = acc[i]
 
     @jit
     def batch_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
@@ -496,11 +501,15 @@ def _make_batch_kernel(N: int, W: int, L: int):  # noqa: C901 - one fused time l
             for s in range(L):
                 acc[DD0 * L + s] = 0.0
             if adaptation == 0:  # two call sites, so that unit_decay is a constant
-                reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start,
-                             shortcut, act_offset, step, gradient_layout, True)
+                _reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start,
+                              shortcut, act_offset, step, gradient_layout, True, N, W, L,
+                              HS0, DEC0, DD0, NC_N, CH_N, R_N, NC_W, CH_W, R_W, RP_N, RR_N,
+                              RP_W, RR_W)
             else:
-                reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start,
-                             shortcut, act_offset, step, gradient_layout, False)
+                _reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start,
+                              shortcut, act_offset, step, gradient_layout, False, N, W, L,
+                              HS0, DEC0, DD0, NC_N, CH_N, R_N, NC_W, CH_W, R_W, RP_N, RR_N,
+                              RP_W, RR_W)
             # ---- Euler step of the plant ----
             for s in range(L):
                 xx[s] = 0.0
