@@ -1,7 +1,7 @@
 """The one place where the kernels' compile-time choices live.
 
-Every kernel in :mod:`resnet_mc.kernels` is compiled through :func:`jit`, so a flag is
-changed here and nowhere else.
+Every kernel in :mod:`resnet_mc.kernels` is compiled through :func:`jit` (small innermost
+helpers through :func:`jit_inline`), so a flag is changed here and nowhere else.
 
 - ``cache=True``: compiled machine code is written next to the source (or to
   ``NUMBA_CACHE_DIR``) so a new process, e.g. a joblib worker, loads it instead of compiling.
@@ -10,6 +10,12 @@ changed here and nowhere else.
 - ``error_model="numpy"``: a division by zero gives inf/nan like numpy instead of raising;
   divergence is a normal outcome that the closed loop detects and records.
 - ``nogil=True``: kernels can run in threads (dask/ray thread workers) without the GIL.
+
+Sizes as compile-time constants: a :func:`jit` helper that a kernel calls with a constant
+argument (a literal, or a closure constant of a kernel factory) is compiled for that value,
+Numba typing the argument as a literal; its loops over such sizes get constant trip counts
+and LLVM unrolls and vectorizes them. Each distinct set of constants is compiled once per
+process and cached. (tests/kernels/test_jit.py checks that Numba still does this.)
 """
 
 from __future__ import annotations
@@ -38,7 +44,10 @@ def jit(func: F) -> F:
 def jit_inline(func: F) -> F:
     """Like :func:`jit`, and inlined into its callers at Numba IR level.
 
-    Used for helpers that callers invoke with compile-time constant sizes, so that the
-    constants reach LLVM and the loops are unrolled and vectorized.
+    For small innermost helpers that LLVM should see inside their caller's loops (e.g. a
+    chunk of a matrix–vector product unrolled next to the next chunk). Numba deep-copies
+    the helper's IR into every call site, nested inlined helpers included, so compile time
+    grows with their product: a helper that holds other inlined helpers and is called from
+    several places is a plain :func:`jit` function instead (see the module docstring).
     """
     return numba.njit(inline="always", **JIT_OPTIONS)(func)

@@ -9,7 +9,12 @@ How it is made fast
 -------------------
 - The kernel is built per (n, w, lanes) with those sizes as compile-time constants
   (:func:`batch_kernel_for`): the loops over a matrix's rows and columns are unrolled in
-  chunks and the loop over lanes has a constant trip count.
+  chunks and the loop over lanes has a constant trip count. The helpers that receive the
+  sizes (one matrix's forward product, one matrix's backward/update pass, the reverse pass)
+  are plain jit functions, compiled once per distinct set of constant arguments; only the
+  innermost chunk loops are inlined at Numba IR level. (Inlining the helpers themselves
+  gave the same machine code but made Numba deep-copy their IR into every call site:
+  ≈ 50 s instead of ≈ 10 s to compile one kernel.)
 - Every per-lane array is flat, (row, lane) row-major, indexed with unsigned integers: row
   distances are then compile-time multiples of the lane count and no negative-index
   wrap-around hides the address pattern, so LLVM can prove that the rows of θ it streams
@@ -76,7 +81,7 @@ _BOUND_GROWTH = 1.0 + 1e-12
 _SURELY_INSIDE = ESCAPE_NORM * (1.0 - 1e-9)
 
 
-@jit_inline
+@jit
 def _u(index):
     """An index as uint64: Numba adds no negative-index wrap-around to unsigned indices,
     which keeps the address an affine function of the lane for LLVM's vectorizer."""
@@ -121,7 +126,7 @@ def _forward_columns(theta, off, fo, b0, cols, acts, h0, zbuf, n_chunks, chunk, 
                       lanes)
 
 
-@jit_inline
+@jit
 def _forward_matrix(theta, off, fo, acts, h0, zbuf, n_chunks, chunk, rest, n_col_blocks,
                     col_rest, lanes):
     """zbuf[b, s] = Σ_a V[a, b] acts[h0 + a, s] (a in order from 0.0) for b < fo.
@@ -194,7 +199,7 @@ def _update_norm_squared(fi, fo, sig, hs0, acc, dd0, lanes):
         acc[_u(dd0 * lanes + s)] += hh * gg
 
 
-@jit_inline
+@jit
 def _backprop_update_matrix(theta, off, fi, fo, sig, hs0, dec0, acc, dd0, gradient_layout,
                             unit_decay, n_chunks, chunk, rest, n_row_passes, row_rest, lanes):
     """Backward signal g_h = V g_z of the current V, fused with V ← decay·V + hs ⊗ g_z.
@@ -287,7 +292,7 @@ def reference_table(omega, dt, n_steps):
     return xd, xd_dot
 
 
-@jit_inline
+@jit
 def _reverse_pass(theta, acts, e, g_out, sig, acc, fan_in, offset, block_start, shortcut,
                   act_offset, step, gradient_layout, unit_decay, N, W, L, HS0, DEC0, DD0,
                   NC_N, CH_N, R_N, NC_W, CH_W, R_W, RP_N, RR_N, RP_W, RR_W):
