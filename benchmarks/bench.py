@@ -1,10 +1,11 @@
 """Kernel and pipeline benchmarks of resnet-mc (``make bench``; issue 5).
 
-Run ``make bench`` (or ``.venv/bin/python benchmarks/bench.py``; about 4 minutes on two
+Run ``make bench`` (or ``.venv/bin/python benchmarks/bench.py``; about 15 minutes on two
 cores); ``--quick`` (``make bench BENCH_ARGS=--quick``) is a smoke pass of about 20 s whose
 numbers mean nothing. It prints a report of markdown tables and writes it to
 ``benchmarks/results/latest.md`` and ``latest.json`` (``--out`` for another folder).
-``--only kernels|compile|mc`` and ``--arch NAME`` narrow it down while tuning a kernel.
+``--only kernels|compile|mc|table1`` and ``--arch NAME`` narrow it down while tuning a
+kernel.
 Everything is measured in one run, interleaved repeat by repeat, and medians are reported,
 so that the ratios hold on a noisy shared machine (the load average is printed with them).
 
@@ -33,6 +34,12 @@ fixed study (the paper's settings, ResNet only), for each N: wall time, runs/s (
 process wall time and from mc's own summary line, which excludes the interpreter start) and
 peak memory of the process tree (:class:`TreeMemory`: sums of RSS and of PSS over mc and its
 workers, sampled every 0.1 s from /proc, and the sum of each process's own peak RSS).
+
+*Table I end to end*: ``mc run`` of ``studies/paper-table1.toml`` itself (every architecture,
+all 10,000 seeds, T = 10 s) with ``--jobs 2`` into fresh results, once at dt = 1e-3 (the
+issue's ≤ 3 minute target) and once at the study's own dt; the same time and memory
+figures. It runs once (it takes minutes) and is most of a full pass's time. ``--quick``
+runs 4 seeds of each architecture for 0.02 s at dt = 1e-3 only.
 
 Flop count per Euler step and run (:func:`flop_count`)
 ------------------------------------------------------
@@ -97,6 +104,7 @@ import numpy as np  # noqa: E402
 
 from resnet_mc.kernels import DEFAULT_LANES, NetworkLayout, network_layout, simulate  # noqa: E402
 from resnet_mc.pipeline.randomness import draw_plant, initial_weights  # noqa: E402
+from resnet_mc.pipeline.study import load_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 NAIVE_PATH = ROOT / "tests" / "kernels" / "naive.py"
@@ -177,16 +185,21 @@ class Config:
     mc_repeats: int
     dgemm_size: int
     overlap_compile: bool      # run the first cold probe beside the kernel timings (quick)
+    table1_seeds: int | None   # Table I end to end: seeds per architecture (None: all)
+    table1_t_final: float | None  # … and horizon (None: the study's)
+    table1_study_dt: bool      # … also at the study's own dt, not only at dt = DT
 
 
 FULL = Config(mode="full", kernel_steps=2000, per_run_runs=8, batched_runs=128,
               lanes=(8, 16, 32, 64), naive_steps=40, repeats=3, compile_repeats=3,
               compile_all=True, mc_seeds=256, mc_t_final=PAPER_T_FINAL, mc_jobs=(1, 2),
-              mc_repeats=3, dgemm_size=1024, overlap_compile=False)
+              mc_repeats=3, dgemm_size=1024, overlap_compile=False, table1_seeds=None,
+              table1_t_final=None, table1_study_dt=True)
 QUICK = Config(mode="quick", kernel_steps=20, per_run_runs=2, batched_runs=DEFAULT_LANES,
                lanes=(DEFAULT_LANES,), naive_steps=2, repeats=1, compile_repeats=1,
                compile_all=False, mc_seeds=8, mc_t_final=0.02, mc_jobs=(1, 2), mc_repeats=1,
-               dgemm_size=128, overlap_compile=True)
+               dgemm_size=128, overlap_compile=True, table1_seeds=4, table1_t_final=0.02,
+               table1_study_dt=False)
 
 
 def log(message: str) -> None:
@@ -731,6 +744,88 @@ def measure_mc(config: Config) -> list[McResult]:
 
 
 # ------------------------------------------------------------------------------------------
+# Table I end to end
+# ------------------------------------------------------------------------------------------
+
+#: Workers of the end-to-end run (issue 5: ≤ 3 minutes on 2 cores at dt = 1e-3).
+TABLE1_JOBS = 2
+TABLE1_TARGET_S = 180.0
+
+
+@dataclass
+class Table1Result:
+    """One ``mc run`` of the paper's Table I study (every architecture) at one dt."""
+
+    dt: float
+    t_final: float
+    seeds: int                 # per architecture
+    architectures: int
+    jobs: int
+    wall_s: float = float("nan")
+    cpu_s: float | None = None
+    runs: int = 0
+    diverged: int = 0
+    cli_runs_per_s: float = float("nan")
+    peak_tree_rss_mb: float | None = None
+    peak_tree_pss_mb: float | None = None
+    sum_process_peak_rss_mb: float | None = None
+
+
+def paper_study_at(dt: float, t_final: float | None) -> str:
+    """The text of studies/paper-table1.toml with its ``dt`` (and ``t_final``) replaced."""
+    text = PAPER_STUDY.read_text()
+    for key, value in (("dt", dt), ("t_final", t_final)):
+        if value is None:
+            continue
+        text, count = re.subn(rf"^{key}\s*=[^#\n]*", f"{key} = {value!r}  ", text,
+                              flags=re.MULTILINE)
+        if count != 1:
+            raise RuntimeError(f"{PAPER_STUDY}: expected one line '{key} = …', found {count}")
+    return text
+
+
+def measure_table1(config: Config, study_dt: float | None) -> list[Table1Result]:
+    """``mc run`` of studies/paper-table1.toml with ``--jobs 2`` into fresh results, once at
+    dt = DT (the issue's target) and, in a full pass, once at the study's own dt."""
+    dts = [DT]
+    if config.table1_study_dt and study_dt is not None and study_dt != DT:
+        dts.append(study_dt)
+    results = []
+    with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-table1-") as tmp:
+        for dt in dts:
+            path = Path(tmp) / f"paper-table1-dt{dt:g}.toml"
+            path.write_text(paper_study_at(dt, config.table1_t_final))
+            study = load_study(path)
+            if study.simulation.dt != dt:
+                raise RuntimeError(f"{path}: dt is {study.simulation.dt}, not {dt}")
+            seeds = config.table1_seeds or study.monte_carlo.seeds
+            res = Table1Result(dt, study.simulation.t_final, seeds, len(study.architectures),
+                               TABLE1_JOBS)
+            log(f"Table I: mc run {PAPER_STUDY.relative_to(ROOT)} at dt = {dt:g}, "
+                f"{res.architectures} architectures × {seeds} seeds, --jobs {TABLE1_JOBS}")
+            cmd = mc_command() + ["run", str(path), "--jobs", str(TABLE1_JOBS), "--results",
+                                  str(Path(tmp) / f"results-{dt:g}"), "--quiet"]
+            if config.table1_seeds is not None:
+                cmd += ["--seeds", f"0:{seeds}"]
+            stats = run_tree(cmd, _CALLER_ENV, ROOT)
+            match = SUMMARY.search(stats.stdout)
+            if stats.returncode != 0 or match is None:
+                raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
+                                   f"{stats.stdout}\n{stats.stderr}")
+            res.runs, res.diverged = int(match[1]), int(match[2])
+            if res.runs != seeds * res.architectures:
+                raise RuntimeError(f"mc ran {res.runs} runs, expected "
+                                   f"{seeds * res.architectures}:\n{stats.stdout}")
+            res.wall_s, res.cpu_s, res.cli_runs_per_s = stats.wall_s, stats.cpu_s, float(match[4])
+            res.peak_tree_rss_mb, res.peak_tree_pss_mb = stats.peak_tree_rss_mb, \
+                stats.peak_tree_pss_mb
+            res.sum_process_peak_rss_mb = stats.sum_process_peak_rss_mb
+            log(f"Table I: {res.runs} runs in {res.wall_s:.1f} s")
+            results.append(res)
+    return results
+
+
+# ------------------------------------------------------------------------------------------
 # report
 # ------------------------------------------------------------------------------------------
 
@@ -767,6 +862,9 @@ COMPILE_COLUMNS = ("first call", "cold s (empty cache)", "warm s (cached)")
 MC_COLUMNS = ("mc run", "seeds × T", "wall s", "CPU s", "runs/s (wall)", "runs/s (mc)",
               "vs --jobs 1", "10,000 runs", "peak RSS MB (tree)", "peak PSS MB (tree)",
               "Σ process peak RSS MB")
+TABLE1_COLUMNS = ("dt", "steps per run", "runs", "diverged", "wall s", "CPU s",
+                  "runs/s (mc)", "peak RSS MB (tree)", "peak PSS MB (tree)",
+                  "Σ process peak RSS MB")
 
 
 def gflops(flops: int, us_per_step: float) -> float:
@@ -824,6 +922,18 @@ def mc_rows(results: Sequence[McResult]) -> list[list[str]]:
     return rows
 
 
+def _mb(value: float | None) -> str:
+    return "n/a" if value is None else fmt(value, 0)
+
+
+def table1_rows(results: Sequence[Table1Result]) -> list[list[str]]:
+    return [[f"{r.dt:g}", f"{round(r.t_final / r.dt):,}", f"{r.runs:,}", f"{r.diverged:,}",
+             fmt(r.wall_s, 1), "n/a" if r.cpu_s is None else fmt(r.cpu_s, 1),
+             fmt(r.cli_runs_per_s, 1), _mb(r.peak_tree_rss_mb), _mb(r.peak_tree_pss_mb),
+             _mb(r.sum_process_peak_rss_mb)]
+            for r in results]
+
+
 def _git_revision() -> str:
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
@@ -848,6 +958,7 @@ class Report:
     compile: list[CompileResult]
     mc: list[McResult]
     paper_study_dt: float | None = None
+    table1: list[Table1Result] = field(default_factory=list)
 
     def markdown(self) -> str:
         c, m = self.config, self.machine
@@ -900,6 +1011,18 @@ class Report:
                 parts.append(f"- {PAPER_STUDY.relative_to(ROOT)} runs at its default dt = "
                              f"{self.paper_study_dt:g}: {ratio:g}× the steps of dt = {DT:g}, "
                              f"so about {ratio:g}× these times.")
+        if self.table1:
+            first = self.table1[0]
+            parts += ["", f"## Table I end to end (mc run {PAPER_STUDY.relative_to(ROOT)}, "
+                          f"{first.architectures} architectures × {first.seeds:,} seeds × "
+                          f"{first.t_final:g} s, --jobs {first.jobs}, fresh results)", "",
+                      md_table(TABLE1_COLUMNS, table1_rows(self.table1)), ""]
+            for r in self.table1:
+                verdict = ("within" if r.wall_s <= TABLE1_TARGET_S else "over")
+                parts.append(f"- dt = {r.dt:g}: {r.wall_s:.1f} s, {verdict} the "
+                             f"{TABLE1_TARGET_S:.0f} s target"
+                             + (" (the target is set at dt = 1e-3 for the full study)"
+                                if r.dt != DT or c.table1_seeds is not None else "") + ".")
         return "\n".join(parts) + "\n"
 
     def to_json(self) -> dict[str, Any]:
@@ -917,7 +1040,8 @@ class Report:
                 "machine": self.machine, "paper_steps": PAPER_STEPS,
                 "kernels": [kernel(r) for r in self.kernels],
                 "compile": [asdict(r) for r in self.compile],
-                "mc": [asdict(r) for r in self.mc], "paper_study_dt": self.paper_study_dt}
+                "mc": [asdict(r) for r in self.mc], "paper_study_dt": self.paper_study_dt,
+                "table1": [asdict(r) for r in self.table1]}
 
 
 def _paper_study_dt() -> float | None:
@@ -940,7 +1064,7 @@ def _load_average() -> str:
 # command line
 # ------------------------------------------------------------------------------------------
 
-SECTIONS = ("kernels", "compile", "mc")
+SECTIONS = ("kernels", "compile", "mc", "table1")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -1007,10 +1131,11 @@ def run(argv: Sequence[str] | None = None,
     mc = measure_mc(config) if "mc" in sections else []
     if compile_bench is not None and config.overlap_compile:
         compiled = compile_bench.finish()
+    table1 = measure_table1(config, _paper_study_dt()) if "table1" in sections else []
     machine["load_after"] = _load_average()
 
     report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc,
-                    _paper_study_dt())
+                    _paper_study_dt(), table1)
     text = report.markdown()
     emit(text)
     args.out.mkdir(parents=True, exist_ok=True)
