@@ -104,7 +104,7 @@ import numpy as np  # noqa: E402
 
 from resnet_mc.kernels import DEFAULT_LANES, NetworkLayout, network_layout, simulate  # noqa: E402
 from resnet_mc.pipeline.randomness import draw_plant, initial_weights  # noqa: E402
-from resnet_mc.pipeline.study import load_study  # noqa: E402
+from resnet_mc.pipeline.study import Study, load_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 NAIVE_PATH = ROOT / "tests" / "kernels" / "naive.py"
@@ -784,6 +784,12 @@ def paper_study_at(dt: float, t_final: float | None) -> str:
     return text
 
 
+def table1_seeds(study: Study, limit: int | None) -> range:
+    """The study's seeds, or its first ``limit`` of them."""
+    seeds = study.monte_carlo.seed_range()
+    return seeds if limit is None else seeds[:limit]
+
+
 def measure_table1(config: Config, study_dt: float | None) -> list[Table1Result]:
     """``mc run`` of studies/paper-table1.toml with ``--jobs 2`` into fresh results, once at
     dt = DT (the issue's target) and, in a full pass, once at the study's own dt."""
@@ -798,24 +804,24 @@ def measure_table1(config: Config, study_dt: float | None) -> list[Table1Result]
             study = load_study(path)
             if study.simulation.dt != dt:
                 raise RuntimeError(f"{path}: dt is {study.simulation.dt}, not {dt}")
-            seeds = config.table1_seeds or study.monte_carlo.seeds
-            res = Table1Result(dt, study.simulation.t_final, seeds, len(study.architectures),
-                               TABLE1_JOBS)
+            seeds = table1_seeds(study, config.table1_seeds)
+            res = Table1Result(dt, study.simulation.t_final, len(seeds),
+                               len(study.architectures), TABLE1_JOBS)
             log(f"Table I: mc run {PAPER_STUDY.relative_to(ROOT)} at dt = {dt:g}, "
-                f"{res.architectures} architectures × {seeds} seeds, --jobs {TABLE1_JOBS}")
+                f"{res.architectures} architectures × {len(seeds):,} seeds, "
+                f"--jobs {TABLE1_JOBS}")
             cmd = mc_command() + ["run", str(path), "--jobs", str(TABLE1_JOBS), "--results",
-                                  str(Path(tmp) / f"results-{dt:g}"), "--quiet"]
-            if config.table1_seeds is not None:
-                cmd += ["--seeds", f"0:{seeds}"]
+                                  str(Path(tmp) / f"results-{dt:g}"), "--quiet",
+                                  "--seeds", f"{seeds.start}:{seeds.stop}"]
             stats = run_tree(cmd, _CALLER_ENV, ROOT)
             match = SUMMARY.search(stats.stdout)
             if stats.returncode != 0 or match is None:
                 raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
                                    f"{stats.stdout}\n{stats.stderr}")
             res.runs, res.diverged = int(match[1]), int(match[2])
-            if res.runs != seeds * res.architectures:
+            if res.runs != res.seeds * res.architectures:
                 raise RuntimeError(f"mc ran {res.runs} runs, expected "
-                                   f"{seeds * res.architectures}:\n{stats.stdout}")
+                                   f"{res.seeds * res.architectures}:\n{stats.stdout}")
             res.wall_s, res.cpu_s, res.cli_runs_per_s = stats.wall_s, stats.cpu_s, float(match[4])
             res.peak_tree_rss_mb, res.peak_tree_pss_mb = stats.peak_tree_rss_mb, \
                 stats.peak_tree_pss_mb

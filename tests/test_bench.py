@@ -130,3 +130,38 @@ def test_flop_count_is_the_documented_one(quick_run):
         assert kernel["per_run"]["diverged"] == 0, kernel["arch"]
         assert kernel["per_run"]["steps"] == report["config"]["kernel_steps"] * \
             report["config"]["per_run_runs"]
+
+
+@pytest.fixture(scope="module")
+def bench_module():
+    """benchmarks/bench.py as a module (its BLAS thread settings undone afterwards)."""
+    import importlib.util
+    import os
+
+    saved = dict(os.environ)
+    spec = importlib.util.spec_from_file_location("resnet_mc_bench", BENCH)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up there
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    return module
+
+
+def test_table1_runs_the_paper_study_at_the_asked_dt(bench_module, tmp_path):
+    from resnet_mc.pipeline.study import load_study
+
+    original = load_study(bench_module.PAPER_STUDY)
+    path = tmp_path / "table1.toml"
+    path.write_text(bench_module.paper_study_at(1e-3, None))
+    study = load_study(path)
+    assert study.simulation.dt == 1e-3 and original.simulation.dt != 1e-3
+    assert study.simulation.t_final == original.simulation.t_final
+    assert study.architectures == original.architectures
+    # a full pass: every seed of the study; --quick: its first few
+    assert bench_module.table1_seeds(study, None) == range(0, 10_000)
+    assert bench_module.table1_seeds(study, 4) == range(0, 4)
+    path.write_text(bench_module.paper_study_at(1e-3, 0.02))
+    assert load_study(path).simulation.t_final == 0.02
