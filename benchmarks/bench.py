@@ -179,7 +179,7 @@ class Config:
     repeats: int               # repeats of every kernel timing (median)
     compile_repeats: int       # cold and warm compile probes each
     compile_all: bool          # probe every distinct batched kernel, not only the ResNet's
-    mc_seeds: int
+    mc_seeds: int              # seeds of the mc run study (enough batches that start-up is small)
     mc_t_final: float
     mc_jobs: tuple[int, ...]
     mc_repeats: int
@@ -192,7 +192,7 @@ class Config:
 
 FULL = Config(mode="full", kernel_steps=2000, per_run_runs=8, batched_runs=128,
               lanes=(8, 16, 32, 64), naive_steps=40, repeats=3, compile_repeats=3,
-              compile_all=True, mc_seeds=256, mc_t_final=PAPER_T_FINAL, mc_jobs=(1, 2),
+              compile_all=True, mc_seeds=2048, mc_t_final=PAPER_T_FINAL, mc_jobs=(1, 2),
               mc_repeats=3, dgemm_size=1024, overlap_compile=False, table1_seeds=None,
               table1_t_final=None, table1_study_dt=True)
 QUICK = Config(mode="quick", kernel_steps=20, per_run_runs=2, batched_runs=DEFAULT_LANES,
