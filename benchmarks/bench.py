@@ -36,10 +36,10 @@ peak memory of the process tree (:class:`TreeMemory`: sums of RSS and of PSS ove
 workers, sampled every 0.1 s from /proc, and the sum of each process's own peak RSS).
 
 *Table I end to end*: ``mc run`` of ``studies/paper-table1.toml`` itself (every architecture,
-all 10,000 seeds, T = 10 s) with ``--jobs 2`` into fresh results, once at dt = 1e-3 (the
-issue's ≤ 3 minute target) and once at the study's own dt; the same time and memory
-figures. It runs once (it takes minutes) and is most of a full pass's time. ``--quick``
-runs 4 seeds of each architecture for 0.02 s at dt = 1e-3 only.
+all 10,000 seeds, T = 10 s) into fresh results, at dt = 1e-3 with ``--jobs 2`` and with
+``--jobs 1`` (the issue's ≤ 3 minute and ≥ 1.8× targets) and at the study's own dt with
+``--jobs 2``; the same time and memory figures. Each runs once (minutes each: most of a full
+pass's time). ``--quick`` runs 4 seeds of each architecture for 0.02 s at dt = 1e-3 only.
 
 Flop count per Euler step and run (:func:`flop_count`)
 ------------------------------------------------------
@@ -747,9 +747,10 @@ def measure_mc(config: Config) -> list[McResult]:
 # Table I end to end
 # ------------------------------------------------------------------------------------------
 
-#: Workers of the end-to-end run (issue 5: ≤ 3 minutes on 2 cores at dt = 1e-3).
-TABLE1_JOBS = 2
+#: Issue 5: Table I in ≤ 3 minutes with --jobs 2 at dt = 1e-3, ≥ 1.8× the throughput of
+#: --jobs 1.
 TABLE1_TARGET_S = 180.0
+TABLE1_TARGET_SPEEDUP = 1.8
 
 
 @dataclass
@@ -791,14 +792,15 @@ def table1_seeds(study: Study, limit: int | None) -> range:
 
 
 def measure_table1(config: Config, study_dt: float | None) -> list[Table1Result]:
-    """``mc run`` of studies/paper-table1.toml with ``--jobs 2`` into fresh results, once at
-    dt = DT (the issue's target) and, in a full pass, once at the study's own dt."""
-    dts = [DT]
+    """``mc run`` of studies/paper-table1.toml into fresh results: at dt = DT with ``--jobs 2``
+    and ``--jobs 1`` (the issue's targets) and, in a full pass, at the study's own dt with
+    ``--jobs 2``."""
+    passes = [(DT, 2), (DT, 1)]
     if config.table1_study_dt and study_dt is not None and study_dt != DT:
-        dts.append(study_dt)
+        passes.append((study_dt, 2))
     results = []
     with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-table1-") as tmp:
-        for dt in dts:
+        for dt, jobs in passes:
             path = Path(tmp) / f"paper-table1-dt{dt:g}.toml"
             path.write_text(paper_study_at(dt, config.table1_t_final))
             study = load_study(path)
@@ -806,12 +808,11 @@ def measure_table1(config: Config, study_dt: float | None) -> list[Table1Result]
                 raise RuntimeError(f"{path}: dt is {study.simulation.dt}, not {dt}")
             seeds = table1_seeds(study, config.table1_seeds)
             res = Table1Result(dt, study.simulation.t_final, len(seeds),
-                               len(study.architectures), TABLE1_JOBS)
+                               len(study.architectures), jobs)
             log(f"Table I: mc run {PAPER_STUDY.relative_to(ROOT)} at dt = {dt:g}, "
-                f"{res.architectures} architectures × {len(seeds):,} seeds, "
-                f"--jobs {TABLE1_JOBS}")
-            cmd = mc_command() + ["run", str(path), "--jobs", str(TABLE1_JOBS), "--results",
-                                  str(Path(tmp) / f"results-{dt:g}"), "--quiet",
+                f"{res.architectures} architectures × {len(seeds):,} seeds, --jobs {jobs}")
+            cmd = mc_command() + ["run", str(path), "--jobs", str(jobs), "--results",
+                                  str(Path(tmp) / f"results-{dt:g}-{jobs}"), "--quiet",
                                   "--seeds", f"{seeds.start}:{seeds.stop}"]
             stats = run_tree(cmd, _CALLER_ENV, ROOT)
             match = SUMMARY.search(stats.stdout)
@@ -868,8 +869,8 @@ COMPILE_COLUMNS = ("first call", "cold s (empty cache)", "warm s (cached)")
 MC_COLUMNS = ("mc run", "seeds × T", "wall s", "CPU s", "runs/s (wall)", "runs/s (mc)",
               "vs --jobs 1", "10,000 runs", "peak RSS MB (tree)", "peak PSS MB (tree)",
               "Σ process peak RSS MB")
-TABLE1_COLUMNS = ("dt", "steps per run", "runs", "diverged", "wall s", "CPU s",
-                  "runs/s (mc)", "peak RSS MB (tree)", "peak PSS MB (tree)",
+TABLE1_COLUMNS = ("dt", "mc run", "steps per run", "runs", "diverged", "wall s", "CPU s",
+                  "runs/s (mc)", "vs --jobs 1", "peak RSS MB (tree)", "peak PSS MB (tree)",
                   "Σ process peak RSS MB")
 
 
@@ -932,19 +933,32 @@ def _mb(value: float | None) -> str:
     return "n/a" if value is None else fmt(value, 0)
 
 
+def _table1_speedup(r: Table1Result, results: Sequence[Table1Result]) -> float | None:
+    """Throughput (mc's runs/s) over that of --jobs 1 at the same dt, if measured."""
+    base = next((b for b in results if b.dt == r.dt and b.jobs == 1), None)
+    return None if base is None else r.cli_runs_per_s / base.cli_runs_per_s
+
+
 def table1_rows(results: Sequence[Table1Result]) -> list[list[str]]:
-    return [[f"{r.dt:g}", f"{round(r.t_final / r.dt):,}", f"{r.runs:,}", f"{r.diverged:,}",
-             fmt(r.wall_s, 1), "n/a" if r.cpu_s is None else fmt(r.cpu_s, 1),
-             fmt(r.cli_runs_per_s, 1), _mb(r.peak_tree_rss_mb), _mb(r.peak_tree_pss_mb),
-             _mb(r.sum_process_peak_rss_mb)]
-            for r in results]
+    rows = []
+    for r in results:
+        speedup = _table1_speedup(r, results)
+        rows.append([f"{r.dt:g}", f"--jobs {r.jobs}", f"{round(r.t_final / r.dt):,}",
+                     f"{r.runs:,}", f"{r.diverged:,}", fmt(r.wall_s, 1),
+                     "n/a" if r.cpu_s is None else fmt(r.cpu_s, 1), fmt(r.cli_runs_per_s, 1),
+                     "n/a" if speedup is None else f"{speedup:.2f}×",
+                     _mb(r.peak_tree_rss_mb), _mb(r.peak_tree_pss_mb),
+                     _mb(r.sum_process_peak_rss_mb)])
+    return rows
 
 
 def _git_revision() -> str:
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
                              capture_output=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        # the bench's own output (benchmarks/results) does not make the code dirty
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                ".", ":(exclude)benchmarks/results"],
                                cwd=ROOT, text=True, capture_output=True).stdout.strip()
         return rev + (" (+ uncommitted changes)" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
@@ -1021,14 +1035,23 @@ class Report:
             first = self.table1[0]
             parts += ["", f"## Table I end to end (mc run {PAPER_STUDY.relative_to(ROOT)}, "
                           f"{first.architectures} architectures × {first.seeds:,} seeds × "
-                          f"{first.t_final:g} s, --jobs {first.jobs}, fresh results)", "",
+                          f"{first.t_final:g} s, fresh results)", "",
                       md_table(TABLE1_COLUMNS, table1_rows(self.table1)), ""]
+            scope = "" if c.table1_seeds is None else " (targets are for the full study)"
             for r in self.table1:
-                verdict = ("within" if r.wall_s <= TABLE1_TARGET_S else "over")
-                parts.append(f"- dt = {r.dt:g}: {r.wall_s:.1f} s, {verdict} the "
-                             f"{TABLE1_TARGET_S:.0f} s target"
-                             + (" (the target is set at dt = 1e-3 for the full study)"
-                                if r.dt != DT or c.table1_seeds is not None else "") + ".")
+                if r.jobs != 2:
+                    continue
+                verdict = "within" if r.wall_s <= TABLE1_TARGET_S else "over"
+                line = (f"- dt = {r.dt:g}, --jobs 2: {r.wall_s:.1f} s, {verdict} the "
+                        f"{TABLE1_TARGET_S:.0f} s target")
+                if r.dt != DT:
+                    line += f" (set at dt = {DT:g})"
+                speedup = _table1_speedup(r, self.table1)
+                if speedup is not None:
+                    verdict = "meets" if speedup >= TABLE1_TARGET_SPEEDUP else "misses"
+                    line += (f"; {speedup:.2f}× the throughput of --jobs 1, {verdict} the "
+                             f"≥ {TABLE1_TARGET_SPEEDUP:g}× target")
+                parts.append(line + scope + ".")
         return "\n".join(parts) + "\n"
 
     def to_json(self) -> dict[str, Any]:

@@ -27,8 +27,9 @@ KERNEL_COLUMNS = (
 )
 MC_COLUMNS = ("mc run", "wall s", "runs/s (wall)", "runs/s (mc)", "vs --jobs 1",
               "peak RSS MB (tree)", "peak PSS MB (tree)", "Σ process peak RSS MB")
-TABLE1_COLUMNS = ("dt", "steps per run", "runs", "diverged", "wall s", "CPU s", "runs/s (mc)",
-                  "peak RSS MB (tree)", "peak PSS MB (tree)", "Σ process peak RSS MB")
+TABLE1_COLUMNS = ("dt", "mc run", "steps per run", "runs", "diverged", "wall s", "CPU s",
+                  "runs/s (mc)", "vs --jobs 1", "peak RSS MB (tree)", "peak PSS MB (tree)",
+                  "Σ process peak RSS MB")
 NUMBER = re.compile(r"^[\d,]+(\.\d+)?(×| s)?$")
 
 
@@ -96,21 +97,27 @@ def test_quick_report_has_every_row_and_column(quick_run):
 
     table1 = section(found, "Table I end to end")
     assert tuple(table1[0]) == TABLE1_COLUMNS
-    assert [row[0] for row in table1[1:]] == ["0.001"]  # quick: dt = 1e-3 only
+    # quick: dt = 1e-3 only, --jobs 2 then --jobs 1 (the throughput ratio's base)
+    assert [row[:2] for row in table1[1:]] == [["0.001", "--jobs 2"], ["0.001", "--jobs 1"]]
+    assert table1[2][8] == "1.00×"
     for row in table1[1:]:
-        assert all(NUMBER.match(cell) for cell in row[1:]), row
+        assert all(NUMBER.match(cell) for cell in row[2:]), row
 
 
 def test_quick_table1_runs_the_paper_study_itself(quick_run):
     """Every architecture of studies/paper-table1.toml, the quick pass's 4 seeds each, at
     dt = 1e-3 over the quick horizon; the counts are mc's own summary."""
     report = quick_run[2]
-    (run,) = report["table1"]
-    assert (run["dt"], run["t_final"], run["seeds"], run["jobs"]) == (1e-3, 0.02, 4, 2)
-    assert run["architectures"] == len(ARCHITECTURES)
-    assert run["runs"] == 4 * len(ARCHITECTURES)
-    assert 0 <= run["diverged"] <= run["runs"]
-    assert run["wall_s"] > 0 and run["cli_runs_per_s"] > 0
+    runs = report["table1"]
+    assert [run["jobs"] for run in runs] == [2, 1]
+    for run in runs:
+        assert (run["dt"], run["t_final"], run["seeds"]) == (1e-3, 0.02, 4)
+        assert run["architectures"] == len(ARCHITECTURES)
+        assert run["runs"] == 4 * len(ARCHITECTURES)
+        assert 0 <= run["diverged"] <= run["runs"]
+        assert run["wall_s"] > 0 and run["cli_runs_per_s"] > 0
+    # the runs are the same whatever the worker count
+    assert runs[0]["diverged"] == runs[1]["diverged"]
 
 
 def test_flop_count_is_the_documented_one(quick_run):
