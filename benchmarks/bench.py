@@ -710,6 +710,25 @@ def mc_command() -> list[str]:
     return [found]
 
 
+#: The peak-memory figures of :class:`ProcessStats` that the mc results keep.
+MEMORY_FIELDS = ("peak_tree_rss_mb", "peak_tree_pss_mb", "sum_process_peak_rss_mb")
+
+
+def run_mc(args: list[str], expected_runs: int) -> tuple[ProcessStats, re.Match[str]]:
+    """``mc run ARGS`` as a measured subprocess tree: its stats and its summary line, checked
+    to report ``expected_runs`` runs."""
+    cmd = mc_command() + ["run", *args]
+    stats = run_tree(cmd, _CALLER_ENV, ROOT)
+    if stats.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
+                           f"{stats.stdout}\n{stats.stderr}")
+    match = SUMMARY.search(stats.stdout)
+    if match is None or int(match[1]) != expected_runs:
+        raise RuntimeError(f"{' '.join(cmd)}: expected a summary of {expected_runs} runs, "
+                           f"got:\n{stats.stdout}")
+    return stats, match
+
+
 def measure_mc(config: Config) -> list[McResult]:
     """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results."""
     results = [McResult(jobs, config.mc_seeds, config.mc_t_final) for jobs in config.mc_jobs]
@@ -721,21 +740,14 @@ def measure_mc(config: Config) -> list[McResult]:
             for res in results:
                 log(f"mc run: --jobs {res.jobs}, repeat {rep + 1}/{config.mc_repeats}")
                 out_dir = Path(tmp) / f"results-{res.jobs}-{rep}"
-                cmd = mc_command() + ["run", str(study), "--jobs", str(res.jobs),
-                                      "--results", str(out_dir), "--quiet"]
-                stats = run_tree(cmd, _CALLER_ENV, ROOT)
-                if stats.returncode != 0:
-                    raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
-                                       f"{stats.stdout}\n{stats.stderr}")
-                match = SUMMARY.search(stats.stdout)
-                if match is None or int(match[1]) != config.mc_seeds:
-                    raise RuntimeError(f"unexpected mc output:\n{stats.stdout}")
+                stats, match = run_mc([str(study), "--jobs", str(res.jobs), "--results",
+                                       str(out_dir), "--quiet"], config.mc_seeds)
                 res.wall_s.append(stats.wall_s)
                 if stats.cpu_s is not None:
                     res.cpu_s.append(stats.cpu_s)
                 res.cli_runs_per_s.append(float(match[4]))
                 res.diverged = int(match[2])
-                for name in ("peak_tree_rss_mb", "peak_tree_pss_mb", "sum_process_peak_rss_mb"):
+                for name in MEMORY_FIELDS:
                     value = getattr(stats, name)
                     if value is not None:
                         getattr(res, name).append(value)
@@ -811,22 +823,14 @@ def measure_table1(config: Config, study_dt: float | None) -> list[Table1Result]
                                len(study.architectures), jobs)
             log(f"Table I: mc run {PAPER_STUDY.relative_to(ROOT)} at dt = {dt:g}, "
                 f"{res.architectures} architectures × {len(seeds):,} seeds, --jobs {jobs}")
-            cmd = mc_command() + ["run", str(path), "--jobs", str(jobs), "--results",
-                                  str(Path(tmp) / f"results-{dt:g}-{jobs}"), "--quiet",
-                                  "--seeds", f"{seeds.start}:{seeds.stop}"]
-            stats = run_tree(cmd, _CALLER_ENV, ROOT)
-            match = SUMMARY.search(stats.stdout)
-            if stats.returncode != 0 or match is None:
-                raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
-                                   f"{stats.stdout}\n{stats.stderr}")
+            stats, match = run_mc([str(path), "--jobs", str(jobs), "--results",
+                                   str(Path(tmp) / f"results-{dt:g}-{jobs}"), "--quiet",
+                                   "--seeds", f"{seeds.start}:{seeds.stop}"],
+                                  len(seeds) * res.architectures)
             res.runs, res.diverged = int(match[1]), int(match[2])
-            if res.runs != res.seeds * res.architectures:
-                raise RuntimeError(f"mc ran {res.runs} runs, expected "
-                                   f"{res.seeds * res.architectures}:\n{stats.stdout}")
             res.wall_s, res.cpu_s, res.cli_runs_per_s = stats.wall_s, stats.cpu_s, float(match[4])
-            res.peak_tree_rss_mb, res.peak_tree_pss_mb = stats.peak_tree_rss_mb, \
-                stats.peak_tree_pss_mb
-            res.sum_process_peak_rss_mb = stats.sum_process_peak_rss_mb
+            for name in MEMORY_FIELDS:
+                setattr(res, name, getattr(stats, name))
             log(f"Table I: {res.runs} runs in {res.wall_s:.1f} s")
             results.append(res)
     return results
@@ -1160,11 +1164,12 @@ def run(argv: Sequence[str] | None = None,
     mc = measure_mc(config) if "mc" in sections else []
     if compile_bench is not None and config.overlap_compile:
         compiled = compile_bench.finish()
-    table1 = measure_table1(config, _paper_study_dt()) if "table1" in sections else []
+    study_dt = _paper_study_dt()
+    table1 = measure_table1(config, study_dt) if "table1" in sections else []
     machine["load_after"] = _load_average()
 
-    report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc,
-                    _paper_study_dt(), table1)
+    report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc, study_dt,
+                    table1)
     text = report.markdown()
     emit(text)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,9 @@ About 20 s on a warm Numba cache.
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import os
 import re
 import subprocess
 import sys
@@ -142,9 +144,6 @@ def test_flop_count_is_the_documented_one(quick_run):
 @pytest.fixture(scope="module")
 def bench_module():
     """benchmarks/bench.py as a module (its BLAS thread settings undone afterwards)."""
-    import importlib.util
-    import os
-
     saved = dict(os.environ)
     spec = importlib.util.spec_from_file_location("resnet_mc_bench", BENCH)
     module = importlib.util.module_from_spec(spec)
