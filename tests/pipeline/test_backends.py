@@ -148,7 +148,7 @@ def test_kernels_import_and_cache_from_a_read_only_install(tmp_path, home):
             ["unshare", "--mount", "true"], capture_output=True).returncode != 0:
         pytest.skip("needs unshare --mount (root) to mount the package read-only")
     site, user, tmp = tmp_path / "site", tmp_path / "home", tmp_path / "tmp"
-    shutil.copytree(ROOT / "src" / "resnet_mc", site / "resnet_mc",
+    shutil.copytree(ROOT / "kernels", site / "resnet_mc" / "kernels",
                     ignore=shutil.ignore_patterns("__pycache__"))
     user.mkdir()
     tmp.mkdir()

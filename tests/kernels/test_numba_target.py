@@ -1,4 +1,4 @@
-"""The vector-width setting of ``resnet_mc._numba_target``: what it sets, and when it does not."""
+"""The vector-width setting of ``resnet_mc.kernels._numba_target``: what it sets, and when it does not."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 import llvmlite.binding as llvm
 import pytest
 
-from resnet_mc._numba_target import PREFER_256, prefer_wide_vectors, wide_vector_features
+from resnet_mc.kernels._numba_target import PREFER_256, prefer_wide_vectors, wide_vector_features
 
 
 def test_features_without_avx512_are_left_alone():
@@ -48,11 +48,11 @@ def test_a_users_own_setting_wins(monkeypatch, variable):
 
 
 def test_importing_the_package_sets_numbas_codegen():
-    """In a fresh process, ``import resnet_mc`` reaches Numba's codegen (or, without
+    """In a fresh process, ``import resnet_mc.kernels`` reaches Numba's codegen (or, without
     AVX-512, leaves it on the host's own features)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("NUMBA_CPU_FEATURES", "NUMBA_CPU_NAME")}
-    code = ("import resnet_mc\n"
+    code = ("import resnet_mc.kernels\n"
             "from numba.core.registry import cpu_target\n"
             "print(cpu_target.target_context.codegen()._tm_features)\n")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,

@@ -33,7 +33,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-import resnet_mc
+import resnet_mc.pipeline
 from resnet_mc.pipeline.study import Study, describe_changes
 
 #: One row per run. ``architecture`` is dictionary-encoded, the type readers give the hive
@@ -142,15 +142,15 @@ class ResultsDir:
 @cache
 def package_version() -> str:
     """The package version, plus ``+g<commit>`` (and ``.dirty``) when run from its checkout."""
-    version = resnet_mc.__version__
-    source = Path(resnet_mc.__file__).resolve().parent
+    version = resnet_mc.pipeline.__version__
+    source = Path(resnet_mc.pipeline.__file__).resolve().parent
 
     def git(*args: str) -> str:
         return subprocess.run(["git", "-C", str(source), *args], capture_output=True,
                               text=True, timeout=5, check=True).stdout.strip()
 
     try:
-        if Path(git("rev-parse", "--show-toplevel")) / "src" / "resnet_mc" != source:
+        if Path(git("rev-parse", "--show-toplevel")) / "pipeline" != source:
             return version
         commit = git("rev-parse", "--short=12", "HEAD")
         dirty = bool(git("status", "--porcelain", "--untracked-files=no"))

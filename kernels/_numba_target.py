@@ -9,12 +9,12 @@ never changes results here: ``fastmath`` is off, so LLVM vectorizes only where t
 floating-point operations stay exactly the same (tested: per-run and batched kernels
 agree bit for bit).
 
-:func:`prefer_wide_vectors`, called when :mod:`resnet_mc` is imported (before any kernel
+:func:`prefer_wide_vectors`, called when :mod:`resnet_mc.kernels` is imported (before any kernel
 is compiled), sets ``NUMBA_CPU_FEATURES`` to the host's features without the 256-bit
 preference, where the host has AVX-512F. It changes nothing where the user has set
 ``NUMBA_CPU_NAME`` or ``NUMBA_CPU_FEATURES`` (that is also how to opt out: e.g.
 ``NUMBA_CPU_FEATURES`` = the host's own features), and nothing for Numba code compiled in
-the process before :mod:`resnet_mc` was imported. Worker processes inherit the setting,
+the process before :mod:`resnet_mc.kernels` was imported. Worker processes inherit the setting,
 so every process of a run compiles, and caches, the same machine code.
 """
 

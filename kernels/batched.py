@@ -29,7 +29,7 @@ How it is made fast
   the exact sum, taken in the per-run kernel's order, so both kernels stop every run at
   the same step.
 - Lane arrays start on 64-byte boundaries, so that no 512-bit load splits a cache line
-  (:mod:`resnet_mc._numba_target` lets LLVM use 512-bit vectors where the CPU has them).
+  (:mod:`resnet_mc.kernels._numba_target` lets LLVM use 512-bit vectors where the CPU has them).
 - Work queue: a lane whose run finishes or escapes takes the next run of the batch at once,
   so lanes never idle while runs are left (diverging architectures cost only the steps they
   actually take). Lanes therefore sit at different times; the reference x_d(t_i), ẋ_d(t_i)

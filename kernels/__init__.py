@@ -3,7 +3,21 @@
 Arrays and scalars in, arrays and scalars out: no I/O, no randomness, no configuration
 objects. The public functions below validate their arguments and call the jitted kernels;
 see ``docs/kernel-api.md`` for the contract and each module for the paper's equations.
+
+Importing this package first settles where Numba caches the machine code
+(:mod:`~resnet_mc.kernels._numba_cache`) and which vector width it may use
+(:mod:`~resnet_mc.kernels._numba_target`): both must happen before any kernel is compiled.
 """
+
+from pathlib import Path
+
+from resnet_mc.kernels._numba_cache import ensure_writable_cache
+from resnet_mc.kernels._numba_target import prefer_wide_vectors
+
+ensure_writable_cache(Path(__file__).parent)
+prefer_wide_vectors()
+
+# The kernel modules import numba: only after the two settings above.
 
 from resnet_mc.kernels.batched import DEFAULT_LANES
 from resnet_mc.kernels.closed_loop import ADAPTATION_LAWS, ESCAPE_NORM, METRIC_FIELDS

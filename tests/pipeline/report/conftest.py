@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from resnet_mc.pipeline.cli import app
 
-STUDIES = Path(__file__).resolve().parents[2] / "studies"
+STUDIES = Path(__file__).resolve().parents[3] / "studies"
 
 #: Three plant draws of a small loop with a weak feedback gain and no sliding-mode term, so
 #: that the robust controller alone (and with it the fully-connected net, whose output is

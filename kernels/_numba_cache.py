@@ -1,13 +1,13 @@
 """Where Numba keeps the kernels' compiled machine code (``cache=True``).
 
-Numba writes it beside the kernels' source (``resnet_mc/kernels/__pycache__``); where that
+Numba writes it beside the kernels' source (``kernels/__pycache__``); where that
 folder is not writable (a read-only or system-wide install) it falls back to the user's
 cache folder (``$XDG_CACHE_HOME/numba``, by default ``~/.cache/numba``). ``NUMBA_CACHE_DIR``
 overrides both, e.g. to give the workers of a cluster node one shared, writable cache.
 
 Where neither folder is writable (say, a cluster worker with a read-only home), Numba has
 nowhere to cache and refuses to import the kernels. :func:`ensure_writable_cache`, called
-when :mod:`resnet_mc` is imported (before the kernels are), then sets ``NUMBA_CACHE_DIR``
+when :mod:`resnet_mc.kernels` is imported (before any kernel module is), then sets ``NUMBA_CACHE_DIR``
 to a private folder in the temporary directory, so that the worker processes of the
 machine compile the kernels once and share the result.
 """
@@ -47,13 +47,13 @@ def _private_temporary_folder() -> Path:
     return Path(tempfile.mkdtemp(prefix="resnet-mc-numba-"))
 
 
-def ensure_writable_cache(package: Path) -> str | None:
+def ensure_writable_cache(kernels: Path) -> str | None:
     """Set ``NUMBA_CACHE_DIR`` where Numba would have no writable cache folder.
 
     Parameters
     ----------
-    package : Path
-        The installed ``resnet_mc`` package folder.
+    kernels : Path
+        The installed ``resnet_mc.kernels`` package folder.
 
     Returns
     -------
@@ -64,7 +64,7 @@ def ensure_writable_cache(package: Path) -> str | None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return None
     user_cache = Path(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"))
-    if _writable(package / "kernels" / "__pycache__") or _writable(user_cache / "numba"):
+    if _writable(kernels / "__pycache__") or _writable(user_cache / "numba"):
         return None
     folder = str(_private_temporary_folder())
     os.environ["NUMBA_CACHE_DIR"] = folder
