@@ -7,9 +7,9 @@ overrides both, e.g. to give the workers of a cluster node one shared, writable 
 
 Where neither folder is writable (say, a cluster worker with a read-only home), Numba has
 nowhere to cache and refuses to import the kernels. :func:`ensure_writable_cache`, called
-when :mod:`resnet_mc.kernels` is imported (before any kernel module is), then sets ``NUMBA_CACHE_DIR``
-to a private folder in the temporary directory, so that the worker processes of the
-machine compile the kernels once and share the result.
+when :mod:`resnet_mc.kernels` is imported (before any kernel module is), then sets
+``NUMBA_CACHE_DIR`` to a private folder in the temporary directory, so that the worker
+processes of the machine compile the kernels once and share the result.
 """
 
 from __future__ import annotations

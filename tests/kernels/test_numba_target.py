@@ -1,4 +1,4 @@
-"""The vector-width setting of ``resnet_mc.kernels._numba_target``: what it sets, and when it does not."""
+"""The vector-width setting of ``resnet_mc.kernels._numba_target``: what it sets, and when not."""
 
 from __future__ import annotations
 
