@@ -1,14 +1,22 @@
 """The randomness convention: every random number of a study comes from here.
 
-A run is reproducible by any other tool from three integers and the study's settings:
+A run is reproducible by any other tool from three integers and the study's settings. Each
+purpose has its own stream, a :class:`numpy.random.SeedSequence` of the seed with its own
+``spawn_key``, so no two purposes ever share random numbers, even for equal seeds:
 
-- **Plant** of draw ``plant_seed``: ``rng = numpy.random.default_rng(plant_seed)``, then, in
-  this order, ``A = rng.uniform(0, 0.1, (n, 6n))``, ``x0 = rng.uniform(0, 2, n)``,
+- **Plant** of draw ``plant_seed``:
+  ``rng = numpy.random.default_rng(numpy.random.SeedSequence(plant_seed, spawn_key=(0,)))``,
+  then, in this order, ``A = rng.uniform(0, 0.1, (n, 6n))``, ``x0 = rng.uniform(0, 2, n)``,
   ``omega = rng.uniform(0, 20, n)``.
 - **Initial weights** of Monte Carlo run ``seed``:
-  ``numpy.random.default_rng(seed).uniform(-a, a, P)`` with ``a = monte_carlo.weight_init``
-  and ``P`` the network's number of weights, in the kernels' flat layout (matrix by matrix in
-  network order, each matrix in C order; see :mod:`resnet_mc.kernels`).
+  ``numpy.random.default_rng(numpy.random.SeedSequence(seed, spawn_key=(1,))).uniform(-a, a, P)``
+  with ``a = monte_carlo.weight_init`` and ``P`` the network's number of weights, in the
+  kernels' flat layout (matrix by matrix in network order, each matrix in C order; see
+  :mod:`resnet_mc.kernels`).
+
+(Before results schema 3 both used ``default_rng(seed)`` directly, so run ``s``'s first
+weights were an affine image of plant ``s``'s ``A``: the Monte Carlo runs were not
+independent of the plant draw.)
 
 A plant may instead be given as numbers in a file (``plant.file``); it is then a
 :class:`Plant` too and no random number is drawn for it.
@@ -20,6 +28,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+#: The ``spawn_key`` of each purpose's :class:`numpy.random.SeedSequence`.
+PLANT_STREAM = 0
+WEIGHT_STREAM = 1
+
+
+def stream(seed: int, purpose: int) -> np.random.Generator:
+    """The generator of ``purpose`` (:data:`PLANT_STREAM`, :data:`WEIGHT_STREAM`) for ``seed``."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(purpose,)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,12 +61,12 @@ class Plant:
 
 
 def draw_plant(plant_seed: int, n: int) -> Plant:
-    """Draw the plant of ``plant_seed`` (A, then x0, then omega from one generator).
+    """Draw the plant of ``plant_seed`` (A, then x0, then omega from its plant stream).
 
     Parameters
     ----------
     plant_seed : int
-        Seed of ``numpy.random.default_rng``.
+        Seed of the plant stream, ``stream(plant_seed, PLANT_STREAM)``.
     n : int
         State dimension.
 
@@ -57,7 +74,7 @@ def draw_plant(plant_seed: int, n: int) -> Plant:
     -------
     Plant
     """
-    rng = np.random.default_rng(plant_seed)
+    rng = stream(plant_seed, PLANT_STREAM)
     A = rng.uniform(0.0, 0.1, (n, 6 * n))
     x0 = rng.uniform(0.0, 2.0, n)
     omega = rng.uniform(0.0, 20.0, n)
@@ -70,7 +87,8 @@ def initial_weights(seeds: Sequence[int], n_weights: int, weight_init: float) ->
     Parameters
     ----------
     seeds : sequence of int
-        Monte Carlo seeds; row ``k`` is ``default_rng(seeds[k]).uniform(-a, a, n_weights)``.
+        Monte Carlo seeds; row ``k`` is
+        ``stream(seeds[k], WEIGHT_STREAM).uniform(-a, a, n_weights)``.
     n_weights : int
         P, the network's number of weights (0 for the ``none`` architecture).
     weight_init : float
@@ -82,5 +100,5 @@ def initial_weights(seeds: Sequence[int], n_weights: int, weight_init: float) ->
     """
     theta0 = np.empty((len(seeds), n_weights), dtype=np.float64)
     for row, seed in enumerate(seeds):
-        theta0[row] = np.random.default_rng(seed).uniform(-weight_init, weight_init, n_weights)
+        theta0[row] = stream(seed, WEIGHT_STREAM).uniform(-weight_init, weight_init, n_weights)
     return theta0

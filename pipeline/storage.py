@@ -77,8 +77,16 @@ SCHEMA = pa.schema(
 
 #: Version of :data:`SCHEMA`, recorded in every batch file and manifest. A results folder of
 #: another version is refused (:class:`SchemaChanged`), never mixed or half read.
-#: 1: the first schema; 2: the setting columns sigma_e … r, study_hash per grid point.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
+
+#: What each version changed, named when an older folder is refused.
+SCHEMA_CHANGES: dict[int, str] = {
+    2: "rows also hold the settings sigma_e, sigma_s, gamma, sigma_theta, gradient_layout, "
+       "weight_init, q and r, and study_hash is per grid point.",
+    3: "the plant draw and the initial weights come from independent random streams "
+       "(SeedSequence spawn keys 0 and 1; see resnet_mc.pipeline.randomness), so every run "
+       "differs from the runs of version 2.",
+}
 
 #: Columns that identify a run within a grid point; with the study's grid columns in front
 #: (:func:`key_columns`), no two rows of a results folder share them.
@@ -344,8 +352,7 @@ def check_study(results: ResultsDir, study: Study) -> int:
         raise SchemaChanged(
             f"{results.root} was written by resnet-mc {manifest.get('version', '(unknown)')} "
             f"with results schema version {schema}; this resnet-mc ({package_version()}) "
-            f"writes version {SCHEMA_VERSION}, whose rows also hold the settings sigma_e, "
-            f"sigma_s, gamma, sigma_theta, gradient_layout, weight_init, q and r. "
+            f"writes version {SCHEMA_VERSION}: {SCHEMA_CHANGES[SCHEMA_VERSION]} "
             f"{_SCHEMA_ADVICE}")
     if manifest.get("hash") == study.hash:
         return 0

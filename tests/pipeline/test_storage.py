@@ -150,14 +150,20 @@ def test_read_runs_of_empty_folder(tmp_path):
     assert isinstance(table, pa.Table)
 
 
-def test_folder_of_another_schema_version_is_refused(folder):
-    """A manifest without ``schema`` is version 1 (before the setting columns)."""
+@pytest.mark.parametrize("old", [1, 2])
+def test_folder_of_another_schema_version_is_refused(folder, old):
+    """A manifest without ``schema`` is version 1 (before the setting columns); version 2
+    drew plant and weights from one stream per seed."""
     study, results = folder
     manifest = json.loads(results.manifest.read_text())
-    del manifest["schema"]
+    if old == 1:
+        del manifest["schema"]
+    else:
+        manifest["schema"] = old
     results.manifest.write_text(json.dumps(manifest))
-    with pytest.raises(storage.SchemaChanged, match=r"results schema version 1; .* writes "
-                                                     r"version 2.*--force-new"):
+    with pytest.raises(storage.SchemaChanged, match=rf"results schema version {old}; .* writes "
+                                                     r"version 3: .*independent random streams"
+                                                     r".*--force-new"):
         storage.check_study(results, study)
 
 

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from resnet_mc.pipeline import runner
 from resnet_mc.pipeline.cli import app
-from resnet_mc.pipeline.storage import ResultsDir, read_manifest
+from resnet_mc.pipeline.storage import SCHEMA_VERSION, ResultsDir, read_manifest
 from resnet_mc.pipeline.study import PARAMETER_COLUMNS, StudyError, load_study
 
 from .conftest import TINY_STUDY, run_mc, start_mc
@@ -351,7 +351,7 @@ def test_guard_per_grid_point(tmp_path):
     assert run_mc("run", plain, "--results", results, "--quiet").returncode == 0
     stored = {p: p.stat().st_mtime_ns for p in _batch_files(results)}
     manifest = read_manifest(ResultsDir.of(results, "tiny"))
-    assert manifest["schema"] == 2 and len(manifest["points"]) == 1
+    assert manifest["schema"] == SCHEMA_VERSION and len(manifest["points"]) == 1
 
     # the same settings, now one value of a sweep: only the new value runs
     swept_text = TINY_STUDY.replace("sigma_e = 2.0\n", "").replace(
@@ -394,7 +394,7 @@ def test_folder_of_the_previous_schema_is_refused_clearly(tmp_path, tiny):
         refused = run_mc(command, tiny, "--results", results)
         assert refused.returncode == 2
         message = " ".join(refused.stderr.split())
-        assert "results schema version 1" in message and "writes version 2" in message
+        assert "results schema version 1" in message and "writes version 3" in message
         assert "--force-new" in message and "Traceback" not in refused.stderr
     fresh = run_mc("run", tiny, "--results", results, "--force-new", "--quiet")
     assert fresh.returncode == 0 and "moved the old runs aside" in fresh.stdout

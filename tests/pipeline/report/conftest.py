@@ -18,12 +18,12 @@ STUDIES = Path(__file__).resolve().parents[3] / "studies"
 
 #: Three plant draws of a small loop with a weak feedback gain and no sliding-mode term, so
 #: that the robust controller alone (and with it the fully-connected net, whose output is
-#: nearly zero) diverges in every run on plants 0 and 1, and finishes on plant 2.
+#: nearly zero) diverges in every run on plants 3 and 4, and finishes on plant 5.
 PLANTS_STUDY = """\
 name = "plants"
 
 [plant]
-seed = [0, 3]
+seed = [3, 6]
 n = 4
 
 [simulation]

@@ -187,7 +187,7 @@ def test_report_over_plants_with_diverged_architectures(plants):
         assert (folder / name).stat().st_size > 0, name
     _check_figures(folder, SMOKE_FIGURES + ["fig6-robustness"])
     written = pd.read_csv(folder / "table1.csv")
-    assert len(written) == 3 * 4 and sorted(set(written["plant_seed"])) == [0, 1, 2]
+    assert len(written) == 3 * 4 and sorted(set(written["plant_seed"])) == [3, 4, 5]
     stored = _stored(results, "plants")
     for rec in written.to_dict("records"):
         runs = stored[(stored["architecture"] == rec["architecture"])
@@ -197,9 +197,9 @@ def test_report_over_plants_with_diverged_architectures(plants):
         else:  # diverged in every run: no numbers, the median time of divergence
             assert rec["status"] == "all diverged" and math.isnan(rec["cost"])
             assert rec["t_diverged_median"] == runs["t_end"].median()
-    assert (written["status"] == "all diverged").sum() >= 4  # none and fully-connected, 0 and 1
+    assert (written["status"] == "all diverged").sum() >= 4  # none and fully-connected, 3 and 4
     archs = pd.read_csv(folder / "robustness.csv").set_index("architecture")
-    assert archs.loc["none", "plants"] == 3 and archs.loc["none", "plants_all_diverged"] >= 2
+    assert archs.loc["none", "plants"] == 3 and archs.loc["none", "plants_all_diverged"] == 2
     assert archs.loc["resnet", "plants_all_diverged"] == 0
     table1 = (folder / "table1.md").read_text()
     assert "diverged in all 4 runs (median time of divergence" in table1

@@ -23,7 +23,7 @@ from .conftest import invoke, run_ok
 #: 2 gains x 2 plant draws x 3 seeds x 4 architectures = 48 runs, a few seconds. With no
 #: sliding-mode term and wide initial weights, at sigma_e = 0.8 the fully-connected DNN
 #: (whose output is nearly zero) and the robust controller alone diverge in every run on
-#: plant 4 and finish on plant 2, the shallow net diverges in 2 of its 3 runs on plant 4
+#: plant 23 and finish on plant 22, the shallow net diverges in 2 of its 3 runs on plant 23
 #: (its median run diverged, its best did not); at sigma_e = 5 every run finishes.
 SWEEP_STUDY = """\
 name = "tiny-sweep"
@@ -46,7 +46,7 @@ weight_init = 0.3
 
 [sweep]
 sigma_e = [0.8, 5.0]
-plant_seed = [2, 4]
+plant_seed = [22, 23]
 
 [[architecture]]
 name = "resnet"
@@ -128,7 +128,7 @@ def test_the_study_exercises_divergence(expected):
     fc = expected.xs("fully-connected", level="architecture")
     assert (fc.loc[0.8, "diverged"] == [0, 3]).all()
     assert (fc.loc[5.0, "diverged"] == 0).all()
-    shallow = expected.loc[(0.8, 4, "shallow-8")]
+    shallow = expected.loc[(0.8, 23, "shallow-8")]
     assert shallow["diverged"] == 2 and math.isinf(shallow["median_e_rms"])
     assert math.isfinite(shallow["best_e_rms"])
 
@@ -157,10 +157,10 @@ def test_sensitivity_table_equals_the_parquet_rows(swept, expected):
         assert written.xs(arch, level=2)["decrease_best_e_rms_pct"].isna().all()
     # "FC diverged": where it diverged in every run, and where its median run diverged
     fc = written.xs("fully-connected", level=2)
-    assert fc.loc[(0.8, 4), "comparison_best"] == "other diverged"
+    assert fc.loc[(0.8, 23), "comparison_best"] == "other diverged"
     assert (fc.loc[5.0, "comparison_best"] == "compared").all()
-    assert written.loc[(0.8, 4, "shallow-8"), "comparison_median"] == "other diverged"
-    assert written.loc[(0.8, 4, "shallow-8"), "comparison_best"] == "compared"
+    assert written.loc[(0.8, 23, "shallow-8"), "comparison_median"] == "other diverged"
+    assert written.loc[(0.8, 23, "shallow-8"), "comparison_best"] == "compared"
     md = (report / "sensitivity.md").read_text()
     assert "| FC diverged | FC diverged | FC diverged | FC diverged |" in md
     assert "shallow-8 diverged" in md
