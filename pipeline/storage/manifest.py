@@ -1,0 +1,167 @@
+"""Who owns a results folder: the study manifest, the guard against mixed settings, the lock.
+
+``study.json`` records the study whose runs the folder holds (canonical settings, hash,
+grid points, TOML text, :data:`~resnet_mc.pipeline.storage.schema.SCHEMA_VERSION`).
+:func:`check_study` refuses a study that would mix its runs with another version's,
+:func:`move_aside` clears the folder for ``--force-new``, and :func:`lock` keeps a second
+``mc run`` out while one writes.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import shutil
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from resnet_mc.pipeline.storage.batches import batch_files
+from resnet_mc.pipeline.storage.provenance import now_utc, package_version
+from resnet_mc.pipeline.storage.schema import (
+    SCHEMA_ADVICE,
+    SCHEMA_CHANGES,
+    SCHEMA_VERSION,
+    ResultsDir,
+    SchemaChanged,
+    StorageError,
+    StudyChanged,
+)
+from resnet_mc.pipeline.study import Study, describe_changes
+
+
+def read_manifest(results: ResultsDir) -> dict[str, Any] | None:
+    """The manifest of the results folder, or ``None`` if it has none yet."""
+    try:
+        return json.loads(results.manifest.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+
+
+def stored_points(manifest: Mapping[str, Any]) -> set[str]:
+    """The grid-point hashes a manifest records (its own hash for a study without a sweep)."""
+    points = manifest.get("points")
+    if isinstance(points, list):
+        return {point["hash"] for point in points}
+    return {manifest.get("hash")}
+
+
+def check_study(results: ResultsDir, study: Study) -> int:
+    """Refuse a results folder that holds another version of ``study``.
+
+    The guard works per grid point: a study whose grid points include every grid point the
+    folder records (a sweep given more values; a key newly swept over values that include
+    its old setting) may run into it: its new grid points are run, the recorded ones
+    resumed. Any other change is refused.
+
+    Returns
+    -------
+    int
+        The number of grid points of ``study`` the folder's manifest does not know yet (0
+        for the same study or an empty folder).
+
+    Raises
+    ------
+    SchemaChanged
+        The folder was written with another :data:`SCHEMA_VERSION`.
+    StudyChanged
+        With every changed setting in the message and how to proceed.
+    """
+    manifest = read_manifest(results)
+    if manifest is None:
+        if batch_files(results):
+            raise StudyChanged(f"{results.root} holds runs but no study.json; it was not "
+                               "written by mc run. Use --force-new to move them aside.")
+        return 0
+    schema = manifest.get("schema", 1)
+    if schema != SCHEMA_VERSION:
+        raise SchemaChanged(
+            f"{results.root} was written by resnet-mc {manifest.get('version', '(unknown)')} "
+            f"with results schema version {schema}; this resnet-mc ({package_version()}) "
+            f"writes version {SCHEMA_VERSION}: {SCHEMA_CHANGES[SCHEMA_VERSION]} "
+            f"{SCHEMA_ADVICE}")
+    if manifest.get("hash") == study.hash:
+        return 0
+    points = {point.hash for point in study.grid_points()}
+    if stored_points(manifest) <= points:
+        return len(points - stored_points(manifest))
+    changes = describe_changes(manifest.get("canonical", {}), study.canonical())
+    listed = "\n".join(f"  {line}" for line in changes) or "  (settings differ)"
+    raise StudyChanged(
+        f"{study.path} differs from the study whose runs are stored in {results.root} "
+        f"(hash {manifest.get('hash')} there, {study.hash} now):\n{listed}\n"
+        "Runs of different settings are never mixed: rename the study (name = ...), "
+        "use another --results folder, or pass --force-new to move the old runs aside."
+    )
+
+
+def write_manifest(results: ResultsDir, study: Study) -> None:
+    """Record ``study`` as the owner of the folder (atomically).
+
+    An existing manifest of the same study is kept. One of a study that ``study`` extends
+    (:func:`check_study` let it in) is replaced; its hash is kept in ``extends``. The
+    manifest lists every grid point (``points``: hash and swept values) and the
+    :data:`SCHEMA_VERSION` of the rows.
+    """
+    old = read_manifest(results)
+    if old is not None and old.get("hash") == study.hash:
+        return
+    results.root.mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "study": study.name,
+        "hash": study.hash,
+        "schema": SCHEMA_VERSION,
+        "canonical": study.canonical(),
+        "points": [{"hash": point.hash, "values": point.as_dict()}
+                   for point in study.grid_points()],
+        "toml": study.text,
+        "source": study.path,
+        "version": package_version(),
+        "created_at": now_utc().isoformat(),
+    }
+    if old is not None:
+        manifest["extends"] = [*old.get("extends", []), old.get("hash")]
+    temporary = results.root / ".study.json.tmp"
+    temporary.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    os.replace(temporary, results.manifest)
+
+
+def move_aside(results: ResultsDir) -> Path | None:
+    """Move the stored runs and manifest to ``superseded/<stamp>-<hash>/`` (``--force-new``).
+
+    Returns the new folder, or ``None`` if there was nothing to move.
+    """
+    if not results.runs.exists() and not results.manifest.exists():
+        return None
+    old_hash = (read_manifest(results) or {}).get("hash", "unknown")
+    stamp = now_utc().strftime("%Y%m%dT%H%M%SZ")
+    target = results.root / "superseded" / f"{stamp}-{old_hash}"
+    target.mkdir(parents=True)
+    for path in (results.runs, results.manifest):
+        if path.exists():
+            shutil.move(str(path), str(target / path.name))
+    return target
+
+
+@contextmanager
+def lock(results: ResultsDir) -> Iterator[None]:
+    """Hold the folder's write lock, so that two ``mc run`` never write the same study.
+
+    Raises
+    ------
+    StorageError
+        Another process holds it.
+    """
+    results.root.mkdir(parents=True, exist_ok=True)
+    with open(results.root / ".lock", "w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise StorageError(f"another mc run is writing to {results.root}; wait for it "
+                               "to finish (or stop it) and run again") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

@@ -1,0 +1,128 @@
+"""The shape of a results folder: the Parquet schema and its version, run keys, errors, paths.
+
+Everything the batch files and the manifest agree on lives here: :data:`SCHEMA` (one row per
+run) with its :data:`SCHEMA_VERSION` and what each version changed, the columns that
+identify a run, the file-metadata keys of a batch file, the errors a results folder can
+raise, and :class:`ResultsDir`, the paths of one study's folder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+
+from resnet_mc.pipeline.study import Study
+
+#: One row per run. ``architecture`` is dictionary-encoded, the type readers give the hive
+#: partition column ``architecture=<name>``, so that the file column and the folder name
+#: merge cleanly (pandas, pyarrow and DuckDB). ``plant_seed`` is null for a plant from a file.
+#: Every setting a sweep may vary (:data:`resnet_mc.pipeline.study.PARAMETER_COLUMNS`) has a
+#: column, swept or not, so rows group by any of them; ``study_hash`` is the hash of the
+#: row's grid point (the study's hash for a study without a sweep).
+SCHEMA = pa.schema(
+    [
+        pa.field("study", pa.string(), nullable=False),
+        pa.field("architecture", pa.dictionary(pa.int32(), pa.string()), nullable=False),
+        pa.field("plant_seed", pa.int64(), nullable=True),
+        pa.field("seed", pa.int64(), nullable=False),
+        pa.field("dt", pa.float64(), nullable=False),
+        pa.field("t_final", pa.float64(), nullable=False),
+        pa.field("adaptation", pa.string(), nullable=False),
+        pa.field("sigma_e", pa.float64(), nullable=False),
+        pa.field("sigma_s", pa.float64(), nullable=False),
+        pa.field("gamma", pa.float64(), nullable=False),
+        pa.field("sigma_theta", pa.float64(), nullable=False),
+        pa.field("gradient_layout", pa.string(), nullable=False),
+        pa.field("weight_init", pa.float64(), nullable=False),
+        pa.field("q", pa.float64(), nullable=False),
+        pa.field("r", pa.float64(), nullable=False),
+        pa.field("cost", pa.float64(), nullable=False),
+        pa.field("e_rms", pa.float64(), nullable=False),
+        pa.field("f_tilde_rms", pa.float64(), nullable=False),
+        pa.field("u_rms", pa.float64(), nullable=False),
+        pa.field("e_final", pa.float64(), nullable=False),
+        pa.field("e_tail_max", pa.float64(), nullable=False),
+        pa.field("t_end", pa.float64(), nullable=False),
+        pa.field("status", pa.string(), nullable=False),
+        pa.field("steps", pa.int64(), nullable=False),
+        pa.field("wall_s", pa.float64(), nullable=False),
+        pa.field("study_hash", pa.string(), nullable=False),
+        pa.field("version", pa.string(), nullable=False),
+        pa.field("created_at", pa.timestamp("us", tz="UTC"), nullable=False),
+    ]
+)
+
+#: Version of :data:`SCHEMA`, recorded in every batch file and manifest. A results folder of
+#: another version is refused (:class:`SchemaChanged`), never mixed or half read.
+SCHEMA_VERSION = 3
+
+#: What each version changed, named when an older folder is refused.
+SCHEMA_CHANGES: dict[int, str] = {
+    2: "rows also hold the settings sigma_e, sigma_s, gamma, sigma_theta, gradient_layout, "
+       "weight_init, q and r, and study_hash is per grid point.",
+    3: "the plant draw and the initial weights come from independent random streams "
+       "(SeedSequence spawn keys 0 and 1; see resnet_mc.pipeline.randomness), so every run "
+       "differs from the runs of version 2.",
+}
+
+#: How to proceed, the end of every :class:`SchemaChanged` message.
+SCHEMA_ADVICE = ("Rows of two schema versions are never mixed: run the study again with "
+                 "--force-new (moves the old runs to <results>/<study>/superseded/), use "
+                 "another --results folder, or read the old folder with the resnet-mc "
+                 "version that wrote it.")
+
+#: Columns that identify a run within a grid point; with the study's grid columns in front
+#: (:func:`key_columns`), no two rows of a results folder share them.
+KEY_COLUMNS: tuple[str, ...] = ("architecture", "plant_seed", "seed")
+
+#: File-metadata keys of every batch file.
+META_STUDY_TOML = b"resnet_mc.study_toml"
+META_STUDY_HASH = b"resnet_mc.study_hash"
+META_SCHEMA_VERSION = b"resnet_mc.schema_version"
+
+#: The values of :func:`key_columns` of one run: (*grid values, architecture, plant_seed, seed).
+RunKey = tuple[Any, ...]
+
+
+def key_columns(study: Study) -> tuple[str, ...]:
+    """The columns that identify a run of ``study``: its grid columns, then :data:`KEY_COLUMNS`."""
+    return (*study.grid_columns, *KEY_COLUMNS)
+
+
+class StorageError(RuntimeError):
+    """A results folder that cannot be used as asked; ``str()`` is the user's message."""
+
+
+class StudyChanged(StorageError):
+    """The results folder holds runs of different settings of the same study name."""
+
+
+class SchemaChanged(StudyChanged):
+    """The results folder was written with another :data:`SCHEMA_VERSION`."""
+
+
+@dataclass(frozen=True)
+class ResultsDir:
+    """Paths of one study's results folder."""
+
+    root: Path
+
+    @classmethod
+    def of(cls, results: str | Path, study_name: str) -> ResultsDir:
+        """The folder of ``study_name`` under the results root ``results``."""
+        return cls(Path(results) / study_name)
+
+    @property
+    def runs(self) -> Path:
+        return self.root / "runs"
+
+    @property
+    def manifest(self) -> Path:
+        return self.root / "study.json"
+
+    def partition(self, architecture: str) -> Path:
+        """Folder of one architecture's batch files."""
+        return self.runs / f"architecture={architecture}"
