@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from resnet_mc.pipeline import backends, runner, storage
+from resnet_mc.pipeline import backends, progress, runner, storage
 from resnet_mc.pipeline import report as reporting
 from resnet_mc.pipeline import trace as tracing
 from resnet_mc.pipeline.storage import ResultsDir
@@ -125,7 +125,7 @@ def run(
     selected = list(dict.fromkeys(arch)) if arch else names
     folder = ResultsDir.of(results, study.name)
     _interrupt_on_sigterm()
-    reporter = None if quiet else runner.RichReporter(study.name, err)
+    reporter = None if quiet else progress.RichReporter(study.name, err)
     try:
         with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
                                   ray_address=ray_address) as workers:
@@ -173,7 +173,7 @@ def status(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
     for column in (*study.grid_columns, "architecture", "done", "diverged", "missing", "total"):
         table.add_column(column, justify="right" if column in ("done", "diverged", "missing",
                                                                "total") else "left")
-    for row in runner.study_status(study, folder):
+    for row in progress.study_status(study, folder):
         values = [f"{v:g}" if isinstance(v, float) else str(v) for _, v in row.grid_point]
         table.add_row(*values, row.architecture, str(row.done), str(row.diverged),
                       str(row.missing), str(row.total))

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from resnet_mc.pipeline import runner
+from resnet_mc.pipeline import progress
 from resnet_mc.pipeline.cli import app
 from resnet_mc.pipeline.storage import SCHEMA_VERSION, ResultsDir, read_manifest
 from resnet_mc.pipeline.study import PARAMETER_COLUMNS, StudyError, load_study
@@ -331,7 +331,7 @@ def test_status_per_grid_point_and_architecture(tmp_path):
                   "--quiet")
     assert part.returncode == 0, part.stderr
     assert "swept: 8 runs" in part.stdout and "of 8 were already stored" in part.stdout
-    rows = runner.study_status(study, ResultsDir.of(results, "swept"))
+    rows = progress.study_status(study, ResultsDir.of(results, "swept"))
     assert [(dict(r.grid_point)["sigma_e"], r.architecture, r.done, r.missing, r.total)
             for r in rows] == [(2.0, "resnet", 4, 2, 6), (2.0, "none", 0, 6, 6),
                                (5.0, "resnet", 4, 2, 6), (5.0, "none", 0, 6, 6)]
