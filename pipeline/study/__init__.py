@@ -1,29 +1,29 @@
-"""Study files: the package that reads, validates and describes a Monte Carlo study.
+"""Study files: reading, validating and describing a Monte Carlo study.
 
-Everything lives in :mod:`~resnet_mc.pipeline.study.model` for now; this module re-exports
-the names the rest of the pipeline and the tests import from ``resnet_mc.pipeline.study``.
+One module per part: :mod:`~resnet_mc.pipeline.study.parse` reads and validates a study
+file, :mod:`~resnet_mc.pipeline.study.model` holds the :class:`Study` (grid points, canonical
+form, hash), :mod:`~resnet_mc.pipeline.study.settings` its per-table settings,
+:mod:`~resnet_mc.pipeline.study.sweep` the ``[sweep]`` table,
+:mod:`~resnet_mc.pipeline.study.changes` what differs between two versions of a study, and
+:mod:`~resnet_mc.pipeline.study.errors` and :mod:`~resnet_mc.pipeline.study.toml_table` the
+errors and the typed table reader of validation. This module re-exports the public names,
+and the kernels' vocabulary a study file is checked against.
 """
 
-from resnet_mc.pipeline.study.model import (
-    ADAPTATION_LAWS,
-    GRADIENT_LAYOUTS,
-    NETWORK_KINDS,
-    PARAMETER_COLUMNS,
-    SWEEPABLE,
+from resnet_mc.kernels import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS
+from resnet_mc.pipeline.study.changes import describe_changes
+from resnet_mc.pipeline.study.errors import StudyError
+from resnet_mc.pipeline.study.model import GridPoint, Study
+from resnet_mc.pipeline.study.parse import load_study, parse_study
+from resnet_mc.pipeline.study.settings import (
     Architecture,
     Controller,
     Cost,
-    GridPoint,
     MonteCarlo,
     PlantSpec,
     Simulation,
-    Study,
-    StudyError,
-    Sweep,
-    describe_changes,
-    load_study,
-    parse_study,
 )
+from resnet_mc.pipeline.study.sweep import PARAMETER_COLUMNS, SWEEPABLE, Sweep
 
 __all__ = [
     "ADAPTATION_LAWS", "GRADIENT_LAYOUTS", "NETWORK_KINDS", "PARAMETER_COLUMNS", "SWEEPABLE",

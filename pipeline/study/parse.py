@@ -1,0 +1,256 @@
+"""Reading a study file: :func:`load_study` (tomllib) and :func:`parse_study` (validation).
+
+A study file declares one Monte Carlo study: a plant, a horizon, controller gains, a cost,
+a range of seeds and one or more architectures. :func:`load_study` turns it into a frozen
+:class:`~resnet_mc.pipeline.study.model.Study` or raises
+:class:`~resnet_mc.pipeline.study.errors.StudyError`, whose message names the file, the key
+and what is allowed. Every key is checked: an unknown key is an error, never ignored. A
+swept study is validated at each of its grid points, with the rules of a study without a
+sweep.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from collections.abc import Mapping
+from dataclasses import MISSING, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from resnet_mc.kernels import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS
+from resnet_mc.pipeline.randomness import Plant
+from resnet_mc.pipeline.study.errors import StudyError, _describe
+from resnet_mc.pipeline.study.model import Study
+from resnet_mc.pipeline.study.settings import (
+    _ARCH_KEYS,
+    _TABLE_KEYS,
+    _TOP_KEYS,
+    Architecture,
+    Controller,
+    Cost,
+    MonteCarlo,
+    PlantSpec,
+    Simulation,
+)
+from resnet_mc.pipeline.study.sweep import SWEEPABLE, Sweep, _at_point, _sweep
+from resnet_mc.pipeline.study.toml_table import _REQUIRED, _Table
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.toml`` study file. ``plant.file`` is relative to the file's folder.
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    StudyError
+        The file is missing, is not TOML, or breaks a rule; the message says which key and
+        what is allowed.
+    """
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise StudyError(file, "", "no such study file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(file, "", f"cannot read the study file ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(file, "", f"not valid TOML: {exc}") from None
+    return parse_study(data, file=file, text=text, base=Path(path).parent)
+
+
+def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
+                base: Path = Path(".")) -> Study:
+    """Validate the parsed TOML ``data`` of study ``file`` (see :func:`load_study`).
+
+    A swept study is validated at every grid point, with the same rules as a study without
+    a sweep; an error at a swept value names it (``sweep.dt[2]``).
+    """
+    top = _Table(dict(data), "", file, _TOP_KEYS)
+    name = top.name("name")
+    description = top.string("description", "")
+    axes, plant_seeds = _sweep(top)
+    plant = _plant(top.table("plant", _TABLE_KEYS["plant"]), base, plant_seeds)
+    sweep = Sweep(tuple((key, tuple(values)) for key, values in axes))
+    first: Study | None = None
+    for values in sweep.combinations():
+        try:
+            point = _point(top, values, plant, name=name, description=description, path=file,
+                           text=text)
+        except StudyError as exc:
+            raise _at_point(exc, values, sweep) from None
+        if first is None:
+            first = point
+    assert first is not None
+    return replace(first, sweep=sweep)
+
+
+def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: str,
+           description: str, path: str, text: str) -> Study:
+    """The study of one grid point: the tables with the swept ``values`` filled in."""
+
+    def table(name: str, *, required: bool = True) -> _Table:
+        found = top.table(name, _TABLE_KEYS[name], required=required)
+        extra = {SWEEPABLE[k][1]: v for k, v in values.items() if SWEEPABLE[k][0] == name}
+        return _Table({**found.data, **extra}, found.key, found.file, found.allowed)
+
+    simulation = _simulation(table("simulation"))
+    controller = _controller(table("controller"), None)
+    cost_table = table("cost", required=False)
+    cost = Cost(q=cost_table.number("q", Cost.q, minimum=0.0),
+                r=cost_table.number("r", Cost.r, minimum=0.0))
+    mc = table("monte_carlo")
+    monte_carlo = MonteCarlo(
+        seeds=mc.seed_range("seeds", count_means_range=True, example="10000"),
+        weight_init=mc.number("weight_init", minimum=0.0, example="0.05"),
+    )
+    architectures = _architectures(top, controller, plant.n)
+    return Study(name=name, description=description, plant=plant, simulation=simulation,
+                 cost=cost, monte_carlo=monte_carlo, architectures=architectures, path=path,
+                 text=text)
+
+
+def _plant(table: _Table, base: Path,
+           swept: tuple[tuple[int, int] | None, tuple[int, ...] | None] | None = None,
+           ) -> PlantSpec:
+    if swept is not None:
+        if table.has("file"):
+            table.fail("file", "sweep.plant_seed draws the plants, a plant file is one given "
+                               "plant: remove one of the two")
+        seeds, seed_list = swept
+        return PlantSpec(n=table.integer("n"), seeds=seeds, seed_list=seed_list)
+    if table.has("seed") == table.has("file"):
+        table.fail("", "give exactly one of seed (a plant seed or [first, last_exclusive]) "
+                       'or file (e.g. file = "data/authors-plant.json")')
+    if table.has("seed"):
+        seeds = table.seed_range("seed", count_means_range=False, example="0")
+        return PlantSpec(n=table.integer("n"), seeds=seeds)
+    file = table.string("file", example='"data/authors-plant.json"')
+    plant, digest = _read_plant_file(table, base / file)
+    n = table.integer("n", plant.n)
+    if n != plant.n:
+        table.fail("n", f"plant.n = {n} does not fit {file}, whose plant has n = {plant.n} "
+                        f"(A is {plant.n}x{6 * plant.n}); remove plant.n or set it to {plant.n}")
+    return PlantSpec(n=n, file=file, data=plant, sha256=digest)
+
+
+def _read_plant_file(table: _Table, path: Path) -> tuple[Plant, str]:
+    """Load ``{"A": n x 6n, "omega": n, "xinit": n}`` from JSON; return it and its digest."""
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        table.fail("file", f"no such plant file: {path}")
+    except (OSError, ValueError) as exc:
+        table.fail("file", f"cannot read {path} as JSON ({exc})")
+    if not isinstance(raw, dict) or not {"A", "omega", "xinit"} <= raw.keys():
+        table.fail("file", f"{path} must be a JSON object with keys A (n x 6n), omega (n) and "
+                           "xinit (n)")
+    try:
+        A = np.array(raw["A"], dtype=np.float64)
+        omega = np.array(raw["omega"], dtype=np.float64).reshape(-1)
+        x0 = np.array(raw["xinit"], dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        table.fail("file", f"{path}: A, omega and xinit must hold numbers only")
+    n = x0.shape[0]
+    if n < 1 or A.shape != (n, 6 * n) or omega.shape != (n,):
+        table.fail("file", f"{path}: shapes do not fit: A {A.shape}, omega {omega.shape}, "
+                           f"xinit {x0.shape}; need A (n, 6n), omega (n,), xinit (n,)")
+    if not (np.isfinite(A).all() and np.isfinite(omega).all() and np.isfinite(x0).all()):
+        table.fail("file", f"{path}: A, omega and xinit must be finite numbers")
+    digest = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes()
+                                     for a in (A, x0, omega))).hexdigest()
+    return Plant(A=A, x0=x0, omega=omega), digest
+
+
+def _simulation(table: _Table) -> Simulation:
+    t_final = table.number("t_final", positive=True, example="10.0")
+    dt = table.number("dt", positive=True, example="1e-3")
+    if dt > t_final:
+        table.fail("dt", f"must not exceed simulation.t_final = {t_final!r}; got {dt!r}")
+    steps = t_final / dt
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        table.fail("dt", f"t_final / dt must be a whole number of steps; "
+                         f"{t_final!r} / {dt!r} = {steps!r}")
+    return Simulation(t_final=t_final, dt=dt)
+
+
+def _controller(table: _Table, base: Controller | None) -> Controller:
+    """Controller of ``table``; with ``base``, keys absent from ``table`` come from it."""
+
+    def default(name: str) -> Any:
+        if base is not None:
+            return getattr(base, name)
+        field_default = Controller.__dataclass_fields__[name].default
+        return _REQUIRED if field_default is MISSING else field_default
+
+    controller = Controller(
+        sigma_e=table.number("sigma_e", default("sigma_e"), minimum=0.0, example="2.0"),
+        sigma_s=table.number("sigma_s", default("sigma_s"), minimum=0.0, example="2.0"),
+        gamma=table.number("gamma", default("gamma"), minimum=0.0, example="1.0"),
+        adaptation=table.string("adaptation", default("adaptation"), choices=ADAPTATION_LAWS,
+                                example='"gradient"'),
+        sigma_theta=table.number("sigma_theta", default("sigma_theta"), minimum=0.0,
+                                 example="1.0"),
+        gradient_layout=table.string("gradient_layout", default("gradient_layout"),
+                                     choices=GRADIENT_LAYOUTS, example='"consistent"'),
+    )
+    if controller.adaptation == "gradient" and controller.sigma_theta != 0.0:
+        table.fail("sigma_theta", f"is {controller.sigma_theta!r} but adaptation = \"gradient\" "
+                                  "does not use it; set adaptation = \"e-mod\" or "
+                                  "\"sigma-mod\", or sigma_theta = 0.0")
+    return controller
+
+
+def _architectures(top: _Table, controller: Controller, n: int) -> tuple[Architecture, ...]:
+    entries = top.data.get("architecture")
+    if entries is None:
+        top.fail("architecture", "missing; required: at least one [[architecture]] table "
+                                 '(e.g. name = "resnet", kind = "resnet", blocks = 10, width = 10)')
+    if not isinstance(entries, list) or not entries:
+        top.fail("architecture", "must be one or more [[architecture]] tables; got "
+                                 f"{_describe(entries)}")
+    seen: set[str] = set()
+    result = []
+    for index, entry in enumerate(entries):
+        label = f"architecture[{index}]"
+        if isinstance(entry, dict) and isinstance(entry.get("name"), str):
+            label += f" ({entry['name']})"
+        arch = _architecture(_Table(entry, label, top.file, _ARCH_KEYS), controller, n)
+        if arch.name in seen:
+            raise StudyError(top.file, f"{label}.name",
+                             f"duplicate architecture name {arch.name!r}; names must be unique")
+        seen.add(arch.name)
+        result.append(arch)
+    return tuple(result)
+
+
+def _architecture(table: _Table, controller: Controller, n: int) -> Architecture:
+    name = table.name("name")
+    kind = table.string("kind", choices=NETWORK_KINDS, example='"resnet"')
+    controller = _controller(table, controller)
+    if kind == "none":
+        for key in ("blocks", "hidden_layers", "width"):
+            if table.has(key):
+                table.fail(key, 'kind = "none" has no network; remove this key')
+        return Architecture(name, kind, None, None, None, controller)
+    blocks = table.integer("blocks", 1)
+    hidden_layers = table.integer("hidden_layers", 1)
+    width = table.integer("width", n)
+    if kind == "shallow" and (blocks != 1 or hidden_layers != 1):
+        key = "blocks" if blocks != 1 else "hidden_layers"
+        table.fail(key, 'kind = "shallow" has one block of one hidden layer; set only width '
+                        '(the hidden neurons), or use kind = "fully-connected" for a deeper net')
+    return Architecture(name, kind, blocks, hidden_layers, width, controller)

@@ -1,0 +1,250 @@
+"""Sweeps: the settings a ``[sweep]`` may vary, :class:`Sweep` itself, and reading the table.
+
+A ``[sweep]`` table gives some settings (:data:`SWEEPABLE`) as lists of values; the study
+is then the Cartesian product of the swept values (its grid points) × plant draws ×
+architectures × seeds. ``_sweep`` checks the table as lists (known keys, not empty, no value
+twice, a key swept and not also set), and swept plant seeds become the study's plant draws;
+``_at_point`` turns an error found at one grid point into an error of the swept value behind
+it (``sweep.dt[2]``). :data:`PARAMETER_COLUMNS` are the settings every result row carries.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from itertools import product
+from typing import Any
+
+from resnet_mc.pipeline.study.errors import StudyError, _describe, _toml
+from resnet_mc.pipeline.study.settings import _TABLE_KEYS, Controller
+from resnet_mc.pipeline.study.toml_table import _Table
+
+#: The settings a ``[sweep]`` may vary, by the name they have in ``[sweep]`` (which is also
+#: their column in the result rows) -> (their table, their key in it).
+SWEEPABLE: dict[str, tuple[str, str]] = {
+    **{f.name: ("controller", f.name) for f in fields(Controller)},
+    "q": ("cost", "q"),
+    "r": ("cost", "r"),
+    "dt": ("simulation", "dt"),
+    "weight_init": ("monte_carlo", "weight_init"),
+    "plant_seed": ("plant", "seed"),
+}
+
+#: The settings stored in a column of every result row, swept or not, so that rows can be
+#: grouped by any of them (``plant_seed``, the other sweepable setting, is a column too).
+PARAMETER_COLUMNS: tuple[str, ...] = (
+    "dt", "adaptation", "sigma_e", "sigma_s", "gamma", "sigma_theta", "gradient_layout",
+    "weight_init", "q", "r",
+)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The swept settings of a study: each key of ``[sweep]`` with its values, in file order.
+
+    ``plant_seed`` is not an axis here: swept plant seeds are the study's plant draws
+    (:attr:`PlantSpec.seed_list`), a dimension every study has. An empty sweep (no axes) is a
+    study of one grid point.
+    """
+
+    axes: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The swept keys, in file order (also the grid columns of the result rows)."""
+        return tuple(key for key, _ in self.axes)
+
+    def values(self, key: str) -> tuple[Any, ...]:
+        """The values of swept ``key`` (KeyError if it is not swept)."""
+        for name, values in self.axes:
+            if name == key:
+                return values
+        raise KeyError(key)
+
+    @property
+    def n_points(self) -> int:
+        """Number of grid points (1 without a sweep)."""
+        return math.prod(len(values) for _, values in self.axes)
+
+    def combinations(self) -> list[dict[str, Any]]:
+        """Every grid point's values, first key slowest (``[{}]`` without a sweep)."""
+        keys = self.keys
+        return [dict(zip(keys, combo, strict=True))
+                for combo in product(*(values for _, values in self.axes))]
+
+
+_NETWORKS_ARE_LISTED = ("networks are swept by listing them: add one [[architecture]] table "
+                        "per network")
+#: Keys of a study file that [sweep] knows but refuses, with the reason.
+_NOT_SWEEPABLE = {
+    "t_final": "the horizon is what J and the RMS values are taken over; make one study per "
+               "horizon",
+    "n": "the state dimension fixes the plant and every network's size; make one study per n",
+    "file": "a plant file holds one plant; sweep plant draws with plant_seed instead",
+    "seeds": "the Monte Carlo seeds are a dimension of every study already (monte_carlo.seeds)",
+    "seed": "write plant_seed for plant draws; the Monte Carlo seeds are a dimension of every "
+            "study already (monte_carlo.seeds)",
+    "architecture": _NETWORKS_ARE_LISTED,
+    "kind": _NETWORKS_ARE_LISTED,
+    "blocks": _NETWORKS_ARE_LISTED,
+    "hidden_layers": _NETWORKS_ARE_LISTED,
+    "width": _NETWORKS_ARE_LISTED,
+    "name": "the study name is not a setting",
+    "description": "the description is not a setting",
+}
+_SWEEP_EXAMPLES = {"adaptation": '"gradient", "e-mod"',
+                   "gradient_layout": '"consistent", "authors-code"',
+                   "dt": "1e-3, 5e-4", "weight_init": "0.05, 0.5", "plant_seed": "0, 3, 7"}
+_STRING_KEYS = ("adaptation", "gradient_layout")
+
+
+def _sweep(top: _Table) -> tuple[list[tuple[str, list[Any]]],
+                                 tuple[tuple[int, int] | None, tuple[int, ...] | None] | None]:
+    """The axes of ``[sweep]`` (key, values) in file order, and the swept plant seeds.
+
+    The values are checked here only as lists (not empty, no value twice, a key swept and
+    not also set); each value is then validated at its grid points like a set value.
+    """
+    if not top.has("sweep"):
+        return [], None
+    raw = top.data["sweep"]
+    file = top.file
+    sweepable = ", ".join(SWEEPABLE)
+    if not isinstance(raw, dict):
+        raise StudyError(file, "sweep", f"must be a table of lists, e.g. [sweep] sigma_e = "
+                                        f"[2.0, 5.0]; got {_describe(raw)}")
+    if not raw:
+        raise StudyError(file, "sweep", "is empty, which sweeps nothing; add a key (e.g. "
+                                        "sigma_e = [2.0, 5.0]) or remove the [sweep] table")
+    axes: list[tuple[str, list[Any]]] = []
+    plant_seeds = None
+    for key, value in raw.items():
+        where = f"sweep.{key}"
+        if key not in SWEEPABLE:
+            if key in _TABLE_KEYS and isinstance(value, dict) and value:
+                inner = next(iter(value))
+                bare = "plant_seed" if (key, inner) == ("plant", "seed") else inner
+                if bare in SWEEPABLE:
+                    message = (f"write a swept key by its bare name, e.g. [sweep] {bare} = "
+                               f"[...] (not {key}.{inner}); sweepable: {sweepable}")
+                else:
+                    reason = _NOT_SWEEPABLE.get(inner, "it is not a setting of a study")
+                    message = f"{key}.{inner} cannot be swept: {reason}. Sweepable: {sweepable}"
+            elif key in _NOT_SWEEPABLE:
+                message = f"cannot be swept: {_NOT_SWEEPABLE[key]}. Sweepable: {sweepable}"
+            else:
+                close = difflib.get_close_matches(key, list(SWEEPABLE), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                message = f"unknown key{hint}; allowed in [sweep]: {sweepable}"
+            raise StudyError(file, where, message)
+        home_table, home_key = SWEEPABLE[key]
+        home = top.data.get(home_table)
+        if isinstance(home, dict) and home_key in home:
+            raise StudyError(file, where, f"is also set as {home_table}.{home_key} = "
+                                          f"{_toml(home[home_key])}; a setting is either set "
+                                          "or swept: remove one of the two")
+        if key == "plant_seed":
+            plant_seeds = _swept_plant_seeds(value, where, file)
+            continue
+        example = _SWEEP_EXAMPLES.get(key, "2.0, 5.0")
+        if not isinstance(value, list):
+            raise StudyError(file, where, f"must be a list of values, e.g. {key} = [{example}]; "
+                                          f"got {_describe(value)} (for one value, set "
+                                          f"{home_table}.{home_key} instead)")
+        if not value:
+            raise StudyError(file, where, f"is an empty list, which sweeps nothing; give one or "
+                                          f"more values (e.g. {key} = [{example}]) or remove "
+                                          "the key")
+        values = [float(v) if isinstance(v, int | float) and not isinstance(v, bool)
+                  and key not in _STRING_KEYS else v for v in value]
+        for index, item in enumerate(values):
+            for earlier in range(index):
+                if type(values[earlier]) is type(item) and values[earlier] == item:
+                    raise StudyError(file, f"{where}[{index}]",
+                                     f"{_toml(item)} is listed twice (also {where}[{earlier}]);"
+                                     " give each value once")
+        axes.append((key, values))
+    _no_swept_overrides(top, [key for key, _ in axes])
+    return axes, plant_seeds
+
+
+def _swept_plant_seeds(value: Any, where: str, file: str
+                       ) -> tuple[tuple[int, int] | None, tuple[int, ...] | None]:
+    """``sweep.plant_seed``: a list of seeds, or ``{first = A, last_exclusive = B}``.
+
+    Returns ``(range, None)`` for a range or a list that is one contiguous range, else
+    ``(None, sorted seeds)``; see :class:`PlantSpec`.
+    """
+    allowed = ("a list of plant seeds (e.g. plant_seed = [0, 3, 7]) or a range "
+               "{first = 0, last_exclusive = 10}")
+    if isinstance(value, dict):
+        table = _Table(value, where, file, ("first", "last_exclusive"))
+        first = table.integer("first", minimum=0, example="0")
+        last = table.integer("last_exclusive", minimum=1, example="10")
+        if first >= last:
+            table.fail("", f"is an empty range: first = {first} must be < last_exclusive = "
+                           f"{last}")
+        return (first, last), None
+    if not isinstance(value, list):
+        raise StudyError(file, where, f"must be {allowed}; got {_describe(value)}")
+    if not value:
+        raise StudyError(file, where, f"is an empty list, which sweeps nothing; give {allowed}")
+    seen: dict[int, int] = {}
+    for index, seed in enumerate(value):
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise StudyError(file, f"{where}[{index}]", f"must be a plant seed (an integer >= 0);"
+                                                         f" got {_describe(seed)}")
+        if seed in seen:
+            raise StudyError(file, f"{where}[{index}]", f"{seed} is listed twice (also "
+                                                         f"{where}[{seen[seed]}]); give each "
+                                                         "seed once")
+        seen[seed] = index
+    seeds = tuple(sorted(value))
+    if seeds == tuple(range(seeds[0], seeds[-1] + 1)):
+        return (seeds[0], seeds[-1] + 1), None
+    return None, seeds
+
+
+def _no_swept_overrides(top: _Table, swept: list[str]) -> None:
+    """An architecture may not set a controller key that is swept."""
+    entries = top.data.get("architecture")
+    if not isinstance(entries, list):
+        return
+    for index, entry in enumerate(entries):
+        if not isinstance(entry, dict):
+            continue
+        for key in swept:
+            if SWEEPABLE[key][0] == "controller" and key in entry:
+                label = f"architecture[{index}]"
+                if isinstance(entry.get("name"), str):
+                    label += f" ({entry['name']})"
+                raise StudyError(top.file, f"{label}.{key}",
+                                 f"is swept (sweep.{key}); an architecture cannot override a "
+                                 "swept setting: remove it here, or give this architecture a "
+                                 "study of its own")
+
+
+def _at_point(exc: StudyError, values: Mapping[str, Any], sweep: Sweep) -> StudyError:
+    """``exc``, raised at the grid point ``values``, as an error of the swept value behind it."""
+    if not values:
+        return exc
+    where = ", ".join(f"{k} = {_toml(v)}" for k, v in values.items())
+    for key, value in values.items():
+        table, name = SWEEPABLE[key]
+        in_architecture = re.fullmatch(rf"(architecture\[\d+\].*)\.{re.escape(name)}", exc.key)
+        if exc.key == f"{table}.{name}" or (table == "controller" and in_architecture):
+            index = next(i for i, v in enumerate(sweep.values(key)) if v is value)
+            others = ", ".join(f"{k} = {_toml(v)}" for k, v in values.items()
+                               if k != key and SWEEPABLE[k][0] == table)
+            message = exc.message + (f" (with {others})" if others else "")
+            if in_architecture and exc.key != f"{table}.{name}":
+                message = f"for {in_architecture.group(1)}: {message}"
+            return StudyError(exc.file, f"sweep.{key}[{index}]", message)
+    tables = {SWEEPABLE[k][0] for k in values}
+    if exc.key.split(".")[0] in tables or (
+            "controller" in tables and exc.key.startswith("architecture[")):
+        return StudyError(exc.file, exc.key, exc.message + f" (at the grid point {where})")
+    return exc
