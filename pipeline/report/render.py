@@ -99,8 +99,9 @@ class Reference:
 
 
 def reference_text() -> str:
-    """The text of the shipped reference file ``pipeline/paper_reference.toml``."""
-    return (resources.files("resnet_mc.pipeline") / "paper_reference.toml").read_text("utf-8")
+    """The text of the shipped reference file ``pipeline/report/paper_reference.toml``."""
+    path = resources.files("resnet_mc.pipeline.report") / "paper_reference.toml"
+    return path.read_text("utf-8")
 
 
 def paper_claim(text: str | None = None) -> dict[str, float]:

@@ -29,8 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from resnet_mc.pipeline.study import GridPoint, Study
-from resnet_mc.pipeline.tables import (
+from resnet_mc.pipeline.report.render import (
     BEST_OF_N_NOTE,
     METRIC_NAMES,
     Reference,
@@ -42,6 +41,7 @@ from resnet_mc.pipeline.tables import (
     table1,
     versus,
 )
+from resnet_mc.pipeline.study import GridPoint, Study
 
 #: The norms of the sensitivity tables and figures.
 METRICS: tuple[str, ...] = ("e_rms", "f_tilde_rms")

@@ -24,10 +24,10 @@ from rich import box
 from rich.table import Table
 
 from resnet_mc.kernels import Trace
-from resnet_mc.pipeline import figures, sensitivity, storage, trace
-from resnet_mc.pipeline.storage import ResultsDir
-from resnet_mc.pipeline.study import Architecture, Study, StudyError, load_study, parse_study
-from resnet_mc.pipeline.tables import (
+from resnet_mc.pipeline import storage, trace
+from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report import sweep as sensitivity
+from resnet_mc.pipeline.report.render import (
     BEST_OF_N_NOTE,
     METRIC_NAMES,
     PAPER_METRICS,
@@ -55,6 +55,8 @@ from resnet_mc.pipeline.tables import (
     table1_tex,
     write_csv,
 )
+from resnet_mc.pipeline.storage import ResultsDir
+from resnet_mc.pipeline.study import Architecture, Study, StudyError, load_study, parse_study
 
 
 class ReportError(ValueError):

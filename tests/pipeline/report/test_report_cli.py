@@ -15,10 +15,10 @@ import pyarrow.parquet as pq
 import pytest
 from PIL import Image
 
-from resnet_mc.pipeline import figures, trace
+from resnet_mc.pipeline import trace
+from resnet_mc.pipeline.report import SUMMARY_METRICS, figures
 from resnet_mc.pipeline.storage import ResultsDir, read_runs
 from resnet_mc.pipeline.study import load_study
-from resnet_mc.pipeline.tables import SUMMARY_METRICS
 
 from .conftest import invoke
 

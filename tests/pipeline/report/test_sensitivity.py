@@ -15,8 +15,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from resnet_mc.pipeline import figures
-from resnet_mc.pipeline.tables import paper_claim
+from resnet_mc.pipeline.report import figures, paper_claim
 
 from .conftest import invoke, run_ok
 
@@ -243,7 +242,7 @@ def test_weights_from_is_refused_for_a_sweep(swept):
 
 
 def test_the_claim_and_the_papers_settings_come_from_the_reference_file():
-    from resnet_mc.pipeline.tables import load_reference
+    from resnet_mc.pipeline.report import load_reference
 
     text = ('[improvement]\nstudies = ["a"]\ne_rms = 50.0\n\n[settings]\nsigma_e = 3.0\n'
             'dt = 1e-3\n')
