@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from resnet_mc.pipeline import tables
+from resnet_mc.pipeline import report as tables
 from resnet_mc.pipeline.study import parse_study
 
 STUDY = """\
