@@ -72,142 +72,57 @@ numpy DGEMM is measured beside it as the rate tuned code reaches in practice.
 
 from __future__ import annotations
 
+# First, before numpy and numba load: the suite's __init__.py sets BLAS to one thread.
+import suite  # noqa: F401
+
+# isort: split
+
+import argparse
+import datetime
+import importlib.util
+import json
 import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
 
-# Everything here is timed on one core: keep BLAS (numpy reference, DGEMM) single-threaded.
-# Subprocesses (mc run, the compile probe) get the caller's environment unchanged.
-_CALLER_ENV = dict(os.environ)
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import numba
+import numpy as np
+from suite.config import (
+    DT,
+    FULL,
+    N_STATE,
+    PAPER_ARCHITECTURES,
+    PAPER_STEPS,
+    PAPER_T_FINAL,
+    QUICK,
+    ROOT,
+    Arch,
+    Config,
+    Controller,
+    log,
+    median,
+)
+from suite.environment import CALLER_ENV
 
-import argparse  # noqa: E402
-import datetime  # noqa: E402
-import importlib.util  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import re  # noqa: E402
-import shutil  # noqa: E402
-import statistics  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-import tomllib  # noqa: E402
-from collections.abc import Callable, Sequence  # noqa: E402
-from dataclasses import asdict, dataclass, field  # noqa: E402
-from pathlib import Path  # noqa: E402
-from types import ModuleType  # noqa: E402
-from typing import Any  # noqa: E402
+from resnet_mc.kernels import DEFAULT_LANES, NetworkLayout, simulate
+from resnet_mc.pipeline.randomness import draw_plant, initial_weights
+from resnet_mc.pipeline.study import Study, load_study
 
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
-
-from resnet_mc.kernels import DEFAULT_LANES, NetworkLayout, network_layout, simulate  # noqa: E402
-from resnet_mc.pipeline.randomness import draw_plant, initial_weights  # noqa: E402
-from resnet_mc.pipeline.study import Study, load_study  # noqa: E402
-
-ROOT = Path(__file__).resolve().parent.parent
 NAIVE_PATH = ROOT / "tests" / "kernels" / "naive.py"
 PROBE_PATH = Path(__file__).resolve().parent / "compile_probe.py"
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
 PAPER_STUDY = ROOT / "studies" / "paper-table1.toml"
-
-#: The paper's horizon: T = 10 s at dt = 1e-3.
-PAPER_T_FINAL = 10.0
-DT = 1e-3
-PAPER_STEPS = round(PAPER_T_FINAL / DT)
-N_STATE = 10
-
-
-# ------------------------------------------------------------------------------------------
-# what is benchmarked
-# ------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Arch:
-    """A paper architecture: a name and the arguments of ``network_layout``."""
-
-    name: str
-    kind: str
-    layout: dict[str, int] = field(default_factory=dict)
-
-    def build(self, n: int = N_STATE) -> NetworkLayout:
-        return network_layout(self.kind, n, **self.layout)
-
-    @property
-    def hidden_width(self) -> int:
-        """The hidden width w the batched kernel is compiled for (n for ``none``)."""
-        return self.layout.get("width", N_STATE)
-
-
-PAPER_ARCHITECTURES: tuple[Arch, ...] = (
-    Arch("resnet", "resnet", {"blocks": 10, "hidden_layers": 1, "width": 10}),
-    Arch("fully-connected", "fully-connected", {"blocks": 10, "hidden_layers": 1, "width": 10}),
-    Arch("shallow-10", "shallow", {"width": 10}),
-    Arch("shallow-100", "shallow", {"width": 100}),
-    Arch("none", "none"),
-)
-
-
-@dataclass(frozen=True)
-class Controller:
-    """Plant and gains of the kernel timings (the paper's, except σ_e; see the docstring)."""
-
-    plant_seed: int = 0
-    dt: float = DT
-    sigma_e: float = 5.0
-    sigma_s: float = 2.0
-    gamma: float = 1.0
-    weight_init: float = 0.05
-
-    def kwargs(self) -> dict[str, float]:
-        return {"dt": self.dt, "sigma_e": self.sigma_e, "sigma_s": self.sigma_s,
-                "gamma": self.gamma}
-
-
-@dataclass(frozen=True)
-class Config:
-    """Sizes of one benchmark pass."""
-
-    mode: str
-    kernel_steps: int          # horizon of the kernel timings, in steps of dt
-    per_run_runs: int          # runs per call of the per-run kernel
-    batched_runs: int          # runs per call of the batched kernel (a multiple of each L)
-    lanes: tuple[int, ...]     # lane sweep of the batched kernel
-    naive_steps: int           # horizon of the numpy reference (one run)
-    repeats: int               # repeats of every kernel timing (median)
-    compile_repeats: int       # cold and warm compile probes each
-    compile_all: bool          # probe every distinct batched kernel, not only the ResNet's
-    mc_seeds: int              # seeds of the mc run study (enough batches that start-up is small)
-    mc_t_final: float
-    mc_jobs: tuple[int, ...]
-    mc_repeats: int
-    dgemm_size: int
-    overlap_compile: bool      # run the first cold probe beside the kernel timings (quick)
-    table1_seeds: int | None   # Table I end to end: seeds per architecture (None: all)
-    table1_t_final: float | None  # … and horizon (None: the study's)
-    table1_study_dt: bool      # … also at the study's own dt, not only at dt = DT
-
-
-FULL = Config(mode="full", kernel_steps=2000, per_run_runs=8, batched_runs=128,
-              lanes=(8, 16, 32, 64), naive_steps=40, repeats=3, compile_repeats=3,
-              compile_all=True, mc_seeds=2048, mc_t_final=PAPER_T_FINAL, mc_jobs=(1, 2),
-              mc_repeats=3, dgemm_size=1024, overlap_compile=False, table1_seeds=None,
-              table1_t_final=None, table1_study_dt=True)
-QUICK = Config(mode="quick", kernel_steps=20, per_run_runs=2, batched_runs=DEFAULT_LANES,
-               lanes=(DEFAULT_LANES,), naive_steps=2, repeats=1, compile_repeats=1,
-               compile_all=False, mc_seeds=8, mc_t_final=0.02, mc_jobs=(1, 2), mc_repeats=1,
-               dgemm_size=128, overlap_compile=True, table1_seeds=4, table1_t_final=0.02,
-               table1_study_dt=False)
-
-
-def log(message: str) -> None:
-    print(f"[bench] {message}", file=sys.stderr, flush=True)
-
-
-def median(values: Sequence[float]) -> float:
-    return float(statistics.median(values))
 
 
 # ------------------------------------------------------------------------------------------
@@ -472,7 +387,7 @@ class CompileProbe:
     """The compile probe (``compile_probe.py``) in a subprocess with its own Numba cache."""
 
     def __init__(self, targets: list[dict[str, Any]], cache_dir: Path):
-        env = dict(_CALLER_ENV, NUMBA_CACHE_DIR=str(cache_dir))
+        env = dict(CALLER_ENV, NUMBA_CACHE_DIR=str(cache_dir))
         self.start = time.perf_counter()
         self.proc = subprocess.Popen([sys.executable, str(PROBE_PATH), json.dumps(targets)],
                                      env=env, cwd=ROOT, stdout=subprocess.PIPE,
@@ -718,7 +633,7 @@ def run_mc(args: list[str], expected_runs: int) -> tuple[ProcessStats, re.Match[
     """``mc run ARGS`` as a measured subprocess tree: its stats and its summary line, checked
     to report ``expected_runs`` runs."""
     cmd = mc_command() + ["run", *args]
-    stats = run_tree(cmd, _CALLER_ENV, ROOT)
+    stats = run_tree(cmd, CALLER_ENV, ROOT)
     if stats.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
                            f"{stats.stdout}\n{stats.stderr}")

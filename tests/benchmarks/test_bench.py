@@ -143,16 +143,22 @@ def test_flop_count_is_the_documented_one(quick_run):
 
 @pytest.fixture(scope="module")
 def bench_module():
-    """benchmarks/bench.py as a module (its BLAS thread settings undone afterwards)."""
-    saved = dict(os.environ)
+    """benchmarks/bench.py as a module (its BLAS thread settings undone afterwards).
+
+    Its folder goes first on sys.path while it loads, as when it runs as a script: that is
+    where its ``suite`` package is found.
+    """
+    saved, saved_path = dict(os.environ), list(sys.path)
     spec = importlib.util.spec_from_file_location("resnet_mc_bench", BENCH)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # its dataclasses look their module up there
+    sys.path.insert(0, str(BENCH.parent))
     try:
         spec.loader.exec_module(module)
     finally:
         os.environ.clear()
         os.environ.update(saved)
+        sys.path[:] = saved_path
     return module
 
 
