@@ -78,11 +78,8 @@ import suite  # noqa: F401
 # isort: split
 
 import argparse
-import datetime
-import importlib.util
 import json
 import os
-import platform
 import re
 import shutil
 import subprocess
@@ -93,10 +90,8 @@ import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
-import numba
 import numpy as np
 from suite.config import (
     DT,
@@ -114,234 +109,15 @@ from suite.config import (
     median,
 )
 from suite.environment import CALLER_ENV
+from suite.kernels import KernelResult, measure_kernels
+from suite.machine import Peak, load_average, machine_info, measure_dgemm, peak_assumption
 
-from resnet_mc.kernels import DEFAULT_LANES, NetworkLayout, simulate
-from resnet_mc.pipeline.randomness import draw_plant, initial_weights
+from resnet_mc.kernels import DEFAULT_LANES
 from resnet_mc.pipeline.study import Study, load_study
 
-NAIVE_PATH = ROOT / "tests" / "kernels" / "naive.py"
 PROBE_PATH = Path(__file__).resolve().parent / "compile_probe.py"
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
 PAPER_STUDY = ROOT / "studies" / "paper-table1.toml"
-
-
-# ------------------------------------------------------------------------------------------
-# flop count and peak
-# ------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class FlopCount:
-    """Floating-point operations per Euler step of one run (see the module docstring)."""
-
-    forward: int
-    reverse_update: int
-    plant_control: int
-    transcendental: int
-
-    @property
-    def total(self) -> int:
-        return self.forward + self.reverse_update + self.plant_control
-
-
-def flop_count(layout: NetworkLayout, adaptation: str = "gradient") -> FlopCount:
-    """The documented flop count per step of ``layout`` (module docstring, "Flop count")."""
-    n = int(layout.n)
-    fan_in = [int(v) for v in layout.fan_in]
-    fan_out = [int(v) for v in layout.fan_out]
-    starts = [int(v) for v in layout.block_start]
-    firsts = set(starts[:-1])
-    P = sum(a * b for a, b in zip(fan_in, fan_out, strict=True))
-    hidden = sum(fan_in[m] for m in range(len(fan_in)) if m not in firsts)
-    shortcut_adds = n * (len(starts) - 1) if layout.shortcut and fan_in else 0
-    forward = 2 * P + shortcut_adds
-    update = 2 * P + (P if adaptation in ("e-mod", "sigma-mod") else 0)
-    reverse_update = 2 * P + 3 * hidden + shortcut_adds + sum(fan_in) + update
-    plant_control = 2 * n * 6 * n + 3 * n + n + 5 * n + n + 6 * n + 3 * n + 7
-    return FlopCount(forward, reverse_update, plant_control, hidden + 3 * n)
-
-
-@dataclass(frozen=True)
-class Peak:
-    """The f64 peak of one core assumed for "% of peak", and how it was arrived at."""
-
-    cpu_model: str
-    gflops: float | None
-    description: str
-
-
-def _cpuinfo() -> tuple[str, set[str], float | None]:
-    model, flags, mhz = platform.processor() or platform.machine(), set(), None
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return model, flags, mhz
-    for line in text.splitlines():
-        key, _, value = line.partition(":")
-        key, value = key.strip(), value.strip()
-        if key == "model name":
-            model = value
-        elif key == "flags":
-            flags = set(value.split())
-        elif key == "cpu MHz" and mhz is None:
-            mhz = float(value)
-        if key == "" and flags:  # end of the first processor's block
-            break
-    return model, flags, mhz
-
-
-def peak_assumption(fma_units: int = 2, ghz: float | None = None,
-                    peak_gflops: float | None = None) -> Peak:
-    """f64 peak per core from the CPU flags and clock (see the module docstring)."""
-    model, flags, mhz = _cpuinfo()
-    if peak_gflops is not None:
-        return Peak(model, peak_gflops, f"{peak_gflops:.1f} GFLOP/s per core (--peak-gflops)")
-    if "avx512f" in flags:
-        lanes, isa = 8, "AVX-512"
-    elif "avx2" in flags or "avx" in flags:
-        lanes, isa = 4, "AVX2" if "avx2" in flags else "AVX"
-    else:
-        lanes, isa = 2, "SSE2"
-    fma = "fma" in flags
-    units = fma_units if fma else 1
-    clock_source = "--ghz" if ghz is not None else "cpu MHz in /proc/cpuinfo"
-    if ghz is None and mhz is not None:
-        ghz = mhz / 1000.0
-    if ghz is None:
-        return Peak(model, None, "unknown clock (pass --ghz or --peak-gflops)")
-    gflops = units * lanes * 2 * ghz
-    how = (f"{units} FMA unit{'s' if units > 1 else ''} × {lanes} f64 lanes ({isa}) × "
-           f"2 flop/FMA × {ghz:.2f} GHz" if fma else
-           f"{lanes} f64 lanes ({isa}) × (1 add + 1 mul) × {ghz:.2f} GHz")
-    return Peak(model, gflops, f"{how} = {gflops:.1f} GFLOP/s per core (clock: {clock_source})")
-
-
-def measure_dgemm(size: int, repeats: int) -> float:
-    """GFLOP/s of a one-thread numpy DGEMM of size × size matrices (median of repeats)."""
-    rng = np.random.default_rng(0)
-    a, b = rng.standard_normal((size, size)), rng.standard_normal((size, size))
-    a @ b
-    times = []
-    for _ in range(max(repeats, 3)):
-        start = time.perf_counter()
-        a @ b
-        times.append(time.perf_counter() - start)
-    return 2.0 * size**3 / median(times) / 1e9
-
-
-# ------------------------------------------------------------------------------------------
-# kernel timings
-# ------------------------------------------------------------------------------------------
-
-
-def load_naive() -> ModuleType:
-    """The tests' plain-numpy reference (``tests/kernels/naive.py``), imported by path."""
-    spec = importlib.util.spec_from_file_location("resnet_mc_bench_naive", NAIVE_PATH)
-    if spec is None or spec.loader is None:
-        raise ImportError(f"cannot load {NAIVE_PATH}")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve annotations through sys.modules
-    spec.loader.exec_module(module)
-    return module
-
-
-@dataclass
-class Timing:
-    """Repeated timings of one (architecture, method); steps and divergences of one call."""
-
-    seconds: list[float] = field(default_factory=list)
-    steps: int = 0
-    runs: int = 0
-    diverged: int = 0
-
-    @property
-    def us_per_step(self) -> float:
-        return median(self.seconds) / self.steps * 1e6
-
-
-class KernelCase:
-    """One architecture on the benchmark plant: layout, initial weights and timed calls."""
-
-    def __init__(self, arch: Arch, controller: Controller, max_runs: int):
-        self.arch = arch
-        self.layout = arch.build()
-        self.controller = controller
-        plant = draw_plant(controller.plant_seed, N_STATE)
-        self.plant = (plant.A, plant.x0, plant.omega)
-        self.theta0 = initial_weights(range(max_runs), self.layout.n_weights,
-                                      controller.weight_init)
-
-    def simulate(self, method: str, lanes: int, runs: int, steps: int) -> tuple[float, int, int]:
-        """Wall seconds, Euler steps taken (all runs) and runs diverged of one call."""
-        start = time.perf_counter()
-        metrics = simulate(self.layout, *self.plant, self.theta0[:runs], n_steps=steps,
-                           method=method, lanes=lanes, **self.controller.kwargs())
-        seconds = time.perf_counter() - start
-        return seconds, int(metrics.steps.sum()), int(metrics.diverged.sum())
-
-    def naive(self, naive: ModuleType, steps: int) -> tuple[float, int, int]:
-        """The same for one run of the numpy reference."""
-        net = naive.from_layout(self.layout)
-        start = time.perf_counter()
-        metrics = naive.simulate(net, *self.plant, self.theta0[0], n_steps=steps,
-                                 **self.controller.kwargs())
-        seconds = time.perf_counter() - start
-        return seconds, int(metrics.steps), int(metrics.diverged)
-
-
-@dataclass
-class KernelResult:
-    """All timings of one architecture."""
-
-    arch: str
-    n_weights: int
-    flops: FlopCount
-    per_run: Timing
-    batched: dict[int, Timing]
-    naive: Timing
-
-    @property
-    def best_lanes(self) -> int:
-        return min(self.batched, key=lambda lanes: self.batched[lanes].us_per_step)
-
-    @property
-    def best_batched(self) -> Timing:
-        return self.batched[self.best_lanes]
-
-
-def _record(timing: Timing, sample: tuple[float, int, int], runs: int) -> None:
-    seconds, steps, diverged = sample
-    timing.seconds.append(seconds)
-    timing.steps, timing.runs, timing.diverged = steps, runs, diverged
-
-
-def measure_kernels(archs: Sequence[Arch], config: Config,
-                    controller: Controller) -> list[KernelResult]:
-    """Time every (architecture, method), interleaved repeat by repeat."""
-    naive = load_naive()
-    max_runs = max(config.per_run_runs, config.batched_runs)
-    cases = [KernelCase(arch, controller, max_runs) for arch in archs]
-    results = [KernelResult(c.arch.name, c.layout.n_weights, flop_count(c.layout), Timing(),
-                            {lanes: Timing() for lanes in config.lanes}, Timing())
-               for c in cases]
-    log("kernels: warming up (compiles each lane count once on a cold Numba cache)")
-    start = time.perf_counter()
-    for case in cases:
-        case.simulate("per-run", DEFAULT_LANES, 1, 2)
-        for lanes in config.lanes:
-            case.simulate("batched", lanes, 1, 2)
-    log(f"kernels: warm-up took {time.perf_counter() - start:.1f} s")
-    for rep in range(config.repeats):
-        log(f"kernels: repeat {rep + 1}/{config.repeats}")
-        for case, res in zip(cases, results, strict=True):
-            _record(res.per_run, case.simulate("per-run", DEFAULT_LANES, config.per_run_runs,
-                                               config.kernel_steps), config.per_run_runs)
-            for lanes in config.lanes:
-                _record(res.batched[lanes],
-                        case.simulate("batched", lanes, config.batched_runs,
-                                      config.kernel_steps), config.batched_runs)
-            _record(res.naive, case.naive(naive, config.naive_steps), 1)
-    return results
 
 
 # ------------------------------------------------------------------------------------------
@@ -871,19 +647,6 @@ def table1_rows(results: Sequence[Table1Result]) -> list[list[str]]:
     return rows
 
 
-def _git_revision() -> str:
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
-                             capture_output=True, check=True).stdout.strip()
-        # the bench's own output (benchmarks/results) does not make the code dirty
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
-                                ".", ":(exclude)benchmarks/results"],
-                               cwd=ROOT, text=True, capture_output=True).stdout.strip()
-        return rev + (" (+ uncommitted changes)" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 @dataclass
 class Report:
     """Everything one ``make bench`` measured."""
@@ -1001,13 +764,6 @@ def _paper_study_dt() -> float | None:
         return None
 
 
-def _load_average() -> str:
-    try:
-        return " ".join(f"{v:.2f}" for v in os.getloadavg())
-    except OSError:
-        return "n/a"
-
-
 # ------------------------------------------------------------------------------------------
 # command line
 # ------------------------------------------------------------------------------------------
@@ -1058,10 +814,7 @@ def run(argv: Sequence[str] | None = None,
     sections = set(args.only or SECTIONS)
     archs = [a for a in PAPER_ARCHITECTURES if not args.arch or a.name in args.arch]
     controller = Controller(sigma_e=args.sigma_e)
-    machine = {"date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-               "git": _git_revision(), "cpu": _cpuinfo()[0], "cores": os.cpu_count(),
-               "load_before": _load_average(), "python": platform.python_version(),
-               "numpy": np.__version__, "numba": numba.__version__}
+    machine = machine_info()
     peak = peak_assumption(args.fma_units, args.ghz, args.peak_gflops)
     log(f"{config.mode} pass; peak assumed: {peak.description}")
 
@@ -1081,7 +834,7 @@ def run(argv: Sequence[str] | None = None,
         compiled = compile_bench.finish()
     study_dt = _paper_study_dt()
     table1 = measure_table1(config, study_dt) if "table1" in sections else []
-    machine["load_after"] = _load_average()
+    machine["load_after"] = load_average()
 
     report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc, study_dt,
                     table1)
