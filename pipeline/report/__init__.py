@@ -22,7 +22,7 @@ from resnet_mc.pipeline.report.render import (
     table1_markdown,
     table1_tex,
 )
-from resnet_mc.pipeline.report.table1 import Report, ReportError, build_report, rich_table1
+from resnet_mc.pipeline.report.table1_report import Report, ReportError, build_report, rich_table1
 
 __all__ = [
     "SUMMARY_METRICS",
