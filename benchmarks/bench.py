@@ -79,14 +79,6 @@ import suite  # noqa: F401
 
 import argparse
 import json
-import os
-import re
-import shutil
-import subprocess
-import sys
-import tempfile
-import time
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -108,316 +100,19 @@ from suite.config import (
     log,
     median,
 )
-from suite.environment import CALLER_ENV
 from suite.kernels import KernelResult, measure_kernels
 from suite.machine import Peak, load_average, machine_info, measure_dgemm, peak_assumption
-
-from resnet_mc.pipeline.study import Study, load_study
+from suite.mc import McResult, measure_mc
+from suite.table1 import (
+    PAPER_STUDY,
+    TABLE1_TARGET_S,
+    TABLE1_TARGET_SPEEDUP,
+    Table1Result,
+    measure_table1,
+    paper_study_dt,
+)
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
-PAPER_STUDY = ROOT / "studies" / "paper-table1.toml"
-
-
-# ------------------------------------------------------------------------------------------
-# mc run
-# ------------------------------------------------------------------------------------------
-
-MC_STUDY = """\
-# resnet-mc benchmark study: the paper's Table I settings, ResNet only.
-name = "bench"
-description = "make bench: mc run throughput"
-
-[plant]
-seed = 0
-n = 10
-
-[simulation]
-t_final = {t_final!r}
-dt = {dt!r}
-
-[controller]
-sigma_e = 2.0
-sigma_s = 2.0
-gamma = 1.0
-
-[cost]
-q = 1.0
-r = 0.01
-
-[monte_carlo]
-seeds = {seeds}
-weight_init = 0.05
-
-[[architecture]]
-name = "resnet"
-kind = "resnet"
-blocks = 10
-hidden_layers = 1
-width = 10
-"""
-
-SUMMARY = re.compile(r"(\d+) runs \((\d+) diverged\) in ([\d.]+) s, ([\d.]+) runs/s")
-
-
-@dataclass
-class ProcessStats:
-    """One finished subprocess tree: wall time, output and peak memory (MB; None: no /proc)."""
-
-    returncode: int
-    wall_s: float
-    cpu_s: float | None
-    stdout: str
-    stderr: str
-    peak_tree_rss_mb: float | None
-    peak_tree_pss_mb: float | None
-    sum_process_peak_rss_mb: float | None
-
-
-def _proc_children() -> dict[int, list[int]]:
-    children: dict[int, list[int]] = {}
-    for entry in os.scandir("/proc"):
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = Path(entry.path, "stat").read_text()
-        except OSError:
-            continue
-        ppid = int(stat.rpartition(")")[2].split()[1])
-        children.setdefault(ppid, []).append(int(entry.name))
-    return children
-
-
-def _proc_fields_kb(path: str, keys: tuple[str, ...]) -> dict[str, int]:
-    """The ``key: N kB`` lines of a /proc file ({} if the process is gone)."""
-    found: dict[str, int] = {}
-    try:
-        for line in Path(path).read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key in keys:
-                found[key] = int(value.split()[0])
-    except (OSError, ValueError, IndexError):
-        return {}
-    return found
-
-
-class TreeMemory:
-    """Peak memory of a process and its descendants, from samples of /proc.
-
-    ``rss`` / ``pss``: the largest sum over the tree seen in one sample (PSS splits shared
-    pages, e.g. the numba and pyarrow libraries, among the processes that map them).
-    ``hwm``: each process's own peak RSS (VmHWM, exact); their sum bounds the tree's peak
-    RSS from above, spikes shorter than the sampling interval included.
-    """
-
-    available = Path("/proc/self/smaps_rollup").exists()
-
-    def __init__(self, root: int):
-        self.root = root
-        self.rss = self.pss = 0
-        self.hwm: dict[int, int] = {}
-
-    def sample(self) -> None:
-        children = _proc_children()
-        stack, rss, pss = [self.root], 0, 0
-        while stack:
-            pid = stack.pop()
-            stack.extend(children.get(pid, ()))
-            rollup = _proc_fields_kb(f"/proc/{pid}/smaps_rollup", ("Rss", "Pss"))
-            rss, pss = rss + rollup.get("Rss", 0), pss + rollup.get("Pss", 0)
-            hwm = _proc_fields_kb(f"/proc/{pid}/status", ("VmHWM",)).get("VmHWM", 0)
-            self.hwm[pid] = max(self.hwm.get(pid, 0), hwm)
-        self.rss, self.pss = max(self.rss, rss), max(self.pss, pss)
-
-
-def _children_cpu_s() -> float | None:
-    """User + system CPU seconds of every reaped descendant of this process so far."""
-    try:
-        import resource
-    except ImportError:
-        return None
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
-def run_tree(cmd: list[str], env: dict[str, str], cwd: Path,
-             interval: float = 0.1) -> ProcessStats:
-    """Run ``cmd`` and sample its process tree's memory until it exits.
-
-    ``cpu_s`` is the CPU time of the tree: every process that mc reaps (its workers) is
-    counted in mc's, which is counted in ours when we reap it.
-    """
-    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        cpu_before = _children_cpu_s()
-        start = time.perf_counter()
-        proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=out, stderr=err, text=True)
-        memory = TreeMemory(proc.pid)
-        while TreeMemory.available and proc.poll() is None:
-            memory.sample()
-            time.sleep(interval)
-        proc.wait()
-        wall = time.perf_counter() - start
-        cpu_after = _children_cpu_s()
-        cpu = None if cpu_before is None or cpu_after is None else cpu_after - cpu_before
-        out.seek(0)
-        err.seek(0)
-
-        def mb(kb: int) -> float | None:
-            return kb / 1024.0 if TreeMemory.available else None
-
-        return ProcessStats(proc.returncode, wall, cpu, out.read(), err.read(), mb(memory.rss),
-                            mb(memory.pss), mb(sum(memory.hwm.values())))
-
-
-@dataclass
-class McResult:
-    """Repeated ``mc run`` of the benchmark study with one ``--jobs``."""
-
-    jobs: int
-    seeds: int
-    t_final: float
-    wall_s: list[float] = field(default_factory=list)
-    cpu_s: list[float] = field(default_factory=list)
-    cli_runs_per_s: list[float] = field(default_factory=list)
-    peak_tree_rss_mb: list[float] = field(default_factory=list)
-    peak_tree_pss_mb: list[float] = field(default_factory=list)
-    sum_process_peak_rss_mb: list[float] = field(default_factory=list)
-    diverged: int = 0
-
-
-def mc_command() -> list[str]:
-    script = Path(sys.executable).parent / "mc"
-    if script.exists():
-        return [str(script)]
-    found = shutil.which("mc")
-    if found is None:
-        raise FileNotFoundError("the mc command is not installed (pip install -e .)")
-    return [found]
-
-
-#: The peak-memory figures of :class:`ProcessStats` that the mc results keep.
-MEMORY_FIELDS = ("peak_tree_rss_mb", "peak_tree_pss_mb", "sum_process_peak_rss_mb")
-
-
-def run_mc(args: list[str], expected_runs: int) -> tuple[ProcessStats, re.Match[str]]:
-    """``mc run ARGS`` as a measured subprocess tree: its stats and its summary line, checked
-    to report ``expected_runs`` runs."""
-    cmd = mc_command() + ["run", *args]
-    stats = run_tree(cmd, CALLER_ENV, ROOT)
-    if stats.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
-                           f"{stats.stdout}\n{stats.stderr}")
-    match = SUMMARY.search(stats.stdout)
-    if match is None or int(match[1]) != expected_runs:
-        raise RuntimeError(f"{' '.join(cmd)}: expected a summary of {expected_runs} runs, "
-                           f"got:\n{stats.stdout}")
-    return stats, match
-
-
-def measure_mc(config: Config) -> list[McResult]:
-    """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results."""
-    results = [McResult(jobs, config.mc_seeds, config.mc_t_final) for jobs in config.mc_jobs]
-    with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-mc-") as tmp:
-        study = Path(tmp) / "bench.toml"
-        study.write_text(MC_STUDY.format(t_final=config.mc_t_final, dt=DT,
-                                         seeds=config.mc_seeds))
-        for rep in range(config.mc_repeats):
-            for res in results:
-                log(f"mc run: --jobs {res.jobs}, repeat {rep + 1}/{config.mc_repeats}")
-                out_dir = Path(tmp) / f"results-{res.jobs}-{rep}"
-                stats, match = run_mc([str(study), "--jobs", str(res.jobs), "--results",
-                                       str(out_dir), "--quiet"], config.mc_seeds)
-                res.wall_s.append(stats.wall_s)
-                if stats.cpu_s is not None:
-                    res.cpu_s.append(stats.cpu_s)
-                res.cli_runs_per_s.append(float(match[4]))
-                res.diverged = int(match[2])
-                for name in MEMORY_FIELDS:
-                    value = getattr(stats, name)
-                    if value is not None:
-                        getattr(res, name).append(value)
-                shutil.rmtree(out_dir, ignore_errors=True)
-    return results
-
-
-# ------------------------------------------------------------------------------------------
-# Table I end to end
-# ------------------------------------------------------------------------------------------
-
-#: Issue 5: Table I in ≤ 3 minutes with --jobs 2 at dt = 1e-3, ≥ 1.8× the throughput of
-#: --jobs 1.
-TABLE1_TARGET_S = 180.0
-TABLE1_TARGET_SPEEDUP = 1.8
-
-
-@dataclass
-class Table1Result:
-    """One ``mc run`` of the paper's Table I study (every architecture) at one dt."""
-
-    dt: float
-    t_final: float
-    seeds: int                 # per architecture
-    architectures: int
-    jobs: int
-    wall_s: float = float("nan")
-    cpu_s: float | None = None
-    runs: int = 0
-    diverged: int = 0
-    cli_runs_per_s: float = float("nan")
-    peak_tree_rss_mb: float | None = None
-    peak_tree_pss_mb: float | None = None
-    sum_process_peak_rss_mb: float | None = None
-
-
-def paper_study_at(dt: float, t_final: float | None) -> str:
-    """The text of studies/paper-table1.toml with its ``dt`` (and ``t_final``) replaced."""
-    text = PAPER_STUDY.read_text()
-    for key, value in (("dt", dt), ("t_final", t_final)):
-        if value is None:
-            continue
-        text, count = re.subn(rf"^{key}\s*=[^#\n]*", f"{key} = {value!r}  ", text,
-                              flags=re.MULTILINE)
-        if count != 1:
-            raise RuntimeError(f"{PAPER_STUDY}: expected one line '{key} = …', found {count}")
-    return text
-
-
-def table1_seeds(study: Study, limit: int | None) -> range:
-    """The study's seeds, or its first ``limit`` of them."""
-    seeds = study.monte_carlo.seed_range()
-    return seeds if limit is None else seeds[:limit]
-
-
-def measure_table1(config: Config, study_dt: float | None) -> list[Table1Result]:
-    """``mc run`` of studies/paper-table1.toml into fresh results: at dt = DT with ``--jobs 2``
-    and ``--jobs 1`` (the issue's targets) and, in a full pass, at the study's own dt with
-    ``--jobs 2``."""
-    passes = [(DT, 2), (DT, 1)]
-    if config.table1_study_dt and study_dt is not None and study_dt != DT:
-        passes.append((study_dt, 2))
-    results = []
-    with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-table1-") as tmp:
-        for dt, jobs in passes:
-            path = Path(tmp) / f"paper-table1-dt{dt:g}.toml"
-            path.write_text(paper_study_at(dt, config.table1_t_final))
-            study = load_study(path)
-            if study.simulation.dt != dt:
-                raise RuntimeError(f"{path}: dt is {study.simulation.dt}, not {dt}")
-            seeds = table1_seeds(study, config.table1_seeds)
-            res = Table1Result(dt, study.simulation.t_final, len(seeds),
-                               len(study.architectures), jobs)
-            log(f"Table I: mc run {PAPER_STUDY.relative_to(ROOT)} at dt = {dt:g}, "
-                f"{res.architectures} architectures × {len(seeds):,} seeds, --jobs {jobs}")
-            stats, match = run_mc([str(path), "--jobs", str(jobs), "--results",
-                                   str(Path(tmp) / f"results-{dt:g}-{jobs}"), "--quiet",
-                                   "--seeds", f"{seeds.start}:{seeds.stop}"],
-                                  len(seeds) * res.architectures)
-            res.runs, res.diverged = int(match[1]), int(match[2])
-            res.wall_s, res.cpu_s, res.cli_runs_per_s = stats.wall_s, stats.cpu_s, float(match[4])
-            for name in MEMORY_FIELDS:
-                setattr(res, name, getattr(stats, name))
-            log(f"Table I: {res.runs} runs in {res.wall_s:.1f} s")
-            results.append(res)
-    return results
 
 
 # ------------------------------------------------------------------------------------------
@@ -648,15 +343,6 @@ class Report:
                 "table1": [asdict(r) for r in self.table1]}
 
 
-def _paper_study_dt() -> float | None:
-    """The default dt of studies/paper-table1.toml (None if it cannot be read)."""
-    try:
-        with PAPER_STUDY.open("rb") as fh:
-            return float(tomllib.load(fh)["simulation"]["dt"])
-    except (OSError, KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
-        return None
-
-
 # ------------------------------------------------------------------------------------------
 # command line
 # ------------------------------------------------------------------------------------------
@@ -725,7 +411,7 @@ def run(argv: Sequence[str] | None = None,
     mc = measure_mc(config) if "mc" in sections else []
     if compile_bench is not None and config.overlap_compile:
         compiled = compile_bench.finish()
-    study_dt = _paper_study_dt()
+    study_dt = paper_study_dt()
     table1 = measure_table1(config, study_dt) if "table1" in sections else []
     machine["load_after"] = load_average()
 

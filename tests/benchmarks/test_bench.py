@@ -7,7 +7,7 @@ About 20 s on a warm Numba cache.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
 import os
 import re
@@ -142,38 +142,31 @@ def test_flop_count_is_the_documented_one(quick_run):
 
 
 @pytest.fixture(scope="module")
-def bench_module():
-    """benchmarks/bench.py as a module (its BLAS thread settings undone afterwards).
-
-    Its folder goes first on sys.path while it loads, as when it runs as a script: that is
-    where its ``suite`` package is found.
-    """
+def table1_module():
+    """benchmarks/suite/table1.py, imported as bench.py imports it (its folder first on
+    sys.path; the suite's BLAS thread settings undone afterwards)."""
     saved, saved_path = dict(os.environ), list(sys.path)
-    spec = importlib.util.spec_from_file_location("resnet_mc_bench", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up there
     sys.path.insert(0, str(BENCH.parent))
     try:
-        spec.loader.exec_module(module)
+        return importlib.import_module("suite.table1")
     finally:
         os.environ.clear()
         os.environ.update(saved)
         sys.path[:] = saved_path
-    return module
 
 
-def test_table1_runs_the_paper_study_at_the_asked_dt(bench_module, tmp_path):
+def test_table1_runs_the_paper_study_at_the_asked_dt(table1_module, tmp_path):
     from resnet_mc.pipeline.study import load_study
 
-    original = load_study(bench_module.PAPER_STUDY)
+    original = load_study(table1_module.PAPER_STUDY)
     path = tmp_path / "table1.toml"
-    path.write_text(bench_module.paper_study_at(1e-3, None))
+    path.write_text(table1_module.paper_study_at(1e-3, None))
     study = load_study(path)
     assert study.simulation.dt == 1e-3 and original.simulation.dt != 1e-3
     assert study.simulation.t_final == original.simulation.t_final
     assert study.architectures == original.architectures
     # a full pass: every seed of the study; --quick: its first few
-    assert bench_module.table1_seeds(study, None) == range(0, 10_000)
-    assert bench_module.table1_seeds(study, 4) == range(0, 4)
-    path.write_text(bench_module.paper_study_at(1e-3, 0.02))
+    assert table1_module.table1_seeds(study, None) == range(0, 10_000)
+    assert table1_module.table1_seeds(study, 4) == range(0, 4)
+    path.write_text(table1_module.paper_study_at(1e-3, 0.02))
     assert load_study(path).simulation.t_final == 0.02

@@ -1,0 +1,123 @@
+"""The mc run section: the real ``mc run`` on a fixed ResNet study, for each ``--jobs``.
+
+:func:`run_mc` runs ``mc run`` as a measured subprocess tree and checks its summary line (the
+Table I section uses it too); :func:`measure_mc` runs the benchmark study :data:`MC_STUDY`
+(the paper's settings, ResNet only) into fresh results, every ``--jobs`` in each repeat.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .config import DT, ROOT, Config, log
+from .environment import CALLER_ENV
+from .memory import MEMORY_FIELDS, ProcessStats, run_tree
+
+MC_STUDY = """\
+# resnet-mc benchmark study: the paper's Table I settings, ResNet only.
+name = "bench"
+description = "make bench: mc run throughput"
+
+[plant]
+seed = 0
+n = 10
+
+[simulation]
+t_final = {t_final!r}
+dt = {dt!r}
+
+[controller]
+sigma_e = 2.0
+sigma_s = 2.0
+gamma = 1.0
+
+[cost]
+q = 1.0
+r = 0.01
+
+[monte_carlo]
+seeds = {seeds}
+weight_init = 0.05
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 10
+hidden_layers = 1
+width = 10
+"""
+
+SUMMARY = re.compile(r"(\d+) runs \((\d+) diverged\) in ([\d.]+) s, ([\d.]+) runs/s")
+
+
+@dataclass
+class McResult:
+    """Repeated ``mc run`` of the benchmark study with one ``--jobs``."""
+
+    jobs: int
+    seeds: int
+    t_final: float
+    wall_s: list[float] = field(default_factory=list)
+    cpu_s: list[float] = field(default_factory=list)
+    cli_runs_per_s: list[float] = field(default_factory=list)
+    peak_tree_rss_mb: list[float] = field(default_factory=list)
+    peak_tree_pss_mb: list[float] = field(default_factory=list)
+    sum_process_peak_rss_mb: list[float] = field(default_factory=list)
+    diverged: int = 0
+
+
+def mc_command() -> list[str]:
+    """The ``mc`` script beside this interpreter, else the first on PATH."""
+    script = Path(sys.executable).parent / "mc"
+    if script.exists():
+        return [str(script)]
+    found = shutil.which("mc")
+    if found is None:
+        raise FileNotFoundError("the mc command is not installed (pip install -e .)")
+    return [found]
+
+
+def run_mc(args: list[str], expected_runs: int) -> tuple[ProcessStats, re.Match[str]]:
+    """``mc run ARGS`` as a measured subprocess tree: its stats and its summary line, checked
+    to report ``expected_runs`` runs."""
+    cmd = mc_command() + ["run", *args]
+    stats = run_tree(cmd, CALLER_ENV, ROOT)
+    if stats.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
+                           f"{stats.stdout}\n{stats.stderr}")
+    match = SUMMARY.search(stats.stdout)
+    if match is None or int(match[1]) != expected_runs:
+        raise RuntimeError(f"{' '.join(cmd)}: expected a summary of {expected_runs} runs, "
+                           f"got:\n{stats.stdout}")
+    return stats, match
+
+
+def measure_mc(config: Config) -> list[McResult]:
+    """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results."""
+    results = [McResult(jobs, config.mc_seeds, config.mc_t_final) for jobs in config.mc_jobs]
+    with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-mc-") as tmp:
+        study = Path(tmp) / "bench.toml"
+        study.write_text(MC_STUDY.format(t_final=config.mc_t_final, dt=DT,
+                                         seeds=config.mc_seeds))
+        for rep in range(config.mc_repeats):
+            for res in results:
+                log(f"mc run: --jobs {res.jobs}, repeat {rep + 1}/{config.mc_repeats}")
+                out_dir = Path(tmp) / f"results-{res.jobs}-{rep}"
+                stats, match = run_mc([str(study), "--jobs", str(res.jobs), "--results",
+                                       str(out_dir), "--quiet"], config.mc_seeds)
+                res.wall_s.append(stats.wall_s)
+                if stats.cpu_s is not None:
+                    res.cpu_s.append(stats.cpu_s)
+                res.cli_runs_per_s.append(float(match[4]))
+                res.diverged = int(match[2])
+                for name in MEMORY_FIELDS:
+                    value = getattr(stats, name)
+                    if value is not None:
+                        getattr(res, name).append(value)
+                shutil.rmtree(out_dir, ignore_errors=True)
+    return results
