@@ -9,7 +9,7 @@ study, and their Markdown / LaTeX / CSV forms.
   lowest seed**, so the choice never depends on the order in which rows were stored.
 - :func:`table1`: one :class:`BestRun` per architecture and plant, with the paper's values
   beside ours where the paper has them (:func:`load_reference`, from the one data file
-  ``pipeline/paper_reference.toml``). An architecture that diverged in every run
+  ``pipeline/report/paper_reference.toml``). An architecture that diverged in every run
   gets a row that says so (runs, median time of divergence) instead of numbers.
 - :func:`distribution_summary`: min / 10th / 50th / 90th percentile over *all* runs, a
   diverged run counting as +inf (worse than any finished run), so that a median is the

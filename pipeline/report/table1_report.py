@@ -560,7 +560,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
              f"difference ≤ {trace.COST_RTOL:g}).", ""]
     text += _check_lines(report.checks)
     if not reference.empty:
-        text += [f"The paper's numbers come from `pipeline/paper_reference.toml` "
+        text += [f"The paper's numbers come from `pipeline/report/paper_reference.toml` "
                  f"({reference.source}).", ""]
     text += ["## Study settings", "", f"From `{study.path}`:", "", "```toml",
              study.text.rstrip(), "```", ""]
@@ -841,7 +841,7 @@ def _sensitivity_index(report: Report, figure_list: Sequence[tuple[str, str, lis
              "finished run) was re-simulated from its seeds; its J must equal the stored one "
              f"(relative difference ≤ {trace.COST_RTOL:g}).", ""]
     text += _check_lines(report.checks)
-    text += ["The paper's numbers come from `pipeline/paper_reference.toml`.", "",
+    text += ["The paper's numbers come from `pipeline/report/paper_reference.toml`.", "",
              "## Study settings", "", f"From `{study.path}`:", "", "```toml",
              study.text.rstrip(), "```", ""]
     return "\n".join(text)
