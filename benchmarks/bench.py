@@ -80,277 +80,24 @@ import suite  # noqa: F401
 import argparse
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from suite.compilation import CompileBench, CompileResult, compile_targets
-from suite.config import (
-    DT,
-    FULL,
-    N_STATE,
-    PAPER_ARCHITECTURES,
-    PAPER_STEPS,
-    PAPER_T_FINAL,
-    QUICK,
-    ROOT,
-    Config,
-    Controller,
-    log,
-    median,
-)
-from suite.kernels import KernelResult, measure_kernels
-from suite.machine import Peak, load_average, machine_info, measure_dgemm, peak_assumption
-from suite.mc import McResult, measure_mc
-from suite.table1 import (
-    PAPER_STUDY,
-    TABLE1_TARGET_S,
-    TABLE1_TARGET_SPEEDUP,
-    Table1Result,
-    measure_table1,
-    paper_study_dt,
-)
+from suite.config import FULL, PAPER_ARCHITECTURES, QUICK, Config, Controller, log
+from suite.kernels import measure_kernels
+from suite.machine import load_average, machine_info, measure_dgemm, peak_assumption
+from suite.mc import measure_mc
+from suite.report import Report
+from suite.table1 import measure_table1, paper_study_dt
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
-
-
-# ------------------------------------------------------------------------------------------
-# report
-# ------------------------------------------------------------------------------------------
-
-
-def fmt(value: float | None, digits: int = 2) -> str:
-    if value is None or not np.isfinite(value):
-        return "n/a"
-    if abs(value) >= 1000:
-        return f"{value:,.0f}"
-    return f"{value:.{digits}f}"
-
-
-def md_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A markdown table, padded so that it also reads as plain text."""
-    widths = [max(len(h), *(len(r[c]) for r in rows)) for c, h in enumerate(headers)]
-
-    def line(cells: Sequence[str]) -> str:
-        return "| " + " | ".join(
-            cell.ljust(w) if c == 0 else cell.rjust(w)
-            for c, (cell, w) in enumerate(zip(cells, widths, strict=True))) + " |"
-
-    sep = "|" + "|".join(("-" * (w + 1) + ":") if c else (":" + "-" * (w + 1))
-                         for c, w in enumerate(widths)) + "|"
-    return "\n".join([line(headers), sep, *(line(r) for r in rows)])
-
-
-KERNEL_COLUMNS = (
-    "architecture", "P", "flop/step", "per-run µs/step", "per-run ms/run", "batched L",
-    "batched µs/step", "batched ms/run", "numpy µs/step", "numpy ms/run",
-    "per-run/batched", "numpy/per-run", "numpy/batched", "per-run GFLOP/s",
-    "per-run % peak", "batched GFLOP/s", "batched % peak",
-)
-COMPILE_COLUMNS = ("first call", "cold s (empty cache)", "warm s (cached)")
-MC_COLUMNS = ("mc run", "seeds × T", "wall s", "CPU s", "runs/s (wall)", "runs/s (mc)",
-              "vs --jobs 1", "10,000 runs", "peak RSS MB (tree)", "peak PSS MB (tree)",
-              "Σ process peak RSS MB")
-TABLE1_COLUMNS = ("dt", "mc run", "steps per run", "runs", "diverged", "wall s", "CPU s",
-                  "runs/s (mc)", "vs --jobs 1", "peak RSS MB (tree)", "peak PSS MB (tree)",
-                  "Σ process peak RSS MB")
-
-
-def gflops(flops: int, us_per_step: float) -> float:
-    return flops / (us_per_step * 1e3)
-
-
-def percent_of_peak(gflops_: float, peak: Peak) -> str:
-    return fmt(100 * gflops_ / peak.gflops, 1) if peak.gflops else "n/a"
-
-
-def _max_or_na(values: Sequence[float]) -> str:
-    return fmt(max(values), 0) if values else "n/a"
-
-
-def kernel_rows(results: Sequence[KernelResult], peak: Peak) -> list[list[str]]:
-    rows = []
-    for r in results:
-        per, bat, nv = r.per_run.us_per_step, r.best_batched.us_per_step, r.naive.us_per_step
-        g_per, g_bat = gflops(r.flops.total, per), gflops(r.flops.total, bat)
-        rows.append([
-            r.arch, str(r.n_weights), f"{r.flops.total:,}",
-            fmt(per, 3), fmt(per * PAPER_STEPS / 1e3, 1), str(r.best_lanes),
-            fmt(bat, 3), fmt(bat * PAPER_STEPS / 1e3, 1),
-            fmt(nv, 0), fmt(nv * PAPER_STEPS / 1e3, 0),
-            fmt(per / bat, 1), fmt(nv / per, 0), fmt(nv / bat, 0),
-            fmt(g_per, 2), percent_of_peak(g_per, peak), fmt(g_bat, 2),
-            percent_of_peak(g_bat, peak),
-        ])
-    return rows
-
-
-def lane_rows(results: Sequence[KernelResult], lanes: Sequence[int]) -> list[list[str]]:
-    return [[r.arch, *(fmt(r.batched[lanes_].us_per_step, 3) for lanes_ in lanes),
-             str(r.best_lanes)] for r in results]
-
-
-def compile_rows(results: Sequence[CompileResult]) -> list[list[str]]:
-    return [[r.label, fmt(median(r.cold_s), 2), fmt(median(r.warm_s), 3)] for r in results]
-
-
-def mc_rows(results: Sequence[McResult]) -> list[list[str]]:
-    base = next((r for r in results if r.jobs == 1), None)
-    rows = []
-    for r in results:
-        rate_mc = median(r.cli_runs_per_s)
-        speedup = rate_mc / median(base.cli_runs_per_s) if base else None
-        rows.append([
-            f"--jobs {r.jobs}", f"{r.seeds} × {r.t_final:g} s", fmt(median(r.wall_s), 2),
-            fmt(median(r.cpu_s), 2) if r.cpu_s else "n/a",
-            fmt(r.seeds / median(r.wall_s), 1), fmt(rate_mc, 1),
-            f"{speedup:.2f}×" if speedup else "n/a", f"{10_000 / rate_mc:.0f} s",
-            _max_or_na(r.peak_tree_rss_mb), _max_or_na(r.peak_tree_pss_mb),
-            _max_or_na(r.sum_process_peak_rss_mb),
-        ])
-    return rows
-
-
-def _mb(value: float | None) -> str:
-    return "n/a" if value is None else fmt(value, 0)
-
-
-def _table1_speedup(r: Table1Result, results: Sequence[Table1Result]) -> float | None:
-    """Throughput (mc's runs/s) over that of --jobs 1 at the same dt, if measured."""
-    base = next((b for b in results if b.dt == r.dt and b.jobs == 1), None)
-    return None if base is None else r.cli_runs_per_s / base.cli_runs_per_s
-
-
-def table1_rows(results: Sequence[Table1Result]) -> list[list[str]]:
-    rows = []
-    for r in results:
-        speedup = _table1_speedup(r, results)
-        rows.append([f"{r.dt:g}", f"--jobs {r.jobs}", f"{round(r.t_final / r.dt):,}",
-                     f"{r.runs:,}", f"{r.diverged:,}", fmt(r.wall_s, 1),
-                     "n/a" if r.cpu_s is None else fmt(r.cpu_s, 1), fmt(r.cli_runs_per_s, 1),
-                     "n/a" if speedup is None else f"{speedup:.2f}×",
-                     _mb(r.peak_tree_rss_mb), _mb(r.peak_tree_pss_mb),
-                     _mb(r.sum_process_peak_rss_mb)])
-    return rows
-
-
-@dataclass
-class Report:
-    """Everything one ``make bench`` measured."""
-
-    config: Config
-    controller: Controller
-    peak: Peak
-    dgemm_gflops: float
-    machine: dict[str, Any]
-    kernels: list[KernelResult]
-    compile: list[CompileResult]
-    mc: list[McResult]
-    paper_study_dt: float | None = None
-    table1: list[Table1Result] = field(default_factory=list)
-
-    def markdown(self) -> str:
-        c, m = self.config, self.machine
-        parts = [
-            f"# resnet-mc benchmark ({c.mode})",
-            "",
-            f"{m['date']} · commit {m['git']} · {m['cpu']}, {m['cores']} cores · "
-            f"load average {m['load_before']} before, {m['load_after']} after · "
-            f"Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}",
-            "",
-            f"- f64 peak assumed: {self.peak.description}; measured one-thread numpy DGEMM "
-            f"({c.dgemm_size}²): {self.dgemm_gflops:.1f} GFLOP/s.",
-        ]
-        if self.kernels:
-            ct = self.controller
-            parts += [
-                f"- Kernels: paper plant (seed {ct.plant_seed}, n = {N_STATE}), dt = {ct.dt:g},"
-                f" σ_e = {ct.sigma_e:g}, σ_s = {ct.sigma_s:g}, γ = {ct.gamma:g}, weights "
-                f"U(±{ct.weight_init:g}); {c.kernel_steps} steps of {c.per_run_runs} runs "
-                f"(per-run) and of {c.batched_runs} runs (batched), numpy reference "
-                f"{c.naive_steps} steps of one run; µs per Euler step of one run, ms per "
-                f"run scaled to T = {PAPER_T_FINAL:g} s ({PAPER_STEPS:,} steps); medians of "
-                f"{c.repeats}, one core.",
-                "- flop/step as documented in benchmarks/bench.py (forward 2P + shortcuts, "
-                "reverse + update 4P + tanh′ + inputs + shortcuts, plant and control "
-                "12n² + 19n + 7; transcendentals not counted).",
-            ]
-            diverged = [f"{r.arch} ({r.per_run.diverged + r.best_batched.diverged})"
-                        for r in self.kernels if r.per_run.diverged or r.best_batched.diverged]
-            if diverged:
-                parts.append(f"- Runs that escaped (counted by steps taken): "
-                             f"{', '.join(diverged)}.")
-            parts += ["", "## Kernels", "", md_table(KERNEL_COLUMNS,
-                                                     kernel_rows(self.kernels, self.peak))]
-            parts += ["", "## Batched kernel: µs per step by lane count L", "",
-                      md_table(["architecture", *(f"L={lanes}" for lanes in c.lanes), "best L"],
-                               lane_rows(self.kernels, c.lanes))]
-        if self.compile:
-            parts += ["", f"## First call in a fresh process (median of {c.compile_repeats}; "
-                          "a call is 2 steps of 2 runs)", "",
-                      md_table(COMPILE_COLUMNS, compile_rows(self.compile))]
-        if self.mc:
-            parts += ["", f"## mc run (paper settings, ResNet only, dt = {DT:g}; median of "
-                          f"{c.mc_repeats})", "", md_table(MC_COLUMNS, mc_rows(self.mc)), "",
-                      "- runs/s (mc) is mc's own summary line (without the interpreter start);"
-                      " 10,000 runs: the time for 10,000 ResNet runs at that rate; CPU s: mc "
-                      "and its workers; memory: see TreeMemory in benchmarks/bench.py."]
-            if self.paper_study_dt is not None and self.paper_study_dt != DT:
-                ratio = DT / self.paper_study_dt
-                parts.append(f"- {PAPER_STUDY.relative_to(ROOT)} runs at its default dt = "
-                             f"{self.paper_study_dt:g}: {ratio:g}× the steps of dt = {DT:g}, "
-                             f"so about {ratio:g}× these times.")
-        if self.table1:
-            first = self.table1[0]
-            parts += ["", f"## Table I end to end (mc run {PAPER_STUDY.relative_to(ROOT)}, "
-                          f"{first.architectures} architectures × {first.seeds:,} seeds × "
-                          f"{first.t_final:g} s, fresh results)", "",
-                      md_table(TABLE1_COLUMNS, table1_rows(self.table1)), ""]
-            scope = "" if c.table1_seeds is None else " (targets are for the full study)"
-            for r in self.table1:
-                if r.jobs != 2:
-                    continue
-                verdict = "within" if r.wall_s <= TABLE1_TARGET_S else "over"
-                line = (f"- dt = {r.dt:g}, --jobs 2: {r.wall_s:.1f} s, {verdict} the "
-                        f"{TABLE1_TARGET_S:.0f} s target")
-                if r.dt != DT:
-                    line += f" (set at dt = {DT:g})"
-                speedup = _table1_speedup(r, self.table1)
-                if speedup is not None:
-                    verdict = "meets" if speedup >= TABLE1_TARGET_SPEEDUP else "misses"
-                    line += (f"; {speedup:.2f}× the throughput of --jobs 1, {verdict} the "
-                             f"≥ {TABLE1_TARGET_SPEEDUP:g}× target")
-                parts.append(line + scope + ".")
-        return "\n".join(parts) + "\n"
-
-    def to_json(self) -> dict[str, Any]:
-        def kernel(r: KernelResult) -> dict[str, Any]:
-            return {"arch": r.arch, "n_weights": r.n_weights,
-                    "flops": {**asdict(r.flops), "total": r.flops.total},
-                    "per_run": {**asdict(r.per_run), "us_per_step": r.per_run.us_per_step},
-                    "batched": {str(lanes): {**asdict(t), "us_per_step": t.us_per_step}
-                                for lanes, t in r.batched.items()},
-                    "best_lanes": r.best_lanes,
-                    "naive": {**asdict(r.naive), "us_per_step": r.naive.us_per_step}}
-
-        return {"config": asdict(self.config), "controller": asdict(self.controller),
-                "peak": asdict(self.peak), "dgemm_gflops": self.dgemm_gflops,
-                "machine": self.machine, "paper_steps": PAPER_STEPS,
-                "kernels": [kernel(r) for r in self.kernels],
-                "compile": [asdict(r) for r in self.compile],
-                "mc": [asdict(r) for r in self.mc], "paper_study_dt": self.paper_study_dt,
-                "table1": [asdict(r) for r in self.table1]}
-
-
-# ------------------------------------------------------------------------------------------
-# command line
-# ------------------------------------------------------------------------------------------
-
 SECTIONS = ("kernels", "compile", "mc", "table1")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command line (``--help`` prints it)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="tiny sizes, one repeat: a smoke pass")
@@ -372,6 +119,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def build_config(args: argparse.Namespace) -> Config:
+    """The full or quick sizes, with the repeats and lane sweep the command line asks."""
     config = QUICK if args.quick else FULL
     changes: dict[str, Any] = {}
     if args.repeats is not None:
