@@ -8,6 +8,9 @@ numbers mean nothing. It prints a report of markdown tables and writes it to
 kernel.
 Everything is measured in one run, interleaved repeat by repeat, and medians are reported,
 so that the ratios hold on a noisy shared machine (the load average is printed with them).
+This file is the documentation and the command line; the sections live in
+``benchmarks/suite/``, one module each, whose ``__init__.py`` sets the BLAS thread counts
+before numpy loads.
 
 What is measured
 ----------------
@@ -32,8 +35,9 @@ step, and the per-step cost counts only steps actually taken either way.
 *Pipeline*: the real ``mc run STUDY --jobs N --results TMP --quiet`` in a subprocess on a
 fixed study (the paper's settings, ResNet only), for each N: wall time, runs/s (from the
 process wall time and from mc's own summary line, which excludes the interpreter start) and
-peak memory of the process tree (:class:`TreeMemory`: sums of RSS and of PSS over mc and its
-workers, sampled every 0.1 s from /proc, and the sum of each process's own peak RSS).
+peak memory of the process tree (:class:`suite.memory.TreeMemory`: sums of RSS and of PSS
+over mc and its workers, sampled every 0.1 s from /proc, and the sum of each process's own
+peak RSS).
 
 *Table I end to end*: ``mc run`` of ``studies/paper-table1.toml`` itself (every architecture,
 all 10,000 seeds, T = 10 s) into fresh results, at dt = 1e-3 with ``--jobs 2`` and with
@@ -41,8 +45,8 @@ all 10,000 seeds, T = 10 s) into fresh results, at dt = 1e-3 with ``--jobs 2`` a
 ``--jobs 2``; the same time and memory figures. Each runs once (minutes each: most of a full
 pass's time). ``--quick`` runs 4 seeds of each architecture for 0.02 s at dt = 1e-3 only.
 
-Flop count per Euler step and run (:func:`flop_count`)
-------------------------------------------------------
+Flop count per Euler step and run (:func:`suite.kernels.flop_count`)
+--------------------------------------------------------------------
 Arithmetic of the contract's equations (docs/kernel-api.md), a fused multiply-add counted as
 two flops. Not counted: transcendental functions (reported separately: one tanh per hidden
 neuron, plus tanh, sin and sech of each state, i.e. 3n; the reference x_d, ẋ_d is
@@ -60,8 +64,8 @@ tabulated once for all runs), and the divergence bookkeeping (‖x‖², ‖θ̂
 Paper ResNet (P = 2,000, 100 hidden neurons, 10 blocks): 4,100 + 8,600 + 1,397 = 14,097
 flop and 130 transcendentals per step, i.e. 1.41·10⁸ flop per 10 s run (issue 5: ≈ 14,100).
 
-Peak assumption (:func:`peak_assumption`)
------------------------------------------
+Peak assumption (:func:`suite.machine.peak_assumption`)
+-------------------------------------------------------
 f64 peak of one core = FMA units × f64 lanes per vector × 2 flop per FMA × clock. Lanes
 come from the CPU flags (avx512f: 8, avx/avx2: 4, else 2), the clock from ``cpu MHz`` in
 /proc/cpuinfo (under a hypervisor that is the nominal clock; turbo is not visible), the
