@@ -29,18 +29,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from resnet_mc.pipeline.report.render import (
-    BEST_OF_N_NOTE,
-    METRIC_NAMES,
-    Reference,
-    distribution_summary,
-    fmt,
-    improvements,
-    labels,
-    md_table,
-    table1,
-    versus,
-)
+from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE, METRIC_NAMES
+from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
+from resnet_mc.pipeline.report.render import fmt, md_table
+from resnet_mc.pipeline.report.selection import labels, table1
+from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, versus
 from resnet_mc.pipeline.study import GridPoint, Study
 
 #: The norms of the sensitivity tables and figures.
@@ -57,9 +50,6 @@ BEST_OF_N = BEST_OF_N_NOTE.replace("summary.md", "sensitivity.md")
 SYMBOLS = {"sigma_e": "σ_e", "sigma_s": "σ_s", "gamma": "γ", "sigma_theta": "σ_θ",
            "dt": "dt", "weight_init": "weight_init", "q": "q", "r": "r",
            "adaptation": "adaptation", "gradient_layout": "gradient_layout"}
-
-#: No paper numbers (the default of the functions below).
-NO_REFERENCE = Reference()
 
 #: What a comparison of two runs came to (column ``comparison_<statistic>``).
 COMPARED, OTHER_DIVERGED, RESNET_DIVERGED, BOTH_DIVERGED, NO_RUNS = (

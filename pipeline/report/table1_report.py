@@ -27,33 +27,30 @@ from resnet_mc.kernels import Trace
 from resnet_mc.pipeline import storage, trace
 from resnet_mc.pipeline.report import figures
 from resnet_mc.pipeline.report import sweep as sensitivity
-from resnet_mc.pipeline.report.render import (
+from resnet_mc.pipeline.report.metrics import (
     BEST_OF_N_NOTE,
     METRIC_NAMES,
     PAPER_METRICS,
     TABLE_METRICS,
-    BestRun,
-    Reference,
-    comparison_lines,
-    comparison_pair,
-    distribution_summary,
+)
+from resnet_mc.pipeline.report.reference import Reference, load_reference, paper_claim
+from resnet_mc.pipeline.report.render import (
     fmt,
     has_paper,
-    improvements,
-    labels,
-    load_reference,
-    paper_claim,
-    plant_keys,
-    read_frame,
-    robustness,
-    robustness_lines,
     robustness_markdown,
     summary_markdown,
-    table1,
     table1_frame,
     table1_markdown,
     table1_tex,
     write_csv,
+)
+from resnet_mc.pipeline.report.selection import BestRun, labels, plant_keys, read_frame, table1
+from resnet_mc.pipeline.report.sentences import comparison_lines, robustness_lines
+from resnet_mc.pipeline.report.statistics import (
+    comparison_pair,
+    distribution_summary,
+    improvements,
+    robustness,
 )
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Architecture, Study, StudyError, load_study, parse_study

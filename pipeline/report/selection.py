@@ -1,0 +1,161 @@
+"""The run each architecture is represented by: stored rows, best-J selection, Table I rows.
+
+:func:`read_frame` reads a results folder's rows; :func:`select_best` picks each (plant,
+architecture)'s finished run of least J, diverged runs excluded. **Ties in J are broken by the
+lowest seed**, so the choice never depends on the order in which rows were stored.
+:func:`table1` makes one :class:`BestRun` per architecture and plant, the paper's values
+beside ours where the paper has them; an architecture that diverged in every run gets a row
+that says so (runs, median time of divergence) instead of numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.report.metrics import TABLE_METRICS
+from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
+from resnet_mc.pipeline.storage import ResultsDir
+from resnet_mc.pipeline.study import Architecture, Study
+
+
+def read_frame(results: ResultsDir) -> pd.DataFrame:
+    """Every stored row of a results folder; ``architecture`` as str, ``plant_seed`` Int64."""
+    table = storage.read_runs(results)
+    frame = table.to_pandas()
+    frame["architecture"] = frame["architecture"].astype(str)
+    frame["plant_seed"] = pd.array(table.column("plant_seed").to_pylist(), dtype="Int64")
+    return frame
+
+
+def plant_keys(frame: pd.DataFrame) -> pd.Series:
+    """``plant_seed`` with a plant from a file (null) as -1, for grouping and sorting."""
+    return frame["plant_seed"].fillna(-1).astype(np.int64)
+
+
+def plant_value(key: int) -> int | None:
+    return None if key < 0 else int(key)
+
+
+def select_best(frame: pd.DataFrame) -> pd.DataFrame:
+    """The best-J finished run of each (plant, architecture) of ``frame``.
+
+    A run counts if its status is ``ok`` and its J is finite. Among those, the least J wins;
+    ties are broken by the lowest seed. Returns the winning rows (all columns), sorted by
+    plant and architecture; a (plant, architecture) with no finished run has no row.
+    """
+    finished = frame[(frame["status"] == "ok") & np.isfinite(frame["cost"])].copy()
+    finished["_plant"] = plant_keys(finished)
+    ordered = finished.sort_values(["_plant", "architecture", "cost", "seed"], kind="mergesort")
+    best = ordered.drop_duplicates(["_plant", "architecture"], keep="first")
+    return best.drop(columns="_plant").reset_index(drop=True)
+
+
+def arch_label(arch: Architecture) -> str:
+    """The paper's name of an architecture (ResNet, Fully-connected, Shallow NN, ...)."""
+    if arch.kind == "resnet":
+        return "ResNet"
+    if arch.kind == "fully-connected":
+        return "Fully-connected"
+    if arch.kind == "shallow":
+        return f"Shallow NN, {arch.width} neurons"
+    return "None (no network)"
+
+
+def labels(study: Study) -> dict[str, str]:
+    """Architecture name → label, the name appended where two labels would be equal."""
+    plain = {a.name: arch_label(a) for a in study.architectures}
+    counts = pd.Series(list(plain.values())).value_counts()
+    return {name: (label if counts[label] == 1 else f"{label} ({name})")
+            for name, label in plain.items()}
+
+
+@dataclass(frozen=True)
+class BestRun:
+    """One row of Table I: an architecture's best-J run on one plant, or why there is none.
+
+    ``seed`` is None when no run finished (all diverged, or none stored); the metrics are
+    then NaN. ``selection`` says how the run was chosen: ``"best J"``, or for the
+    e-modification study ``"<study>'s best initial weights"`` (another study's best initial
+    weights re-run under this study's settings). ``source`` is ``"stored"`` (the metrics
+    are a stored row's) or ``"re-simulated"``.
+    """
+
+    architecture: str
+    label: str
+    kind: str
+    plant_seed: int | None
+    runs: int
+    diverged: int
+    seed: int | None = None
+    cost: float = math.nan
+    e_rms: float = math.nan
+    f_tilde_rms: float = math.nan
+    u_rms: float = math.nan
+    e_tail_max: float = math.nan
+    t_diverged_median: float = math.nan
+    selection: str = "best J"
+    source: str = "stored"
+    paper: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def finished(self) -> int:
+        return self.runs - self.diverged
+
+    @property
+    def all_diverged(self) -> bool:
+        return self.runs > 0 and self.seed is None and self.finished == 0
+
+    def value(self, metric: str) -> float:
+        return float(getattr(self, metric))
+
+    def status(self) -> str:
+        """``best``, ``all diverged`` or ``no runs``."""
+        if self.seed is not None:
+            return "best"
+        return "all diverged" if self.all_diverged else "no runs"
+
+    def verdict(self) -> str:
+        """The text a row without numbers shows instead."""
+        if self.all_diverged:
+            return (f"diverged in all {self.runs} runs (median time of divergence "
+                    f"{self.t_diverged_median:.3g} s)")
+        return "no runs stored"
+
+
+def table1(study: Study, frame: pd.DataFrame, reference: Reference = NO_REFERENCE
+           ) -> list[BestRun]:
+    """Table I: each architecture's best-J run on each plant of the study, in study order."""
+    names = labels(study)
+    best = select_best(frame)
+    best_by = {(int(k), a): row for k, a, row in
+               zip(plant_keys(best), best["architecture"], best.itertuples(index=False),
+                   strict=True)}
+    frame = frame.assign(_plant=plant_keys(frame))
+    groups = dict(tuple(frame.groupby(["_plant", "architecture"], sort=False)))
+    rows = []
+    for plant in study_plants(study):
+        for arch in study.architectures:
+            runs = groups.get((plant, arch.name))
+            n_runs = 0 if runs is None else len(runs)
+            diverged = 0 if runs is None else int((runs["status"] == "diverged").sum())
+            t_div = (float(runs.loc[runs["status"] == "diverged", "t_end"].median())
+                     if diverged else math.nan)
+            row = BestRun(arch.name, names[arch.name], arch.kind, plant_value(plant), n_runs,
+                          diverged, t_diverged_median=t_div,
+                          paper=dict(reference.values.get(arch.name, {})))
+            hit = best_by.get((plant, arch.name))
+            if hit is not None:
+                row = replace(row, seed=int(hit.seed),
+                              **{m: float(getattr(hit, m)) for m in TABLE_METRICS})
+            rows.append(row)
+    return rows
+
+
+def study_plants(study: Study) -> list[int]:
+    return [-1 if p is None else p for p in study.plant.plant_seeds()]
