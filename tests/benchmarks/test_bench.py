@@ -170,3 +170,11 @@ def test_table1_runs_the_paper_study_at_the_asked_dt(table1_module, tmp_path):
     assert table1_module.table1_seeds(study, 4) == range(0, 4)
     path.write_text(table1_module.paper_study_at(1e-3, 0.02))
     assert load_study(path).simulation.t_final == 0.02
+
+
+def test_runs_as_a_script_from_any_folder(tmp_path):
+    """``python benchmarks/bench.py`` finds its ``suite`` package wherever it starts."""
+    proc = subprocess.run([sys.executable, str(BENCH), "--help"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "--only {kernels,compile,mc,table1}" in proc.stdout
