@@ -51,7 +51,10 @@ from resnet_mc.pipeline.report.statistics import (
     distribution_summary,
     improvements,
     robustness,
+    versus,
 )
+from resnet_mc.pipeline.report.sweep_claim import claim_lines
+from resnet_mc.pipeline.report.sweep_markdown import sensitivity_markdown, spread_markdown
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Architecture, Study, StudyError, load_study, parse_study
 
@@ -589,7 +592,7 @@ def _sensitivity_report(study: Study, results: ResultsDir, frame: pd.DataFrame,
     table = sensitivity.sensitivity_table(study, frame, reference)
     spread = sensitivity.improvement_spread(study, table, reference)
     divergence = sensitivity.divergence_spread(study, table)
-    lines = sensitivity.claim_lines(study, spread, divergence, reference)
+    lines = claim_lines(study, spread, divergence, reference)
     report = Report(study, folder, [], lines, notes=_sweep_coverage_notes(study, table),
                     sensitivity=(table, spread, divergence))
 
@@ -613,7 +616,7 @@ def _sensitivity_report(study: Study, results: ResultsDir, frame: pd.DataFrame,
     say("writing tables")
     files = report.files
     (folder / "sensitivity.md").write_text(
-        sensitivity.sensitivity_markdown(study, table, spread, divergence, lines),
+        sensitivity_markdown(study, table, spread, divergence, lines),
         encoding="utf-8")
     files += [folder / "sensitivity.md", write_csv(table, folder / "sensitivity.csv"),
               write_csv(spread, folder / "sensitivity_spread.csv"),
@@ -685,7 +688,7 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
     made: list[tuple[str, str, list[Path]]] = []
     names = labels(study)
     styles = _styles(study)
-    pair = sensitivity.versus(study)
+    pair = versus(study)
     n_plants = len(study.plant.plant_seeds())
     low, high = (f"p{b}_pct" for b in sensitivity.BAND)
     band = f"{sensitivity.BAND[0]}–{sensitivity.BAND[1]} %"
@@ -746,7 +749,7 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
                                    figures.Style("#555555", "--")))
                 panels.append(figures.SweepPanel(
                     "decrease, %", lines, hlines,
-                    title=f"{sensitivity.METRIC_NAMES[metric]}: the ResNet's decrease"))
+                    title=f"{METRIC_NAMES[metric]}: the ResNet's decrease"))
             stem = _stem("improvement", key, label)
             made.append((stem,
                          f"Decrease of ‖e_rms‖ and ‖f̃_rms‖ from each network to the ResNet "
@@ -823,12 +826,12 @@ def _sensitivity_index(report: Report, figure_list: Sequence[tuple[str, str, lis
              "point and architecture", "",
              "## What the sweep shows about the paper's claim", ""]
     text += [f"- {line}" for line in report.comparison] + ["", f"_{sensitivity.BEST_OF_N}_", ""]
-    pair = sensitivity.versus(study)
+    pair = versus(study)
     dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
     if pair is not None and dense is not None:
         rows = spread[(spread["versus"] == dense) & (spread["metric"] == "e_rms")]
         text += ["## ResNet vs the fully-connected DNN, ‖e_rms‖, over plant draws", "",
-                 sensitivity.spread_markdown(study, rows, dense), ""]
+                 spread_markdown(study, rows, dense), ""]
     text += ["## Figures", ""]
     for stem, caption, _paths in figure_list:
         text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", "",
