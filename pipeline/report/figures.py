@@ -5,7 +5,8 @@ Every figure has the same size (:data:`FIGSIZE` at :data:`DPI`, so a PNG is exac
 :func:`pixel_size`) and is saved as PNG and PDF by :func:`save`. Lines differ in colour
 (Okabe-Ito, safe for colour-blind readers) *and* in dash pattern, so a grey-scale print
 still tells them apart. The functions take plain data (traces, arrays) and return a
-figure; which runs to draw is decided by :mod:`~resnet_mc.pipeline.report`.
+figure; which runs to draw is decided by :mod:`~.table1_figures`, and the curves against a
+swept setting are in :mod:`~.sweep_figures`.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ DPI = 200
 #: continuous, so nothing a reader could see is lost).
 MAX_POINTS = 4000
 
-_RC = {
+#: The matplotlib settings of every figure (fonts, grid, resolution, embedded fonts).
+RC = {
     "font.size": 10.5,
     "axes.titlesize": 11,
     "axes.labelsize": 10.5,
@@ -85,8 +87,9 @@ def pixel_size() -> tuple[int, int]:
     return round(FIGSIZE[0] * DPI), round(FIGSIZE[1] * DPI)
 
 
-def _figure(rows: int = 1, cols: int = 1, **kwargs) -> tuple[Figure, np.ndarray]:
-    with plt.rc_context(_RC):
+def new_figure(rows: int = 1, cols: int = 1, **kwargs) -> tuple[Figure, np.ndarray]:
+    """A figure of the common size with a ``rows`` x ``cols`` grid of axes (a 2-D array)."""
+    with plt.rc_context(RC):
         fig = Figure(figsize=FIGSIZE, dpi=DPI, layout="constrained")
         axes = fig.subplots(rows, cols, squeeze=False, **kwargs)
     return fig, axes
@@ -131,8 +134,8 @@ def errors_figure(series: Sequence[Series], title: str, *,
     ``bounds`` are horizontal marks on the ‖e‖ panel: (value, t_from, label, style), drawn
     from ``t_from`` to the end of the horizon (e.g. an ultimate bound over t ≥ T/2).
     """
-    with plt.rc_context(_RC):
-        fig, axes = _figure(2, 1, sharex=True)
+    with plt.rc_context(RC):
+        fig, axes = new_figure(2, 1, sharex=True)
         top, bottom = axes[0, 0], axes[1, 0]
         t_end = t_final or max((float(s.trace.t[-1]) for s in series if len(s.trace.t)),
                                default=1.0)
@@ -170,8 +173,8 @@ def weights_figure(panels: Sequence[Series], title: str, *,
     The y-axis is scaled to the finished runs; a diverged run is drawn up to its
     divergence, marked by a vertical line.
     """
-    with plt.rc_context(_RC):
-        fig, axes = _figure(len(panels), 1, sharex=True, sharey=True)
+    with plt.rc_context(RC):
+        fig, axes = new_figure(len(panels), 1, sharex=True, sharey=True)
         colours = plt.get_cmap("viridis")
         for ax, s in zip(axes[:, 0], panels, strict=True):
             count = s.trace.weights.shape[1]
@@ -227,8 +230,8 @@ def distribution_figure(groups: Sequence[Distribution], title: str) -> Figure:
     A diverged run counts as +inf, so an architecture's curve stops at the share of its
     runs that finished; one that diverged in every run has no curve (its legend says so).
     """
-    with plt.rc_context(_RC):
-        fig, axes = _figure(1, 2, sharey=True)
+    with plt.rc_context(RC):
+        fig, axes = new_figure(1, 2, sharey=True)
         for ax, metric, xlabel in ((axes[0, 0], "cost", "$J$"),
                                    (axes[0, 1], "e_rms", r"$\|e_{\mathrm{rms}}\|$")):
             for g in groups:
@@ -279,8 +282,8 @@ def robustness_figure(plant_seeds: Sequence[int],
     None) per metric. Filled markers: best-J runs; open: median runs; a cross on the zero
     line: no best-J comparison on that plant (one of the two diverged in every run).
     """
-    with plt.rc_context(_RC):
-        fig, axes = _figure(len(panels), 1, sharex=True)
+    with plt.rc_context(RC):
+        fig, axes = new_figure(len(panels), 1, sharex=True)
         x = np.asarray(plant_seeds, dtype=float)
         for ax, (ylabel, groups, paper) in zip(axes[:, 0], panels, strict=True):
             width = 0.6 / max(len(groups), 1)
@@ -313,123 +316,11 @@ def robustness_figure(plant_seeds: Sequence[int],
     return fig
 
 
-@dataclass(frozen=True)
-class SweepLine:
-    """One curve against a swept setting: a value per swept value (NaN: a gap), and
-    optionally its spread, ``low`` to ``high`` (e.g. the 10th to 90th percentile over plant
-    draws), drawn as a shaded band or, with ``whiskers``, as error bars (the curves of a
-    panel with whiskers are set slightly apart, so that equal values stay visible)."""
-
-    label: str
-    style: Style
-    y: Sequence[float]
-    low: Sequence[float] | None = None
-    high: Sequence[float] | None = None
-    open_markers: bool = False
-    linestyle: str | tuple | None = None
-    whiskers: bool = False
-
-
-@dataclass(frozen=True)
-class SweepPanel:
-    """One panel of :func:`sweep_figure`: its curves, horizontal reference lines
-    ((value, label, style); a label starting with ``_`` stays out of the legend), optionally
-    fixed y-limits and a title (over the panel, left: what it shows, so that the y label
-    can stay short)."""
-
-    ylabel: str
-    lines: Sequence[SweepLine]
-    hlines: Sequence[tuple[float, str, Style]] = ()
-    ylim: tuple[float, float] | None = None
-    title: str = ""
-
-
-def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], title: str,
-                 *, mark: tuple[float, str] | None = None,
-                 ticklabels: Sequence[str] | None = None,
-                 ticknotes: Sequence[str] | None = None) -> Figure:
-    """Curves against a swept setting, one panel per quantity, spreads as bands or whiskers.
-
-    The x-axis is logarithmic when the values are positive and span a factor of 10 or
-    more (and no ``ticklabels`` are given: a setting that is not a number is drawn at
-    positions 0, 1, ... with its values as tick labels); its ticks are the swept values,
-    with ``ticknotes`` (e.g. how many plant draws each value compares) under them.
-    ``mark`` draws a vertical line at one value (the paper's setting), labelled in the
-    legend. The legend holds each label once.
-    """
-    with plt.rc_context(_RC):
-        fig, axes = _figure(len(panels), 1, sharex=True)
-        xs = np.asarray(x, dtype=float)
-        log = bool(ticklabels is None and len(xs) and xs.min() > 0
-                   and xs.max() / xs.min() >= 10)
-        span = float(xs.max() - xs.min()) if len(xs) > 1 else 1.0
-        for ax, panel in zip(axes[:, 0], panels, strict=True):
-            apart = [line for line in panel.lines if line.whiskers]
-            for line in panel.lines:
-                y = np.asarray(line.y, dtype=float)
-                at = xs
-                if line.whiskers:
-                    k = apart.index(line) - (len(apart) - 1) / 2
-                    at = xs * math.exp(0.025 * k) if log else xs + 0.012 * span * k
-                kw = {"color": line.style.color, "marker": line.style.marker, "markersize": 5,
-                      "markerfacecolor": "none" if line.open_markers else line.style.color,
-                      "linestyle": line.linestyle or line.style.linestyle,
-                      "label": line.label}
-                if line.low is not None and line.high is not None:
-                    low = np.asarray(line.low, dtype=float)
-                    high = np.asarray(line.high, dtype=float)
-                    if line.whiskers:
-                        ax.errorbar(at, y, yerr=np.vstack([y - low, high - y]), capsize=2.5,
-                                    elinewidth=0.9, **kw)
-                        continue
-                    ax.fill_between(at, low, high, color=line.style.color,
-                                    alpha=0.10 if line.open_markers else 0.18, linewidth=0)
-                ax.plot(at, y, **kw)
-            for value, label, style in panel.hlines:
-                ax.axhline(value, color=style.color, linestyle=style.linestyle, linewidth=1.0,
-                           label=label)
-            if mark is not None:
-                ax.axvline(mark[0], color="#555555", linestyle=(0, (1, 2)), linewidth=1.0,
-                           label=mark[1])
-            if panel.ylim is not None:
-                ax.set_ylim(*panel.ylim)
-            ax.set_ylabel(panel.ylabel)
-            if panel.title:
-                ax.set_title(panel.title, loc="left", fontsize=9.5)
-        bottom = axes[-1, 0]
-        if log:
-            bottom.set_xscale("log")
-        if len(xs):
-            names = (list(ticklabels) if ticklabels is not None
-                     else [f"{v:g}" for v in xs])
-            if ticknotes is not None:
-                names = [f"{name}\n{note}" for name, note in zip(names, ticknotes, strict=True)]
-            bottom.set_xticks(xs, names)
-            bottom.minorticks_off()
-            if ticklabels is not None:  # categories: room for the first and last label
-                bottom.set_xlim(xs.min() - 0.5, xs.max() + 0.5)
-        bottom.set_xlabel(xlabel)
-        handles, labels = [], []
-        for ax in axes[:, 0]:
-            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-                if lab not in labels:
-                    handles.append(h)
-                    labels.append(lab)
-        if mark is not None:  # the mark last, after the curves
-            i = labels.index(mark[1])
-            handles.append(handles.pop(i))
-            labels.append(labels.pop(i))
-        fig.legend(handles, labels, loc="outside lower center", ncols=1 if len(labels) < 5
-                   else 2, frameon=False, fontsize=8)
-        fig.suptitle(title, fontsize=11)
-    return fig
-
-
 def save(fig: Figure, folder: Path, stem: str) -> list[Path]:
     """Write ``fig`` as ``stem.png`` and ``stem.pdf`` in ``folder``; return both paths."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / f"{stem}.png", folder / f"{stem}.pdf"]
-    with plt.rc_context(_RC):
+    with plt.rc_context(RC):
         for path in paths:
             fig.savefig(path, dpi=DPI, metadata=_metadata(path.suffix))
     return paths

@@ -54,6 +54,7 @@ from resnet_mc.pipeline.report.statistics import (
     versus,
 )
 from resnet_mc.pipeline.report.sweep_claim import claim_lines
+from resnet_mc.pipeline.report.sweep_figures import SweepLine, SweepPanel, sweep_figure
 from resnet_mc.pipeline.report.sweep_markdown import sensitivity_markdown, spread_markdown
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Architecture, Study, StudyError, load_study, parse_study
@@ -727,11 +728,11 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
                     best = sel[sel["statistic"] == "best"]
                     median = sel[sel["statistic"] == "median"]
                     if other == dense:
-                        lines.append(figures.SweepLine(
+                        lines.append(SweepLine(
                             f"vs {names[other]}, best-J (median, {band})", styles[other],
                             decrease(best, "median_pct"), decrease(best, low),
                             decrease(best, high), linestyle="-"))
-                        lines.append(figures.SweepLine(
+                        lines.append(SweepLine(
                             f"vs {names[other]}, median runs (median, {band})",
                             styles[other], decrease(median, "median_pct"),
                             decrease(median, low), decrease(median, high), open_markers=True,
@@ -739,7 +740,7 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
                         notes = [f"{int(c)}/{n_plants}"
                                  for c in series(best, "plants_compared")]
                     else:
-                        lines.append(figures.SweepLine(
+                        lines.append(SweepLine(
                             f"vs {names[other]}, best-J (median)", styles[other],
                             decrease(best, "median_pct")))
                 hlines = [(0.0, "_zero", figures.Style("#000000", "-"))]
@@ -747,7 +748,7 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
                 if claim is not None and dense is not None:
                     hlines.append((claim, "the paper's decrease (one plant draw)",
                                    figures.Style("#555555", "--")))
-                panels.append(figures.SweepPanel(
+                panels.append(SweepPanel(
                     "decrease, %", lines, hlines,
                     title=f"{METRIC_NAMES[metric]}: the ResNet's decrease"))
             stem = _stem("improvement", key, label)
@@ -762,7 +763,7 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
                          "Under each value: the plant draws where both the ResNet and the "
                          "fully-connected DNN finished a run, of all (on the others one of "
                          "them diverged in every run; see the divergence figure).",
-                         figures.save(figures.sweep_figure(
+                         figures.save(sweep_figure(
                              x, sym if notes is None else f"{sym} (under it: plant draws "
                                                           "compared)", panels,
                              f"ResNet's decrease of the norms vs {sym}{at}", mark=mark,
@@ -771,12 +772,12 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
         for arch in study.architectures:
             sel = divergence[divergence["architecture"] == arch.name]
             pct = [100 * v for v in series(sel, "diverged_share")]
-            runs_lines.append(figures.SweepLine(
+            runs_lines.append(SweepLine(
                 names[arch.name], styles[arch.name], pct,
                 [100 * v for v in series(sel, "plant_share_p" + str(sensitivity.BAND[0]))],
                 [100 * v for v in series(sel, "plant_share_p" + str(sensitivity.BAND[1]))],
                 whiskers=True))
-            plant_lines.append(figures.SweepLine(
+            plant_lines.append(SweepLine(
                 names[arch.name], styles[arch.name],
                 [100 * v for v in series(sel, "share_plants_all_diverged")]))
         stem = _stem("diverged", key, label)
@@ -785,10 +786,10 @@ def _sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.Data
                      f"runs that diverged (all plant draws together; whiskers: {band} of the "
                      "share on each plant draw, the curves set slightly apart); below, the "
                      "share of plant draws on which every run diverged.",
-                     figures.save(figures.sweep_figure(
-                         x, sym, [figures.SweepPanel("runs, %", runs_lines, ylim=(-3, 103),
+                     figures.save(sweep_figure(
+                         x, sym, [SweepPanel("runs, %", runs_lines, ylim=(-3, 103),
                                                      title="runs diverged"),
-                                  figures.SweepPanel("plant draws, %", plant_lines,
+                                  SweepPanel("plant draws, %", plant_lines,
                                                      ylim=(-3, 103),
                                                      title="plant draws on which every run "
                                                            "diverged")],
