@@ -30,7 +30,7 @@ from .cases import make_problem, random_theta
 METHODS = ("per-run", "batched")
 FLOAT_FIELDS = ("cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end")
 NAIVE_RTOL = 1e-10      # kernel vs naive (different summation orders, 50-300 Euler steps)
-METHOD_RTOL = 1e-12     # per-run vs batched kernel
+METHOD_RTOL = 0.0       # per-run vs batched kernel: bit for bit (the docs claim it)
 SIM = dict(dt=1e-3, n_steps=200, sigma_e=2.0, sigma_s=2.0, gamma=5.0)
 
 # (kind, n, layout keywords, n_steps)
@@ -80,8 +80,24 @@ def assert_metrics_close(a: RunMetrics, b: RunMetrics, rtol: float):
     np.testing.assert_array_equal(a.steps, b.steps)
     np.testing.assert_array_equal(a.diverged, b.diverged)
     for name in FLOAT_FIELDS:
-        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=rtol, atol=0,
-                                   err_msg=name)
+        if rtol == 0:  # a claim of identity: every bit (NaN where NaN)
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        else:
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=rtol, atol=0,
+                                       err_msg=name)
+
+
+def test_the_identity_check_fails_on_one_ulp():
+    """assert_metrics_close(..., METHOD_RTOL) must tell a one-ulp change in any metric."""
+    layout, _ = nets("resnet", 4, dict(blocks=2, hidden_layers=1, width=5))
+    prob = make_problem(4, seed=2)
+    metrics = simulate(layout, *prob, random_theta(layout.n_weights, seed=2)[None, :],
+                       method="batched", **{**SIM, "n_steps": 50})
+    assert_metrics_close(metrics, metrics, METHOD_RTOL)
+    for name in FLOAT_FIELDS:
+        changed = metrics._replace(**{name: np.nextafter(getattr(metrics, name), np.inf)})
+        with pytest.raises(AssertionError):
+            assert_metrics_close(metrics, changed, METHOD_RTOL)
 
 
 def check_metrics_types(m: RunMetrics, B: int):
@@ -300,13 +316,23 @@ def test_batched_equals_per_run(net_case, B):
         assert_row_matches(batched, row, single, METHOD_RTOL)
 
 
-@pytest.mark.parametrize("adaptation", ["e-mod", "sigma-mod"])
-def test_batched_equals_per_run_modifications(adaptation):
-    layout, _ = nets("resnet", 4, dict(blocks=2, hidden_layers=1, width=5))
-    prob = make_problem(4, seed=9)
+@pytest.mark.parametrize("gradient_layout", list(GRADIENT_LAYOUTS))
+@pytest.mark.parametrize("adaptation", list(ADAPTATION_LAWS))
+@pytest.mark.parametrize(
+    "net_case",
+    [("resnet", 4, dict(blocks=2, hidden_layers=1, width=5)),
+     ("fully-connected", 3, dict(blocks=3, hidden_layers=2, width=3)),
+     ("shallow", 5, dict(width=7)),
+     ("none", 3, {})],
+    ids=["resnet", "fully-connected", "shallow", "none"],
+)
+def test_batched_equals_per_run_for_every_law_and_layout(net_case, adaptation, gradient_layout):
+    kind, n, kw = net_case
+    layout, _ = nets(kind, n, kw)
+    prob = make_problem(n, seed=9)
     theta0 = _mixed_batch(layout.n_weights, 5, seed=9)
     kw_sim = {**SIM, "n_steps": 100, "adaptation": adaptation, "sigma_theta": 1.0,
-              "gradient_layout": "authors-code"}
+              "gradient_layout": gradient_layout}
     assert_metrics_close(simulate(layout, *prob, theta0, method="batched", **kw_sim),
                          simulate(layout, *prob, theta0, method="per-run", **kw_sim),
                          METHOD_RTOL)

@@ -65,7 +65,7 @@ def test_dask_gives_the_rows_of_local_processes(dask_cluster, smoke_reference, t
     assert rest.returncode == 0, rest.stderr
     assert f"2 worker threads of the Dask scheduler at {cluster.scheduler_address}" in rest.stderr
     assert "smoke: 29 runs" in rest.stdout and "3 of 32 were already stored" in rest.stdout
-    pd.testing.assert_frame_equal(rows(results, "smoke"), smoke_reference)
+    pd.testing.assert_frame_equal(rows(results, "smoke"), smoke_reference, check_exact=True)
 
 
 def test_ray_gives_the_rows_of_local_processes(smoke_reference, tmp_path):
@@ -73,7 +73,7 @@ def test_ray_gives_the_rows_of_local_processes(smoke_reference, tmp_path):
     done = run_mc("run", SMOKE, "--backend", "ray", "--jobs", "2", "--results", tmp_path,
                   "--quiet")
     assert done.returncode == 0, done.stderr
-    pd.testing.assert_frame_equal(rows(tmp_path, "smoke"), smoke_reference)
+    pd.testing.assert_frame_equal(rows(tmp_path, "smoke"), smoke_reference, check_exact=True)
 
 
 def test_a_killed_dask_worker_loses_only_its_batches(dask_cluster, tmp_path):
@@ -110,7 +110,7 @@ def test_a_killed_dask_worker_loses_only_its_batches(dask_cluster, tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     assert f"{len(partial)} of {len(reference)} were already stored" in resumed.stdout
     assert not list(results.rglob(".*.tmp"))
-    pd.testing.assert_frame_equal(rows(results, "slow"), reference)
+    pd.testing.assert_frame_equal(rows(results, "slow"), reference, check_exact=True)
 
 
 @pytest.mark.parametrize(("backend", "module"), [("dask", "distributed"), ("ray", "ray")])

@@ -27,9 +27,22 @@ def test_jobs_1_and_2_give_identical_rows(tiny, tmp_path):
     assert "tiny: 18 runs" in one.stdout and "results in" in one.stdout
     a, b = rows(tmp_path / "one", "tiny"), rows(tmp_path / "two", "tiny")
     assert len(a) == 3 * 6 and not a.duplicated(["architecture", "seed"]).any()
-    pd.testing.assert_frame_equal(a, b)
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
     assert set(a["status"]) <= {"ok", "diverged"} and (a["steps"] <= 300).all()
     assert (a["study"] == "tiny").all() and (a["plant_seed"] == 3).all()
+
+
+@pytest.mark.parametrize("batch_size", ["1", "7"])
+def test_batch_sizes_give_identical_rows(tiny, tmp_path, batch_size):
+    """Lanes, refills and batch boundaries never change a run: bit for bit."""
+    default = run_mc("run", tiny, "--results", tmp_path / "default", "--quiet")
+    sized = run_mc("run", tiny, "--results", tmp_path / "sized", "--batch-size", batch_size,
+                   "--quiet")
+    assert default.returncode == 0 and sized.returncode == 0, sized.stderr
+    files = list((tmp_path / "sized").rglob("*.parquet"))
+    assert len(files) == 3 * -(-6 // int(batch_size))  # the batch size was used
+    pd.testing.assert_frame_equal(rows(tmp_path / "sized", "tiny"),
+                                  rows(tmp_path / "default", "tiny"), check_exact=True)
 
 
 def test_readers_and_resume_of_a_finished_study(tiny, tmp_path):
@@ -128,4 +141,4 @@ def test_interrupted_run_resumes_to_the_same_rows(slow_reference, tmp_path, how)
     assert f"{len(partial)} of {len(reference)} were already stored" in resumed.stdout
     final = rows(results, "slow")
     assert not list(results.rglob(".*.tmp"))
-    pd.testing.assert_frame_equal(final, reference)
+    pd.testing.assert_frame_equal(final, reference, check_exact=True)

@@ -287,7 +287,7 @@ def test_swept_study_stores_the_product_with_its_parameter_columns(tmp_path):
     point = frame[(frame.sigma_e == 5.0) & (frame.plant_seed == 8)].reset_index(drop=True)
     metrics = ["architecture", "seed", "cost", "e_rms", "f_tilde_rms", "u_rms", "e_final",
                "e_tail_max", "t_end", "status", "steps", *PARAMETER_COLUMNS]
-    pd.testing.assert_frame_equal(point[metrics], alone[metrics])
+    pd.testing.assert_frame_equal(point[metrics], alone[metrics], check_exact=True)
 
 
 def _batch_files(results: Path) -> list[Path]:

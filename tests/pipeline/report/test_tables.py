@@ -90,7 +90,8 @@ def test_best_j_excludes_diverged_and_breaks_ties_by_lowest_seed(frame):
 @pytest.mark.parametrize("order", range(5))
 def test_best_j_does_not_depend_on_row_order(frame, order):
     shuffled = frame.sample(frac=1.0, random_state=order)
-    pd.testing.assert_frame_equal(tables.select_best(shuffled), tables.select_best(frame))
+    pd.testing.assert_frame_equal(tables.select_best(shuffled), tables.select_best(frame),
+                                  check_exact=True)
 
 
 def test_table1_rows_say_when_every_run_diverged(study, frame):
