@@ -21,15 +21,13 @@ prefer_wide_vectors()
 
 from resnet_mc.kernels.batched import DEFAULT_LANES
 from resnet_mc.kernels.closed_loop import ADAPTATION_LAWS, ESCAPE_NORM, METRIC_FIELDS
-from resnet_mc.kernels.network import (
+from resnet_mc.kernels.layout import (
     GRADIENT_LAYOUTS,
     NETWORK_KINDS,
     NetworkLayout,
-    forward,
     network_layout,
-    phi_prime,
-    phi_prime_t_e,
 )
+from resnet_mc.kernels.network import forward, phi_prime, phi_prime_t_e
 from resnet_mc.kernels.plant import plant_drift, regressor
 from resnet_mc.kernels.simulate import METHODS, RunMetrics, Trace, simulate, simulate_trace
 

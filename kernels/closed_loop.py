@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from resnet_mc.kernels._jit import jit
-from resnet_mc.kernels.network import _max_width, forward_kernel, reverse_kernel
+from resnet_mc.kernels.network import forward_kernel, max_width, reverse_kernel
 from resnet_mc.kernels.plant import drift_kernel
 
 ADAPTATION_LAWS: tuple[str, ...] = ("gradient", "e-mod", "sigma-mod")
@@ -91,10 +91,11 @@ def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, short
     """
     n = x0.shape[0]
     n_weights = theta0.shape[0]
-    width = _max_width(fan_in, fan_out, n)
+    width = max_width(fan_in, fan_out, n)
+    layout_arrays = (fan_in, fan_out, offset, block_start, act_offset)
     x = x0.copy()
     theta = theta0.copy()
-    acts = np.zeros(act_offset[act_offset.shape[0] - 1])
+    layer_inputs = np.zeros(act_offset[act_offset.shape[0] - 1])
     block_out = np.zeros(n)
     phi = np.zeros(n)
     f = np.zeros(n)
@@ -123,8 +124,7 @@ def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, short
         for j in range(n):
             e[j] = x[j] - xd[j]
             ee += e[j] * e[j]
-        forward_kernel(x, theta, fan_in, fan_out, offset, block_start, shortcut, act_offset,
-                       acts, block_out, phi)
+        forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, phi)
         drift_kernel(A, x, y, f)
         uu = 0.0
         ff = 0.0
@@ -158,9 +158,8 @@ def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, short
         else:
             decay = 1.0
         if n_weights > 0:
-            reverse_kernel(e, theta, fan_in, fan_out, offset, block_start, shortcut,
-                           act_offset, acts, gradient_layout, decay, step, g_out, g_z, g_h,
-                           theta)
+            reverse_kernel(e, theta, layout_arrays, shortcut, layer_inputs, gradient_layout,
+                           decay, step, g_out, g_z, g_h, theta)
         xx = 0.0
         for j in range(n):
             x[j] += dt * (f[j] + u[j])

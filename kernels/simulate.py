@@ -22,7 +22,7 @@ from resnet_mc.kernels.closed_loop import (
     run_kernel,
     run_many_kernel,
 )
-from resnet_mc.kernels.network import NetworkLayout, gradient_layout_code
+from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
 
@@ -173,7 +173,7 @@ def simulate(
     Parameters
     ----------
     layout : NetworkLayout
-        The architecture (:func:`~resnet_mc.kernels.network.network_layout`).
+        The architecture (:func:`~resnet_mc.kernels.layout.network_layout`).
     A, x0, omega : ndarray
         The plant (n × 6n), the initial state (n,) and the reference frequencies (n,).
     theta0 : ndarray, shape (B, P) or (P,)
