@@ -1,12 +1,25 @@
 """The report stage (``mc report``): from a study's stored runs to a shareable folder.
 
-:func:`build_report` writes ``<results>/<study>/report/``: Table I, the distributions, the
-comparisons, figures and an ``index.md`` for a plain study, the sensitivity report for a
-study with a ``[sweep]``; :func:`rich_table1` is its table for the terminal. The paper's
-numbers come from the data file ``paper_reference.toml`` beside this module.
+:func:`build_report` (:mod:`~.build`) writes ``<results>/<study>/report/``;
+:func:`rich_table1` (:mod:`~.console`) is its table for the terminal. One module per topic:
+
+- a plain study (:mod:`~.table1_report`): the run each architecture is represented by
+  (:mod:`~.selection`), distributions and comparisons (:mod:`~.statistics`), what the data
+  support (:mod:`~.sentences`), Markdown / LaTeX / CSV (:mod:`~.render`), the figures
+  (:mod:`~.table1_figures`, drawn by :mod:`~.figures`) and another study's best weights
+  re-run (:mod:`~.weights_from`);
+- a swept study (:mod:`~.sweep_report`): the numbers per grid point (:mod:`~.sweep`), the
+  paper's claim in sentences (:mod:`~.sweep_claim`), ``sensitivity.md``
+  (:mod:`~.sweep_markdown`) and the figures against each swept setting (:mod:`~.sweep_figures`);
+- both: the re-simulation checks (:mod:`~.checks`), the metrics and their names
+  (:mod:`~.metrics`), what a report made (:mod:`~.outcome`) and the paper's numbers
+  (:mod:`~.reference`, from the data file ``paper_reference.toml`` beside it).
 """
 
+from resnet_mc.pipeline.report.build import build_report
+from resnet_mc.pipeline.report.console import rich_table1
 from resnet_mc.pipeline.report.metrics import SUMMARY_METRICS
+from resnet_mc.pipeline.report.outcome import Report, ReportError
 from resnet_mc.pipeline.report.reference import Reference, load_reference, paper_claim
 from resnet_mc.pipeline.report.render import table1_frame, table1_markdown, table1_tex
 from resnet_mc.pipeline.report.selection import select_best, table1
@@ -17,7 +30,6 @@ from resnet_mc.pipeline.report.statistics import (
     improvements,
     robustness,
 )
-from resnet_mc.pipeline.report.table1_report import Report, ReportError, build_report, rich_table1
 
 __all__ = [
     "SUMMARY_METRICS",

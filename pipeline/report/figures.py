@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from resnet_mc.kernels import Trace  # noqa: E402
+from resnet_mc.pipeline.study import Study  # noqa: E402
 
 #: Size of every figure, inches (width, height), and its PNG resolution.
 FIGSIZE = (6.4, 4.4)
@@ -76,6 +77,17 @@ def style_for(kind: str, rank: int = 0) -> Style:
     """The style of the ``rank``-th architecture of ``kind`` in a study (0 for the first)."""
     styles = _KIND_STYLES.get(kind, _KIND_STYLES["shallow"])
     return styles[rank % len(styles)]
+
+
+def styles(study: Study) -> dict[str, Style]:
+    """Each architecture's style: by kind, in study order within a kind."""
+    ranks: dict[str, int] = {}
+    styles = {}
+    for arch in study.architectures:
+        styles[arch.name] = style_for(arch.kind, ranks.get(arch.kind, 0))
+        ranks[arch.kind] = ranks.get(arch.kind, 0) + 1
+    return styles
+
 
 
 #: The style of a second run of the same architecture (e.g. the e-mod study's own best run).

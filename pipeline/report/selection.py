@@ -75,6 +75,12 @@ def labels(study: Study) -> dict[str, str]:
             for name, label in plain.items()}
 
 
+
+def resnet_of(study: Study) -> Architecture | None:
+    """The study's first ResNet architecture (None if it has none)."""
+    return next((a for a in study.architectures if a.kind == "resnet"), None)
+
+
 @dataclass(frozen=True)
 class BestRun:
     """One row of Table I: an architecture's best-J run on one plant, or why there is none.

@@ -1,8 +1,11 @@
-"""The figures of a sensitivity report: curves against a swept setting.
+"""The figures of a sensitivity report: the ResNet's decrease and the divergence against
+each swept setting.
 
-:func:`sweep_figure` draws one panel per quantity against the swept values
-(:class:`SweepPanel`, each of :class:`SweepLine` curves, spreads as bands or whiskers), in the
-size and style of every report figure (:mod:`~.figures`).
+:func:`sensitivity_figures` draws, for each swept key (and combination of the other keys'
+values), the decrease of the norms from each network to the ResNet and the share of runs
+and plant draws diverged; :func:`sweep_figure` draws one panel per quantity against the
+swept values (:class:`SweepPanel` of :class:`SweepLine` curves, spreads as bands or
+whiskers), in the size and style of every report figure (:mod:`~.figures`).
 """
 
 from __future__ import annotations
@@ -10,12 +13,21 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
+from resnet_mc.pipeline.report import figures
 from resnet_mc.pipeline.report.figures import RC, Style, new_figure
+from resnet_mc.pipeline.report.metrics import METRIC_NAMES
+from resnet_mc.pipeline.report.reference import Reference
+from resnet_mc.pipeline.report.selection import labels
+from resnet_mc.pipeline.report.statistics import versus
+from resnet_mc.pipeline.report.sweep import BAND, METRICS, show, symbol
+from resnet_mc.pipeline.study import Study
 
 
 @dataclass(frozen=True)
@@ -114,17 +126,162 @@ def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], 
             if ticklabels is not None:  # categories: room for the first and last label
                 bottom.set_xlim(xs.min() - 0.5, xs.max() + 0.5)
         bottom.set_xlabel(xlabel)
-        handles, labels = [], []
+        handles, texts = [], []
         for ax in axes[:, 0]:
             for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-                if lab not in labels:
+                if lab not in texts:
                     handles.append(h)
-                    labels.append(lab)
+                    texts.append(lab)
         if mark is not None:  # the mark last, after the curves
-            i = labels.index(mark[1])
+            i = texts.index(mark[1])
             handles.append(handles.pop(i))
-            labels.append(labels.pop(i))
-        fig.legend(handles, labels, loc="outside lower center", ncols=1 if len(labels) < 5
+            texts.append(texts.pop(i))
+        fig.legend(handles, texts, loc="outside lower center", ncols=1 if len(texts) < 5
                    else 2, frameon=False, fontsize=8)
         fig.suptitle(title, fontsize=11)
     return fig
+
+
+def _sweep_slices(study: Study) -> list[tuple[str, list, list, str]]:
+    """Per swept key and combination of the other swept keys' values: (key, its values in
+    increasing order, the grid points at them, the combination's label ('' if none))."""
+    slices = []
+    points = study.grid_points()
+    for key in study.grid_columns:
+        others = [k for k in study.grid_columns if k != key]
+        combos = list(dict.fromkeys(tuple((k, p.as_dict()[k]) for k in others)
+                                    for p in points))
+        for combo in combos:
+            at = [p for p in points if all(p.as_dict()[k] == v for k, v in combo)]
+            at.sort(key=lambda p: _sort_key(p.as_dict()[key]))
+            label = ", ".join(f"{symbol(k)} = {show(v)}" for k, v in combo)
+            slices.append((key, [p.as_dict()[key] for p in at], at, label))
+    return slices
+
+
+def _sort_key(value) -> tuple:
+    return (0, float(value), "") if isinstance(value, int | float) else (1, 0.0, str(value))
+
+
+def _stem(kind: str, key: str, label: str) -> str:
+    suffix = "".join(c if c.isalnum() or c in "._=" else "-" for c in
+                     label.replace(" = ", "=").replace(", ", "-"))
+    for greek, latin in (("σ", "sigma"), ("γ", "gamma"), ("θ", "theta")):
+        suffix = suffix.replace(greek, latin)
+    return f"sensitivity-{kind}-{key}" + (f"-{suffix}" if suffix else "")
+
+
+def sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.DataFrame,
+                        reference: Reference, folder: Path
+                        ) -> list[tuple[str, str, list[Path]]]:
+    """The improvement and the divergence against each swept setting."""
+    made: list[tuple[str, str, list[Path]]] = []
+    names = labels(study)
+    styles = figures.styles(study)
+    pair = versus(study)
+    n_plants = len(study.plant.plant_seeds())
+    low, high = (f"p{b}_pct" for b in BAND)
+    band = f"{BAND[0]}–{BAND[1]} %"
+    for key, values, points, label in _sweep_slices(study):
+        numeric = all(isinstance(v, int | float) for v in values)
+        x = [float(v) for v in values] if numeric else list(range(len(values)))
+        ticks = None if numeric else [str(v) for v in values]
+        sym = symbol(key)
+        at = f" at {label}" if label else ""
+        paper = reference.settings.get(key)
+        mark = ((paper, f"the paper's {sym} = {paper:g}")
+                if numeric and paper is not None and min(x) <= paper <= max(x) else None)
+        index = [p.index for p in points]
+
+        def series(frame: pd.DataFrame, column: str, idx: list[int] = index) -> list[float]:
+            by = frame.set_index("point")[column]
+            return [float(by.get(i, math.nan)) for i in idx]
+
+        def decrease(frame: pd.DataFrame, column: str) -> list[float]:
+            """A decrease over plant draws, where both finished on at least half of them
+            (a median of fewer would stand for the plant draws that were not compared)."""
+            enough = [2 * c >= n_plants for c in series(frame, "plants_compared")]
+            return [v if ok else math.nan
+                    for v, ok in zip(series(frame, column), enough, strict=True)]
+
+        if pair is not None:
+            resnet, others = pair
+            dense = next((o for o in others
+                          if study.architecture(o).kind == "fully-connected"), None)
+            panels = []
+            notes = None
+            for metric in METRICS:
+                lines = []
+                for other in others:
+                    sel = spread[(spread["versus"] == other) & (spread["metric"] == metric)]
+                    best = sel[sel["statistic"] == "best"]
+                    median = sel[sel["statistic"] == "median"]
+                    if other == dense:
+                        lines.append(SweepLine(
+                            f"vs {names[other]}, best-J (median, {band})", styles[other],
+                            decrease(best, "median_pct"), decrease(best, low),
+                            decrease(best, high), linestyle="-"))
+                        lines.append(SweepLine(
+                            f"vs {names[other]}, median runs (median, {band})",
+                            styles[other], decrease(median, "median_pct"),
+                            decrease(median, low), decrease(median, high), open_markers=True,
+                            linestyle=(0, (1, 1.5))))
+                        notes = [f"{int(c)}/{n_plants}"
+                                 for c in series(best, "plants_compared")]
+                    else:
+                        lines.append(SweepLine(
+                            f"vs {names[other]}, best-J (median)", styles[other],
+                            decrease(best, "median_pct")))
+                hlines = [(0.0, "_zero", Style("#000000", "-"))]
+                claim = reference.improvement.get(metric)
+                if claim is not None and dense is not None:
+                    hlines.append((claim, "the paper's decrease (one plant draw)",
+                                   Style("#555555", "--")))
+                panels.append(SweepPanel(
+                    "decrease, %", lines, hlines,
+                    title=f"{METRIC_NAMES[metric]}: the ResNet's decrease"))
+            stem = _stem("improvement", key, label)
+            made.append((stem,
+                         f"Decrease of ‖e_rms‖ and ‖f̃_rms‖ from each network to the ResNet "
+                         f"against {sym}{at}: for each grid point the median over the plant "
+                         f"draws where both runs compared finished, and (fully-connected) the "
+                         f"{band} band over them, drawn where those are at least half the "
+                         "plant draws (sensitivity.md has every one); filled markers: the "
+                         "best-J runs, open: the "
+                         "median runs; dashed: the paper's decrease (its one plant draw). "
+                         "Under each value: the plant draws where both the ResNet and the "
+                         "fully-connected DNN finished a run, of all (on the others one of "
+                         "them diverged in every run; see the divergence figure).",
+                         figures.save(sweep_figure(
+                             x, sym if notes is None else f"{sym} (under it: plant draws "
+                                                          "compared)", panels,
+                             f"ResNet's decrease of the norms vs {sym}{at}", mark=mark,
+                             ticklabels=ticks, ticknotes=notes), folder, stem)))
+        runs_lines, plant_lines = [], []
+        for arch in study.architectures:
+            sel = divergence[divergence["architecture"] == arch.name]
+            pct = [100 * v for v in series(sel, "diverged_share")]
+            runs_lines.append(SweepLine(
+                names[arch.name], styles[arch.name], pct,
+                [100 * v for v in series(sel, "plant_share_p" + str(BAND[0]))],
+                [100 * v for v in series(sel, "plant_share_p" + str(BAND[1]))],
+                whiskers=True))
+            plant_lines.append(SweepLine(
+                names[arch.name], styles[arch.name],
+                [100 * v for v in series(sel, "share_plants_all_diverged")]))
+        stem = _stem("diverged", key, label)
+        made.append((stem,
+                     f"Divergence against {sym}{at}: above, the share of each architecture's "
+                     f"runs that diverged (all plant draws together; whiskers: {band} of the "
+                     "share on each plant draw, the curves set slightly apart); below, the "
+                     "share of plant draws on which every run diverged.",
+                     figures.save(sweep_figure(
+                         x, sym, [SweepPanel("runs, %", runs_lines, ylim=(-3, 103),
+                                                     title="runs diverged"),
+                                  SweepPanel("plant draws, %", plant_lines,
+                                                     ylim=(-3, 103),
+                                                     title="plant draws on which every run "
+                                                           "diverged")],
+                         f"Divergence vs {sym}{at}", mark=mark, ticklabels=ticks),
+                         folder, stem)))
+    return made

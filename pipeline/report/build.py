@@ -1,0 +1,59 @@
+"""``mc report``'s entry point: :func:`build_report` checks that a study's runs are stored
+and are of this version of the study, then writes the Table I report of a plain study
+(:mod:`~.table1_report`) or the sensitivity report of a swept one (:mod:`~.sweep_report`)
+into ``<results>/<study>/report/``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.report.outcome import Report, ReportError
+from resnet_mc.pipeline.report.selection import read_frame
+from resnet_mc.pipeline.report.sweep_report import build_sweep_report
+from resnet_mc.pipeline.report.table1_report import build_table1_report
+from resnet_mc.pipeline.storage import ResultsDir
+from resnet_mc.pipeline.study import Study
+
+
+def build_report(study: Study, results_root: Path, *, weights_from: str | None = None,
+                 status: Callable[[str], None] | None = None) -> Report:
+    """Write the report of ``study`` from its stored runs into ``<results>/<study>/report/``.
+
+    Parameters
+    ----------
+    study : Study
+    results_root : Path
+        The results root (``--results``).
+    weights_from : str, optional
+        A study (file or stored name) whose best ResNet initial weights are re-run under
+        this study's settings (figure 4; the paper does so for its e-modification run).
+        Default: the reference file's ``weights_from`` for this study, if it is stored.
+    status : callable, optional
+        Called with a short line before each slow step (for a spinner).
+
+    Raises
+    ------
+    ReportError
+        Nothing stored; the folder belongs to another version of the study; an explicit
+        ``weights_from`` that is not stored or does not fit.
+    """
+    say = status or (lambda line: None)
+    results = ResultsDir.of(results_root, study.name)
+    try:
+        storage.check_study(results, study)
+    except storage.StudyChanged as exc:
+        raise ReportError(str(exc)) from None
+    frame = read_frame(results)
+    if frame.empty:
+        raise ReportError(f"no runs of {study.name} are stored in {results.runs}; run them "
+                          f"first: mc run {study.path or study.name}")
+    if study.grid_columns:
+        if weights_from is not None:
+            raise ReportError(f"--weights-from: {study.path or study.name} sweeps "
+                              f"{', '.join(study.grid_columns)}; its report (sensitivity) "
+                              "re-runs no other study's weights")
+        return build_sweep_report(study, results, frame, say)
+    return build_table1_report(study, results, frame, results_root, weights_from, say)

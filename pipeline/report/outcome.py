@@ -1,0 +1,43 @@
+"""What ``mc report`` made (:class:`Report`: its folder, files, rows, checks and notes) and
+why it could not make one (:class:`ReportError`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from resnet_mc.pipeline.report.checks import Check
+from resnet_mc.pipeline.report.selection import BestRun
+from resnet_mc.pipeline.study import Study
+
+
+class ReportError(ValueError):
+    """A report that cannot be made as asked; ``str()`` is the user's message."""
+
+
+@dataclass
+class Report:
+    """What :func:`~.build.build_report` made."""
+
+    study: Study
+    folder: Path
+    rows: list[BestRun]
+    comparison: list[str]
+    checks: list[Check] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+    robustness: tuple[pd.DataFrame, pd.DataFrame] | None = None
+    #: A swept study's (table, improvement spread, divergence spread); see
+    #: :mod:`~resnet_mc.pipeline.report.sweep`.
+    sensitivity: tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame] | None = None
+
+    @property
+    def index(self) -> Path:
+        return self.folder / "index.md"
+
+    @property
+    def checks_passed(self) -> bool:
+        return all(c.passed for c in self.checks)

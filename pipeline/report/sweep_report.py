@@ -1,0 +1,146 @@
+"""The report of a study with a ``[sweep]``: ``sensitivity.md`` / ``.csv``, the spread over
+plant draws, figures against each swept setting, the re-simulation checks and ``index.md``.
+
+The numbers come from :mod:`~.sweep`, their sentences from :mod:`~.sweep_claim`, the
+Markdown from :mod:`~.sweep_markdown` and the figures from :mod:`~.sweep_figures`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from datetime import UTC, datetime
+from pathlib import Path
+
+import pandas as pd
+
+from resnet_mc.pipeline import storage, trace
+from resnet_mc.pipeline.report.checks import check_lines, sweep_checks
+from resnet_mc.pipeline.report.outcome import Report
+from resnet_mc.pipeline.report.reference import REFERENCE_FILE, load_reference, paper_claim
+from resnet_mc.pipeline.report.render import write_csv
+from resnet_mc.pipeline.report.statistics import versus
+from resnet_mc.pipeline.report.sweep import (
+    BEST_OF_N,
+    divergence_spread,
+    improvement_spread,
+    point_text,
+    sensitivity_table,
+    show,
+    symbol,
+)
+from resnet_mc.pipeline.report.sweep_claim import claim_lines
+from resnet_mc.pipeline.report.sweep_figures import sensitivity_figures
+from resnet_mc.pipeline.report.sweep_markdown import sensitivity_markdown, spread_markdown
+from resnet_mc.pipeline.storage import ResultsDir
+from resnet_mc.pipeline.study import Study
+
+
+def build_sweep_report(study: Study, results: ResultsDir, frame: pd.DataFrame,
+                       say: Callable[[str], None]) -> Report:
+    """The report of a study with a ``[sweep]``: sensitivity.md / .csv, the spread over
+    plant draws, figures against each swept setting, the re-simulation checks, index.md.
+
+    The paper's claim (its decrease of the norms, ResNet vs the fully-connected DNN) is
+    what a sweep tests, so it is quoted whatever the study's name.
+    """
+    reference = replace(load_reference(study.name), improvement=paper_claim())
+    folder = results.root / "report"
+    folder.mkdir(parents=True, exist_ok=True)
+    say("tables per grid point")
+    table = sensitivity_table(study, frame, reference)
+    spread = improvement_spread(study, table, reference)
+    divergence = divergence_spread(study, table)
+    lines = claim_lines(study, spread, divergence, reference)
+    report = Report(study, folder, [], lines, notes=_sweep_coverage_notes(study, table),
+                    sensitivity=(table, spread, divergence))
+
+    say("re-simulating the best ResNet run of each grid point")
+    report.checks += sweep_checks(study, table)
+
+    say("writing tables")
+    files = report.files
+    (folder / "sensitivity.md").write_text(
+        sensitivity_markdown(study, table, spread, divergence, lines),
+        encoding="utf-8")
+    files += [folder / "sensitivity.md", write_csv(table, folder / "sensitivity.csv"),
+              write_csv(spread, folder / "sensitivity_spread.csv"),
+              write_csv(divergence, folder / "sensitivity_divergence.csv")]
+    say("drawing the figures")
+    figure_list = sensitivity_figures(study, spread, divergence, reference, folder)
+    files += [p for _, _, paths in figure_list for p in paths]
+    report.index.write_text(_index(report, figure_list, frame, spread),
+                            encoding="utf-8")
+    files.append(report.index)
+    return report
+
+
+def _sweep_coverage_notes(study: Study, table: pd.DataFrame) -> list[str]:
+    expected = len(study.monte_carlo.seed_range()) * len(study.plant.plant_seeds())
+    points = study.grid_points()
+    per_point = table.groupby([*study.grid_columns, "architecture"], sort=False)["runs"].sum()
+    short = [(p, a.name, int(per_point.get((*p.as_dict().values(), a.name), 0)))
+             for p in points for a in study.architectures]
+    counts = {n for _, _, n in short}
+    short = [(p, name, n) for p, name, n in short if n < expected]
+    if not short:
+        return []
+    if len(counts) == 1:
+        return [f"Partial study: {short[0][2]} of {expected} runs per grid point and "
+                "architecture are stored; this report is of those (mc run completes the "
+                "study)."]
+    shown = "; ".join(f"{point_text(p)}, {name}: {n} of {expected}"
+                      for p, name, n in short[:8])
+    more = f" and {len(short) - 8} more" if len(short) > 8 else ""
+    return [f"Partial study: runs stored per grid point and architecture: {shown}{more}; this "
+            "report is of those (mc run completes the study)."]
+
+
+def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
+                       frame: pd.DataFrame, spread: pd.DataFrame) -> str:
+    study = report.study
+    versions = sorted(set(frame["version"]))
+    created = pd.to_datetime(frame["created_at"])
+    grid = "; ".join(f"{symbol(k)} ∈ {{"
+                     f"{', '.join(show(v) for v in study.sweep.values(k))}}}"
+                     for k in study.grid_columns)
+    text = [f"# Report: {study.name}", "", study.description or "", "",
+            f"- study hash `{study.hash}`, a sweep of {len(study.grid_points())} grid points "
+            f"({grid}) × {len(study.plant.plant_seeds())} plant draws × "
+            f"{len(study.monte_carlo.seed_range())} seeds × {len(study.architectures)} "
+            f"architectures; {len(frame)} runs stored "
+            f"({int((frame['status'] != 'ok').sum())} diverged), written "
+            f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC",
+            f"- runs made by resnet-mc {', '.join(versions)}",
+            f"- report made by resnet-mc {storage.package_version()} on "
+            f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC", ""]
+    if report.notes:
+        text += ["**Notes**", ""] + [f"- {n}" for n in report.notes] + [""]
+    text += ["## Tables", "",
+             "- [Sensitivity](sensitivity.md) ([CSV](sensitivity.csv)): per grid point, plant "
+             "draw and architecture: runs, diverged share, best-J and median ‖e_rms‖ and "
+             "‖f̃_rms‖, the ResNet's decrease from each other network's",
+             "- [Over plant draws](sensitivity_spread.csv): per grid point, the spread of the "
+             "decrease over the plant draws; [divergence](sensitivity_divergence.csv) per grid "
+             "point and architecture", "",
+             "## What the sweep shows about the paper's claim", ""]
+    text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N}_", ""]
+    pair = versus(study)
+    dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
+    if pair is not None and dense is not None:
+        rows = spread[(spread["versus"] == dense) & (spread["metric"] == "e_rms")]
+        text += ["## ResNet vs the fully-connected DNN, ‖e_rms‖, over plant draws", "",
+                 spread_markdown(study, rows, dense), ""]
+    text += ["## Figures", ""]
+    for stem, caption, _paths in figure_list:
+        text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", "",
+                 f"[PNG]({stem}.png) · [PDF]({stem}.pdf)", ""]
+    text += ["## Checks", "",
+             "The ResNet's best-J run of each grid point (on its first plant draw with a "
+             "finished run) was re-simulated from its seeds; its J must equal the stored one "
+             f"(relative difference ≤ {trace.COST_RTOL:g}).", ""]
+    text += check_lines(report.checks)
+    text += [f"The paper's numbers come from `{REFERENCE_FILE}`.", "",
+             "## Study settings", "", f"From `{study.path}`:", "", "```toml",
+             study.text.rstrip(), "```", ""]
+    return "\n".join(text)
