@@ -113,9 +113,20 @@ def check_metrics_types(m: RunMetrics, B: int):
 # ---------------------------------------------------------------------------------------
 # Kernel vs naive Euler loop
 # ---------------------------------------------------------------------------------------
-def test_contract_constants():
-    assert tuple(ADAPTATION_LAWS) == ("gradient", "e-mod", "sigma-mod")
-    assert tuple(GRADIENT_LAYOUTS) == ("consistent", "authors-code")
+def test_every_law_and_layout_is_its_own_loop():
+    """Each name of the contract selects a different closed loop (no two give the same
+    run), and the defaults are the paper's: the gradient law, the consistent layout."""
+    layout, _ = nets("resnet", 4, dict(blocks=2, hidden_layers=1, width=5))
+    prob = make_problem(4, seed=4)
+    theta0 = random_theta(layout.n_weights, seed=4, scale=0.3)[None, :]
+    kw_sim = {**SIM, "n_steps": 100, "sigma_theta": 0.5}
+    runs = {(law, grad): simulate(layout, *prob, theta0, method="per-run", adaptation=law,
+                                  gradient_layout=grad, **kw_sim)
+            for law in ADAPTATION_LAWS for grad in GRADIENT_LAYOUTS}
+    costs = {key: float(m.cost[0]) for key, m in runs.items()}
+    assert len(set(costs.values())) == len(costs), costs
+    default = simulate(layout, *prob, theta0, method="per-run", **kw_sim)
+    assert float(default.cost[0]) == costs[("gradient", "consistent")]
 
 
 @functools.cache

@@ -150,7 +150,11 @@ def test_phi_prime_t_e_matches_naive_and_transpose(case):
     assert g.shape == (net.n_weights,) and g.dtype == np.float64
     _assert_close(g, naive.phi_prime_t_e(net, x, theta, e))
     _assert_close(g, phi_prime(layout, x, theta).T @ e)
-    _assert_close(phi_prime_t_e(layout, x, theta, e, "consistent"), g, rtol=0)
+    # the default layout is "consistent": equal to it, and unequal to "authors-code"
+    # wherever some weight matrix is not a vector (there the two layouts differ)
+    np.testing.assert_array_equal(phi_prime_t_e(layout, x, theta, e, "consistent"), g)
+    if any(min(a, b) > 1 for a, b in zip(layout.fan_in, layout.fan_out, strict=True)):
+        assert not np.array_equal(phi_prime_t_e(layout, x, theta, e, "authors-code"), g)
 
 
 @pytest.mark.parametrize("case", NETWORK_CASES, ids=case_id)

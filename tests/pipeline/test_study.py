@@ -50,12 +50,36 @@ def test_shipped_studies_load():
     assert smoke.n_runs <= 64
 
 
-def test_vocabulary_matches_kernels():
-    from resnet_mc.pipeline import study
+@pytest.mark.parametrize(("key", "vocabulary"), [
+    ("adaptation", kernels.ADAPTATION_LAWS), ("gradient_layout", kernels.GRADIENT_LAYOUTS)])
+def test_study_files_take_exactly_the_kernels_vocabulary(tmp_path, key, vocabulary):
+    """Every name the kernels know loads; another is refused with the kernels' list."""
+    for name in vocabulary:
+        text = TINY_STUDY.replace("[controller]\n", f'[controller]\n{key} = "{name}"\n')
+        if key == "adaptation" and name != "gradient":
+            text = text.replace("[controller]\n", "[controller]\nsigma_theta = 0.5\n")
+        controller = load_study(_study(tmp_path, text)).architectures[0].controller
+        assert getattr(controller, key) == name
+    text = TINY_STUDY.replace("[controller]\n", f'[controller]\n{key} = "lasso"\n')
+    with pytest.raises(StudyError) as refused:
+        load_study(_study(tmp_path, text))
+    assert all(repr(name) in str(refused.value) or name in str(refused.value)
+               for name in vocabulary), str(refused.value)
 
-    assert study.NETWORK_KINDS == kernels.NETWORK_KINDS
-    assert study.ADAPTATION_LAWS == kernels.ADAPTATION_LAWS
-    assert study.GRADIENT_LAYOUTS == kernels.GRADIENT_LAYOUTS
+
+def test_architecture_kinds_are_the_kernels(tmp_path):
+    """Each kind the kernels build loads from a study file; another is refused."""
+    for kind in kernels.NETWORK_KINDS:
+        block = f'[[architecture]]\nname = "a"\nkind = "{kind}"\n'
+        if kind in ("resnet", "fully-connected"):
+            block += "blocks = 2\nwidth = 3\n"
+        elif kind == "shallow":
+            block += "width = 3\n"
+        text = TINY_STUDY.split("[[architecture]]")[0] + block
+        assert load_study(_study(tmp_path, text)).architectures[0].kind == kind
+    text = TINY_STUDY.split("[[architecture]]")[0] + '[[architecture]]\nname = "a"\nkind = "rnn"\n'
+    with pytest.raises(StudyError, match="kind"):
+        load_study(_study(tmp_path, text))
 
 
 def _study(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
