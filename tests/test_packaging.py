@@ -40,7 +40,7 @@ def test_the_wheel_holds_every_module_under_the_resnet_mc_name(wheel):
     tops = {n.split("/")[0] for n in names if not n.startswith("resnet_mc-")}
     assert tops == {"resnet_mc"}, tops  # no generic top-level name in site-packages
     assert "resnet_mc/__init__.py" not in names  # a namespace: kernels and pipeline only
-    assert {"resnet_mc/pipeline/paper_reference.toml", "resnet_mc/pipeline/py.typed",
+    assert {"resnet_mc/pipeline/report/paper_reference.toml", "resnet_mc/pipeline/py.typed",
             "resnet_mc/kernels/py.typed"} <= names
 
 
@@ -66,7 +66,8 @@ def test_mc_runs_from_the_wheel_in_a_fresh_venv(wheel, tmp_path):
 
     code = ("import importlib.resources as r, resnet_mc.kernels as k, resnet_mc.pipeline as p\n"
             "print(k.__file__); print(p.__file__); print(p.__version__)\n"
-            "print(len((r.files('resnet_mc.pipeline') / 'paper_reference.toml').read_text()))\n")
+            "print(len((r.files('resnet_mc.pipeline.report') / 'paper_reference.toml')"
+            ".read_text()))\n")
     done = subprocess.run([str(python), "-c", code], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120, check=True)
     kernels_file, pipeline_file, version, reference_chars = done.stdout.split()
