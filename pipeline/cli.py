@@ -4,7 +4,8 @@ Errors a user can cause (a bad study file, a bad option, a results folder that b
 another version of the study) print one message and exit with status 2, writing nothing.
 An interrupted run (Ctrl-C, SIGTERM) keeps every finished batch and exits with status 130.
 A run stopped by a worker process lost under a batch keeps every finished batch and exits 1.
-A report whose re-simulated runs do not reproduce the stored J is written but exits with 1.
+A report whose re-simulated runs do not reproduce the stored J is written but exits with 1;
+``mc trace`` of a run whose stored J it does not reproduce writes the trace and exits with 1.
 """
 
 from __future__ import annotations
@@ -247,6 +248,10 @@ def trace(
     if arch not in names:
         _fail(f"--arch {arch!r}: {study_file} has no such architecture; it has "
               f"{', '.join(names)}")
+    seeds = study.monte_carlo.seed_range()
+    if seed not in seeds:
+        _fail(f"--seed {seed}: {study_file} has Monte Carlo seeds {seeds.start} to "
+              f"{seeds.stop - 1}")
     if weights != "all" and not (weights.isdigit()):
         _fail(f"--weights {weights!r}: expected a count of weights (e.g. 10) or all")
     if study.grid_columns:
@@ -272,12 +277,18 @@ def trace(
     status = (f"diverged at t = {m.t_end[0]:.4g} s" if m.diverged[0]
               else f"J = {m.cost[0]:.6g}, ‖e_rms‖ = {m.e_rms[0]:.4g}")
     stored = _stored_cost(study, results, arch, plant, seed)
+    same = stored is None or tracing.same_cost(stored, float(m.cost[0]))
     if stored is not None:
-        same = tracing.same_cost(stored, float(m.cost[0]))
         status += "; equals the stored run" if same else f"; stored J was {stored!r}"
     out.print(f"{study.name} {arch} seed {seed}: {status}; {table.num_rows} steps x "
               f"{table.num_columns} columns -> {output}", highlight=False, markup=False,
               soft_wrap=True)
+    if not same:
+        err.print(f"[bold red]check failed:[/] {escape(arch)} seed {seed}: the stored J "
+                  f"{stored!r} is not reproduced (re-simulated {float(m.cost[0])!r}); the "
+                  "stored rows were changed, or come from other kernels", highlight=False,
+                  soft_wrap=True)
+        raise typer.Exit(EXIT_CHECK_FAILED)
 
 
 def _stored_cost(study: Study, results: Path, arch: str, plant: int | None,

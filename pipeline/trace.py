@@ -26,9 +26,10 @@ from resnet_mc.pipeline.study import Architecture, Study
 #: Weights recorded by default: ten, as in the paper's weight plot.
 DEFAULT_WEIGHTS = 10
 
-#: The re-simulated J must equal the stored J to this relative difference (the kernels are
-#: bit-identical, so in practice it is exactly equal).
-COST_RTOL = 1e-12
+#: The re-simulated J must equal the stored J to this relative difference: none. The per-run
+#: and batched kernels agree bit for bit on every host (tests/kernels), so any difference is
+#: a changed kernel, a damaged file or rows of another study.
+COST_RTOL = 0.0
 
 
 class TraceError(ValueError):
@@ -134,7 +135,8 @@ def relative_difference(stored: float, resimulated: float) -> float:
 
 
 def same_cost(stored: float, resimulated: float) -> bool:
-    """Whether a re-simulated J reproduces the stored J (to :data:`COST_RTOL`)."""
+    """Whether a re-simulated J (or time of divergence) reproduces the stored one, bit for
+    bit (:data:`COST_RTOL`)."""
     return relative_difference(stored, resimulated) <= COST_RTOL
 
 
