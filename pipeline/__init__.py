@@ -1,9 +1,12 @@
 """The Monte Carlo pipeline: study files, batches over all cores, Parquet results, reports.
 
-One module per stage: :mod:`~resnet_mc.pipeline.study` (study files),
+One module or package per stage: :mod:`~resnet_mc.pipeline.study` (study files),
 :mod:`~resnet_mc.pipeline.randomness` (every random draw), :mod:`~resnet_mc.pipeline.storage`
 (Parquet schema, atomic batch files, manifest), :mod:`~resnet_mc.pipeline.runner` (batches
-with joblib, resume, progress) and :mod:`~resnet_mc.pipeline.cli` (the ``mc`` command).
+with joblib, resume), :mod:`~resnet_mc.pipeline.progress` (the live display, ``mc status``),
+:mod:`~resnet_mc.pipeline.backends` (loky, Dask, Ray), :mod:`~resnet_mc.pipeline.report`
+(``mc report``), :mod:`~resnet_mc.pipeline.trace` (one run's time series) and
+:mod:`~resnet_mc.pipeline.cli` (the ``mc`` command).
 ``__version__`` is the installed distribution's version (``resnet-mc``).
 """
 
