@@ -237,10 +237,13 @@ def _ecdf(ax, values: np.ndarray, style: Style, label: str) -> None:
 
 
 def distribution_figure(groups: Sequence[Distribution], title: str) -> Figure:
-    """Empirical CDFs of J and ‖e_rms‖ over all runs per architecture, best run marked.
+    """Empirical CDFs of J and ‖e_rms‖ over all runs per architecture, best-J run marked.
 
     A diverged run counts as +inf, so an architecture's curve stops at the share of its
     runs that finished; one that diverged in every run has no curve (its legend says so).
+    The best-J run is marked on each panel at its own value and its rank there (the share
+    of runs with a value ≤ its value), so on the ‖e_rms‖ panel it sits on the curve where
+    that run is, which is not the lowest ‖e_rms‖ in general.
     """
     with plt.rc_context(RC):
         fig, axes = new_figure(1, 2, sharey=True)
@@ -255,7 +258,8 @@ def distribution_figure(groups: Sequence[Distribution], title: str) -> Figure:
                 _ecdf(ax, values, g.style, label)
                 best = getattr(g, f"best_{metric}")
                 if math.isfinite(best):
-                    ax.plot([best], [1.0 / len(values)], linestyle="none", marker="*",
+                    rank = np.searchsorted(np.sort(values), best, side="right")
+                    ax.plot([best], [rank / len(values)], linestyle="none", marker="*",
                             markersize=11, color=g.style.color, markeredgecolor="black",
                             markeredgewidth=0.6, zorder=5)
             finite = np.concatenate([getattr(g, metric)[np.isfinite(getattr(g, metric))]
@@ -267,7 +271,7 @@ def distribution_figure(groups: Sequence[Distribution], title: str) -> Figure:
         axes[0, 0].set_ylabel("share of runs with a value ≤ x")
         axes[0, 0].set_ylim(0, 1.02)
         axes[0, 0].plot([], [], linestyle="none", marker="*", markersize=11, color="white",
-                        markeredgecolor="black", label="best-J run")
+                        markeredgecolor="black", label="best-J run (at its rank on each panel)")
         handles, labels = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncols=2, frameon=False,
                    fontsize=8.5)

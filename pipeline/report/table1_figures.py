@@ -131,7 +131,8 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
     add("fig5-distributions",
         "Empirical CDF of J and of ‖e_rms‖ over all runs of each architecture (a diverged "
         "run counts as +inf, so a curve ends at the share of runs that finished); ★ the "
-        "best-J run, dotted line the median.",
+        "best-J run, on each panel at its own value and rank (on the ‖e_rms‖ panel it need "
+        "not be the lowest ‖e_rms‖); dotted line the median.",
         figures.distribution_figure(groups, f"Distribution over seeds{where}"))
     if len(study.plant.plant_seeds()) > 1 and len(improvement):
         seeds = study.plant.plant_seeds()
