@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from resnet_mc.pipeline import storage, trace
+from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import check_lines, sweep_checks
 from resnet_mc.pipeline.report.outcome import Report
 from resnet_mc.pipeline.report.reference import REFERENCE_FILE, load_reference, paper_claim
@@ -138,7 +138,8 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     text += ["## Checks", "",
              "The ResNet's best-J run of each grid point (on its first plant draw with a "
              "finished run) was re-simulated from its seeds; its J must equal the stored one "
-             f"(relative difference ≤ {trace.COST_RTOL:g}).", ""]
+             "bit for bit (the batched kernel of mc run and the per-run kernel agree "
+             "exactly).", ""]
     text += check_lines(report.checks)
     text += [f"The paper's numbers come from `{REFERENCE_FILE}`.", "",
              "## Study settings", "", f"From `{study.path}`:", "", "```toml",

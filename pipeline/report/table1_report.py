@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from resnet_mc.pipeline import storage, trace
+from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import FigureRun, check_lines, figure_run
 from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE
 from resnet_mc.pipeline.report.outcome import Report
@@ -165,8 +165,8 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
             text += [f"### {stem}", "", caption, ""]
     text += ["## Checks", "",
              "Each figure's run was re-simulated with recording on from its seeds; its J (for a "
-             "diverged run: its time of divergence) must equal the stored one (relative "
-             f"difference ≤ {trace.COST_RTOL:g}).", ""]
+             "diverged run: its time of divergence) must equal the stored one bit for bit "
+             "(the batched kernel of mc run and the per-run kernel agree exactly).", ""]
     text += check_lines(report.checks)
     if not reference.empty:
         text += [f"The paper's numbers come from `{REFERENCE_FILE}` "
