@@ -1,0 +1,86 @@
+"""Every number the README's findings quote is in the committed file that paragraph cites.
+
+The findings section is read block by block (a paragraph, a table); each block names its
+sources as links or code spans to files of the repository, and each number in its text
+(outside those) must occur in one of them.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTION = "## What the reproduction finds"
+
+_LINK = re.compile(r"\[([^\]]*)\]\(([^)\s]+)\)")
+_CODE = re.compile(r"`([^`]+)`")
+#: A number as prose writes it: 10,000, 0.288, 1e-3, 39.08 (not a digit inside a word).
+_NUMBER = re.compile(r"(?<![\w.-])\d+(?:,\d{3})*(?:\.\d+)?(?:e-?\d+)?(?![\w])")
+
+
+def _plain(number: str) -> str:
+    return number.replace(",", "")
+
+
+def sources_and_numbers(block: str, root: Path = ROOT) -> tuple[list[Path], list[str]]:
+    """The repository files ``block`` cites and the numbers of its text outside citations."""
+    cited = [target.split("#")[0] for _, target in _LINK.findall(block)]
+    cited += _CODE.findall(block)
+    sources = sorted({root / c for c in cited if c and (root / c).is_file()})
+    return sources, [_plain(n) for n in _NUMBER.findall(_without_citations(block))]
+
+
+def _without_citations(block: str) -> str:
+    """``block`` less its code spans and the labels of links that are paths."""
+    def label(link: re.Match[str]) -> str:
+        return " " if "`" in link.group(1) or "/" in link.group(1) else link.group(1)
+
+    return _CODE.sub(" ", _LINK.sub(label, block))
+
+
+def unsourced(block: str, root: Path = ROOT) -> list[str]:
+    """Numbers of ``block`` that none of its cited files holds (all of them if it cites none)."""
+    sources, numbers = sources_and_numbers(block, root)
+    haystack = _plain(" ".join(path.read_text("utf-8") for path in sources))
+    return [n for n in numbers
+            if not re.search(rf"(?<![\d.]){re.escape(n)}(?!\d)", haystack)]
+
+
+def findings_blocks(readme: str) -> list[str]:
+    start = readme.index(SECTION) + len(SECTION)
+    end = readme.find("\n## ", start)
+    section = readme[start:end if end >= 0 else None]
+    blocks = [b.strip() for b in re.split(r"\n\s*\n", section) if b.strip()]
+    # a table's caption paragraph ends with ':' and cites the table's sources
+    merged: list[str] = []
+    for block in blocks:
+        if merged and block.startswith("|") and merged[-1].rstrip().endswith(":"):
+            merged[-1] += "\n" + block
+        else:
+            merged.append(block)
+    return merged
+
+
+def test_the_check_finds_a_number_its_source_lacks(tmp_path):
+    (tmp_path / "t.md").write_text("| ResNet | 0.288 | 10000 runs |\n")
+    good = "From [`t.md`](t.md): ‖e_rms‖ 0.288 over 10,000 runs."
+    assert sources_and_numbers(good, tmp_path) == ([tmp_path / "t.md"], ["0.288", "10000"])
+    assert unsourced(good, tmp_path) == []
+    assert unsourced("From `t.md`: 0.29 and 0.2881 and 88.", tmp_path) == ["0.29", "0.2881",
+                                                                           "88"]
+    assert unsourced("No source, 0.288.", tmp_path) == ["0.288"]
+
+
+def test_the_findings_have_sources():
+    blocks = findings_blocks((ROOT / "README.md").read_text("utf-8"))
+    assert len(blocks) >= 3
+    assert any("results/paper-table1/report/table1.md" in b for b in blocks)
+
+
+@pytest.mark.parametrize("block", findings_blocks((ROOT / "README.md").read_text("utf-8")),
+                         ids=lambda b: b.splitlines()[0][:40])
+def test_every_number_of_the_findings_is_in_its_cited_file(block):
+    assert unsourced(block) == [], (block[:200], sources_and_numbers(block)[0])
