@@ -262,6 +262,7 @@ def trace(
         plant = tracing.check_plant_seed(study, plant_seed)
     except tracing.TraceError as exc:
         _fail(str(exc))
+    stored = _stored_cost(study, results, arch, plant, seed)  # refuses a damaged folder first
     recording = tracing.resimulate(study, arch, seed, plant, record_every=record_every,
                                    weights=None if weights == "all" else int(weights))
     if output is None:
@@ -276,7 +277,6 @@ def trace(
     m = recording.metrics
     status = (f"diverged at t = {m.t_end[0]:.4g} s" if m.diverged[0]
               else f"J = {m.cost[0]:.6g}, ‖e_rms‖ = {m.e_rms[0]:.4g}")
-    stored = _stored_cost(study, results, arch, plant, seed)
     same = stored is None or tracing.same_cost(stored, float(m.cost[0]))
     if stored is not None:
         status += "; equals the stored run" if same else f"; stored J was {stored!r}"
@@ -295,7 +295,10 @@ def _stored_cost(study: Study, results: Path, arch: str, plant: int | None,
                  seed: int) -> float | None:
     """The stored J of a run, if its study's results hold it (and are of this study)."""
     folder = ResultsDir.of(results, study.name)
-    manifest = storage.read_manifest(folder)
+    try:
+        manifest = storage.read_manifest(folder)
+    except storage.DamagedManifest as exc:
+        _fail(str(exc))
     if manifest is None or manifest.get("hash") != study.hash:
         return None
     rows = storage.read_runs(folder, ["architecture", "plant_seed", "seed", "cost"]).to_pylist()

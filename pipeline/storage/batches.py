@@ -83,11 +83,12 @@ def write_batch(results: ResultsDir, architecture: str, table: pa.Table) -> Path
         os.replace(temporary, final)
     finally:
         temporary.unlink(missing_ok=True)
-    _fsync_dir(folder)
+    fsync_dir(folder)
     return final
 
 
-def _fsync_dir(folder: Path) -> None:
+def fsync_dir(folder: Path) -> None:
+    """Flush ``folder``'s entries to disk, so that a rename into it survives a crash."""
     fd = os.open(folder, os.O_RDONLY)
     try:
         os.fsync(fd)

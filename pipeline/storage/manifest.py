@@ -18,12 +18,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from resnet_mc.pipeline.storage.batches import batch_files
+from resnet_mc.pipeline.storage.batches import batch_files, fsync_dir
 from resnet_mc.pipeline.storage.provenance import now_utc, package_version
 from resnet_mc.pipeline.storage.schema import (
     SCHEMA_ADVICE,
     SCHEMA_CHANGES,
     SCHEMA_VERSION,
+    DamagedManifest,
     ResultsDir,
     SchemaChanged,
     StorageError,
@@ -33,11 +34,29 @@ from resnet_mc.pipeline.study import Study, describe_changes
 
 
 def read_manifest(results: ResultsDir) -> dict[str, Any] | None:
-    """The manifest of the results folder, or ``None`` if it has none yet."""
+    """The manifest of the results folder, or ``None`` if it has none yet.
+
+    Raises
+    ------
+    DamagedManifest
+        ``study.json`` is there but is not the JSON object ``mc run`` writes (a truncated
+        copy, an edited file); the message names it and the ways out. Nothing is changed.
+    """
     try:
-        return json.loads(results.manifest.read_text(encoding="utf-8"))
+        text = results.manifest.read_bytes()
     except FileNotFoundError:
         return None
+    try:
+        manifest = json.loads(text.decode("utf-8"))
+        if not isinstance(manifest, dict) or not isinstance(manifest.get("hash"), str):
+            raise ValueError("not the object mc run writes (no study hash)")
+    except ValueError as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise DamagedManifest(
+            f"{results.manifest} is damaged ({len(text)} bytes; {exc}), so the study its "
+            "runs belong to is unknown. The runs are untouched: restore study.json from a "
+            "copy of the folder, or use --force-new to move the runs aside and start over."
+        ) from None
+    return manifest
 
 
 def stored_points(manifest: Mapping[str, Any]) -> set[str]:
@@ -124,8 +143,15 @@ def write_manifest(results: ResultsDir, study: Study) -> None:
     if old is not None:
         manifest["extends"] = [*old.get("extends", []), old.get("hash")]
     temporary = results.root / ".study.json.tmp"
-    temporary.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-    os.replace(temporary, results.manifest)
+    try:
+        with open(temporary, "w", encoding="utf-8") as sink:
+            sink.write(json.dumps(manifest, indent=2) + "\n")
+            sink.flush()
+            os.fsync(sink.fileno())  # on disk before the rename, like a batch file
+        os.replace(temporary, results.manifest)
+    finally:
+        temporary.unlink(missing_ok=True)
+    fsync_dir(results.root)
 
 
 def move_aside(results: ResultsDir) -> Path | None:
@@ -135,7 +161,10 @@ def move_aside(results: ResultsDir) -> Path | None:
     """
     if not results.runs.exists() and not results.manifest.exists():
         return None
-    old_hash = (read_manifest(results) or {}).get("hash", "unknown")
+    try:
+        old_hash = (read_manifest(results) or {}).get("hash", "unknown")
+    except DamagedManifest:
+        old_hash = "damaged"
     stamp = now_utc().strftime("%Y%m%dT%H%M%SZ")
     target = results.root / "superseded" / f"{stamp}-{old_hash}"
     target.mkdir(parents=True)

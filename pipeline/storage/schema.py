@@ -104,6 +104,10 @@ class SchemaChanged(StudyChanged):
     """The results folder was written with another :data:`SCHEMA_VERSION`."""
 
 
+class DamagedManifest(StudyChanged):
+    """The folder's ``study.json`` cannot be read (truncated, not JSON, not mc run's)."""
+
+
 @dataclass(frozen=True)
 class ResultsDir:
     """Paths of one study's results folder."""
