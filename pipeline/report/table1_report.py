@@ -4,7 +4,8 @@
 re-simulates the runs the figures show with recording on (checking that each reproduces its
 stored J, :mod:`~.checks`), re-runs another study's best ResNet weights where the paper does
 (:mod:`~.weights_from`), draws the figures (:mod:`~.table1_figures`) and writes everything,
-with an ``index.md`` that links it all, into ``<results>/<study>/report/``.
+with an ``index.md`` that links it all, into the folder it is given (the report folder's
+replacement, :mod:`~.swap`).
 """
 
 from __future__ import annotations
@@ -34,19 +35,16 @@ from resnet_mc.pipeline.report.sentences import comparison_lines, robustness_lin
 from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, robustness
 from resnet_mc.pipeline.report.table1_figures import table1_figures
 from resnet_mc.pipeline.report.weights_from import rerun_best_weights
-from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Study
 
 
-def build_table1_report(study: Study, results: ResultsDir, frame: pd.DataFrame,
-                        results_root: Path, weights_from: str | None,
-                        say: Callable[[str], None]) -> Report:
-    """The report of a study without a ``[sweep]`` from its stored rows ``frame``; see
-    :func:`~.build.build_report` (``weights_from``, ``results_root`` for the other study).
+def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results_root: Path,
+                        weights_from: str | None, say: Callable[[str], None]) -> Report:
+    """The report of a study without a ``[sweep]`` from its stored rows ``frame``, written
+    into ``folder`` (which exists); see :func:`~.build.build_report` (``weights_from``,
+    ``results_root`` for the other study).
     """
     reference = load_reference(study.name)
-    folder = results.root / "report"
-    folder.mkdir(parents=True, exist_ok=True)
     rows = table1(study, frame, reference)
     summary = distribution_summary(study, frame)
     notes = _coverage_notes(study, frame)
@@ -155,7 +153,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     text += ["", "## What the data support", ""]
     text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N_NOTE}_", ""]
     if not multi:
-        text += ["## Table I", "", _md_table_only(report), ""]
+        text += ["## Table I", "", _md_tables_only(report), ""]
     text += ["## Figures", ""]
     for stem, caption, paths in figure_list:
         if paths:
@@ -176,6 +174,14 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     return "\n".join(text)
 
 
-def _md_table_only(report: Report) -> str:
+def _md_tables_only(report: Report) -> str:
+    """The tables of table1.md (Table I, the ResNet's decrease), a blank line apart so that
+    each reads as its own table."""
     md = (report.folder / "table1.md").read_text(encoding="utf-8")
-    return "\n".join(line for line in md.splitlines() if line.startswith("|"))
+    tables: list[list[str]] = [[]]
+    for line in md.splitlines():
+        if line.startswith("|"):
+            tables[-1].append(line)
+        elif tables[-1]:
+            tables.append([])
+    return "\n\n".join("\n".join(t) for t in tables if t)
