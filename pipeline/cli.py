@@ -101,6 +101,10 @@ def run(
                                             "runs of a changed study, move them aside to "
                                             "RESULTS/<study>/superseded/ and start afresh.")]
     = False,
+    repair: Annotated[bool, typer.Option("--repair", help="Move damaged batch files "
+                                         "(unreadable, foreign, a run stored twice) to "
+                                         "RESULTS/<study>/quarantine/ and run the seeds they "
+                                         "leave missing.")] = False,
     backend: Annotated[str, typer.Option("--backend", metavar="|".join(backends.BACKENDS),
                                          help="Where the batches run: local processes (loky), "
                                               "a Dask or a Ray cluster.")] = "loky",
@@ -136,7 +140,8 @@ def run(
             try:
                 summary = runner.run_study(study, folder, jobs=workers.count, seeds=seed_range,
                                            architectures=selected, batch_size=batch_size,
-                                           force_new=force_new, reporter=reporter)
+                                           force_new=force_new, repair=repair,
+                                           reporter=reporter)
             except workers.lost as exc:
                 _worker_lost(exc)
     except (backends.BackendError, storage.StorageError) as exc:
@@ -146,6 +151,13 @@ def run(
         raise typer.Exit(EXIT_INTERRUPTED) from None
     if summary.moved_aside:
         out.print(f"moved the old runs aside to {summary.moved_aside}", markup=False)
+    if summary.quarantined:
+        moved = summary.quarantined
+        out.print(f"moved {len(moved.damage)} damaged batch file(s) to {moved.folder} "
+                  "(README.txt there says why):", highlight=False, markup=False, soft_wrap=True)
+        for item in moved.damage:
+            out.print(f"  {item.path.relative_to(folder.root)}: {item.what}", highlight=False,
+                      markup=False, soft_wrap=True)
     if summary.new_grid_points:
         out.print(f"{study.path} has {summary.new_grid_points} grid point(s) more than the "
                   f"runs stored in {folder.root}; running them, resuming the others",
@@ -166,19 +178,25 @@ def status(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
     """Runs done / diverged / missing per grid point (of a sweep) and architecture."""
     study = _load(study_file)
     folder = ResultsDir.of(results, study.name)
+    writer = storage.running_writer(folder)
     try:
-        storage.check_study(folder, study)
-    except storage.StudyChanged as exc:
+        storage.check_study(folder, study, batches=False)  # study_status reads them, checked
+        counts = progress.study_status(study, folder)
+    except storage.StorageError as exc:
         _fail(str(exc))
     table = Table(title=f"{study.name} ({study.hash}) in {folder.root}")
     for column in (*study.grid_columns, "architecture", "done", "diverged", "missing", "total"):
         table.add_column(column, justify="right" if column in ("done", "diverged", "missing",
                                                                "total") else "left")
-    for row in progress.study_status(study, folder):
+    for row in counts:
         values = [f"{v:g}" if isinstance(v, float) else str(v) for _, v in row.grid_point]
         table.add_row(*values, row.architecture, str(row.done), str(row.diverged),
                       str(row.missing), str(row.total))
     out.print(table)
+    if writer is not None:
+        out.print(f"{study.name} is still running: mc run ({writer}) is writing to "
+                  f"{folder.root}; these counts are of the batches finished so far",
+                  highlight=False, markup=False, soft_wrap=True)
 
 
 @app.command()
@@ -192,8 +210,9 @@ def report(
              "as the paper does, from the reference data, e.g. paper-table1 for paper-emod)."
     )] = None,
 ) -> None:
-    """Table I, distributions, figures and index.md from the stored runs of a study; for a
-    swept study, the sensitivity report (per grid point and plant draw)."""
+    """Table I, distributions, figures, index.md and its page index.html from the stored
+    runs of a study; for a swept study, the sensitivity report (per grid point and plant
+    draw)."""
     study = _load(study_file)
     try:
         with err.status("report", spinner="dots") as spinner:
@@ -214,7 +233,8 @@ def report(
         err.print(f"[bold red]check failed:[/] {escape(check.what)}: stored {check.quantity} "
                   f"{check.stored!r}, re-simulated {check.resimulated!r}", highlight=False,
                   soft_wrap=True)
-    out.print(f"report: {made.index} ({len(made.files)} files in {made.folder})",
+    out.print(f"report: {made.html} (index.md beside it; {len(made.files)} files in "
+              f"{made.folder})",
               highlight=False, markup=False, soft_wrap=True)
     if failed:
         raise typer.Exit(EXIT_CHECK_FAILED)

@@ -1,7 +1,8 @@
 """``mc report``'s entry point: :func:`build_report` checks that a study's runs are stored
 and are of this version of the study, then writes the Table I report of a plain study
 (:mod:`~.table1_report`) or the sensitivity report of a swept one (:mod:`~.sweep_report`)
-into ``<results>/<study>/report/``.
+and its page, ``index.html`` (:mod:`~.html_page`), into a new folder that then takes the
+place of ``<results>/<study>/report/`` whole (:mod:`~.swap`).
 """
 
 from __future__ import annotations
@@ -10,8 +11,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.report.html_page import write_page
 from resnet_mc.pipeline.report.outcome import Report, ReportError
 from resnet_mc.pipeline.report.selection import read_frame
+from resnet_mc.pipeline.report.swap import swapped_in
 from resnet_mc.pipeline.report.sweep_report import build_sweep_report
 from resnet_mc.pipeline.report.table1_report import build_table1_report
 from resnet_mc.pipeline.storage import ResultsDir
@@ -21,6 +24,10 @@ from resnet_mc.pipeline.study import Study
 def build_report(study: Study, results_root: Path, *, weights_from: str | None = None,
                  status: Callable[[str], None] | None = None) -> Report:
     """Write the report of ``study`` from its stored runs into ``<results>/<study>/report/``.
+
+    The report is written into a new folder beside it, which replaces ``report/`` once
+    complete: nothing of an earlier report stays, and a report that fails leaves the earlier
+    one as it was.
 
     Parameters
     ----------
@@ -50,10 +57,16 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
     if frame.empty:
         raise ReportError(f"no runs of {study.name} are stored in {results.runs}; run them "
                           f"first: mc run {study.path or study.name}")
-    if study.grid_columns:
-        if weights_from is not None:
-            raise ReportError(f"--weights-from: {study.path or study.name} sweeps "
-                              f"{', '.join(study.grid_columns)}; its report (sensitivity) "
-                              "re-runs no other study's weights")
-        return build_sweep_report(study, results, frame, say)
-    return build_table1_report(study, results, frame, results_root, weights_from, say)
+    if study.grid_columns and weights_from is not None:
+        raise ReportError(f"--weights-from: {study.path or study.name} sweeps "
+                          f"{', '.join(study.grid_columns)}; its report (sensitivity) "
+                          "re-runs no other study's weights")
+    folder = results.root / "report"
+    with swapped_in(folder) as staging:
+        if study.grid_columns:
+            made = build_sweep_report(study, frame, staging, say)
+        else:
+            made = build_table1_report(study, frame, staging, results_root, weights_from, say)
+        say("writing index.html")
+        made.files.append(write_page(made))
+    return made.moved_to(folder)

@@ -4,7 +4,7 @@ why it could not make one (:class:`ReportError`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import pandas as pd
@@ -37,6 +37,16 @@ class Report:
     @property
     def index(self) -> Path:
         return self.folder / "index.md"
+
+    @property
+    def html(self) -> Path:
+        """``index.html``, the page (:mod:`~resnet_mc.pipeline.report.html_page`)."""
+        return self.folder / "index.html"
+
+    def moved_to(self, folder: Path) -> Report:
+        """This report with its folder and files where ``folder`` now holds them."""
+        return replace(self, folder=folder,
+                       files=[folder / p.relative_to(self.folder) for p in self.files])
 
     @property
     def checks_passed(self) -> bool:

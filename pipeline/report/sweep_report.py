@@ -32,21 +32,19 @@ from resnet_mc.pipeline.report.sweep import (
 from resnet_mc.pipeline.report.sweep_claim import claim_lines
 from resnet_mc.pipeline.report.sweep_figures import sensitivity_figures
 from resnet_mc.pipeline.report.sweep_markdown import sensitivity_markdown, spread_markdown
-from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Study
 
 
-def build_sweep_report(study: Study, results: ResultsDir, frame: pd.DataFrame,
+def build_sweep_report(study: Study, frame: pd.DataFrame, folder: Path,
                        say: Callable[[str], None]) -> Report:
     """The report of a study with a ``[sweep]``: sensitivity.md / .csv, the spread over
-    plant draws, figures against each swept setting, the re-simulation checks, index.md.
+    plant draws, figures against each swept setting, the re-simulation checks, index.md,
+    written into ``folder`` (which exists).
 
     The paper's claim (its decrease of the norms, ResNet vs the fully-connected DNN) is
     what a sweep tests, so it is quoted whatever the study's name.
     """
     reference = replace(load_reference(study.name), improvement=paper_claim())
-    folder = results.root / "report"
-    folder.mkdir(parents=True, exist_ok=True)
     say("tables per grid point")
     table = sensitivity_table(study, frame, reference)
     spread = improvement_spread(study, table, reference)

@@ -53,7 +53,8 @@ def test_smoke_report_writes_every_file(smoke):
     for name in TABLES[:-1] + [f"{s}.png" for s in SMOKE_FIGURES]:
         assert f"({name})" in index, name
     assert "study hash" in index and "resnet-mc" in index and "[simulation]" in index
-    assert "Table I: smoke" in done.stdout and "report: " in done.stdout
+    assert "Table I: smoke" in done.stdout
+    assert done.stdout.splitlines()[-1].startswith(f"report: {folder / 'index.html'} (index.md ")
     assert "none" in done.stdout and "Traceback" not in done.stderr
 
 

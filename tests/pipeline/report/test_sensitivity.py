@@ -221,7 +221,8 @@ def test_index_states_the_claim_from_the_data(swept, expected):
     checks = re.findall(r"^- sigma_e=.*: stored J .*: same$", index, flags=re.M)
     assert len(checks) == 2 and "MISMATCH" not in index
     assert "table1" not in index and not (report / "table1.md").exists()
-    assert "ResNet vs fully-connected" in done.stdout and "report: " in done.stdout
+    assert "ResNet vs fully-connected" in done.stdout
+    assert done.stdout.splitlines()[-1].startswith(f"report: {report / 'index.html'} (index.md ")
     assert "Traceback" not in done.stderr
 
 
