@@ -23,7 +23,7 @@ Every worker process is a long-lived Python process that loads the compiled kern
 Numba's cache) the first time it runs a batch and reuses them for every later batch. The
 worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
 so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
-they are started (see the README).
+they are started (see docs/clusters.md).
 """
 
 from __future__ import annotations
