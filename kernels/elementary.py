@@ -3,22 +3,38 @@
 The closed loop evaluates about 130 transcendental functions per run and step (the
 hidden layers' tanh and the plant's tanh, sin, sech). Numba lowers ``math.tanh`` and
 friends to scalar libm calls that stop LLVM from vectorizing the loop across runs and cost
-7–11 ns each; these versions are branch-free polynomial evaluations with a small table
-lookup, which LLVM turns into SIMD code. They are accurate to a few units in the last place
-(tests/kernels/test_elementary.py measures it against numpy), and every kernel — per-run
-and batched alike — uses them, so both kernels stay bit-identical.
+7–11 ns each; these versions are branch-free polynomial evaluations (a few selects at the
+edges), which LLVM turns into SIMD code. Every kernel — per-run and batched alike — uses
+them, so both kernels stay bit-identical.
 
-Methods (classic Cody–Waite range reduction, Taylor polynomials on the reduced range):
+Accuracy: :data:`ULP_BOUNDS` holds each function's largest error in units in the last
+place of the exact value (for a subnormal result, units of 2⁻¹⁰⁷⁴), as
+tests/kernels/test_elementary.py measures it against 64-bit-mantissa libm over about 10⁶
+arguments spread over the function's whole domain, rounded up to a whole ulp (the test
+fails if the measured maximum rounds up to anything else). NaN gives NaN everywhere; ±0
+keeps its sign in tanh, sin and expm1.
+
+Methods (classic Cody–Waite range reduction, polynomials on the reduced range):
 
 - expm1 / exp on x ≤ 0: x = k·ln2 + r, |r| ≤ ln2/2, expm1(r) = r + r·c/(2 − c) with
   fdlibm's degree-5 Remez polynomial in r² for c (error < 2⁻⁵⁹; it replaced a Taylor series
   to r¹³ that cost 30 % more), 2^k built from its bits (no table: a data-dependent load
-  would stop LLVM from vectorizing the loops around it); expm1(x) = 2^k·expm1(r) + (2^k − 1).
-  Below x = −708 (where e^x leaves the normal range) exp returns 0 and expm1 returns −1.
+  would stop LLVM from vectorizing the loops around it); expm1(x) = 2^k·expm1(r) + (2^k − 1),
+  −1 below x = −708 (already −1 in double from x = −37.5 on). exp builds 2^(k+64) instead,
+  always a normal number, and multiplies by 2⁻⁶⁴ last, so that results below 2⁻¹⁰²² come
+  out subnormal (correctly, but for one double rounding) and below x ≈ −745.13 round to 0;
+  for a normal result the two power-of-two scalings are exact and change no bit.
 - tanh(x) = −expm1(−2|x|) / (2 + expm1(−2|x|)) with the sign of x: no cancellation anywhere.
-- sech(x) = 2e^{−|x|} / (1 + e^{−2|x|}).
-- sin(x): x = k·π/2 + r with π/2 split in three parts (exact k·part for |k| < 2²⁰, i.e. the
-  whole range |x| ≤ 1e6 a live run can reach), then the sine or cosine series of r by k mod 4.
+- sech(x) = 2e^{−|x|} / (1 + e^{−2|x|}), with e^{−|x|} scaled by 2⁶⁴ like exp, so that
+  sech is subnormal, not 0, for 708 < |x| < 745.8.
+- sin(x): x = k·π/2 + r with π/2 split in three parts of 31, 32 and 53 significant bits,
+  then the sine or cosine series of r by k mod 4. For |x| ≤ :data:`SIN_MAX_ARG` = 2²¹
+  (|k| < 2²¹), k times the first and second part is exact, and so is x − k·(first part):
+  r = x − k·π/2 but for a relative rounding of 2⁻⁵³ and an absolute error under 2⁻⁹⁹,
+  which costs at most 1 ulp even at the double nearest a multiple of π/2 (the test scans
+  all of them). A live run stays far inside (a state past ‖x‖ = 10⁶ has diverged; the
+  reference's sin(ω t) has ω t < 10⁴). Past 2²¹, and for ±inf, sin returns NaN rather
+  than a wrongly reduced value.
 """
 
 from __future__ import annotations
@@ -31,8 +47,25 @@ from numba.extending import intrinsic
 
 from resnet_mc.kernels._jit import jit
 
-#: Below this, e^x is not a normal double: exp flushes to 0 (and expm1 to −1).
-_EXP_FLOOR = -708.0
+#: Largest error of each function in ulp of the exact value, as the test measures it.
+ULP_BOUNDS: dict[str, int] = {
+    "tanh": 3,
+    "sech": 3,
+    "sin": 3,
+    "expm1_negative": 2,
+    "exp_negative": 2,
+}
+
+#: sin(x) is reduced exactly up to this |x| and is NaN beyond it.
+SIN_MAX_ARG = 2.0**21
+
+#: expm1 is −1 below this (e^x is not a normal double there).
+_EXPM1_FLOOR = -708.0
+#: exp and sech clamp their argument here: e^−746 < 2⁻¹⁰⁷⁵ rounds to 0.
+_EXP_FLOOR = -746.0
+#: exp and sech build 2^(k + _EXP_SHIFT), normal for k ≥ −1076, then scale back.
+_EXP_SHIFT = 64
+_EXP_UNSHIFT = 2.0**-_EXP_SHIFT
 
 
 @intrinsic
@@ -47,7 +80,7 @@ def _float64_from_bits(typingctx, bits):
     return types.float64(types.int64), codegen
 
 _INV_LN2 = 1.4426950408889634
-_LN2_HI = 0.6931471806019545  # ln 2 rounded to 32 significant bits: k·_LN2_HI is exact
+_LN2_HI = 0.6931471806019545  # ln 2 rounded to 29 significant bits: k·_LN2_HI is exact
 _LN2_LO = -4.2009150726810846e-11
 # Remez coefficients of R(r²) = r·(e^r + 1)/(e^r − 1) = 2 + P1 r² + … + P5 r¹⁰ on
 # |r| ≤ ln2/2, error below 2⁻⁵⁹ (fdlibm / FreeBSD msun e_exp.c)
@@ -58,7 +91,7 @@ _P4 = -1.65339022054652515390e-06
 _P5 = 4.13813679705723846039e-08
 
 _TWO_OVER_PI = 0.6366197723675814
-_PIO2_1 = 1.5707963267341256  # π/2 in three parts of 33, 33 and 53 bits
+_PIO2_1 = 1.5707963267341256  # π/2 in three parts of 31, 32 and 53 significant bits
 _PIO2_2 = 6.077100506303966e-11
 _PIO2_3 = 2.0222662487959506e-21
 # sine series: (-1)^j / (2j+1)!, j = 1 … 8
@@ -81,14 +114,15 @@ _C16 = 4.779477332387385e-14
 
 
 @jit
-def _reduce_exp(x):
-    """x (≤ 0) = k·ln2 + r: returns (2^k, expm1(r)); x is clamped to −708 first.
+def _reduce_exp(x, floor, shift):
+    """x (≤ 0) = k·ln2 + r: returns (2^(k + shift), expm1(r)); x is clamped to ``floor``.
 
     expm1(r) = r + r·c/(2 − c) with c = r − r²·(P1 + … + P5 r⁸), fdlibm's form: one short
-    polynomial and a division instead of a long Taylor series.
+    polynomial and a division instead of a long Taylor series. ``floor`` and ``shift`` are
+    constants at every call site, and LLVM folds them in.
     """
-    x = max(x, _EXP_FLOOR)
-    kf = math.floor(x * _INV_LN2 + 0.5)  # -1021 ≤ k ≤ 0: 2^k is a normal number
+    x = max(x, floor)  # Python's max keeps a NaN first argument, so NaN stays NaN
+    kf = math.floor(x * _INV_LN2 + 0.5)
     r = (x - kf * _LN2_HI) - kf * _LN2_LO
     z = r * r
     p = _P5
@@ -97,40 +131,49 @@ def _reduce_exp(x):
     p = p * z + _P2
     p = p * z + _P1
     c = r - z * p
-    return _float64_from_bits((int(kf) + 1023) << 52), r + r * c / (2.0 - c)
+    return _float64_from_bits((int(kf) + 1023 + shift) << 52), r + r * c / (2.0 - c)
+
+
+@jit
+def _expm1_negative(x):
+    """e^x − 1 for x ≤ 0, but +0 at −0 (what tanh needs: it takes the sign from x)."""
+    s, q = _reduce_exp(x, _EXPM1_FLOOR, 0)
+    return -1.0 if x < _EXPM1_FLOOR else s * q + (s - 1.0)
 
 
 @jit
 def expm1_negative(x):
-    """e^x − 1 for x ≤ 0 (relative error of a few ulp)."""
-    s, q = _reduce_exp(x)
-    return -1.0 if x < _EXP_FLOOR else s * q + (s - 1.0)
+    """e^x − 1 for x ≤ 0 (−1 below −708, ±0 at ±0, NaN at NaN). Not meant for x > 0."""
+    return x if x == 0.0 else _expm1_negative(x)
 
 
 @jit
 def exp_negative(x):
-    """e^x for x ≤ 0 (relative error of a few ulp; 0 below -708)."""
-    s, q = _reduce_exp(x)
-    return 0.0 if x < _EXP_FLOOR else s + s * q
+    """e^x for x ≤ 0, subnormal results included (0 below ≈ −745.13). Not meant for x > 0."""
+    s, q = _reduce_exp(x, _EXP_FLOOR, _EXP_SHIFT)
+    return (s + s * q) * _EXP_UNSHIFT
 
 
 @jit
 def tanh(x):
     """tanh(x) = −expm1(−2|x|) / (2 + expm1(−2|x|)) with the sign of x."""
-    m = expm1_negative(-2.0 * abs(x))
+    m = _expm1_negative(-2.0 * abs(x))
     return math.copysign(-m / (2.0 + m), x)
 
 
 @jit
 def sech(x):
-    """sech(x) = 1 / cosh(x) = 2e^{−|x|} / (1 + e^{−2|x|})."""
-    t = exp_negative(-abs(x))
-    return 2.0 * t / (1.0 + t * t)
+    """sech(x) = 1 / cosh(x) = 2e^{−|x|} / (1 + e^{−2|x|}), subnormal for 708 < |x| < 745.8."""
+    s, q = _reduce_exp(-abs(x), _EXP_FLOOR, _EXP_SHIFT)
+    scaled = s + s * q  # 2⁶⁴·e^{−|x|}, a normal number
+    t = scaled * _EXP_UNSHIFT
+    # 2e^{−|x|} rounds once, subnormal or not; where it is subnormal, 1 + t² is 1
+    return scaled * (2.0 * _EXP_UNSHIFT) / (1.0 + t * t)
 
 
 @jit
 def sin(x):
-    """sin(x) for |x| ≲ 1e6 by three-part π/2 reduction and the sine/cosine series."""
+    """sin(x) for |x| ≤ 2²¹ by three-part π/2 reduction and the sine/cosine series; else NaN."""
     kf = math.floor(x * _TWO_OVER_PI + 0.5)
     r = ((x - kf * _PIO2_1) - kf * _PIO2_2) - kf * _PIO2_3
     r2 = r * r
@@ -153,4 +196,6 @@ def sin(x):
     cosine = (1.0 - 0.5 * r2) + r2 * r2 * pc
     quadrant = int(kf) & 3
     v = cosine if quadrant & 1 else sine
-    return -v if quadrant & 2 else v
+    v = -v if quadrant & 2 else v
+    # −0 would come out +0 (r·r²·p is +0); past the exact range, ±inf and NaN give NaN
+    return x if x == 0.0 else (v if abs(x) <= SIN_MAX_ARG else math.nan)
