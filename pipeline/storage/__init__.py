@@ -1,4 +1,4 @@
-"""Results on disk: the Parquet schema, atomic batch files, the study manifest, the lock.
+"""Results on disk: the Parquet schema, atomic batch files, their checks, the manifest, the lock.
 
 Layout of one study's results folder::
 
@@ -6,35 +6,47 @@ Layout of one study's results folder::
         study.json                       manifest: canonical study, hash, TOML text
         runs/architecture=<name>/*.parquet   one file per finished batch (hive partitioning)
         superseded/<stamp>-<hash>/       old runs and manifest moved aside by --force-new
-        .lock                            held by the one ``mc run`` writing here
+        quarantine/<stamp>/              damaged batch files moved aside by --repair
+        .lock                            held by the one ``mc run`` writing here (its pid)
 
 Only the parent process writes, and only whole files: a batch is written to a hidden
 temporary file in the same folder, flushed to disk and renamed into place, so a reader (and
 resume) sees a batch completely or not at all. Readers skip names starting with ``.``.
 
 :mod:`.schema` holds the schema, its version, run keys, errors and :class:`ResultsDir`;
-:mod:`.provenance` the version and time stamps of stored rows; :mod:`.batches` the batch
-files; :mod:`.manifest` the manifest, the study guard and the lock. Callers use the names
-re-exported here (``storage.read_runs``, ``storage.SCHEMA``, ...).
+:mod:`.provenance` the version and time stamps of stored rows; :mod:`.batches` writes and
+lists the batch files; :mod:`.integrity` checks them (readable, of this schema and study, no
+run twice); :mod:`.reading` reads rows back through those checks; :mod:`.quarantine` moves
+damaged files aside (``--repair``); :mod:`.manifest` holds the manifest, the study guard
+and the lock. Callers use the names re-exported here (``storage.read_runs``, ...).
 """
 
 from resnet_mc.pipeline.storage.batches import (
     batch_files,
     make_table,
-    read_runs,
     remove_temporary_files,
-    stored_keys,
     write_batch,
 )
+from resnet_mc.pipeline.storage.integrity import (
+    RUN_COLUMNS,
+    Damage,
+    Inspection,
+    inspect_batches,
+)
 from resnet_mc.pipeline.storage.manifest import (
+    Writer,
     check_study,
     lock,
     move_aside,
     read_manifest,
+    recorded_points,
+    running_writer,
     stored_points,
     write_manifest,
 )
 from resnet_mc.pipeline.storage.provenance import now_utc, package_version
+from resnet_mc.pipeline.storage.quarantine import Quarantined, quarantine_damaged
+from resnet_mc.pipeline.storage.reading import read_runs, stored_keys
 from resnet_mc.pipeline.storage.schema import (
     KEY_COLUMNS,
     META_SCHEMA_VERSION,
@@ -44,6 +56,7 @@ from resnet_mc.pipeline.storage.schema import (
     SCHEMA_ADVICE,
     SCHEMA_CHANGES,
     SCHEMA_VERSION,
+    DamagedBatches,
     DamagedManifest,
     ResultsDir,
     RunKey,
@@ -58,27 +71,37 @@ __all__ = [
     "META_SCHEMA_VERSION",
     "META_STUDY_HASH",
     "META_STUDY_TOML",
+    "RUN_COLUMNS",
     "SCHEMA",
     "SCHEMA_ADVICE",
     "SCHEMA_CHANGES",
     "SCHEMA_VERSION",
+    "Damage",
+    "DamagedBatches",
+    "DamagedManifest",
+    "Inspection",
+    "Quarantined",
     "ResultsDir",
     "RunKey",
-    "DamagedManifest",
     "SchemaChanged",
     "StorageError",
     "StudyChanged",
+    "Writer",
     "batch_files",
     "check_study",
+    "inspect_batches",
     "key_columns",
     "lock",
     "make_table",
     "move_aside",
     "now_utc",
     "package_version",
+    "quarantine_damaged",
     "read_manifest",
     "read_runs",
+    "recorded_points",
     "remove_temporary_files",
+    "running_writer",
     "stored_keys",
     "stored_points",
     "write_batch",

@@ -1,9 +1,9 @@
-"""Batch files: one Parquet file per finished batch, written atomically, read back whole.
+"""Batch files: one Parquet file per finished batch, written atomically, and their list.
 
 A batch is written to a hidden temporary file in its architecture's partition folder,
 flushed to disk and renamed into place, so a reader (and resume) sees a batch completely
-or not at all; readers skip names starting with ``.``. Reading checks every file's
-:data:`~resnet_mc.pipeline.storage.schema.SCHEMA_VERSION` first.
+or not at all; :func:`batch_files` skips names starting with ``.``. Reading them back is
+:mod:`.reading`'s, through the checks of :mod:`.integrity`.
 """
 
 from __future__ import annotations
@@ -18,18 +18,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from resnet_mc.pipeline.storage.provenance import package_version
 from resnet_mc.pipeline.storage.schema import (
-    KEY_COLUMNS,
     META_SCHEMA_VERSION,
     META_STUDY_HASH,
     META_STUDY_TOML,
     SCHEMA,
-    SCHEMA_ADVICE,
     SCHEMA_VERSION,
     ResultsDir,
-    RunKey,
-    SchemaChanged,
 )
 from resnet_mc.pipeline.study import Study
 
@@ -112,40 +107,3 @@ def remove_temporary_files(results: ResultsDir) -> int:
     for path in leftovers:
         path.unlink(missing_ok=True)
     return len(leftovers)
-
-
-def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table:
-    """All stored rows (or ``columns`` of them) as one table in :data:`SCHEMA` order.
-
-    Raises
-    ------
-    SchemaChanged
-        A batch file was written with another :data:`SCHEMA_VERSION`.
-    """
-    files = batch_files(results)
-    columns = list(SCHEMA.names) if columns is None else columns
-    schema = pa.schema([SCHEMA.field(c) for c in columns])
-    if not files:
-        return schema.empty_table()
-    return pa.concat_tables(_read_batch(path, columns) for path in files).cast(schema)
-
-
-def _read_batch(path: Path, columns: list[str]) -> pa.Table:
-    """``columns`` of one batch file, after checking its schema version."""
-    file = pq.ParquetFile(path)
-    version = (file.schema_arrow.metadata or {}).get(META_SCHEMA_VERSION, b"1").decode()
-    if version != str(SCHEMA_VERSION):
-        raise SchemaChanged(f"{path} was written with results schema version {version}; this "
-                            f"resnet-mc ({package_version()}) reads version {SCHEMA_VERSION}. "
-                            f"{SCHEMA_ADVICE}")
-    return file.read(columns=columns)
-
-
-def stored_keys(results: ResultsDir, columns: tuple[str, ...] = KEY_COLUMNS) -> set[RunKey]:
-    """The values of ``columns`` (default: architecture, plant_seed, seed) of every stored row.
-
-    Pass :func:`key_columns` of a swept study to tell its grid points apart.
-    """
-    table = read_runs(results, list(columns))
-    values = [table.column(c).to_pylist() for c in columns]
-    return set(zip(*values, strict=True))

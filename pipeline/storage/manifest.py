@@ -2,9 +2,11 @@
 
 ``study.json`` records the study whose runs the folder holds (canonical settings, hash,
 grid points, TOML text, :data:`~resnet_mc.pipeline.storage.schema.SCHEMA_VERSION`).
-:func:`check_study` refuses a study that would mix its runs with another version's,
-:func:`move_aside` clears the folder for ``--force-new``, and :func:`lock` keeps a second
-``mc run`` out while one writes.
+:func:`check_study` refuses a study that would mix its runs with another version's, and a
+folder with damaged batch files (:mod:`.integrity`); :func:`move_aside` clears the folder
+for ``--force-new``. :func:`lock` keeps a second ``mc run`` out while one writes (it is
+refused at once, with the running one's process id), and :func:`running_writer` tells a
+reader (``mc status``) whether one is writing.
 """
 
 from __future__ import annotations
@@ -13,12 +15,15 @@ import fcntl
 import json
 import os
 import shutil
+import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from resnet_mc.pipeline.storage.batches import batch_files, fsync_dir
+from resnet_mc.pipeline.storage.integrity import inspect_batches
 from resnet_mc.pipeline.storage.provenance import now_utc, package_version
 from resnet_mc.pipeline.storage.schema import (
     SCHEMA_ADVICE,
@@ -67,13 +72,20 @@ def stored_points(manifest: Mapping[str, Any]) -> set[str]:
     return {manifest.get("hash")}
 
 
-def check_study(results: ResultsDir, study: Study) -> int:
+def recorded_points(results: ResultsDir) -> set[str] | None:
+    """The grid-point hashes the folder's manifest records; ``None`` if it has none yet."""
+    manifest = read_manifest(results)
+    return None if manifest is None else stored_points(manifest)
+
+
+def check_study(results: ResultsDir, study: Study, *, batches: bool = True) -> int:
     """Refuse a results folder that holds another version of ``study``.
 
     The guard works per grid point: a study whose grid points include every grid point the
     folder records (a sweep given more values; a key newly swept over values that include
     its old setting) may run into it: its new grid points are run, the recorded ones
-    resumed. Any other change is refused.
+    resumed. Any other change is refused. With ``batches``, every batch file is checked
+    too (:func:`.integrity.inspect_batches`: footer and run columns).
 
     Returns
     -------
@@ -87,6 +99,8 @@ def check_study(results: ResultsDir, study: Study) -> int:
         The folder was written with another :data:`SCHEMA_VERSION`.
     StudyChanged
         With every changed setting in the message and how to proceed.
+    DamagedBatches
+        With ``batches``: a damaged batch file (a :class:`StudyChanged`).
     """
     manifest = read_manifest(results)
     if manifest is None:
@@ -101,19 +115,19 @@ def check_study(results: ResultsDir, study: Study) -> int:
             f"with results schema version {schema}; this resnet-mc ({package_version()}) "
             f"writes version {SCHEMA_VERSION}: {SCHEMA_CHANGES[SCHEMA_VERSION]} "
             f"{SCHEMA_ADVICE}")
-    if manifest.get("hash") == study.hash:
-        return 0
     points = {point.hash for point in study.grid_points()}
-    if stored_points(manifest) <= points:
-        return len(points - stored_points(manifest))
-    changes = describe_changes(manifest.get("canonical", {}), study.canonical())
-    listed = "\n".join(f"  {line}" for line in changes) or "  (settings differ)"
-    raise StudyChanged(
-        f"{study.path} differs from the study whose runs are stored in {results.root} "
-        f"(hash {manifest.get('hash')} there, {study.hash} now):\n{listed}\n"
-        "Runs of different settings are never mixed: rename the study (name = ...), "
-        "use another --results folder, or pass --force-new to move the old runs aside."
-    )
+    if manifest.get("hash") != study.hash and not stored_points(manifest) <= points:
+        changes = describe_changes(manifest.get("canonical", {}), study.canonical())
+        listed = "\n".join(f"  {line}" for line in changes) or "  (settings differ)"
+        raise StudyChanged(
+            f"{study.path} differs from the study whose runs are stored in {results.root} "
+            f"(hash {manifest.get('hash')} there, {study.hash} now):\n{listed}\n"
+            "Runs of different settings are never mixed: rename the study (name = ...), "
+            "use another --results folder, or pass --force-new to move the old runs aside."
+        )
+    if batches:
+        inspect_batches(results, stored_points(manifest)).intact()
+    return 0 if manifest.get("hash") == study.hash else len(points - stored_points(manifest))
 
 
 def write_manifest(results: ResultsDir, study: Study) -> None:
@@ -174,23 +188,78 @@ def move_aside(results: ResultsDir) -> Path | None:
     return target
 
 
+#: How long a second ``mc run`` tries for the lock before it is refused: a reader asking
+#: whether a writer runs (:func:`running_writer`) holds the lock for an instant.
+LOCK_PATIENCE_S = 1.0
+
+
+@dataclass(frozen=True)
+class Writer:
+    """The ``mc run`` that holds a results folder's lock."""
+
+    #: Its process id; ``None`` in the instant before it has written it.
+    pid: int | None
+
+    def __str__(self) -> str:
+        return "pid unknown" if self.pid is None else f"pid {self.pid}"
+
+
 @contextmanager
 def lock(results: ResultsDir) -> Iterator[None]:
     """Hold the folder's write lock, so that two ``mc run`` never write the same study.
 
+    The lock file (an ``fcntl.flock``, freed by the system when its holder dies) holds the
+    holder's process id while it is held.
+
     Raises
     ------
     StorageError
-        Another process holds it.
+        Another process holds it; the message names its process id.
     """
     results.root.mkdir(parents=True, exist_ok=True)
-    with open(results.root / ".lock", "w") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise StorageError(f"another mc run is writing to {results.root}; wait for it "
-                               "to finish (or stop it) and run again") from None
+    # Opened without truncating: the process id in it is the holder's, until we hold it.
+    with open(results.lock_file, "a+") as handle:
+        deadline = time.monotonic() + LOCK_PATIENCE_S
+        while not _try_lock(handle, fcntl.LOCK_EX):
+            if time.monotonic() >= deadline:
+                raise StorageError(f"another mc run ({Writer(_pid(handle))}) is writing to "
+                                   f"{results.root}; wait for it to finish (or stop it) and "
+                                   "run again")
+            time.sleep(0.05)
+        handle.truncate(0)
+        handle.write(f"{os.getpid()}\n")
+        handle.flush()
         try:
             yield
         finally:
+            handle.truncate(0)
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def running_writer(results: ResultsDir) -> Writer | None:
+    """The ``mc run`` writing to ``results`` now, or ``None``; creates and changes nothing."""
+    try:
+        handle = open(results.lock_file)
+    except FileNotFoundError:
+        return None
+    with handle:
+        # Shared, so that two readers never block each other; a writer starting meanwhile
+        # retries (LOCK_PATIENCE_S).
+        if not _try_lock(handle, fcntl.LOCK_SH):
+            return Writer(_pid(handle))
+        fcntl.flock(handle, fcntl.LOCK_UN)
+    return None
+
+
+def _try_lock(handle: IO[str], mode: int) -> bool:
+    try:
+        fcntl.flock(handle, mode | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+def _pid(handle: IO[str]) -> int | None:
+    handle.seek(0)
+    text = handle.read().strip()
+    return int(text) if text.isdigit() else None

@@ -108,6 +108,12 @@ class DamagedManifest(StudyChanged):
     """The folder's ``study.json`` cannot be read (truncated, not JSON, not mc run's)."""
 
 
+class DamagedBatches(StudyChanged):
+    """Batch files that cannot be used as they are (unreadable, of a foreign schema, rows of
+    another study, a run stored twice); a :class:`StudyChanged`, so that every caller of
+    :func:`~.manifest.check_study` refuses them as it refuses a changed study."""
+
+
 @dataclass(frozen=True)
 class ResultsDir:
     """Paths of one study's results folder."""
@@ -126,6 +132,16 @@ class ResultsDir:
     @property
     def manifest(self) -> Path:
         return self.root / "study.json"
+
+    @property
+    def lock_file(self) -> Path:
+        """Locked by the ``mc run`` writing here; holds its process id while it runs."""
+        return self.root / ".lock"
+
+    @property
+    def quarantine(self) -> Path:
+        """Where ``mc run --repair`` moves damaged batch files (one folder per repair)."""
+        return self.root / "quarantine"
 
     def partition(self, architecture: str) -> Path:
         """Folder of one architecture's batch files."""

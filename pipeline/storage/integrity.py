@@ -1,0 +1,291 @@
+"""Integrity of a study's batch files: each readable, of this schema and study, no run twice.
+
+:func:`inspect_batches` reads every batch file once (its footer, the run columns and the
+columns a caller asks for) and returns an :class:`Inspection`: the tables it read and one
+:class:`Damage` per file that cannot be used as it is. A file is damaged when it is not
+readable Parquet (empty, truncated); when its schema is not exactly :data:`SCHEMA` with the
+three ``resnet_mc`` metadata keys, or of another :data:`SCHEMA_VERSION`; when its rows
+belong to a grid point the manifest does not record or to another architecture's folder;
+or when it holds a run (:data:`RUN_COLUMNS`) that another file holds too. Of such files, one
+whose rows are all found, identical, in another is a *copy* (of two identical files, the
+later by name); the others are in *conflict*. :meth:`Inspection.intact` raises one error
+that lists them and the way out, ``mc run --repair`` (:mod:`.quarantine`).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from resnet_mc.pipeline.storage.batches import batch_files
+from resnet_mc.pipeline.storage.provenance import package_version
+from resnet_mc.pipeline.storage.schema import (
+    KEY_COLUMNS,
+    META_SCHEMA_VERSION,
+    META_STUDY_HASH,
+    META_STUDY_TOML,
+    SCHEMA,
+    SCHEMA_VERSION,
+    DamagedBatches,
+    ResultsDir,
+    RunKey,
+    SchemaChanged,
+)
+
+#: The columns that identify a run in a results folder: its grid point's hash, then
+#: :data:`KEY_COLUMNS`. They tell the same runs apart as :func:`.schema.key_columns` of the
+#: study does, and are known without the study.
+RUN_COLUMNS: tuple[str, ...] = ("study_hash", *KEY_COLUMNS)
+
+#: The file-metadata keys of a batch file, exactly.
+BATCH_METADATA = frozenset({META_STUDY_TOML, META_STUDY_HASH, META_SCHEMA_VERSION})
+
+#: A message lists at most this many damaged files, then how many more.
+LISTED = 10
+
+DamageKind = Literal["unreadable", "schema", "version", "foreign", "copy", "conflict"]
+
+
+@dataclass(frozen=True)
+class Damage:
+    """A batch file that cannot be used as it is: ``what`` says why, for the user.
+
+    ``kind``: ``unreadable`` (empty, truncated, not Parquet), ``schema`` (not this schema),
+    ``version`` (another :data:`SCHEMA_VERSION`), ``foreign`` (rows of a grid point the
+    manifest does not record, or of another architecture's folder), ``copy`` (every row also
+    stored, identical, in an earlier file) or ``conflict`` (runs stored twice, differing).
+    """
+
+    path: Path
+    kind: DamageKind
+    what: str
+
+
+@dataclass(frozen=True)
+class Inspection:
+    """What :func:`inspect_batches` found in one results folder."""
+
+    results: ResultsDir
+    #: The asked-for columns of each file without damage of its own, in file order.
+    tables: list[pa.Table]
+    #: One entry per damaged file, in file order.
+    damage: list[Damage]
+
+    def intact(self) -> list[pa.Table]:
+        """The tables read, if no file is damaged.
+
+        Raises
+        ------
+        SchemaChanged
+            A file was written with another :data:`SCHEMA_VERSION` (with all other damage
+            in the message).
+        DamagedBatches
+            Any other damage; the message names each file, what is wrong and the way out.
+        """
+        if not self.damage:
+            return self.tables
+        error = SchemaChanged if any(d.kind == "version" for d in self.damage) else DamagedBatches
+        raise error(describe(self.results, self.damage))
+
+
+def inspect_batches(results: ResultsDir, points: Collection[str] | None,
+                    columns: Sequence[str] = ()) -> Inspection:
+    """Read and check every batch file of ``results`` once.
+
+    Parameters
+    ----------
+    results : ResultsDir
+    points : collection of str, optional
+        The grid-point hashes the manifest records; rows of any other are foreign. ``None``
+        (no manifest) skips that check.
+    columns : sequence of str
+        Columns of :data:`SCHEMA` to return for each file (none: check only).
+    """
+    read = list(dict.fromkeys([*RUN_COLUMNS, *columns]))
+    paths: list[Path] = []
+    tables: list[pa.Table] = []
+    damage: list[Damage] = []
+    for path in batch_files(results):
+        table, problem = _inspect_file(results, path, read, points)
+        if problem is not None:
+            damage.append(problem)
+        else:
+            paths.append(path)
+            tables.append(table)
+    damage += _stored_twice(paths, tables)
+    damage.sort(key=lambda d: d.path)
+    return Inspection(results, [t.select(list(columns)) for t in tables], damage)
+
+
+def describe(results: ResultsDir, damage: Sequence[Damage]) -> str:
+    """One message: each damaged file and what is wrong with it, then the way out."""
+    lines = [f"  {d.path}: {d.what}" for d in damage[:LISTED]]
+    if len(damage) > LISTED:
+        lines.append(f"  ... and {len(damage) - LISTED} more")
+    return (f"{len(damage)} batch file(s) in {results.runs} cannot be used, so no row of the "
+            "folder is read and nothing was changed:\n" + "\n".join(lines) + "\n"
+            "mc run --repair (same study and --results) moves them to "
+            f"{results.quarantine}/<time>/ with a README.txt saying why, then runs exactly "
+            "the seeds they leave missing; every other row stays, and of a run stored twice "
+            "with identical rows one copy stays.")
+
+
+def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
+                  points: Collection[str] | None) -> tuple[pa.Table | None, Damage | None]:
+    """``columns`` of one batch file, or why it is damaged (its own damage, not duplicates)."""
+    size = path.stat().st_size
+    if size == 0:
+        return None, Damage(path, "unreadable", "empty (0 bytes)")
+    try:
+        with pq.ParquetFile(path) as file:
+            problem = _schema_problem(file.schema_arrow)
+            if problem is not None:
+                return None, Damage(path, *problem)
+            # A batch is small: reading its columns in threads costs more than it saves.
+            table = file.read(columns=columns, use_threads=False)
+    except (pa.ArrowException, OSError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return None, Damage(path, "unreadable", f"not readable as Parquet ({size} bytes; "
+                                                f"truncated or overwritten?): {reason}")
+    return table, _rows_problem(results, path, table, points)
+
+
+def _schema_problem(schema: pa.Schema) -> tuple[DamageKind, str] | None:
+    """Why a file's Arrow schema is not a batch file's of this version, if it is not."""
+    metadata = schema.metadata or {}
+    if not BATCH_METADATA & metadata.keys():
+        return "schema", "not a batch file of mc run (no resnet_mc metadata)"
+    # Version 1 wrote no version key.
+    version = metadata.get(META_SCHEMA_VERSION, b"1").decode(errors="replace")
+    if version != str(SCHEMA_VERSION):
+        return "version", (f"written with results schema version {version}; this resnet-mc "
+                           f"({package_version()}) reads version {SCHEMA_VERSION}")
+    if metadata.keys() != BATCH_METADATA:
+        keys = sorted(k.decode(errors="replace") for k in metadata.keys() ^ BATCH_METADATA)
+        return "schema", f"its file metadata keys differ from a batch file's ({', '.join(keys)})"
+    fields = schema.remove_metadata()
+    if fields.equals(SCHEMA):
+        return None
+    missing, extra = set(SCHEMA.names) - set(fields.names), set(fields.names) - set(SCHEMA.names)
+    if missing or extra:
+        return "schema", (f"not the results schema: columns missing {sorted(missing)}, "
+                          f"extra {sorted(extra)}")
+    if fields.names != SCHEMA.names:
+        return "schema", "not the results schema: its columns are in another order"
+    got, want = next((g, w) for g, w in zip(fields, SCHEMA, strict=True) if not g.equals(w))
+    return "schema", (f"not the results schema: column {got.name} is {_field_type(got)}, "
+                      f"expected {_field_type(want)}")
+
+
+def _field_type(field: pa.Field) -> str:
+    return f"{field.type}{'' if field.nullable else ' not null'}"
+
+
+def _rows_problem(results: ResultsDir, path: Path, table: pa.Table,
+                  points: Collection[str] | None) -> Damage | None:
+    """Rows of a grid point the manifest does not record, or in another architecture's folder."""
+    hashes = set(pc.unique(table.column("study_hash")).to_pylist())
+    if points is not None and not hashes <= set(points):
+        foreign = ", ".join(sorted(hashes - set(points)))
+        return Damage(path, "foreign", f"its rows belong to study hash {foreign}, not a grid "
+                                       "point of the study in study.json")
+    folder = path.parent.name.removeprefix("architecture=")
+    if path.parent.parent != results.runs or folder == path.parent.name:
+        return Damage(path, "foreign", f"not in a folder {results.runs}/architecture=<name>/")
+    names = set(pc.unique(table.column("architecture").cast(pa.string())).to_pylist())
+    if names - {folder}:
+        return Damage(path, "foreign", f"rows of architecture {', '.join(sorted(names))} in "
+                                       f"the folder of architecture {folder}")
+    return None
+
+
+def _stored_twice(paths: list[Path], tables: list[pa.Table]) -> list[Damage]:
+    """Damage of the files that hold a run another file (or the same one) holds too."""
+    shared, twice = _shared_runs(tables)
+    rows: dict[int, dict[RunKey, tuple[str, ...]]] = {}
+    damage = []
+    for i in sorted(set(shared) | twice):
+        try:
+            rows[i] = _full_rows(paths[i])
+        except (pa.ArrowException, OSError) as exc:
+            damage.append(Damage(paths[i], "unreadable", f"its rows cannot be read: {exc}"))
+    left = set(rows)
+    # Smaller files first, of equal ones the later by name: a copy goes, its original stays.
+    for i in sorted(left - twice, key=lambda i: (len(rows[i]), -i)):
+        original = next((j for j in sorted(shared.get(i, set()) & (left - twice))
+                         if _within(rows[i], rows[j])), None)
+        if original is not None:
+            left.discard(i)
+            damage.append(Damage(paths[i], "copy", f"a copy: its {len(rows[i])} run(s) are "
+                                                   f"stored, identical, in {paths[original]}"))
+    for i in sorted(left):
+        others = sorted(shared.get(i, set()) & left)
+        if i in twice or others:
+            where = ", ".join(str(paths[j]) for j in others) or "this file"
+            damage.append(Damage(paths[i], "conflict", "holds runs that are also stored, with "
+                                                       f"other values, in {where}"))
+    return damage
+
+
+def _shared_runs(tables: list[pa.Table]) -> tuple[dict[int, set[int]], set[int]]:
+    """Which files share a run: file index -> the other files holding one of its runs, and
+    the files that hold a run twice themselves."""
+    counts = [t.num_rows for t in tables]
+    if sum(counts) == 0:
+        return {}, set()
+    owner = np.repeat(np.arange(len(tables)), counts)
+    ids: dict[str, int] = {}  # study hash or architecture -> a number, the same in all files
+
+    def numbered(name: str) -> np.ndarray:
+        """The column's strings as numbers, file by file (each file has one or a few)."""
+        parts = []
+        for table in tables:
+            column = table.column(name).combine_chunks()
+            if not pa.types.is_dictionary(column.type):
+                column = column.dictionary_encode()
+            mapping = np.array([ids.setdefault(v, len(ids)) for v in
+                                column.dictionary.to_pylist()], dtype=np.int64)
+            parts.append(mapping[column.indices.to_numpy(zero_copy_only=False)])
+        return np.concatenate(parts)
+
+    plant = [t.column("plant_seed") for t in tables]
+    codes = [
+        numbered("study_hash"),
+        numbered("architecture"),
+        np.concatenate([p.is_null().to_numpy() for p in plant]),
+        np.concatenate([p.fill_null(0).to_numpy() for p in plant]),
+        np.concatenate([t.column("seed").to_numpy() for t in tables]),
+    ]
+    order = np.lexsort(codes[::-1])
+    keys = np.stack([c[order].astype(np.int64) for c in codes])
+    starts = np.flatnonzero(np.r_[True, np.any(keys[:, 1:] != keys[:, :-1], axis=0)])
+    sizes = np.diff(np.r_[starts, len(order)])
+    shared: dict[int, set[int]] = defaultdict(set)
+    twice: set[int] = set()
+    for start, size in zip(starts[sizes > 1], sizes[sizes > 1], strict=True):
+        holders = owner[order[start:start + size]].tolist()
+        unique = set(holders)
+        twice |= {i for i in unique if holders.count(i) > 1}
+        for i in unique:
+            shared[i] |= unique - {i}
+    return {i: others for i, others in shared.items() if others}, twice
+
+
+def _full_rows(path: Path) -> dict[RunKey, tuple[str, ...]]:
+    """Every row of a file, all columns, by run; values as ``repr`` so that NaN equals NaN."""
+    with pq.ParquetFile(path) as file:
+        records = file.read().to_pylist()
+    return {tuple(r[c] for c in RUN_COLUMNS): tuple(map(repr, r.values())) for r in records}
+
+
+def _within(rows: dict[RunKey, tuple[str, ...]], other: dict[RunKey, tuple[str, ...]]) -> bool:
+    """Every row of ``rows`` is in ``other``, identical."""
+    return all(other.get(key) == values for key, values in rows.items())

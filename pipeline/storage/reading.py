@@ -1,0 +1,47 @@
+"""Reading stored rows: every reader sees a results folder only through its integrity pass.
+
+:func:`read_runs` reads each batch file once, through :func:`.integrity.inspect_batches`
+(the footer, the run columns and the asked-for columns), and refuses a folder with a
+damaged file, so that no table counts a run twice or mixes in rows of another schema or
+study; :func:`stored_keys` gives the runs a resume skips. Both read only finished batches:
+a batch being written is a hidden temporary file.
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+from resnet_mc.pipeline.storage.integrity import inspect_batches
+from resnet_mc.pipeline.storage.manifest import recorded_points
+from resnet_mc.pipeline.storage.schema import KEY_COLUMNS, SCHEMA, ResultsDir, RunKey
+
+
+def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table:
+    """All stored rows (or ``columns`` of them) as one table in :data:`SCHEMA` order.
+
+    Raises
+    ------
+    SchemaChanged
+        A batch file was written with another :data:`SCHEMA_VERSION`.
+    DamagedBatches
+        A batch file is unreadable, of a foreign schema or study, or holds a run that
+        another file holds too (see :mod:`.integrity`).
+    DamagedManifest
+        ``study.json`` cannot be read.
+    """
+    columns = list(SCHEMA.names) if columns is None else columns
+    schema = pa.schema([SCHEMA.field(c) for c in columns])
+    tables = inspect_batches(results, recorded_points(results), columns).intact()
+    if not tables:
+        return schema.empty_table()
+    return pa.concat_tables(tables).cast(schema)
+
+
+def stored_keys(results: ResultsDir, columns: tuple[str, ...] = KEY_COLUMNS) -> set[RunKey]:
+    """The values of ``columns`` (default: architecture, plant_seed, seed) of every stored row.
+
+    Pass :func:`key_columns` of a swept study to tell its grid points apart.
+    """
+    table = read_runs(results, list(columns))
+    values = [table.column(c).to_pylist() for c in columns]
+    return set(zip(*values, strict=True))
