@@ -231,6 +231,7 @@ class RunSummary:
     interrupted: bool = False
     moved_aside: str | None = None
     new_grid_points: int = 0
+    quarantined: storage.Quarantined | None = None
 
 
 def select_seeds(study: Study, first: int | None, last: int | None) -> range:
@@ -246,7 +247,8 @@ def select_seeds(study: Study, first: int | None, last: int | None) -> range:
 
 def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | None = None,
               architectures: Sequence[str] | None = None, batch_size: int | None = None,
-              force_new: bool = False, reporter: Reporter | None = None) -> RunSummary:
+              force_new: bool = False, repair: bool = False,
+              reporter: Reporter | None = None) -> RunSummary:
     """Run every missing run of ``study`` (or of the selected seeds and architectures).
 
     Parameters
@@ -264,6 +266,9 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         Seeds per batch (default: :func:`auto_batch_size`).
     force_new : bool
         Move stored runs of a different version of the study aside instead of refusing.
+    repair : bool
+        Move damaged batch files to quarantine (:func:`storage.quarantine_damaged`) instead
+        of refusing them; their missing seeds are run with the others.
     reporter : Reporter, optional
 
     Returns
@@ -275,7 +280,9 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
     Raises
     ------
     storage.StudyChanged
-        The folder holds runs of another version of the study (and not ``force_new``).
+        The folder holds runs of another version of the study (and not ``force_new``), or
+        damaged batch files (:class:`storage.DamagedBatches`, and not ``repair``); nothing
+        was changed.
     storage.StorageError
         Another ``mc run`` holds the folder.
     """
@@ -283,12 +290,16 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
     seeds = study.monte_carlo.seed_range() if seeds is None else seeds
     names = [a.name for a in study.architectures] if architectures is None else architectures
     with storage.lock(results):
-        if force_new:
+        if force_new:  # for a changed study, not for damaged batch files (that is --repair)
             try:
-                storage.check_study(results, study)
+                storage.check_study(results, study, batches=False)
             except storage.StudyChanged:
                 summary.moved_aside = str(storage.move_aside(results))
-        summary.new_grid_points = storage.check_study(results, study)
+        # Every check before the first change to the folder, so that a refusal changes nothing.
+        summary.new_grid_points = storage.check_study(results, study, batches=not repair)
+        if repair:
+            summary.quarantined = storage.quarantine_damaged(results,
+                                                             storage.recorded_points(results))
         storage.write_manifest(results, study)
         storage.remove_temporary_files(results)
         done = storage.stored_keys(results, storage.key_columns(study))
