@@ -1,7 +1,8 @@
 """The report stage (``mc report``): from a study's stored runs to a shareable folder.
 
-:func:`build_report` (:mod:`~.build`) writes ``<results>/<study>/report/``;
-:func:`rich_table1` (:mod:`~.console`) is its table for the terminal. One module per topic:
+:func:`build_report` (:mod:`~.build`) writes ``<results>/<study>/report/``, whole, into a
+new folder that then replaces it (:mod:`~.swap`); :func:`rich_table1` (:mod:`~.console`) is
+its table for the terminal. One module per topic:
 
 - a plain study (:mod:`~.table1_report`): the run each architecture is represented by
   (:mod:`~.selection`), distributions and comparisons (:mod:`~.statistics`), what the data
@@ -12,8 +13,9 @@
   paper's claim in sentences (:mod:`~.sweep_claim`), ``sensitivity.md``
   (:mod:`~.sweep_markdown`) and the figures against each swept setting (:mod:`~.sweep_figures`);
 - both: the re-simulation checks (:mod:`~.checks`), the metrics and their names
-  (:mod:`~.metrics`), what a report made (:mod:`~.outcome`) and the paper's numbers
-  (:mod:`~.reference`, from the data file ``paper_reference.toml`` beside it).
+  (:mod:`~.metrics`), what a report made (:mod:`~.outcome`), the paper's numbers
+  (:mod:`~.reference`, from the data file ``paper_reference.toml`` beside it) and the page
+  ``index.html`` (:mod:`~.html_page`, its Markdown converted by :mod:`~.md_html`).
 """
 
 from resnet_mc.pipeline.report.build import build_report
