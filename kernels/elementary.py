@@ -53,7 +53,7 @@ ULP_BOUNDS: dict[str, int] = {
     "sech": 3,
     "sin": 3,
     "expm1_negative": 2,
-    "exp_negative": 2,
+    "exp_negative": 1,
 }
 
 #: sin(x) is reduced exactly up to this |x| and is NaN beyond it.
