@@ -1,11 +1,17 @@
-"""The vectorizable tanh / sin / sech / exp of ``kernels.elementary`` against numpy (libm).
+"""The vectorizable tanh / sin / sech / exp of ``kernels.elementary`` against the exact values.
 
-The kernels use these instead of libm so that LLVM can vectorize across runs; they must
-stay within a few units in the last place (ulp) of libm over every argument a live run can
-produce, and behave at the edges (±0, ±inf, huge arguments).
+The kernels use these instead of libm so that LLVM can vectorize across runs. Each must stay
+within its :data:`~resnet_mc.kernels.elementary.ULP_BOUNDS` entry (the number the docs
+quote) over the whole double range of its domain — subnormals, ±0, huge arguments — and
+behave at the edges: NaN in, NaN out; ±inf; the sign of zero; sin is NaN past 2²¹. The exact
+value is libm's in numpy's 64-bit-mantissa long double (glibc's tanhl, sinl, ...), 11 bits
+more than a double, so an error is measured to about 1/1000 ulp.
 """
 
 from __future__ import annotations
+
+import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +20,26 @@ from hypothesis import strategies as st
 from numba import njit
 
 from resnet_mc.kernels import elementary
+from resnet_mc.kernels.elementary import SIN_MAX_ARG, ULP_BOUNDS
 
-MAX_ULP = 4.0
+LD = np.longdouble
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "numerics.md"
+BIGGEST = np.finfo(float).max
+SMALLEST = 5e-324  # the smallest subnormal, 2⁻¹⁰⁷⁴
+TINY = np.finfo(float).tiny  # the smallest normal, 2⁻¹⁰²²
+
+needs_extended = pytest.mark.skipif(
+    np.finfo(LD).nmant < 63,
+    reason="the exact reference needs numpy.longdouble with a 64-bit mantissa (x86-64)",
+)
+
+EXACT = {
+    "tanh": np.tanh,
+    "sech": lambda x: 1.0 / np.cosh(x),
+    "sin": np.sin,
+    "expm1_negative": np.expm1,
+    "exp_negative": np.exp,
+}
 
 
 @njit
@@ -24,58 +48,179 @@ def _apply(func, x, out):
         out[i] = func(x[i])
 
 
-def _evaluate(func, x):
+def _evaluate(name, x):
     x = np.ascontiguousarray(x, dtype=np.float64)
     out = np.empty_like(x)
-    _apply(func, x, out)
+    _apply(getattr(elementary, name), x, out)
     return out
 
 
-def _ulps(got, want):
-    return np.abs(got - want) / np.spacing(np.maximum(np.abs(want), np.finfo(float).tiny))
+def _ulp_errors(name, x):
+    """|got − exact| in ulp of the exact value (2⁻¹⁰⁷⁴ for a subnormal one)."""
+    with np.errstate(over="ignore"):  # cosh overflows to inf where sech is 0
+        exact = EXACT[name](np.asarray(x, dtype=LD))
+    ulp = np.spacing(np.maximum(np.abs(exact.astype(np.float64)), TINY)).astype(LD)
+    return (np.abs(_evaluate(name, x).astype(LD) - exact) / ulp).astype(np.float64)
 
 
-def _log_uniform(rng, lo_exp, hi_exp, size):
-    return rng.choice([-1.0, 1.0], size) * 10.0 ** rng.uniform(lo_exp, hi_exp, size)
+def _bit_patterns(rng, size, largest):
+    """Doubles of either sign whose bit patterns are uniform up to ``largest``'s.
+
+    Every binade, the subnormal one included, gets the same share of the draws.
+    """
+    top = np.float64(largest).view(np.int64)
+    magnitude = rng.integers(0, top, size, endpoint=True).view(np.float64)
+    return magnitude * rng.choice([-1.0, 1.0], size)
 
 
-CASES = {
-    "tanh": (elementary.tanh, np.tanh, lambda rng: _log_uniform(rng, -300, 3, 100_000)),
-    "sech": (elementary.sech, lambda x: 1.0 / np.cosh(x),
-             lambda rng: rng.uniform(-700.0, 700.0, 100_000)),
-    "sin": (elementary.sin, np.sin,
-            lambda rng: np.concatenate([rng.uniform(-10, 10, 50_000),
-                                        rng.uniform(-1e6, 1e6, 50_000)])),
-    "expm1_negative": (elementary.expm1_negative, np.expm1,
-                       lambda rng: -np.abs(_log_uniform(rng, -300, 2.8, 100_000))),
-    "exp_negative": (elementary.exp_negative, np.exp,
-                     lambda rng: rng.uniform(-700.0, 0.0, 100_000)),
+def _tanh_arguments(rng):
+    return np.concatenate([_bit_patterns(rng, 300_000, BIGGEST), rng.uniform(-20, 20, 700_000)])
+
+
+def _sech_arguments(rng):
+    return np.concatenate([_bit_patterns(rng, 300_000, BIGGEST), rng.uniform(-10, 10, 500_000),
+                           rng.uniform(-750, 750, 200_000)])
+
+
+def _sin_arguments(rng):
+    return np.concatenate([_bit_patterns(rng, 300_000, SIN_MAX_ARG),
+                           rng.uniform(-np.pi, np.pi, 100_000), rng.uniform(-1e4, 1e4, 300_000),
+                           rng.uniform(-SIN_MAX_ARG, SIN_MAX_ARG, 300_000)])
+
+
+def _expm1_arguments(rng):
+    return -np.abs(np.concatenate([_bit_patterns(rng, 300_000, BIGGEST),
+                                   rng.uniform(-5, 0, 700_000)]))
+
+
+def _exp_arguments(rng):
+    return -np.abs(np.concatenate([_bit_patterns(rng, 300_000, BIGGEST),
+                                   rng.uniform(-750, 0, 700_000)]))
+
+
+ARGUMENTS = {
+    "tanh": _tanh_arguments,
+    "sech": _sech_arguments,
+    "sin": _sin_arguments,
+    "expm1_negative": _expm1_arguments,
+    "exp_negative": _exp_arguments,
 }
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
-def test_within_a_few_ulp_of_libm(name):
-    func, reference, draw = CASES[name]
-    x = draw(np.random.default_rng(12345))
-    ulps = _ulps(_evaluate(func, x), reference(x))
-    assert ulps.max() <= MAX_ULP, f"{name}: {ulps.max():.1f} ulp at x = {x[np.argmax(ulps)]!r}"
+@needs_extended
+@pytest.mark.parametrize("name", sorted(ULP_BOUNDS))
+def test_ulp_bound_is_the_measured_maximum(name):
+    x = ARGUMENTS[name](np.random.default_rng(12345))
+    errors = _ulp_errors(name, x)
+    worst = errors.max()
+    where = f"{name}: {worst:.3f} ulp at x = {x[np.argmax(errors)]!r}"
+    assert worst <= ULP_BOUNDS[name], where
+    assert math.ceil(worst) == ULP_BOUNDS[name], f"the bound is loose; {where}"
 
 
+@needs_extended
+def test_sin_next_to_every_multiple_of_half_pi():
+    """The double nearest k·π/2 and its two neighbours, for every k·π/2 ≤ 2²¹.
+
+    There r is tiniest, so an inexact reduction would show (the closest, 2⁻⁵⁹·⁵ from its
+    multiple, is next to 58·π/2). sin(−x) = −sin(x) bit for bit: its arithmetic is odd.
+    """
+    half_pi = 2 * np.arctan(LD(1))
+    nearest = (np.arange(1, SIN_MAX_ARG / (np.pi / 2) + 1, dtype=LD) * half_pi).astype(float)
+    x = np.concatenate([nearest - np.spacing(nearest), nearest, nearest + np.spacing(nearest)])
+    x = x[x <= SIN_MAX_ARG]
+    errors = _ulp_errors("sin", x)
+    worst = errors.argmax()
+    assert errors[worst] <= ULP_BOUNDS["sin"], f"{errors[worst]:.3f} ulp at x = {x[worst]!r}"
+    np.testing.assert_array_equal(_evaluate("sin", -x), -_evaluate("sin", x))
+
+
+def _assert_same(got, want):
+    """Equal values, the sign of zero included, NaN where NaN is expected."""
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+
+
+def test_tanh_edges():
+    x = np.array([0.0, -0.0, SMALLEST, -SMALLEST, TINY, 1e-300, 20.0, -20.0, BIGGEST, -BIGGEST,
+                  np.inf, -np.inf])
+    _assert_same(_evaluate("tanh", x),
+                 [0.0, -0.0, SMALLEST, -SMALLEST, TINY, 1e-300, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+
+
+def test_sin_edges():
+    x = np.array([0.0, -0.0, SMALLEST, -SMALLEST, TINY, -1e-300])
+    _assert_same(_evaluate("sin", x), x)
+    beyond = np.array([np.nextafter(SIN_MAX_ARG, np.inf), -np.nextafter(SIN_MAX_ARG, np.inf),
+                       1e7, 1e300, BIGGEST, np.inf, -np.inf])
+    assert np.isnan(_evaluate("sin", beyond)).all()
+    edge = np.array([SIN_MAX_ARG, -SIN_MAX_ARG])
+    np.testing.assert_array_equal(_evaluate("sin", edge), np.sin(edge))
+
+
+def test_sech_edges():
+    x = np.array([0.0, -0.0, SMALLEST, -1e-300, 746.0, -800.0, BIGGEST, np.inf, -np.inf])
+    _assert_same(_evaluate("sech", x), [1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    # 2e^{-|x|} = 1.14 and 0.69 times the smallest subnormal
+    np.testing.assert_array_equal(_evaluate("sech", np.array([745.0, -745.5])), SMALLEST)
+
+
+def test_exp_edges():
+    x = np.array([0.0, -0.0, -SMALLEST, -1e-300, -745.0, -745.2, -BIGGEST, -np.inf])
+    # e^-745 and e^-745.2 are 0.57 and 0.47 times the smallest subnormal
+    _assert_same(_evaluate("exp_negative", x), [1.0, 1.0, 1.0, 1.0, SMALLEST, 0.0, 0.0, 0.0])
+    x = np.array([0.0, -0.0, -SMALLEST, -TINY, -40.0, -800.0, -BIGGEST, -np.inf])
+    _assert_same(_evaluate("expm1_negative", x),
+                 [0.0, -0.0, -SMALLEST, -TINY, math.expm1(-40.0), -1.0, -1.0, -1.0])
+
+
+@needs_extended
+def test_past_the_normal_range():
+    """e^x and 2e^{-|x|} where they are subnormal (0 before the fix) are still within bound."""
+    x = np.array([-708.5, -709.0, -710.0, -720.0, -730.0, -740.0, -744.5])
+    for name, args in [("exp_negative", x), ("sech", -x), ("sech", x)]:
+        assert (_evaluate(name, args) > 0.0).all(), name
+        assert _ulp_errors(name, args).max() <= ULP_BOUNDS[name], name
+
+
+NANS = np.array([np.nan, -np.nan, np.uint64(0x7FF0000000000001).view(np.float64),
+                 np.uint64(0xFFF8000000000123).view(np.float64)])
+
+
+@pytest.mark.parametrize("name", sorted(ULP_BOUNDS))
+def test_nan_propagates(name):
+    assert np.isnan(_evaluate(name, NANS)).all()
+
+
+def _holds_anywhere(name, x):
+    got = _evaluate(name, np.array([x]))[0]
+    if math.isnan(x) or (name == "sin" and not abs(x) <= SIN_MAX_ARG):
+        assert math.isnan(got), f"{name}({x!r}) = {got!r}"
+    else:
+        error = _ulp_errors(name, np.array([x]))[0]
+        assert error <= ULP_BOUNDS[name], f"{name}({x!r}): {error:.3f} ulp"
+    return got
+
+
+@needs_extended
 @settings(max_examples=300, deadline=None)
-@given(st.floats(min_value=-50.0, max_value=50.0, allow_nan=False))
-def test_tanh_property(x):
-    got = _evaluate(elementary.tanh, np.array([x]))[0]
-    assert _ulps(np.array([got]), np.array([np.tanh(x)]))[0] <= MAX_ULP
-    assert -1.0 <= got <= 1.0
+@given(st.floats())
+def test_odd_and_even_functions_anywhere(x):
+    """Any double, NaN and ±inf included (hypothesis favours the edges of the range)."""
+    assert -1.0 <= _holds_anywhere("tanh", x) <= 1.0 or math.isnan(x)
+    _holds_anywhere("sech", x)
+    _holds_anywhere("sin", x)
 
 
-def test_edges():
-    tanh = _evaluate(elementary.tanh, np.array([0.0, -0.0, 20.0, -20.0, 1e300, np.inf, -np.inf]))
-    np.testing.assert_array_equal(tanh, [0.0, -0.0, 1.0, -1.0, 1.0, 1.0, -1.0])
-    assert np.signbit(tanh[1]) and not np.signbit(tanh[0])
-    sech = _evaluate(elementary.sech, np.array([0.0, 800.0, -800.0, np.inf]))  # e^-800: 0
-    np.testing.assert_array_equal(sech, [1.0, 0.0, 0.0, 0.0])
-    sin = _evaluate(elementary.sin, np.array([0.0, -0.0, 1e-300]))
-    np.testing.assert_array_equal(sin, [0.0, -0.0, 1e-300])
-    assert _evaluate(elementary.exp_negative, np.array([0.0]))[0] == 1.0
-    assert _evaluate(elementary.expm1_negative, np.array([0.0]))[0] == 0.0
+@needs_extended
+@settings(max_examples=300, deadline=None)
+@given(st.floats(max_value=0.0))
+def test_exponentials_anywhere_in_their_domain(x):
+    _holds_anywhere("expm1_negative", x)
+    _holds_anywhere("exp_negative", x)
+
+
+def test_docs_state_the_bounds():
+    text = DOCS.read_text(encoding="utf-8")
+    for name, bound in ULP_BOUNDS.items():
+        assert f"`{name}` ≤ {bound} ulp" in text, f"{DOCS.name} does not say `{name}` ≤ {bound} ulp"
