@@ -20,7 +20,7 @@ Methods (classic Cody–Waite range reduction, polynomials on the reduced range)
   fdlibm's degree-5 Remez polynomial in r² for c (error < 2⁻⁵⁹; it replaced a Taylor series
   to r¹³ that cost 30 % more), 2^k built from its bits (no table: a data-dependent load
   would stop LLVM from vectorizing the loops around it); expm1(x) = 2^k·expm1(r) + (2^k − 1),
-  −1 below x = −708 (already −1 in double from x = −37.5 on). exp builds 2^(k+64) instead,
+  −1 below x = −708 (it rounds to −1 from x ≈ −37.4 on). exp builds 2^(k+64) instead,
   always a normal number, and multiplies by 2⁻⁶⁴ last, so that results below 2⁻¹⁰²² come
   out subnormal (correctly, but for one double rounding) and below x ≈ −745.13 round to 0;
   for a normal result the two power-of-two scalings are exact and change no bit.
@@ -31,8 +31,8 @@ Methods (classic Cody–Waite range reduction, polynomials on the reduced range)
   then the sine or cosine series of r by k mod 4. For |x| ≤ :data:`SIN_MAX_ARG` = 2²¹
   (|k| < 2²¹), k times the first and second part is exact, and so is x − k·(first part):
   r = x − k·π/2 but for a relative rounding of 2⁻⁵³ and an absolute error under 2⁻⁹⁹,
-  which costs at most 1 ulp even at the double nearest a multiple of π/2 (the test scans
-  all of them). A live run stays far inside (a state past ‖x‖ = 10⁶ has diverged; the
+  which leaves sin within 1.1 ulp even at the doubles nearest the multiples of π/2 (the
+  test scans all of them). A live run stays far inside (a state past ‖x‖ = 10⁶ has diverged; the
   reference's sin(ω t) has ω t < 10⁴). Past 2²¹, and for ±inf, sin returns NaN rather
   than a wrongly reduced value.
 """
