@@ -173,8 +173,7 @@ def jacobian_kernel(x, theta, layout_arrays, shortcut, out):
     out[:, :] = 0.0
     if n_blocks == 0:
         return
-    n_acts = act_offset[act_offset.shape[0] - 1]
-    layer_inputs = np.zeros(n_acts)
+    layer_inputs = np.zeros(act_offset[act_offset.shape[0] - 1])
     block_out = np.zeros(n)
     phi = np.zeros(n)
     forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, phi)
