@@ -84,7 +84,7 @@ def _drift_chunk(A, j, k0, width, y, f, first, lanes):
 def _plant_drift(A, x, y, f, n, lanes):
     """f = A y(x) for every lane: the plant's drift (eq: xDot) with the regressor y(x) of
     :mod:`~resnet_mc.kernels.plant` kept in ``y``. ``n`` and ``lanes`` are compile-time
-    constants."""
+    constants; inlined into the kernel, its one caller."""
     for i in range(n * lanes):
         xj = x[i]
         y[i] = xj

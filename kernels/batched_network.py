@@ -44,7 +44,8 @@ def work_arrays(n_layer_inputs, n, signal_rows, lanes):
     ``layer_inputs`` (``n_layer_inputs`` = ``act_offset[M]`` rows) holds every matrix's
     input φ_{p,j}; ``matrix_output`` the product Vᵀφ of the current matrix;
     ``grad_block_out`` the gradient of eᵀΦ with respect to the current block's output;
-    ``backprop_in`` and ``backprop_out`` are packed as the module docstring says.
+    ``backprop_in`` and ``backprop_out`` are packed as the module docstring says. Inlined
+    into the kernel, like :func:`forward_pass`.
     """
     return (zeros_aligned(n_layer_inputs * lanes), zeros_aligned(signal_rows * lanes),
             zeros_aligned(n * lanes), zeros_aligned((2 * signal_rows + 1) * lanes),
@@ -111,7 +112,8 @@ def forward_pass(theta, x, phi, work, layout_arrays, shortcut, n, w, lanes):
     Block p: φ_{p,0} = η_p, φ_{p,j+1} = tanh(V_{p,j}ᵀ φ_{p,j}) (eq:varphi_pj), output
     Φ_p = V_{p,k}ᵀ φ_{p,k}; η_{p+1} = η_p + Φ_p (ResNet, eq:eta_p_recursion) or Φ_p
     (no shortcut); Φ = 0 without blocks. ``n``, ``w`` and ``lanes`` are compile-time
-    constants.
+    constants. Inlined into its one caller, the kernel: as a jit function of its own it
+    would add a round of optimizing and compiling its callees' code to a cold compile.
     """
     _, _, offset, block_start, act_offset = layout_arrays
     layer_inputs, matrix_output, _, _, _ = work
