@@ -118,7 +118,17 @@ class ArchitectureStatus:
 
 
 def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
-    """Runs done / diverged / missing per grid point and architecture of ``study``."""
+    """Runs done / diverged / missing per grid point and architecture of ``study``.
+
+    Counts the finished batches only (a batch being written is a hidden temporary file), so
+    it may be called while ``mc run`` writes.
+
+    Raises
+    ------
+    storage.StorageError
+        A damaged batch file (:class:`storage.DamagedBatches`) or manifest, or one of
+        another schema version; the message names the file.
+    """
     columns = [*study.grid_columns, "architecture", "status"]
     table = storage.read_runs(results, columns)
     cells = list(zip(*(table.column(c).to_pylist() for c in columns[:-1]), strict=True))
