@@ -301,15 +301,15 @@ def test_mixed_batch_matches_naive():
 # ---------------------------------------------------------------------------------------
 # per-run vs batched, batch shapes, determinism
 # ---------------------------------------------------------------------------------------
+#: One network of each kind, (kind, n, layout keywords), for the batched-vs-per-run tests.
+BATCHED_CASES = [("resnet", 4, dict(blocks=2, hidden_layers=1, width=5)),
+                 ("fully-connected", 3, dict(blocks=3, hidden_layers=2, width=3)),
+                 ("shallow", 5, dict(width=7)),
+                 ("none", 3, {})]
+
+
 @pytest.mark.parametrize("B", [1, 3, 67])
-@pytest.mark.parametrize(
-    "net_case",
-    [("resnet", 4, dict(blocks=2, hidden_layers=1, width=5)),
-     ("fully-connected", 3, dict(blocks=3, hidden_layers=2, width=3)),
-     ("shallow", 5, dict(width=7)),
-     ("none", 3, {})],
-    ids=["resnet", "fully-connected", "shallow", "none"],
-)
+@pytest.mark.parametrize("net_case", BATCHED_CASES, ids=[c[0] for c in BATCHED_CASES])
 def test_batched_equals_per_run(net_case, B):
     kind, n, kw = net_case
     layout, _ = nets(kind, n, kw)
@@ -329,14 +329,7 @@ def test_batched_equals_per_run(net_case, B):
 
 @pytest.mark.parametrize("gradient_layout", list(GRADIENT_LAYOUTS))
 @pytest.mark.parametrize("adaptation", list(ADAPTATION_LAWS))
-@pytest.mark.parametrize(
-    "net_case",
-    [("resnet", 4, dict(blocks=2, hidden_layers=1, width=5)),
-     ("fully-connected", 3, dict(blocks=3, hidden_layers=2, width=3)),
-     ("shallow", 5, dict(width=7)),
-     ("none", 3, {})],
-    ids=["resnet", "fully-connected", "shallow", "none"],
-)
+@pytest.mark.parametrize("net_case", BATCHED_CASES, ids=[c[0] for c in BATCHED_CASES])
 def test_batched_equals_per_run_for_every_law_and_layout(net_case, adaptation, gradient_layout):
     kind, n, kw = net_case
     layout, _ = nets(kind, n, kw)
