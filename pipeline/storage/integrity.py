@@ -1,15 +1,16 @@
 """Integrity of a study's batch files: each readable, of this schema and study, no run twice.
 
 :func:`inspect_batches` reads every batch file once (its footer, the run columns and the
-columns a caller asks for) and returns an :class:`Inspection`: the tables it read and one
-:class:`Damage` per file that cannot be used as it is. A file is damaged when it is not
-readable Parquet (empty, truncated); when its schema is not exactly :data:`SCHEMA` with the
-three ``resnet_mc`` metadata keys, or of another :data:`SCHEMA_VERSION`; when its rows
-belong to a grid point the manifest does not record or to another architecture's folder;
-or when it holds a run (:data:`RUN_COLUMNS`) that another file holds too. Of such files, one
-whose rows are all found, identical, in another is a *copy* (of two identical files, the
-later by name); the others are in *conflict*. :meth:`Inspection.intact` raises one error
-that lists them and the way out, ``mc run --repair`` (:mod:`.quarantine`).
+columns a caller asks for; all columns of the rare files that share a run) and returns an
+:class:`Inspection`: the tables it read and one :class:`Damage` per file that cannot be
+used as it is. A file is damaged when it is not readable Parquet (empty, truncated); when
+its schema is not exactly :data:`SCHEMA` with the three ``resnet_mc`` metadata keys, or of
+another :data:`SCHEMA_VERSION`; when its rows belong to a grid point the manifest does not
+record or to another architecture's folder; or when it holds a run (:data:`RUN_COLUMNS`)
+that another file holds too. Of such files, one whose rows are all found, identical, in
+another is a *copy* (of two identical files, the later by name); the others are in
+*conflict*. :meth:`Inspection.intact` raises one error that lists them and the way out,
+``mc run --repair`` (:mod:`.quarantine`).
 """
 
 from __future__ import annotations
@@ -141,10 +142,11 @@ def describe(results: ResultsDir, damage: Sequence[Damage]) -> str:
 def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
                   points: Collection[str] | None) -> tuple[pa.Table | None, Damage | None]:
     """``columns`` of one batch file, or why it is damaged (its own damage, not duplicates)."""
-    size = path.stat().st_size
-    if size == 0:
-        return None, Damage(path, "unreadable", "empty (0 bytes)")
+    size = 0
     try:
+        size = path.stat().st_size
+        if size == 0:
+            return None, Damage(path, "unreadable", "empty (0 bytes)")
         with pq.ParquetFile(path) as file:
             problem = _schema_problem(file.schema_arrow)
             if problem is not None:
