@@ -76,7 +76,7 @@ class Study:
         return (
             self.sweep.n_points
             * len(self.architectures)
-            * len(self.plant.plant_seeds())
+            * self.plant.n_draws
             * len(self.monte_carlo.seed_range())
         )
 

@@ -6,7 +6,7 @@ a range of seeds and one or more architectures. :func:`load_study` turns it into
 :class:`~resnet_mc.pipeline.study.errors.StudyError`, whose message names the file, the key
 and what is allowed. Every key is checked: an unknown key is an error, never ignored. A
 swept study is validated at each of its grid points, with the rules of a study without a
-sweep.
+sweep. Sizes are bounded (:mod:`~resnet_mc.pipeline.study.limits`).
 """
 
 from __future__ import annotations
@@ -21,9 +21,16 @@ from typing import Any
 
 import numpy as np
 
-from resnet_mc.kernels import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS
+from resnet_mc.kernels import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS, network_layout
 from resnet_mc.pipeline.randomness import Plant
 from resnet_mc.pipeline.study.errors import StudyError, _describe
+from resnet_mc.pipeline.study.limits import (
+    MAX_GRID_POINTS,
+    MAX_N,
+    MAX_RUNS,
+    MAX_STEPS,
+    MAX_WEIGHTS,
+)
 from resnet_mc.pipeline.study.model import Study
 from resnet_mc.pipeline.study.settings import (
     _ARCH_KEYS,
@@ -63,12 +70,17 @@ def load_study(path: str | Path) -> Study:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise StudyError(file, "", "no such study file") from None
+    except IsADirectoryError:
+        raise StudyError(file, "", "is a folder; expected a study file (TOML)") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise StudyError(file, "", f"cannot read the study file ({exc})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(file, "", f"not valid TOML: {exc}") from None
+    except ValueError:  # tomllib's int() of more than 4300 digits, its only other error
+        raise StudyError(file, "", "not valid TOML: an integer of more than 4300 digits") \
+            from None
     return parse_study(data, file=file, text=text, base=Path(path).parent)
 
 
@@ -85,6 +97,11 @@ def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
     axes, plant_seeds = _sweep(top)
     plant = _plant(top.table("plant", _TABLE_KEYS["plant"]), base, plant_seeds)
     sweep = Sweep(tuple((key, tuple(values)) for key, values in axes))
+    if sweep.n_points > MAX_GRID_POINTS:
+        sizes = " x ".join(str(len(values)) for _, values in axes)
+        raise StudyError(file, "sweep", f"has {sweep.n_points} grid points ({sizes}); at most "
+                                        f"{MAX_GRID_POINTS} per study: sweep fewer values, or "
+                                        "split it into several studies")
     first: Study | None = None
     for values in sweep.combinations():
         try:
@@ -94,8 +111,22 @@ def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
             raise _at_point(exc, values, sweep) from None
         if first is None:
             first = point
+            _not_too_many_runs(point, sweep.n_points)
     assert first is not None
     return replace(first, sweep=sweep)
+
+
+def _not_too_many_runs(point: Study, n_points: int) -> None:
+    """Refuse a study of more than :data:`MAX_RUNS` runs (before its other grid points)."""
+    runs = n_points * point.n_runs
+    if runs > MAX_RUNS:
+        raise StudyError(point.path, "", f"the study has {runs} runs ({n_points} grid point(s) "
+                                         f"x {len(point.architectures)} architecture(s) x "
+                                         f"{point.plant.n_draws} plant draw(s) x "
+                                         f"{len(point.monte_carlo.seed_range())} seeds of "
+                                         f"monte_carlo.seeds); at most {MAX_RUNS} runs per "
+                                         "study: run fewer seeds or plants, or split it into "
+                                         "several studies")
 
 
 def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: str,
@@ -131,20 +162,24 @@ def _plant(table: _Table, base: Path,
             table.fail("file", "sweep.plant_seed draws the plants, a plant file is one given "
                                "plant: remove one of the two")
         seeds, seed_list = swept
-        return PlantSpec(n=table.integer("n"), seeds=seeds, seed_list=seed_list)
+        return PlantSpec(n=_n(table), seeds=seeds, seed_list=seed_list)
     if table.has("seed") == table.has("file"):
         table.fail("", "give exactly one of seed (a plant seed or [first, last_exclusive]) "
                        'or file (e.g. file = "data/authors-plant.json")')
     if table.has("seed"):
         seeds = table.seed_range("seed", count_means_range=False, example="0")
-        return PlantSpec(n=table.integer("n"), seeds=seeds)
+        return PlantSpec(n=_n(table), seeds=seeds)
     file = table.string("file", example='"data/authors-plant.json"')
     plant, digest = _read_plant_file(table, base / file)
-    n = table.integer("n", plant.n)
+    n = _n(table, plant.n)
     if n != plant.n:
         table.fail("n", f"plant.n = {n} does not fit {file}, whose plant has n = {plant.n} "
                         f"(A is {plant.n}x{6 * plant.n}); remove plant.n or set it to {plant.n}")
     return PlantSpec(n=n, file=file, data=plant, sha256=digest)
+
+
+def _n(table: _Table, default: Any = _REQUIRED) -> int:
+    return table.integer("n", default, maximum=MAX_N, why=" (the plant's A is n x 6n)")
 
 
 def _read_plant_file(table: _Table, path: Path) -> tuple[Plant, str]:
@@ -153,26 +188,42 @@ def _read_plant_file(table: _Table, path: Path) -> tuple[Plant, str]:
         raw = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         table.fail("file", f"no such plant file: {path}")
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, RecursionError) as exc:
         table.fail("file", f"cannot read {path} as JSON ({exc})")
     if not isinstance(raw, dict) or not {"A", "omega", "xinit"} <= raw.keys():
         table.fail("file", f"{path} must be a JSON object with keys A (n x 6n), omega (n) and "
                            "xinit (n)")
     try:
+        if not all(_numbers_only(raw[key]) for key in ("A", "omega", "xinit")):
+            raise TypeError  # numpy would read true as 1.0 and "0.5" as 0.5
         A = np.array(raw["A"], dtype=np.float64)
         omega = np.array(raw["omega"], dtype=np.float64).reshape(-1)
         x0 = np.array(raw["xinit"], dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         table.fail("file", f"{path}: A, omega and xinit must hold numbers only")
     n = x0.shape[0]
     if n < 1 or A.shape != (n, 6 * n) or omega.shape != (n,):
         table.fail("file", f"{path}: shapes do not fit: A {A.shape}, omega {omega.shape}, "
                            f"xinit {x0.shape}; need A (n, 6n), omega (n,), xinit (n,)")
+    if n > MAX_N:
+        table.fail("file", f"{path}: n = {n} (the length of xinit) is more than {MAX_N}")
     if not (np.isfinite(A).all() and np.isfinite(omega).all() and np.isfinite(x0).all()):
         table.fail("file", f"{path}: A, omega and xinit must be finite numbers")
     digest = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes()
                                      for a in (A, x0, omega))).hexdigest()
     return Plant(A=A, x0=x0, omega=omega), digest
+
+
+def _numbers_only(value: Any) -> bool:
+    """Whether ``value`` is a number or nested lists of numbers only (no booleans)."""
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, list):
+            stack.extend(item)
+        elif isinstance(item, bool) or not isinstance(item, int | float):
+            return False
+    return True
 
 
 def _simulation(table: _Table) -> Simulation:
@@ -181,6 +232,9 @@ def _simulation(table: _Table) -> Simulation:
     if dt > t_final:
         table.fail("dt", f"must not exceed simulation.t_final = {t_final!r}; got {dt!r}")
     steps = t_final / dt
+    if steps > MAX_STEPS:
+        table.fail("dt", f"t_final / dt = {t_final!r} / {dt!r} = {steps:.4g} steps; at most "
+                         f"{MAX_STEPS} steps per run: use a larger dt or a shorter t_final")
     if abs(steps - round(steps)) > 1e-9 * steps:
         table.fail("dt", f"t_final / dt must be a whole number of steps; "
                          f"{t_final!r} / {dt!r} = {steps!r}")
@@ -246,11 +300,21 @@ def _architecture(table: _Table, controller: Controller, n: int) -> Architecture
             if table.has(key):
                 table.fail(key, 'kind = "none" has no network; remove this key')
         return Architecture(name, kind, None, None, None, controller)
-    blocks = table.integer("blocks", 1)
-    hidden_layers = table.integer("hidden_layers", 1)
-    width = table.integer("width", n)
+    why = " (at most that many weights per network)"
+    blocks = table.integer("blocks", 1, maximum=MAX_WEIGHTS, why=why)
+    hidden_layers = table.integer("hidden_layers", 1, maximum=MAX_WEIGHTS, why=why)
+    width = table.integer("width", n, maximum=MAX_WEIGHTS, why=why)
     if kind == "shallow" and (blocks != 1 or hidden_layers != 1):
         key = "blocks" if blocks != 1 else "hidden_layers"
         table.fail(key, 'kind = "shallow" has one block of one hidden layer; set only width '
                         '(the hidden neurons), or use kind = "fully-connected" for a deeper net')
+    # Every matrix has a weight or more: past MAX_WEIGHTS matrices, no layout is built.
+    weights = (network_layout(kind, n, blocks=blocks, hidden_layers=hidden_layers,
+                              width=width).n_weights
+               if blocks * (hidden_layers + 1) <= MAX_WEIGHTS else None)
+    if weights is None or weights > MAX_WEIGHTS:
+        count = f"more than {MAX_WEIGHTS}" if weights is None else str(weights)
+        table.fail("", f"the network has {count} weights (blocks = {blocks}, hidden_layers = "
+                       f"{hidden_layers}, width = {width}, n = {n}); at most {MAX_WEIGHTS} "
+                       "weights per network")
     return Architecture(name, kind, blocks, hidden_layers, width, controller)

@@ -68,6 +68,13 @@ class PlantSpec:
             return list(self.seed_list)
         return [None] if self.seeds is None else list(range(*self.seeds))
 
+    @property
+    def n_draws(self) -> int:
+        """Number of plants (``len(plant_seeds())``, without listing a range's seeds)."""
+        if self.seed_list is not None:
+            return len(self.seed_list)
+        return 1 if self.seeds is None else self.seeds[1] - self.seeds[0]
+
     def plant(self, plant_seed: int | None) -> Plant:
         """The plant of ``plant_seed`` (the file's plant for ``None``)."""
         if plant_seed is None:

@@ -19,6 +19,7 @@ from itertools import product
 from typing import Any
 
 from resnet_mc.pipeline.study.errors import StudyError, _describe, _toml
+from resnet_mc.pipeline.study.limits import MAX_SEED
 from resnet_mc.pipeline.study.settings import _TABLE_KEYS, Controller
 from resnet_mc.pipeline.study.toml_table import _Table
 
@@ -158,8 +159,7 @@ def _sweep(top: _Table) -> tuple[list[tuple[str, list[Any]]],
             raise StudyError(file, where, f"is an empty list, which sweeps nothing; give one or "
                                           f"more values (e.g. {key} = [{example}]) or remove "
                                           "the key")
-        values = [float(v) if isinstance(v, int | float) and not isinstance(v, bool)
-                  and key not in _STRING_KEYS else v for v in value]
+        values = [_as_float(v) if key not in _STRING_KEYS else v for v in value]
         for index, item in enumerate(values):
             for earlier in range(index):
                 if type(values[earlier]) is type(item) and values[earlier] == item:
@@ -182,8 +182,10 @@ def _swept_plant_seeds(value: Any, where: str, file: str
                "{first = 0, last_exclusive = 10}")
     if isinstance(value, dict):
         table = _Table(value, where, file, ("first", "last_exclusive"))
-        first = table.integer("first", minimum=0, example="0")
-        last = table.integer("last_exclusive", minimum=1, example="10")
+        why = " (2**63 - 1: seeds are stored as int64)"
+        first = table.integer("first", minimum=0, maximum=MAX_SEED, why=why, example="0")
+        last = table.integer("last_exclusive", minimum=1, maximum=MAX_SEED, why=why,
+                             example="10")
         if first >= last:
             table.fail("", f"is an empty range: first = {first} must be < last_exclusive = "
                            f"{last}")
@@ -197,6 +199,10 @@ def _swept_plant_seeds(value: Any, where: str, file: str
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise StudyError(file, f"{where}[{index}]", f"must be a plant seed (an integer >= 0);"
                                                          f" got {_describe(seed)}")
+        if seed > MAX_SEED:
+            raise StudyError(file, f"{where}[{index}]", f"must be a plant seed of at most "
+                                                         f"{MAX_SEED} (2**63 - 1: seeds are "
+                                                         f"stored as int64); got {seed}")
         if seed in seen:
             raise StudyError(file, f"{where}[{index}]", f"{seed} is listed twice (also "
                                                          f"{where}[{seen[seed]}]); give each "
@@ -206,6 +212,19 @@ def _swept_plant_seeds(value: Any, where: str, file: str
     if seeds == tuple(range(seeds[0], seeds[-1] + 1)):
         return (seeds[0], seeds[-1] + 1), None
     return None, seeds
+
+
+def _as_float(value: Any) -> Any:
+    """A swept number as a float (``2`` and ``2.0`` are one value); anything else as it is.
+
+    An integer beyond any float stays an integer, for validation to refuse by name.
+    """
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        try:
+            return float(value)
+        except OverflowError:
+            return value
+    return value
 
 
 def _no_swept_overrides(top: _Table, swept: list[str]) -> None:

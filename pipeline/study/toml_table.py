@@ -4,7 +4,8 @@
 ignored, and a close match is suggested) and reads each value as a number, an integer, a
 string, a name, a seed range or a sub-table, raising
 :class:`~resnet_mc.pipeline.study.errors.StudyError` with the dotted key and what is
-allowed. ``_REQUIRED`` is the default of a key that must be given.
+allowed. A boolean is never a number (in Python ``True`` is an ``int``), and a number is
+finite. ``_REQUIRED`` is the default of a key that must be given.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import math
 import re
 from typing import Any, NoReturn
 
-from resnet_mc.pipeline.study.errors import StudyError, _describe
+from resnet_mc.pipeline.study.errors import StudyError, _describe, _toml
+from resnet_mc.pipeline.study.limits import MAX_SEED
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _NAME_RULE = "letters, digits and _ . + - (not starting with a punctuation mark)"
@@ -57,7 +59,11 @@ class _Table:
         value = self._get(name, default, "a number", example)
         if isinstance(value, bool) or not isinstance(value, int | float):
             self.fail(name, f"must be a number; got {_describe(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond any float
+            self.fail(name, f"must be a finite number; got an integer of {len(str(value))} "
+                            "digits")
         if not math.isfinite(value):
             self.fail(name, f"must be a finite number; got {value}")
         if positive and value <= 0:
@@ -67,12 +73,16 @@ class _Table:
         return value
 
     def integer(self, name: str, default: Any = _REQUIRED, *, minimum: int = 1,
-                example: str = "10") -> int:
+                maximum: int | None = None, why: str = "", example: str = "10") -> int:
+        """An integer in ``[minimum, maximum]``; ``why`` (e.g. ``" (the plant's A is n x
+        6n)"``) follows the maximum in the message."""
         value = self._get(name, default, f"an integer >= {minimum}", example)
         if isinstance(value, bool) or not isinstance(value, int):
             self.fail(name, f"must be an integer >= {minimum}; got {_describe(value)}")
         if value < minimum:
             self.fail(name, f"must be an integer >= {minimum}; got {value}")
+        if maximum is not None and value > maximum:
+            self.fail(name, f"must be an integer <= {maximum}{why}; got {value}")
         return value
 
     def string(self, name: str, default: Any = _REQUIRED, *,
@@ -96,18 +106,24 @@ class _Table:
         value = self._get(name, _REQUIRED, "an integer or [first, last_exclusive]", example)
         single = "a count of seeds N (runs 0..N-1)" if count_means_range else "a seed"
         allowed = f"{single} or [first, last_exclusive] with 0 <= first < last"
+        seeds: tuple[int, int] | None = None
         if isinstance(value, int) and not isinstance(value, bool):
             if count_means_range and value >= 1:
-                return (0, value)
+                seeds = (0, value)
             if not count_means_range and value >= 0:
-                return (value, value + 1)
+                seeds = (value, value + 1)
         elif (
             isinstance(value, list) and len(value) == 2
             and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
             and 0 <= value[0] < value[1]
         ):
-            return (value[0], value[1])
-        self.fail(name, f"must be {allowed}; got {_describe(value)}")
+            seeds = (value[0], value[1])
+        if seeds is None:
+            self.fail(name, f"must be {allowed}; got {_describe(value)}")
+        if (value[1] if isinstance(value, list) else value) > MAX_SEED:
+            self.fail(name, f"must be {allowed}, each at most {MAX_SEED} (2**63 - 1: seeds are "
+                            f"stored as int64); got {_toml(value)}")
+        return seeds
 
     def table(self, name: str, allowed: tuple[str, ...], *, required: bool = True) -> _Table:
         if name not in self.data:
