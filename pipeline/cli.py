@@ -67,6 +67,19 @@ def _parse_seeds(text: str) -> tuple[int, int]:
         _fail(f"--seeds {text!r}: expected A:B (seeds A to B-1), e.g. --seeds 0:100")
 
 
+def _results_folder(results: Path, study: Study) -> ResultsDir:
+    """The study's folder under ``--results``; refused where a file stands in its path."""
+    folder = ResultsDir.of(results, study.name)
+    for path in (folder.root, *folder.root.parents):
+        if path.exists():
+            if not path.is_dir():
+                where = "" if path == results else f" {path}"
+                _fail(f"--results {results}:{where} is a file; expected a folder (made if "
+                      "missing)")
+            break
+    return folder
+
+
 def _worker_lost(exc: BaseException) -> NoReturn:
     err.print(f"[bold red]error:[/] a worker process was lost under a batch "
               f"({type(exc).__name__}: {escape(str(exc))}). Every batch written before is "
@@ -85,7 +98,8 @@ def _interrupt_on_sigterm() -> None:
 @app.command()
 def run(
     study_file: StudyArg,
-    jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, show_default="all cores",
+    jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, max=4096,
+                                             show_default="all cores",
                                              help="Worker processes.")] = None,
     seeds: Annotated[str | None, typer.Option("--seeds", metavar="A:B",
                                               help="Run only seeds A..B-1 of the study.")] = None,
@@ -128,7 +142,7 @@ def run(
             _fail(f"--arch {name!r}: {study_file} has no such architecture; "
                   f"it has {', '.join(names)}")
     selected = list(dict.fromkeys(arch)) if arch else names
-    folder = ResultsDir.of(results, study.name)
+    folder = _results_folder(results, study)
     _interrupt_on_sigterm()
     reporter = None if quiet else progress.RichReporter(study.name, err)
     try:
@@ -177,7 +191,7 @@ def run(
 def status(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
     """Runs done / diverged / missing per grid point (of a sweep) and architecture."""
     study = _load(study_file)
-    folder = ResultsDir.of(results, study.name)
+    folder = _results_folder(results, study)
     writer = storage.running_writer(folder)
     try:
         storage.check_study(folder, study, batches=False)  # study_status reads them, checked
@@ -272,12 +286,18 @@ def trace(
     if seed not in seeds:
         _fail(f"--seed {seed}: {study_file} has Monte Carlo seeds {seeds.start} to "
               f"{seeds.stop - 1}")
-    if weights != "all" and not (weights.isdigit()):
+    if weights != "all" and not weights.isdecimal():
         _fail(f"--weights {weights!r}: expected a count of weights (e.g. 10) or all")
     if study.grid_columns:
         _fail(f"{study_file} sweeps {', '.join(study.grid_columns)}: mc trace does not "
               "re-simulate one grid point of a sweep yet; write that point as a study "
               "without [sweep] and trace it")
+    steps = study.simulation.n_steps
+    if record_every > steps:
+        _fail(f"--every {record_every}: {study_file} runs {steps} steps; expected 1 to {steps}")
+    if output is not None and output.is_dir():
+        _fail(f"--output {output}: is a folder; expected a file, e.g. -o trace.parquet")
+    _results_folder(results, study)
     try:
         plant = tracing.check_plant_seed(study, plant_seed)
     except tracing.TraceError as exc:
