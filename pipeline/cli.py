@@ -228,6 +228,7 @@ def report(
     runs of a study; for a swept study, the sensitivity report (per grid point and plant
     draw)."""
     study = _load(study_file)
+    _results_folder(results, study)
     try:
         with err.status("report", spinner="dots") as spinner:
             made = reporting.build_report(

@@ -198,6 +198,8 @@ OPTION_CASES: dict[str, tuple[tuple[str, ...], str, str]] = {
                                    "is a file; expected a folder"),
     "status --results a file": (("status", "--results", "{file}"), "--results",
                                 "is a file; expected a folder"),
+    "report --results a file": (("report", "--results", "{file}"), "--results",
+                                "is a file; expected a folder"),
     "trace --seed outside": (("trace", "--arch", "none", "--seed", "6"), "--seed 6",
                              "has Monte Carlo seeds 0 to 5"),
     "trace --seed -1": (("trace", "--arch", "none", "--seed", "-1"), "'--seed'",
