@@ -342,7 +342,11 @@ def _stored_cost(study: Study, results: Path, arch: str, plant: int | None,
         _fail(str(exc))
     if manifest is None or manifest.get("hash") != study.hash:
         return None
-    rows = storage.read_runs(folder, ["architecture", "plant_seed", "seed", "cost"]).to_pylist()
+    try:
+        rows = storage.read_runs(folder, ["architecture", "plant_seed", "seed",
+                                          "cost"]).to_pylist()
+    except storage.StorageError as exc:
+        _fail(str(exc))
     for row in rows:
         if (row["architecture"], row["plant_seed"], row["seed"]) == (arch, plant, seed):
             return float(row["cost"])

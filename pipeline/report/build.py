@@ -53,6 +53,7 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
         storage.check_study(results, study)
     except storage.StudyChanged as exc:
         raise ReportError(str(exc)) from None
+    writer = storage.running_writer(results)
     frame = read_frame(results)
     if frame.empty:
         raise ReportError(f"no runs of {study.name} are stored in {results.runs}; run them "
@@ -67,6 +68,9 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
             made = build_sweep_report(study, frame, staging, say)
         else:
             made = build_table1_report(study, frame, staging, results_root, weights_from, say)
+        if writer is not None:
+            made.notes.append(f"{study.name} is still running (mc run, {writer}); this report "
+                              "is of the batches finished so far")
         say("writing index.html")
         made.files.append(write_page(made))
     return made.moved_to(folder)

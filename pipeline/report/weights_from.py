@@ -106,7 +106,12 @@ def rerun_best_weights(study: Study, results_root: Path, frame: pd.DataFrame,
     elif (other.plant.n, other_arch.layout_args()) != (study.plant.n, arch.layout_args()):
         problem = (f"{other.name}'s {other_arch.name} is not the same network as "
                    f"{study.name}'s {arch.name}")
-    other_frame = read_frame(other_results) if problem is None else None
+    other_frame = None
+    if problem is None:
+        try:
+            other_frame = read_frame(other_results)
+        except storage.StorageError as exc:  # a damaged folder of the other study
+            problem = str(exc).rstrip(".")
     if problem is None and other_frame is not None:
         other_rows = table1(other, other_frame)
         candidates = [r for r in other_rows if r.architecture == other_arch.name

@@ -135,6 +135,18 @@ def test_a_damaged_batch_file_is_refused_and_nothing_changes(copy, damage, comma
     assert _snapshot(results) == before
 
 
+@pytest.mark.parametrize("damage", ["truncated", "copied"])
+def test_trace_of_a_damaged_folder_is_refused(copy, damage, tmp_path):
+    study, results, _ = copy
+    how, what, _ = DAMAGE[damage]
+    [path] = how(results)
+    done = run_mc("trace", study, "--arch", "resnet", "--seed", "0", "--results", results,
+                  "-o", tmp_path / "t.parquet")
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert f"{path}: {what}" in " ".join(done.stderr.split())
+    assert not (tmp_path / "t.parquet").exists()
+
+
 @pytest.mark.parametrize("damage", REPAIRED)
 def test_repair_quarantines_the_damaged_files_and_runs_exactly_their_seeds(copy, damage):
     study, results, reference = copy
@@ -255,6 +267,10 @@ def test_a_second_writer_is_refused_and_status_says_it_runs(tmp_path):
         status = run_mc("status", study, "--results", results)
         assert status.returncode == 0, status.stderr
         assert f"slow is still running: mc run (pid {first.pid})" in status.stdout
+        report = run_mc("report", study, "--results", results)
+        assert report.returncode == 0, report.stderr
+        assert f"slow is still running (mc run, pid {first.pid}); this report is of the " \
+            "batches finished so far" in " ".join(report.stderr.split())
         assert first.poll() is None, "the run ended before the checks; give it more seeds"
     finally:
         first.send_signal(signal.SIGINT)
