@@ -224,9 +224,10 @@ def report(
              "as the paper does, from the reference data, e.g. paper-table1 for paper-emod)."
     )] = None,
 ) -> None:
-    """Table I, distributions, figures, index.md and its page index.html from the stored
-    runs of a study; for a swept study, the sensitivity report (per grid point and plant
-    draw)."""
+    """Table I, figures, index.md and index.html from a study's stored runs.
+
+    For a swept study, the sensitivity report (per grid point and plant draw).
+    """
     study = _load(study_file)
     _results_folder(results, study)
     try:
