@@ -155,3 +155,18 @@ def plants(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess[st
     results = folder / "results"
     run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
     return study, results, run_ok("report", study, "--results", results)
+
+
+def check_figures(folder: Path, stems) -> None:
+    """Each figure ``stem`` is a non-blank PNG of the house size and a PDF beside it."""
+    import numpy as np
+    from PIL import Image
+
+    from resnet_mc.pipeline.report import figures
+
+    for stem in stems:
+        png, pdf = folder / f"{stem}.png", folder / f"{stem}.pdf"
+        with Image.open(png) as image:
+            assert image.format == "PNG" and image.size == figures.pixel_size(), stem
+            assert len(np.unique(np.asarray(image.convert("L")))) > 10, f"{stem} looks blank"
+        assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 5000, stem

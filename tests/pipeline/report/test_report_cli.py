@@ -13,14 +13,13 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from PIL import Image
 
 from resnet_mc.pipeline import trace
-from resnet_mc.pipeline.report import SUMMARY_METRICS, figures
+from resnet_mc.pipeline.report import SUMMARY_METRICS
 from resnet_mc.pipeline.storage import ResultsDir, read_runs
 from resnet_mc.pipeline.study import load_study
 
-from .conftest import invoke
+from .conftest import check_figures, invoke
 
 TABLES = ["table1.md", "table1.csv", "table1.tex", "summary.md", "summary.csv",
           "improvement.csv", "index.md"]
@@ -33,21 +32,12 @@ def _stored(results, name) -> pd.DataFrame:
     return frame
 
 
-def _check_figures(folder, stems):
-    for stem in stems:
-        png, pdf = folder / f"{stem}.png", folder / f"{stem}.pdf"
-        with Image.open(png) as image:
-            assert image.format == "PNG" and image.size == figures.pixel_size(), stem
-            assert len(np.unique(np.asarray(image.convert("L")))) > 10, f"{stem} looks blank"
-        assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 5000, stem
-
-
 def test_smoke_report_writes_every_file(smoke):
     _, results, done = smoke
     folder = results / "smoke" / "report"
     for name in TABLES:
         assert (folder / name).stat().st_size > 0, name
-    _check_figures(folder, SMOKE_FIGURES)
+    check_figures(folder, SMOKE_FIGURES)
     assert not (folder / "fig4-emod.png").exists()  # no e-mod architecture in smoke
     index = (folder / "index.md").read_text()
     for name in TABLES[:-1] + [f"{s}.png" for s in SMOKE_FIGURES]:
@@ -165,7 +155,7 @@ def test_emod_report_reruns_the_other_studys_best_weights(smoke, emod):
     _, results, _ = smoke
     _, _, done = emod
     folder = results / "smoke-emod" / "report"
-    _check_figures(folder, ["fig4-emod", "fig5-distributions"])
+    check_figures(folder, ["fig4-emod", "fig5-distributions"])
     smoke_best = pd.read_csv(results / "smoke" / "report" / "table1.csv")
     smoke_seed = int(smoke_best.loc[smoke_best["architecture"] == "resnet", "seed"].iloc[0])
     written = pd.read_csv(folder / "table1.csv")
@@ -186,7 +176,7 @@ def test_report_over_plants_with_diverged_architectures(plants):
     folder = results / "plants" / "report"
     for name in TABLES + ["robustness.md", "robustness.csv", "robustness_spread.csv"]:
         assert (folder / name).stat().st_size > 0, name
-    _check_figures(folder, SMOKE_FIGURES + ["fig6-robustness"])
+    check_figures(folder, SMOKE_FIGURES + ["fig6-robustness"])
     written = pd.read_csv(folder / "table1.csv")
     assert len(written) == 3 * 4 and sorted(set(written["plant_seed"])) == [3, 4, 5]
     stored = _stored(results, "plants")

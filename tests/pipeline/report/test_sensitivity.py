@@ -13,11 +13,10 @@ import re
 import numpy as np
 import pandas as pd
 import pytest
-from PIL import Image
 
-from resnet_mc.pipeline.report import figures, paper_claim
+from resnet_mc.pipeline.report import paper_claim
 
-from .conftest import invoke, run_ok
+from .conftest import check_figures, invoke, run_ok
 
 #: 2 gains x 2 plant draws x 3 seeds x 4 architectures = 48 runs, a few seconds. With no
 #: sliding-mode term and wide initial weights, at sigma_e = 0.8 the fully-connected DNN
@@ -228,12 +227,7 @@ def test_index_states_the_claim_from_the_data(swept, expected):
 
 def test_figures_are_images(swept):
     _, _, report, _ = swept
-    for stem in FIGURES:
-        png, pdf = report / f"{stem}.png", report / f"{stem}.pdf"
-        with Image.open(png) as image:
-            assert image.format == "PNG" and image.size == figures.pixel_size(), stem
-            assert len(np.unique(np.asarray(image.convert("L")))) > 10, f"{stem} looks blank"
-        assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 5000, stem
+    check_figures(report, FIGURES)
 
 
 def test_weights_from_is_refused_for_a_sweep(swept):
