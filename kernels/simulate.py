@@ -121,9 +121,18 @@ def _plant(layout: NetworkLayout, A, x0, omega) -> tuple[np.ndarray, np.ndarray,
     if omega.shape != (n,):
         raise ValueError(f"omega must have shape ({n},), got {omega.shape}")
     for name, arr in (("A", A), ("x0", x0), ("omega", omega)):
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite")
+        _finite_array(name, arr)
     return A, x0, omega
+
+
+def _finite_array(name: str, arr: np.ndarray) -> None:
+    """Refuse NaN or ±inf entries, which the kernels would carry into every metric."""
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} must be finite; {name}[{', '.join(map(str, where))}] = "
+                         f"{float(arr[where])!r} ({int(bad.sum())} of {arr.size} entries are "
+                         "not finite)")
 
 
 def _hidden_width(layout: NetworkLayout) -> int:
@@ -198,6 +207,12 @@ def simulate(
     -------
     RunMetrics
         One entry per row of ``theta0``. The core is jit-compiled.
+
+    Raises
+    ------
+    ValueError
+        An argument of the wrong shape or value; a NaN or ±inf entry of ``A``, ``x0``,
+        ``omega`` or ``theta0`` (the message names the argument and the first such entry).
     """
     ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
                       gradient_layout, q, r)
@@ -210,6 +225,7 @@ def simulate(
             f"theta0 must have shape (runs, {layout.n_weights}) for this {layout.kind} network,"
             f" got {theta0.shape}"
         )
+    _finite_array("theta0", theta0)
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     metrics = np.zeros((theta0.shape[0], N_METRICS))
@@ -258,6 +274,7 @@ def simulate_trace(
     theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
     if theta0.shape != (layout.n_weights,):
         raise ValueError(f"theta0 must have shape ({layout.n_weights},), got {theta0.shape}")
+    _finite_array("theta0", theta0)
     if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) \
             or record_every < 1:
         raise ValueError(f"record_every must be a positive integer, got {record_every!r}")

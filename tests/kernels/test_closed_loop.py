@@ -407,6 +407,21 @@ def test_simulate_bad_arguments(bad):
         simulate(layout, *prob, theta0, **{**SIM, "n_steps": 5, **bad})
 
 
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf], ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("argument", ["A", "x0", "omega", "theta0"])
+@pytest.mark.parametrize("function", ["simulate", "simulate_trace"])
+def test_non_finite_inputs_are_refused_by_name(function, argument, value):
+    layout, _ = nets("resnet", 3, dict(blocks=1, hidden_layers=1, width=3))
+    A, x0, omega = (np.array(a, dtype=np.float64) for a in make_problem(3, seed=0))
+    theta0 = random_theta(layout.n_weights, seed=0)
+    arrays = {"A": A, "x0": x0, "omega": omega, "theta0": theta0}
+    arrays[argument].flat[-1] = value
+    call = simulate if function == "simulate" else simulate_trace
+    with pytest.raises(ValueError, match=rf"^{argument} must be finite; {argument}\[.*\] = "
+                                          rf"{value!r}"):
+        call(layout, A, x0, omega, theta0, **{**SIM, "n_steps": 5})
+
+
 # ---------------------------------------------------------------------------------------
 # simulate_trace
 # ---------------------------------------------------------------------------------------
