@@ -24,6 +24,7 @@ from resnet_mc.kernels.closed_loop import ADAPTATION_LAWS, ESCAPE_NORM, METRIC_F
 from resnet_mc.kernels.layout import (
     GRADIENT_LAYOUTS,
     NETWORK_KINDS,
+    WEIGHTLESS_KINDS,
     NetworkLayout,
     network_layout,
 )
@@ -42,6 +43,7 @@ __all__ = [
     "NetworkLayout",
     "RunMetrics",
     "Trace",
+    "WEIGHTLESS_KINDS",
     "forward",
     "network_layout",
     "phi_prime",

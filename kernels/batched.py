@@ -251,8 +251,9 @@ def _make_batch_kernel(n: int, w: int, lanes: int):  # noqa: C901 - one fused ti
             for s in range(lanes):
                 backprop_out[norm_row * lanes + s] = 0.0
             if adaptation == 0:  # two call sites, so that unit_decay is a constant
-                reverse_pass(theta, e, work, layout_arrays, shortcut, dt_gamma,
-                             gradient_layout, True, n, w, signal_rows, lanes)
+                if dt_gamma != 0.0:  # γ = 0: a frozen network keeps θ̂(0) exactly
+                    reverse_pass(theta, e, work, layout_arrays, shortcut, dt_gamma,
+                                 gradient_layout, True, n, w, signal_rows, lanes)
             else:
                 reverse_pass(theta, e, work, layout_arrays, shortcut, dt_gamma,
                              gradient_layout, False, n, w, signal_rows, lanes)

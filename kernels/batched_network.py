@@ -111,15 +111,16 @@ def forward_pass(theta, x, phi, work, layout_arrays, shortcut, n, w, lanes):
 
     Block p: φ_{p,0} = η_p, φ_{p,j+1} = tanh(V_{p,j}ᵀ φ_{p,j}) (eq:varphi_pj), output
     Φ_p = V_{p,k}ᵀ φ_{p,k}; η_{p+1} = η_p + Φ_p (ResNet, eq:eta_p_recursion) or Φ_p
-    (no shortcut); Φ = 0 without blocks. ``n``, ``w`` and ``lanes`` are compile-time
-    constants. Inlined into its one caller, the kernel: as a jit function of its own it
-    would add a round of optimizing and compiling its callees' code to a cold compile.
+    (no shortcut); without blocks Φ = x with the shortcut (identity), else 0. ``n``, ``w``
+    and ``lanes`` are compile-time constants. Inlined into its one caller, the kernel: as a
+    jit function of its own it would add a round of optimizing and compiling its callees'
+    code to a cold compile.
     """
     _, _, offset, block_start, act_offset = layout_arrays
     layer_inputs, matrix_output, _, _, _ = work
     n_blocks = block_start.shape[0] - 1
     for i in range(n * lanes):
-        phi[i] = 0.0 if n_blocks == 0 else x[i]  # phi holds the running η_p
+        phi[i] = x[i] if n_blocks > 0 or shortcut else 0.0  # phi holds the running η_p
     for p in range(n_blocks):
         first = block_start[p]
         last = block_start[p + 1] - 1

@@ -157,7 +157,7 @@ def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, short
             decay = 1.0 - dt * sigma_theta
         else:
             decay = 1.0
-        if n_weights > 0:
+        if n_weights > 0 and (step != 0.0 or adaptation != 0):  # γ = 0: frozen, θ̂ = θ̂(0)
             reverse_kernel(e, theta, layout_arrays, shortcut, layer_inputs, gradient_layout,
                            decay, step, g_out, g_z, g_h, theta)
         xx = 0.0

@@ -33,7 +33,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-NETWORK_KINDS: tuple[str, ...] = ("resnet", "fully-connected", "shallow", "none")
+NETWORK_KINDS: tuple[str, ...] = ("resnet", "fully-connected", "shallow", "identity", "none")
+#: Kinds without weights: Φ(x) = x (what a ResNet outputs at zero weights) and Φ ≡ 0.
+WEIGHTLESS_KINDS: tuple[str, ...] = ("identity", "none")
 GRADIENT_LAYOUTS: tuple[str, ...] = ("consistent", "authors-code")
 
 
@@ -43,7 +45,7 @@ class NetworkLayout(NamedTuple):
     Attributes
     ----------
     kind : str
-        ``"resnet"``, ``"fully-connected"``, ``"shallow"`` or ``"none"``.
+        ``"resnet"``, ``"fully-connected"``, ``"shallow"``, ``"identity"`` or ``"none"``.
     n : int
         Input and output width (the plant's state dimension).
     fan_in, fan_out : ndarray of int64, shape (M,)
@@ -53,7 +55,8 @@ class NetworkLayout(NamedTuple):
     block_start : ndarray of int64, shape (m + 1,)
         Block ``p`` is made of matrices ``block_start[p] .. block_start[p + 1] - 1``.
     shortcut : bool
-        Whether each block's input is added to its output (ResNet).
+        Whether each block's input is added to its output (ResNet); with no blocks
+        (``"identity"``), Φ(x) = x.
     n_weights : int
         P, the number of weights.
     act_offset : ndarray of int64, shape (M + 1,)
@@ -108,9 +111,11 @@ def network_layout(
 
     Parameters
     ----------
-    kind : {"resnet", "fully-connected", "shallow", "none"}
+    kind : {"resnet", "fully-connected", "shallow", "identity", "none"}
         ResNet (eq:ResNet1_arch), the same stack without shortcuts, the shallow network
-        ``V_1ᵀ tanh(V_0ᵀ x)``, or no network at all (Φ ≡ 0, the robust controller alone).
+        ``V_1ᵀ tanh(V_0ᵀ x)``, the ResNet's shortcut alone (Φ(x) = x, no weights: the
+        feedback a ResNet gives at zero weights), or no network at all (Φ ≡ 0, the robust
+        controller alone).
     n : int
         State dimension (input and output width of every block).
     blocks : int
@@ -132,7 +137,7 @@ def network_layout(
     if kind not in NETWORK_KINDS:
         raise ValueError(f"kind must be one of {', '.join(NETWORK_KINDS)}; got {kind!r}")
     n = _positive_int("n", n)
-    if kind == "none":
+    if kind in WEIGHTLESS_KINDS:
         shapes: list[list[tuple[int, int]]] = []
     else:
         blocks = _positive_int("blocks", blocks)
@@ -163,7 +168,7 @@ def network_layout(
         fan_out=fan_out,
         offset=offset,
         block_start=block_start,
-        shortcut=kind == "resnet",
+        shortcut=kind in ("resnet", "identity"),
         n_weights=int(offset[-1]),
         act_offset=act_offset,
     )

@@ -39,17 +39,14 @@ def forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, o
     ``layer_inputs[act_offset[i]:act_offset[i] + fan_in[i]]`` receives the input of matrix
     ``i`` (η_p for a block's first matrix, φ_{p,j} = tanh(V_{p,j-1}ᵀ φ_{p,j-1}) otherwise),
     which is what the reverse pass needs. ``block_out`` is scratch of n entries.
-    Implements eq:varphi_pj, eq:ResNet1_arch and eq:eta_p_recursion.
+    Implements eq:varphi_pj, eq:ResNet1_arch and eq:eta_p_recursion; without blocks
+    Φ(x) = x with the shortcut (``identity``), 0 without (``none``).
     """
     fan_in, fan_out, offset, block_start, act_offset = layout_arrays
     n = out.shape[0]
     n_blocks = block_start.shape[0] - 1
-    if n_blocks == 0:
-        for j in range(n):
-            out[j] = 0.0
-        return
     for j in range(n):
-        out[j] = x[j]  # out holds the running eta_p
+        out[j] = x[j] if n_blocks > 0 or shortcut else 0.0  # out holds the running eta_p
     for p in range(n_blocks):
         first = block_start[p]
         last = block_start[p + 1] - 1

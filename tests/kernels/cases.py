@@ -17,6 +17,7 @@ NETWORK_CASES = [
     ("fully-connected", 2, dict(blocks=1, hidden_layers=1, width=6)),
     ("shallow", 3, dict(width=7)),
     ("shallow", 4, dict(width=1)),
+    ("identity", 3, {}),
     ("none", 4, {}),
 ]
 

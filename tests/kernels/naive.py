@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-KINDS = ("resnet", "fully-connected", "shallow", "none")
+KINDS = ("resnet", "fully-connected", "shallow", "identity", "none")
 
 # Divergence rule of the contract ("Closed loop"): a run stops after a step that leaves any
 # of x or theta non-finite, or ||x|| > 1e6, or ||theta|| > 1e6.
@@ -45,14 +45,15 @@ class NaiveNet:
     Attributes
     ----------
     kind : str
-        ``"resnet" | "fully-connected" | "shallow" | "none"``.
+        ``"resnet" | "fully-connected" | "shallow" | "identity" | "none"``.
     n : int
         Input = output width (``L_{p,0} = L_{p,k_p+1} = n``, constraint under
         eq:eta_p_recursion).
     blocks : list of list of (int, int)
         ``blocks[p][j] == (L_{p,j}, L_{p,j+1})``, the shape of ``V_{p,j}``.
     shortcut : bool
-        True for the ResNet (eq:ResNet1_arch); False for a plain composition of blocks.
+        True for the ResNet (eq:ResNet1_arch) and for ``identity`` (no blocks: Phi(x) = x);
+        False for a plain composition of blocks.
     """
 
     kind: str
@@ -85,7 +86,8 @@ def describe(kind: str, n: int, *, blocks: int = 1, hidden_layers: int = 1,
 
     resnet / fully-connected: ``blocks`` blocks, each ``hidden_layers`` hidden layers of
     ``width`` neurons (matrices ``n x w, w x w, ..., w x n``). shallow: ``V_0`` (``n x H``),
-    ``V_1`` (``H x n``), the paper's ``V_1^T phi(V_0^T x)``. none: no weights, ``Phi == 0``.
+    ``V_1`` (``H x n``), the paper's ``V_1^T phi(V_0^T x)``. identity: no weights,
+    ``Phi(x) == x``; none: no weights, ``Phi == 0``.
     """
     w = n if width is None else width
     if kind in ("resnet", "fully-connected"):
@@ -93,6 +95,8 @@ def describe(kind: str, n: int, *, blocks: int = 1, hidden_layers: int = 1,
         return NaiveNet(kind, n, [list(blk) for _ in range(blocks)], kind == "resnet")
     if kind == "shallow":
         return NaiveNet(kind, n, [[(n, w), (w, n)]], False)
+    if kind == "identity":
+        return NaiveNet(kind, n, [], True)
     if kind == "none":
         return NaiveNet(kind, n, [], False)
     raise ValueError(f"unknown kind {kind!r}")
@@ -156,11 +160,11 @@ def block_inputs(net: NaiveNet, x: np.ndarray, theta: np.ndarray) -> list[np.nda
 def forward(net: NaiveNet, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Network output ``Phi^theta(x)`` (eq:ResNet1_arch; fully-connected/shallow: no shortcut).
 
-    The ``"none"`` architecture returns zeros.
+    The ``"identity"`` architecture returns x, ``"none"`` zeros.
     """
     x = np.asarray(x, dtype=float)
     if not net.blocks:
-        return np.zeros(net.n)
+        return x.copy() if net.shortcut else np.zeros(net.n)
     mats = unpack(net, theta)
     eta_m = block_inputs(net, x, theta)[-1]
     out = block_output(mats[-1], eta_m)

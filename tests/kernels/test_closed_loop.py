@@ -40,6 +40,7 @@ LOOP_CASES = [
     ("fully-connected", 5, dict(blocks=2, hidden_layers=1, width=4), 200),
     ("shallow", 6, dict(width=8), 150),
     ("resnet", 10, dict(blocks=2, hidden_layers=1, width=10), 100),
+    ("identity", 3, {}, 300),
     ("none", 3, {}, 300),
 ]
 
@@ -305,6 +306,7 @@ def test_mixed_batch_matches_naive():
 BATCHED_CASES = [("resnet", 4, dict(blocks=2, hidden_layers=1, width=5)),
                  ("fully-connected", 3, dict(blocks=3, hidden_layers=2, width=3)),
                  ("shallow", 5, dict(width=7)),
+                 ("identity", 4, {}),
                  ("none", 3, {})]
 
 
@@ -509,3 +511,35 @@ def test_a_new_process_loads_the_batched_kernel_from_numbas_cache(tmp_path):
                            text=True, check=True).stdout.split() for _ in range(2)]
     assert runs[0] == ["0", "1"]  # compiled and saved
     assert runs[1] == ["1", "0"]  # loaded
+
+
+@pytest.mark.parametrize("kind", ["resnet", "fully-connected"])
+def test_frozen_network_keeps_its_initial_weights_exactly(kind):
+    """γ = 0: a network that never adapts. Every weight stays θ̂(0) bit for bit (even in a
+    run whose θ̂ would blow up if it learned), both kernels agree bit for bit, and the
+    metrics are the naive loop's with γ = 0."""
+    layout, net = nets(kind, 4, dict(blocks=2, hidden_layers=1, width=5))
+    prob = make_problem(4, seed=3)
+    theta0 = _mixed_batch(layout.n_weights, 9, seed=4)
+    frozen = {**SIM, "gamma": 0.0}
+    tr = simulate_trace(layout, *prob, theta0[1], **frozen,
+                        weight_indices=np.arange(layout.n_weights))
+    assert np.array_equal(tr.weights, np.broadcast_to(theta0[1], tr.weights.shape))
+    batched = simulate(layout, *prob, theta0, method="batched", **frozen)
+    assert_metrics_close(batched, simulate(layout, *prob, theta0, method="per-run", **frozen),
+                         METHOD_RTOL)
+    for row, th in enumerate(theta0):
+        assert_row_matches(batched, row, naive.simulate(net, *prob, th, **frozen), NAIVE_RTOL)
+
+
+def test_identity_is_a_resnet_at_zero_weights_that_never_learns():
+    """The identity architecture's run is the frozen ResNet's at θ̂(0) = 0, bit for bit."""
+    resnet, _ = nets("resnet", 3, dict(blocks=2, hidden_layers=1, width=3))
+    identity, _ = nets("identity", 3, {})
+    prob = make_problem(3, seed=5)
+    frozen = {**SIM, "gamma": 0.0}
+    for method in METHODS:
+        at_zero = simulate(resnet, *prob, np.zeros((2, resnet.n_weights)), method=method,
+                           **frozen)
+        alone = simulate(identity, *prob, np.zeros((2, 0)), method=method, **frozen)
+        assert_metrics_close(alone, at_zero, METHOD_RTOL)

@@ -47,10 +47,10 @@ def test_naive_paper_weight_counts():
 
 
 def test_naive_zero_weights():
-    """Zero weights: the ResNet is the identity (shortcuts), the others output zero."""
+    """Zero weights: the ResNet is the identity (shortcuts), as is `identity`; others are 0."""
     x = np.array([0.3, -1.2, 2.0])
     for kind, expected in (("resnet", x), ("fully-connected", 0 * x), ("shallow", 0 * x),
-                           ("none", 0 * x)):
+                           ("identity", x), ("none", 0 * x)):
         net = naive.describe(kind, 3, blocks=1 if kind == "shallow" else 2, width=4)
         np.testing.assert_array_equal(naive.forward(net, x, np.zeros(net.n_weights)), expected)
 

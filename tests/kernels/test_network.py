@@ -47,7 +47,7 @@ def test_layout_fields(case):
     layout = network_layout(kind, n, **kw)
     net = naive.describe(kind, n, **kw)
     assert layout.kind == kind and layout.n == n
-    assert bool(layout.shortcut) == (kind == "resnet")
+    assert bool(layout.shortcut) == (kind in ("resnet", "identity"))
     for name in ("fan_in", "fan_out", "offset", "block_start"):
         arr = getattr(layout, name)
         assert isinstance(arr, np.ndarray) and arr.dtype == np.int64, name
@@ -72,6 +72,7 @@ def test_layout_fields(case):
         ("fully-connected", dict(blocks=10, hidden_layers=1, width=10), 2000, 20),
         ("shallow", dict(width=10), 200, 2),
         ("shallow", dict(width=100), 2000, 2),
+        ("identity", {}, 0, 0),
         ("none", {}, 0, 0),
     ],
 )
@@ -185,6 +186,18 @@ def test_none_architecture_is_zero():
     layout = network_layout("none", 3)
     x, e, theta = np.array([1.0, -2.0, 0.5]), np.ones(3), np.zeros(0)
     np.testing.assert_array_equal(forward(layout, x, theta), np.zeros(3))
+    assert phi_prime(layout, x, theta).shape == (3, 0)
+    assert phi_prime_t_e(layout, x, theta, e).shape == (0,)
+
+
+def test_identity_architecture_is_the_shortcut_alone():
+    """Φ(x) = x with no weights: what the ResNet outputs at zero weights, bit for bit."""
+    layout = network_layout("identity", 3)
+    x, e, theta = np.array([1.0, -2.0, 0.5]), np.ones(3), np.zeros(0)
+    assert layout.n_weights == 0 and layout.shortcut
+    np.testing.assert_array_equal(forward(layout, x, theta), x)
+    resnet = network_layout("resnet", 3, blocks=2, width=4)
+    np.testing.assert_array_equal(forward(resnet, x, np.zeros(resnet.n_weights)), x)
     assert phi_prime(layout, x, theta).shape == (3, 0)
     assert phi_prime_t_e(layout, x, theta, e).shape == (0,)
 
