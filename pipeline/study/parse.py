@@ -21,7 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from resnet_mc.kernels import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS, network_layout
+from resnet_mc.kernels import (
+    ADAPTATION_LAWS,
+    GRADIENT_LAYOUTS,
+    NETWORK_KINDS,
+    WEIGHTLESS_KINDS,
+    network_layout,
+)
 from resnet_mc.pipeline.randomness import Plant
 from resnet_mc.pipeline.study.errors import StudyError, _describe
 from resnet_mc.pipeline.study.limits import (
@@ -265,6 +271,11 @@ def _controller(table: _Table, base: Controller | None) -> Controller:
         table.fail("sigma_theta", f"is {controller.sigma_theta!r} but adaptation = \"gradient\" "
                                   "does not use it; set adaptation = \"e-mod\" or "
                                   "\"sigma-mod\", or sigma_theta = 0.0")
+    if controller.gamma == 0.0 and controller.adaptation != "gradient":
+        table.fail("gamma", f"is 0.0 (a frozen network) but adaptation = "
+                            f"\"{controller.adaptation}\" would still shrink the weights "
+                            "every step; a frozen network has adaptation = \"gradient\" "
+                            "(or set gamma > 0)")
     return controller
 
 
@@ -295,10 +306,11 @@ def _architecture(table: _Table, controller: Controller, n: int) -> Architecture
     name = table.name("name")
     kind = table.string("kind", choices=NETWORK_KINDS, example='"resnet"')
     controller = _controller(table, controller)
-    if kind == "none":
+    if kind in WEIGHTLESS_KINDS:
+        what = "Φ(x) = x, no weights" if kind == "identity" else "no network"
         for key in ("blocks", "hidden_layers", "width"):
             if table.has(key):
-                table.fail(key, 'kind = "none" has no network; remove this key')
+                table.fail(key, f'kind = "{kind}" has {what}; remove this key')
         return Architecture(name, kind, None, None, None, controller)
     why = " (at most that many weights per network)"
     blocks = table.integer("blocks", 1, maximum=MAX_WEIGHTS, why=why)

@@ -29,7 +29,9 @@ class Controller:
 class Architecture:
     """One network of a study, with the controller it runs under.
 
-    ``blocks``, ``hidden_layers`` and ``width`` are ``None`` for ``kind = "none"``.
+    ``blocks``, ``hidden_layers`` and ``width`` are ``None`` for the weightless kinds
+    ``"identity"`` (Φ(x) = x) and ``"none"`` (Φ ≡ 0). ``controller.gamma == 0`` is a frozen
+    network: its weights stay θ̂(0).
     """
 
     name: str
@@ -41,7 +43,7 @@ class Architecture:
 
     def layout_args(self) -> dict[str, int]:
         """Keyword arguments of :func:`resnet_mc.kernels.network_layout` (besides kind, n)."""
-        if self.kind == "none":
+        if self.blocks is None:  # identity, none
             return {}
         return {"blocks": self.blocks, "hidden_layers": self.hidden_layers, "width": self.width}
 

@@ -161,6 +161,13 @@ STUDY_CASES: dict[str, StudyCase] = {
         "must hold numbers only"),
     "plant file missing": StudyCase(edit(("seed = 3\nn = 3", 'file = "p.json"')), "plant.file",
                                     "no such plant file"),
+    # architectures without weights, frozen networks
+    "identity with a width": StudyCase(edit(('kind = "none"', 'kind = "identity"\nwidth = 3')),
+                                       "architecture[2] (none).width",
+                                       'kind = "identity" has Φ(x) = x, no weights; remove'),
+    "frozen with e-mod": StudyCase(
+        edit(("gamma = 1.0", 'gamma = 0.0\nadaptation = "e-mod"\nsigma_theta = 1.0')),
+        "controller.gamma", 'a frozen network has adaptation = "gradient"'),
     # the study file itself
     "study file a folder": StudyCase(None, "s.toml", "is a folder; expected a study file",
                                      folder=True),

@@ -124,7 +124,7 @@ INVALID = {
     "dt > t_final": (("dt = 1e-3", "dt = 0.5"), "simulation.dt", "must not exceed"),
     "dt not dividing": (("dt = 1e-3", "dt = 0.07"), "simulation.dt", "whole number of steps"),
     "unknown kind": (('kind = "shallow"', 'kind = "deep"'), "architecture[1] (shallow-4).kind",
-                     "allowed: resnet, fully-connected, shallow, none"),
+                     "allowed: resnet, fully-connected, shallow, identity, none"),
     "missing key": (("sigma_e = 2.0\n", ""), "controller.sigma_e", "missing; required"),
     "mistyped key": (("sigma_e = 2.0", "sigam_e = 2.0"), "controller.sigam_e",
                      "did you mean 'sigma_e'"),
