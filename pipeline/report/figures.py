@@ -69,6 +69,7 @@ _KIND_STYLES = {
     "fully-connected": [Style(_VERMILLION, "--", "s"), Style(_ORANGE, (0, (1, 1)), "v")],
     "shallow": [Style(_GREEN, "-.", "^"), Style(_PURPLE, (0, (1, 1.2)), "v"),
                 Style(_YELLOW, (0, (3, 1, 1, 1, 1, 1)), "P")],
+    "identity": [Style("#222222", (0, (4, 1, 1, 1)), "*")],
     "none": [Style("#555555", (0, (2, 2)), "x")],
 }
 

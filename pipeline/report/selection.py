@@ -57,14 +57,17 @@ def select_best(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def arch_label(arch: Architecture) -> str:
-    """The paper's name of an architecture (ResNet, Fully-connected, Shallow NN, ...)."""
-    if arch.kind == "resnet":
-        return "ResNet"
-    if arch.kind == "fully-connected":
-        return "Fully-connected"
-    if arch.kind == "shallow":
-        return f"Shallow NN, {arch.width} neurons"
-    return "None (no network)"
+    """The paper's name of an architecture (ResNet, Fully-connected, Shallow NN, ...).
+
+    A network with γ = 0 never adapts: its label says so, ``ResNet (γ = 0)``.
+    """
+    if arch.kind == "identity":
+        return "Identity, Φ(x) = x"
+    if arch.kind == "none":
+        return "None (no network)"
+    label = {"resnet": "ResNet", "fully-connected": "Fully-connected"}.get(
+        arch.kind, f"Shallow NN, {arch.width} neurons")
+    return f"{label} (γ = 0)" if arch.controller.gamma == 0.0 else label
 
 
 def labels(study: Study) -> dict[str, str]:
@@ -77,8 +80,9 @@ def labels(study: Study) -> dict[str, str]:
 
 
 def resnet_of(study: Study) -> Architecture | None:
-    """The study's first ResNet architecture (None if it has none)."""
-    return next((a for a in study.architectures if a.kind == "resnet"), None)
+    """The study's first adaptive ResNet (γ > 0), else its first ResNet (None if none)."""
+    resnets = [a for a in study.architectures if a.kind == "resnet"]
+    return next((a for a in resnets if a.controller.gamma > 0.0), next(iter(resnets), None))
 
 
 @dataclass(frozen=True)
