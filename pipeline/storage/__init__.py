@@ -4,7 +4,8 @@ Layout of one study's results folder::
 
     <results>/<study>/
         study.json                       manifest: canonical study, hash, TOML text
-        runs/architecture=<name>/*.parquet   one file per finished batch (hive partitioning)
+        runs/architecture=<name>/*.parquet   one file per finished batch (hive partitioning:
+                                         the architecture is the folder's, not a column)
         superseded/<stamp>-<hash>/       old runs and manifest moved aside by --force-new
         quarantine/<stamp>/              damaged batch files moved aside by --repair
         .lock                            held by the one ``mc run`` writing here (its pid)
@@ -48,10 +49,13 @@ from resnet_mc.pipeline.storage.provenance import now_utc, package_version
 from resnet_mc.pipeline.storage.quarantine import Quarantined, quarantine_damaged
 from resnet_mc.pipeline.storage.reading import read_runs, stored_keys
 from resnet_mc.pipeline.storage.schema import (
+    FILE_SCHEMA,
     KEY_COLUMNS,
+    META_ARCHITECTURE,
     META_SCHEMA_VERSION,
     META_STUDY_HASH,
     META_STUDY_TOML,
+    PARTITION_COLUMNS,
     SCHEMA,
     SCHEMA_ADVICE,
     SCHEMA_CHANGES,
@@ -63,14 +67,19 @@ from resnet_mc.pipeline.storage.schema import (
     SchemaChanged,
     StorageError,
     StudyChanged,
+    file_table,
     key_columns,
+    row_table,
 )
 
 __all__ = [
+    "FILE_SCHEMA",
     "KEY_COLUMNS",
+    "META_ARCHITECTURE",
     "META_SCHEMA_VERSION",
     "META_STUDY_HASH",
     "META_STUDY_TOML",
+    "PARTITION_COLUMNS",
     "RUN_COLUMNS",
     "SCHEMA",
     "SCHEMA_ADVICE",
@@ -89,6 +98,7 @@ __all__ = [
     "Writer",
     "batch_files",
     "check_study",
+    "file_table",
     "inspect_batches",
     "key_columns",
     "lock",
@@ -101,6 +111,7 @@ __all__ = [
     "read_runs",
     "recorded_points",
     "remove_temporary_files",
+    "row_table",
     "running_writer",
     "stored_keys",
     "stored_points",

@@ -25,6 +25,7 @@ from resnet_mc.pipeline.storage.schema import (
     SCHEMA,
     SCHEMA_VERSION,
     ResultsDir,
+    file_table,
 )
 from resnet_mc.pipeline.study import Study
 
@@ -61,8 +62,9 @@ def make_table(columns: Mapping[str, Any], study: Study) -> pa.Table:
 def write_batch(results: ResultsDir, architecture: str, table: pa.Table) -> Path:
     """Write one batch as a new Parquet file of ``architecture``, atomically.
 
-    The table goes to a hidden temporary file in the destination folder, is flushed to disk
-    and renamed to ``part-<first seed>-<last seed>-<random>.parquet``. Returns the new path.
+    The table (in :data:`SCHEMA`) goes, as :func:`.schema.file_table` stores it, to a hidden
+    temporary file in the destination folder, is flushed to disk and renamed to
+    ``part-<first seed>-<last seed>-<random>.parquet``. Returns the new path.
     """
     folder = results.partition(architecture)
     folder.mkdir(parents=True, exist_ok=True)
@@ -72,7 +74,7 @@ def write_batch(results: ResultsDir, architecture: str, table: pa.Table) -> Path
     final = folder / f"{name}.parquet"
     try:
         with open(temporary, "wb") as sink:
-            pq.write_table(table, sink, compression="zstd")
+            pq.write_table(file_table(table, architecture), sink, compression="zstd")
             sink.flush()
             os.fsync(sink.fileno())
         os.replace(temporary, final)

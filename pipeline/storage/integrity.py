@@ -4,9 +4,9 @@
 columns a caller asks for; all columns of the rare files that share a run) and returns an
 :class:`Inspection`: the tables it read and one :class:`Damage` per file that cannot be
 used as it is. A file is damaged when it is not readable Parquet (empty, truncated); when
-its schema is not exactly :data:`SCHEMA` with the three ``resnet_mc`` metadata keys, or of
-another :data:`SCHEMA_VERSION`; when its rows belong to a grid point the manifest does not
-record or to another architecture's folder; or when it holds a run (:data:`RUN_COLUMNS`)
+its schema is not exactly :data:`FILE_SCHEMA` with the four ``resnet_mc`` metadata keys, or
+of another :data:`SCHEMA_VERSION`; when its rows belong to a grid point the manifest does not
+record or to another architecture than its folder's; or when it holds a run (:data:`RUN_COLUMNS`)
 that another file holds too. Of such files, one whose rows are all found, identical, in
 another is a *copy* (of two identical files, the later by name); the others are in
 *conflict*. :meth:`Inspection.intact` raises one error that lists them and the way out,
@@ -29,16 +29,19 @@ import pyarrow.parquet as pq
 from resnet_mc.pipeline.storage.batches import batch_files
 from resnet_mc.pipeline.storage.provenance import package_version
 from resnet_mc.pipeline.storage.schema import (
+    FILE_SCHEMA,
     KEY_COLUMNS,
+    META_ARCHITECTURE,
     META_SCHEMA_VERSION,
     META_STUDY_HASH,
     META_STUDY_TOML,
-    SCHEMA,
+    PARTITION_COLUMNS,
     SCHEMA_VERSION,
     DamagedBatches,
     ResultsDir,
     RunKey,
     SchemaChanged,
+    row_table,
 )
 
 #: The columns that identify a run in a results folder: its grid point's hash, then
@@ -47,7 +50,8 @@ from resnet_mc.pipeline.storage.schema import (
 RUN_COLUMNS: tuple[str, ...] = ("study_hash", *KEY_COLUMNS)
 
 #: The file-metadata keys of a batch file, exactly.
-BATCH_METADATA = frozenset({META_STUDY_TOML, META_STUDY_HASH, META_SCHEMA_VERSION})
+BATCH_METADATA = frozenset({META_STUDY_TOML, META_STUDY_HASH, META_SCHEMA_VERSION,
+                            META_ARCHITECTURE})
 
 #: A message lists at most this many damaged files, then how many more.
 LISTED = 10
@@ -108,7 +112,8 @@ def inspect_batches(results: ResultsDir, points: Collection[str] | None,
         The grid-point hashes the manifest records; rows of any other are foreign. ``None``
         (no manifest) skips that check.
     columns : sequence of str
-        Columns of :data:`SCHEMA` to return for each file (none: check only).
+        Columns of :data:`SCHEMA` to return for each file (none: check only); the
+        ``architecture`` column is the file's folder's.
     """
     read = list(dict.fromkeys([*RUN_COLUMNS, *columns]))
     paths: list[Path] = []
@@ -148,16 +153,20 @@ def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
         if size == 0:
             return None, Damage(path, "unreadable", "empty (0 bytes)")
         with pq.ParquetFile(path) as file:
-            problem = _schema_problem(file.schema_arrow)
+            schema = file.schema_arrow
+            problem = _schema_problem(schema)
             if problem is not None:
                 return None, Damage(path, *problem)
+            stored = [c for c in columns if c not in PARTITION_COLUMNS]
             # A batch is small: reading its columns in threads costs more than it saves.
-            table = file.read(columns=columns, use_threads=False)
+            table = file.read(columns=stored, use_threads=False)
     except (pa.ArrowException, OSError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return None, Damage(path, "unreadable", f"not readable as Parquet ({size} bytes; "
                                                 f"truncated or overwritten?): {reason}")
-    return table, _rows_problem(results, path, table, points)
+    architecture = schema.metadata[META_ARCHITECTURE].decode(errors="replace")
+    problem = _rows_problem(results, path, table, architecture, points)
+    return (None, problem) if problem else (row_table(table, architecture), None)
 
 
 def _schema_problem(schema: pa.Schema) -> tuple[DamageKind, str] | None:
@@ -174,15 +183,17 @@ def _schema_problem(schema: pa.Schema) -> tuple[DamageKind, str] | None:
         keys = sorted(k.decode(errors="replace") for k in metadata.keys() ^ BATCH_METADATA)
         return "schema", f"its file metadata keys differ from a batch file's ({', '.join(keys)})"
     fields = schema.remove_metadata()
-    if fields.equals(SCHEMA):
+    if fields.equals(FILE_SCHEMA):
         return None
-    missing, extra = set(SCHEMA.names) - set(fields.names), set(fields.names) - set(SCHEMA.names)
+    names = set(FILE_SCHEMA.names)
+    missing, extra = names - set(fields.names), set(fields.names) - names
     if missing or extra:
         return "schema", (f"not the results schema: columns missing {sorted(missing)}, "
                           f"extra {sorted(extra)}")
-    if fields.names != SCHEMA.names:
+    if fields.names != FILE_SCHEMA.names:
         return "schema", "not the results schema: its columns are in another order"
-    got, want = next((g, w) for g, w in zip(fields, SCHEMA, strict=True) if not g.equals(w))
+    got, want = next((g, w) for g, w in zip(fields, FILE_SCHEMA, strict=True)
+                     if not g.equals(w))
     return "schema", (f"not the results schema: column {got.name} is {_field_type(got)}, "
                       f"expected {_field_type(want)}")
 
@@ -191,9 +202,10 @@ def _field_type(field: pa.Field) -> str:
     return f"{field.type}{'' if field.nullable else ' not null'}"
 
 
-def _rows_problem(results: ResultsDir, path: Path, table: pa.Table,
+def _rows_problem(results: ResultsDir, path: Path, table: pa.Table, architecture: str,
                   points: Collection[str] | None) -> Damage | None:
-    """Rows of a grid point the manifest does not record, or in another architecture's folder."""
+    """Rows of a grid point the manifest does not record, or in another architecture's folder
+    (``architecture``: the one the file's metadata records)."""
     hashes = set(pc.unique(table.column("study_hash")).to_pylist())
     if points is not None and not hashes <= set(points):
         foreign = ", ".join(sorted(hashes - set(points)))
@@ -202,10 +214,9 @@ def _rows_problem(results: ResultsDir, path: Path, table: pa.Table,
     folder = path.parent.name.removeprefix("architecture=")
     if path.parent.parent != results.runs or folder == path.parent.name:
         return Damage(path, "foreign", f"not in a folder {results.runs}/architecture=<name>/")
-    names = set(pc.unique(table.column("architecture").cast(pa.string())).to_pylist())
-    if names - {folder}:
-        return Damage(path, "foreign", f"rows of architecture {', '.join(sorted(names))} in "
-                                       f"the folder of architecture {folder}")
+    if architecture != folder:
+        return Damage(path, "foreign", f"rows of architecture {architecture} in the folder "
+                                       f"of architecture {folder}")
     return None
 
 
@@ -284,7 +295,9 @@ def _shared_runs(tables: list[pa.Table]) -> tuple[dict[int, set[int]], set[int]]
 def _full_rows(path: Path) -> dict[RunKey, tuple[str, ...]]:
     """Every row of a file, all columns, by run; values as ``repr`` so that NaN equals NaN."""
     with pq.ParquetFile(path) as file:
-        records = file.read().to_pylist()
+        table = file.read()
+    architecture = table.schema.metadata[META_ARCHITECTURE].decode(errors="replace")
+    records = row_table(table, architecture).to_pylist()
     return {tuple(r[c] for c in RUN_COLUMNS): tuple(map(repr, r.values())) for r in records}
 
 

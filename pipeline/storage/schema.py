@@ -1,9 +1,10 @@
 """The shape of a results folder: the Parquet schema and its version, run keys, errors, paths.
 
 Everything the batch files and the manifest agree on lives here: :data:`SCHEMA` (one row per
-run) with its :data:`SCHEMA_VERSION` and what each version changed, the columns that
-identify a run, the file-metadata keys of a batch file, the errors a results folder can
-raise, and :class:`ResultsDir`, the paths of one study's folder.
+run, as readers see it) with its :data:`SCHEMA_VERSION` and what each version changed, the
+columns that identify a run, :data:`FILE_SCHEMA` and the file-metadata keys of a batch file
+(:func:`file_table` and :func:`row_table` turn a table of one into a table of the other), the
+errors a results folder can raise, and :class:`ResultsDir`, the paths of one study's folder.
 """
 
 from __future__ import annotations
@@ -12,13 +13,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 
 from resnet_mc.pipeline.study import Study
 
-#: One row per run. ``architecture`` is dictionary-encoded, the type readers give the hive
-#: partition column ``architecture=<name>``, so that the file column and the folder name
-#: merge cleanly (pandas, pyarrow and DuckDB). ``plant_seed`` is null for a plant from a file.
+#: One row per run, as :func:`~.reading.read_runs` returns it. ``architecture`` is the hive
+#: partition column: it is the folder name ``architecture=<name>``, not a column of the files
+#: (:data:`FILE_SCHEMA`), so that every reader opens a results folder with its default options
+#: (a column in both the files and the path has two types to merge in some of them); here it
+#: is dictionary-encoded, as pandas reads it. ``plant_seed`` is null for a plant from a file.
 #: Every setting a sweep may vary (:data:`resnet_mc.pipeline.study.PARAMETER_COLUMNS`) has a
 #: column, swept or not, so rows group by any of them; ``study_hash`` is the hash of the
 #: row's grid point (the study's hash for a study without a sweep).
@@ -57,7 +61,7 @@ SCHEMA = pa.schema(
 
 #: Version of :data:`SCHEMA`, recorded in every batch file and manifest. A results folder of
 #: another version is refused (:class:`SchemaChanged`), never mixed or half read.
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 #: What each version changed, named when an older folder is refused.
 SCHEMA_CHANGES: dict[int, str] = {
@@ -66,6 +70,9 @@ SCHEMA_CHANGES: dict[int, str] = {
     3: "the plant draw and the initial weights come from independent random streams "
        "(SeedSequence spawn keys 0 and 1; see resnet_mc.pipeline.randomness), so every run "
        "differs from the runs of version 2.",
+    4: "the architecture is the partition folder architecture=<name> only, no longer a "
+       "column of the batch files (it is in their metadata), so that pyarrow.dataset, "
+       "pandas, polars and DuckDB all open a results folder with their default options.",
 }
 
 #: How to proceed, the end of every :class:`SchemaChanged` message.
@@ -78,10 +85,18 @@ SCHEMA_ADVICE = ("Rows of two schema versions are never mixed: run the study aga
 #: (:func:`key_columns`), no two rows of a results folder share them.
 KEY_COLUMNS: tuple[str, ...] = ("architecture", "plant_seed", "seed")
 
-#: File-metadata keys of every batch file.
+#: Columns of :data:`SCHEMA` that are folder names (hive partitioning), not file columns.
+PARTITION_COLUMNS: tuple[str, ...] = ("architecture",)
+
+#: The columns a batch file stores: :data:`SCHEMA` without :data:`PARTITION_COLUMNS`.
+FILE_SCHEMA = pa.schema([f for f in SCHEMA if f.name not in PARTITION_COLUMNS])
+
+#: File-metadata keys of every batch file; the architecture is its folder's, recorded so that
+#: a file moved to another architecture's folder is found out.
 META_STUDY_TOML = b"resnet_mc.study_toml"
 META_STUDY_HASH = b"resnet_mc.study_hash"
 META_SCHEMA_VERSION = b"resnet_mc.schema_version"
+META_ARCHITECTURE = b"resnet_mc.architecture"
 
 #: The values of :func:`key_columns` of one run: (*grid values, architecture, plant_seed, seed).
 RunKey = tuple[Any, ...]
@@ -90,6 +105,33 @@ RunKey = tuple[Any, ...]
 def key_columns(study: Study) -> tuple[str, ...]:
     """The columns that identify a run of ``study``: its grid columns, then :data:`KEY_COLUMNS`."""
     return (*study.grid_columns, *KEY_COLUMNS)
+
+
+def file_table(table: pa.Table, architecture: str) -> pa.Table:
+    """What a batch file of ``architecture`` stores of ``table`` (rows in :data:`SCHEMA`).
+
+    The architecture column goes (the folder holds it) and its name goes into the file
+    metadata (:data:`META_ARCHITECTURE`).
+
+    Raises
+    ------
+    ValueError
+        A row is of another architecture (a programming error, not a user's).
+    """
+    names = set(table.column("architecture").unique().cast(pa.string()).to_pylist())
+    if names - {architecture}:
+        raise ValueError(f"rows of architecture {sorted(names)} for the folder of {architecture}")
+    metadata = {**(table.schema.metadata or {}), META_ARCHITECTURE: architecture.encode()}
+    return table.drop_columns(list(PARTITION_COLUMNS)).replace_schema_metadata(metadata)
+
+
+def row_table(table: pa.Table, architecture: str) -> pa.Table:
+    """Columns read from a batch file of ``architecture``, with its ``architecture`` column
+    (as in :data:`SCHEMA`) added last: the inverse of :func:`file_table`."""
+    field = SCHEMA.field("architecture")
+    indices = pa.array(np.zeros(table.num_rows, dtype=np.int32))
+    column = pa.DictionaryArray.from_arrays(indices, pa.array([architecture]))
+    return table.append_column(field, column)
 
 
 class StorageError(RuntimeError):

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from resnet_mc.pipeline import storage
-from resnet_mc.pipeline.storage import SCHEMA, ResultsDir
+from resnet_mc.pipeline.storage import FILE_SCHEMA, SCHEMA, ResultsDir
 from resnet_mc.pipeline.study import PARAMETER_COLUMNS, SWEEPABLE, load_study
 
 EXPECTED_COLUMNS = [
@@ -63,11 +63,21 @@ def test_batch_file_has_schema_and_study_toml(folder):
     assert len(files) == 2 and all(f.parent.name == "architecture=resnet" for f in files)
     assert files[0].name.startswith("part-000000-000002-")
     table = pq.read_table(files[0])
-    assert table.schema.equals(SCHEMA)  # types, ignoring metadata
+    assert table.schema.equals(FILE_SCHEMA)  # types, ignoring metadata
+    assert FILE_SCHEMA.names == [c for c in EXPECTED_COLUMNS if c != "architecture"]
     metadata = pq.read_schema(files[0]).metadata
     assert metadata[storage.META_STUDY_TOML].decode() == study.text
     assert metadata[storage.META_STUDY_HASH].decode() == study.hash
     assert metadata[storage.META_SCHEMA_VERSION].decode() == str(storage.SCHEMA_VERSION)
+    assert metadata[storage.META_ARCHITECTURE].decode() == "resnet"
+
+
+def test_a_batch_of_another_architecture_is_not_written(folder):
+    study, results = folder
+    table = storage.make_table(_columns(study, "none", [7]), study)
+    with pytest.raises(ValueError, match=r"rows of architecture \['none'\] for the folder "
+                                         "of resnet"):
+        storage.write_batch(results, "resnet", table)
 
 
 def test_make_table_rejects_wrong_columns(tiny):
@@ -92,7 +102,8 @@ def test_pandas_and_duckdb_read_the_dataset(folder):
     assert counts == [("none", 2), ("resnet", 6)]
     names = [r[0] for r in con.execute(
         f"DESCRIBE SELECT * FROM read_parquet('{glob}', hive_partitioning=true)").fetchall()]
-    assert names == EXPECTED_COLUMNS
+    # The partition column comes last, as in every hive reader.
+    assert names == [*FILE_SCHEMA.names, "architecture"]
 
 
 def test_half_written_file_is_never_read(folder):
@@ -150,10 +161,11 @@ def test_read_runs_of_empty_folder(tmp_path):
     assert isinstance(table, pa.Table)
 
 
-@pytest.mark.parametrize("old", [1, 2])
+@pytest.mark.parametrize("old", [1, 2, 3])
 def test_folder_of_another_schema_version_is_refused(folder, old):
     """A manifest without ``schema`` is version 1 (before the setting columns); version 2
-    drew plant and weights from one stream per seed."""
+    drew plant and weights from one stream per seed; version 3 stored the architecture in
+    the files too."""
     study, results = folder
     manifest = json.loads(results.manifest.read_text())
     if old == 1:
@@ -162,8 +174,8 @@ def test_folder_of_another_schema_version_is_refused(folder, old):
         manifest["schema"] = old
     results.manifest.write_text(json.dumps(manifest))
     with pytest.raises(storage.SchemaChanged, match=rf"results schema version {old}; .* writes "
-                                                     r"version 3: .*independent random streams"
-                                                     r".*--force-new"):
+                                                     r"version 4: .*the partition folder "
+                                                     r"architecture=<name> only.*--force-new"):
         storage.check_study(results, study)
 
 
