@@ -1,0 +1,187 @@
+"""The reports' intervals and rank probabilities, on seeded synthetic cases with a known
+answer (no simulation).
+
+The coverage tests draw 200 samples of 200 runs each from a distribution whose median (and
+decrease between two medians) is known; a 95 % interval must cover it in 95 % of them,
+within three binomial standard deviations of 200 trials: sqrt(0.95 · 0.05 / 200) = 1.54 %,
+so 90.4 % to 99.6 %. The draws are seeded, so the count is the same on every run.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from resnet_mc.pipeline.report import uncertainty
+from resnet_mc.pipeline.report.uncertainty import (
+    decrease_interval,
+    median_interval,
+    p_lower,
+    plant_median_interval,
+    run_median,
+)
+
+TRIALS, SIZE = 200, 200
+COVERAGE = (0.95 - 3 * math.sqrt(0.95 * 0.05 / TRIALS), 0.95 + 3 * math.sqrt(0.95 * 0.05 / TRIALS))
+INF = math.inf
+
+
+def _runs(rng: np.random.Generator, size: int, scale: float, diverged: float) -> np.ndarray:
+    """Exponential norms of the given scale, a share ``diverged`` of runs +inf."""
+    values = rng.exponential(scale, size)
+    values[rng.random(size) < diverged] = INF
+    return values
+
+
+def _exp_median(scale: float, diverged: float) -> float:
+    """The median of :func:`_runs`' distribution: P(X ≤ x) = (1 - diverged)(1 - e^(-x/scale))."""
+    return -scale * math.log(1 - 0.5 / (1 - diverged))
+
+
+def test_the_median_is_the_reports_inverted_cdf_median():
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 3, 10, 11, 200):
+        x = _runs(rng, n, 1.0, 0.3)
+        assert run_median(x) == np.percentile(x, 50, method="inverted_cdf")
+    assert run_median(np.array([1.0, INF])) == 1.0 and run_median(np.array([1.0, INF, INF])) == INF
+
+
+def test_median_interval_covers_the_true_median():
+    """Runs with 30 % diverged: the median is finite and the bootstrap meets +inf."""
+    rng = np.random.default_rng(2024)
+    truth = _exp_median(1.0, 0.3)
+    covered = 0
+    for _ in range(TRIALS):
+        low, high = median_interval(_runs(rng, SIZE, 1.0, 0.3))
+        assert low <= high
+        covered += low <= truth <= high
+    assert COVERAGE[0] <= covered / TRIALS <= COVERAGE[1], covered
+
+
+def test_decrease_interval_covers_the_true_decrease():
+    """The ResNet's runs Exp(1), the other's Exp(2) with 10 % diverged."""
+    rng = np.random.default_rng(7)
+    ours, theirs = _exp_median(1.0, 0.0), _exp_median(2.0, 0.1)
+    truth = 100 * (theirs - ours) / theirs
+    covered = 0
+    for _ in range(TRIALS):
+        low, high = decrease_interval(_runs(rng, SIZE, 1.0, 0.0), _runs(rng, SIZE, 2.0, 0.1))
+        covered += low <= truth <= high
+    assert COVERAGE[0] <= covered / TRIALS <= COVERAGE[1], covered
+
+
+def test_intervals_are_scipys_percentile_bootstrap_seeded():
+    rng = np.random.default_rng(3)
+    x, y = _runs(rng, 50, 1.0, 0.2), _runs(rng, 40, 2.0, 0.0)
+
+    def scipy_interval(samples, statistic):
+        result = stats.bootstrap(samples, statistic, n_resamples=uncertainty.N_RESAMPLES,
+                                 method="percentile", paired=False, vectorized=True,
+                                 rng=np.random.default_rng(uncertainty.SEED))
+        return tuple(map(float, result.confidence_interval))
+
+    z = _runs(rng, 30, 3.0, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # scipy's standard error of +inf
+        assert median_interval(x) == scipy_interval((x,), run_median)
+    assert plant_median_interval(y) == scipy_interval((y,), np.median)
+    assert decrease_interval(y, z) == scipy_interval(
+        (y, z), lambda a, b, axis: 100 * (run_median(b, axis) - run_median(a, axis))
+        / run_median(b, axis))
+    assert median_interval(x) == median_interval(x.copy())  # the same every time
+
+
+def test_an_interval_reaches_diverged_when_the_median_run_nearly_did():
+    rng = np.random.default_rng(4)
+    low, high = median_interval(_runs(rng, 200, 1.0, 0.48))
+    assert math.isfinite(low) and high == INF
+
+
+def test_degenerate_samples():
+    assert median_interval([2.0, 2.0, 2.0]) == (2.0, 2.0)  # none: one value whatever the seed
+    assert median_interval([INF] * 5) == (INF, INF)  # diverged in every run
+    assert all(math.isnan(v) for v in median_interval([1.0]))
+    assert all(math.isnan(v) for v in plant_median_interval([1.0]))
+    assert all(math.isnan(v) for v in decrease_interval([1.0, 2.0], [INF, INF, 3.0]))
+    assert decrease_interval([1.0, 1.0], [4.0, 4.0]) == (75.0, 75.0)
+
+
+def _brute_p_lower(ours, theirs) -> float:
+    """Every pair counted: 1 where ours is lower, ½ where equal (inf = inf included)."""
+    total = 0.0
+    for a in ours:
+        for b in theirs:
+            total += 1.0 if a < b else 0.5 if a == b else 0.0
+    return total / (len(ours) * len(theirs))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_p_lower_is_the_pairwise_count(seed):
+    rng = np.random.default_rng(seed)
+    ours = np.round(_runs(rng, 37, 1.0, 0.2), 1)  # rounded: ties among finished runs too
+    theirs = np.round(_runs(rng, 23, 1.5, 0.4), 1)
+    assert p_lower(ours, theirs) == pytest.approx(_brute_p_lower(ours, theirs), abs=1e-12)
+    assert p_lower(ours, theirs) + p_lower(theirs, ours) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_p_lower_with_divergence_and_nothing():
+    assert p_lower([0.3, 0.5], [INF, INF, INF]) == 1.0  # a finished run beats a diverged one
+    assert p_lower([INF, INF], [INF]) == 0.5
+    assert math.isnan(p_lower([], [1.0]))
+
+
+def test_comparison_columns_from_the_rows():
+    """comparison_intervals reads each architecture's runs of each plant from the frame."""
+    import tomllib
+
+    from resnet_mc.pipeline import report as tables
+    from resnet_mc.pipeline.study import parse_study
+
+    from .test_tables import STUDY
+
+    study = parse_study(tomllib.loads(STUDY), file="hand-made.toml", text=STUDY)
+    rng = np.random.default_rng(5)
+    records = []
+    for plant in (0, 1):
+        for arch, scale in (("resnet", 1.0), ("fully-connected", 3.0), ("none", 5.0)):
+            for seed in range(10):
+                value = float(rng.exponential(scale))
+                status = "diverged" if arch == "fully-connected" and seed < 3 else "ok"
+                records.append({"architecture": arch, "plant_seed": plant, "seed": seed,
+                                "status": status, "cost": value, "e_rms": value,
+                                "f_tilde_rms": value, "u_rms": value, "e_tail_max": value,
+                                "t_end": 1.0})
+    frame = pd.DataFrame.from_records(records)
+    frame["plant_seed"] = frame["plant_seed"].astype("Int64")
+    rows = tables.table1(study, frame)
+    summary = uncertainty.median_intervals(study, frame, tables.distribution_summary(
+        study, frame), ["e_rms"])
+    improvement = uncertainty.comparison_intervals(
+        study, frame, tables.improvements(study, rows, summary))
+    assert list(summary.columns[summary.columns.get_loc("e_rms_p50"):][:3]) == [
+        "e_rms_p50", "e_rms_p50_lo", "e_rms_p50_hi"]
+    for plant in (0, 1):
+        ours = frame[(frame["plant_seed"] == plant) & (frame["architecture"] == "resnet")]
+        theirs = frame[(frame["plant_seed"] == plant)
+                       & (frame["architecture"] == "fully-connected")]
+        values = [np.where(r["status"] == "ok", r["e_rms"], INF) for r in (ours, theirs)]
+        rec = improvement[(improvement["plant_seed"] == plant)
+                          & (improvement["statistic"] == "median")
+                          & (improvement["metric"] == "e_rms")].iloc[0]
+        assert (rec["improvement_lo"], rec["improvement_hi"]) == decrease_interval(*values)
+        assert (rec["other_lo"], rec["other_hi"]) == median_interval(values[1])
+        assert rec["p_resnet_lower"] == _brute_p_lower(*values)
+        assert (rec["runs_resnet"], rec["runs_other"]) == (10, 10)
+        assert rec["improvement_lo"] <= rec["improvement_pct"] <= rec["improvement_hi"]
+        best = improvement[(improvement["plant_seed"] == plant)
+                           & (improvement["statistic"] == "best")]
+        assert best["improvement_lo"].isna().all()  # a minimum gets no interval
+        assert (best["p_resnet_lower"].to_numpy()[:1] == rec["p_resnet_lower"]).all()
+        cell = summary[(summary["plant_seed"] == plant)
+                       & (summary["architecture"] == "resnet")].iloc[0]
+        assert (cell["e_rms_p50_lo"], cell["e_rms_p50_hi"]) == median_interval(values[0])
