@@ -26,18 +26,23 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
 # The paper's studies in full (10,000 seeds per architecture), the sigma_e sweep (sensitivity:
-# 7 gains x 10 plant draws x 200 seeds) and the robustness study (20 plant draws x 1,000
-# seeds), then their reports (the sweep's: sensitivity.md), Table I last. A second call
+# 7 gains x 10 plant draws x 200 seeds), the robustness study (20 plant draws x 1,000 seeds),
+# the ablation (the sensitivity grid with identity and frozen networks) and the initial-weight
+# scale study, then their reports (a sweep's: sensitivity.md), Table I last. A second call
 # reuses every stored run (mc run only runs what is missing) and only re-reports.
 reproduce: $(STAMP)
 	$(BIN)/mc run studies/paper-table1.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/sensitivity.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/paper-emod.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/robustness.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/ablation.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/init-scale.toml --jobs $(JOBS)
 	$(MAKE) --no-print-directory report
 
 # The reports of the stored runs (results/<study>/report/), ending with Table I.
 report: $(STAMP)
+	$(BIN)/mc report studies/init-scale.toml
+	$(BIN)/mc report studies/ablation.toml
 	$(BIN)/mc report studies/robustness.toml
 	$(BIN)/mc report studies/paper-emod.toml
 	$(BIN)/mc report studies/sensitivity.toml
