@@ -2,8 +2,9 @@
 
 ``paper_reference.toml`` (package data of ``resnet_mc.pipeline.report``) holds every number of
 the paper that a report quotes: its Table I values per study and architecture, its decrease of
-the norms (ResNet vs the fully-connected DNN), the e-modification run's ultimate bound, and
-the settings a sweep may vary. Nothing else in the code base holds a number of the paper.
+the norms (ResNet vs the fully-connected DNN), the e-modification run's ultimate bound, the
+settings a sweep may vary and its runs per architecture. Nothing else in the code base holds
+a number of the paper.
 """
 
 from __future__ import annotations
@@ -62,6 +63,13 @@ def paper_claim(text: str | None = None) -> dict[str, float]:
     data = tomllib.loads(reference_text() if text is None else text)
     claim = data.get("improvement", {})
     return {m: float(claim[m]) for m in PAPER_METRICS if m in claim}
+
+
+def paper_runs(text: str | None = None) -> int:
+    """The paper's Monte Carlo runs per architecture (the reference file's
+    ``[monte_carlo] runs``): the N of its best of N."""
+    data = tomllib.loads(reference_text() if text is None else text)
+    return int(data["monte_carlo"]["runs"])
 
 
 def load_reference(study_name: str, text: str | None = None) -> Reference:
