@@ -25,6 +25,7 @@ from resnet_mc.pipeline.report.metrics import (
 )
 from resnet_mc.pipeline.report.reference import Reference
 from resnet_mc.pipeline.report.selection import BestRun, labels
+from resnet_mc.pipeline.report.uncertainty import UNCERTAINTY_NOTE
 from resnet_mc.pipeline.study import Study
 
 
@@ -35,6 +36,14 @@ def fmt(value: float, digits: int = 3) -> str:
     if math.isinf(value):
         return "diverged" if value > 0 else "−∞"
     return f"{value:.{digits}f}"
+
+
+def fmt_ci(value: float, low: float, high: float, digits: int = 3) -> str:
+    """A value and its interval, ``0.311 [0.309, 0.313]`` (:func:`fmt` each); the value alone
+    where the interval is NaN, or where the value and the interval are all “diverged”."""
+    if any(v is None or math.isnan(v) for v in (low, high)) or math.isinf(low) and low == value:
+        return fmt(value, digits)
+    return f"{fmt(value, digits)} [{fmt(low, digits)}, {fmt(high, digits)}]"
 
 
 def md_table(header: Sequence[str], body: Sequence[Sequence[str]],
@@ -88,7 +97,7 @@ def table1_markdown(study: Study, rows: Sequence[BestRun], reference: Reference,
                  "parentheses):", "", _improvement_markdown(study, improvement, "best"), ""]
     if comparison:
         text += ["**What the data support**", ""] + [f"- {line}" for line in comparison] + [""]
-    text += [f"_{BEST_OF_N_NOTE}_", ""]
+    text += [f"_{BEST_OF_N_NOTE}_", "", f"_{UNCERTAINTY_NOTE}_", ""]
     return "\n".join(text)
 
 
@@ -154,12 +163,13 @@ def summary_markdown(study: Study, summary: pd.DataFrame, improvement: pd.DataFr
             "percentile (the p10 of J and the p10 of ‖e_rms‖ may be different runs).", ""]
     for metric in SUMMARY_METRICS:
         header = (["plant"] if multi else []) + ["Architecture", "runs", "diverged", "min"] + \
-            [f"p{q}" for q in PERCENTILES]
+            [f"p{q} [95 % CI]" if q == 50 else f"p{q}" for q in PERCENTILES]
         body = []
         for rec in summary.to_dict("records"):
             body.append(([str(rec["plant_seed"])] if multi else []) + [
                 rec["label"], str(rec["runs"]), str(rec["diverged"]),
-                fmt(rec[f"{metric}_min"])] + [fmt(rec[f"{metric}_p{q}"]) for q in PERCENTILES])
+                fmt(rec[f"{metric}_min"])] + [_percentile_cell(rec, metric, q)
+                                              for q in PERCENTILES])
         right = [True] * len(header)
         right[1 if multi else 0] = False
         text += [f"## {METRIC_NAMES[metric]}", "", md_table(header, body, right), ""]
@@ -170,10 +180,39 @@ def summary_markdown(study: Study, summary: pd.DataFrame, improvement: pd.DataFr
                  "runs; the paper's in parentheses where it has both runs. “—”: one of the two "
                  "has no finished run (best) or its median run diverged (median).", "",
                  "### Best-J runs", "", _improvement_markdown(study, improvement, "best"), "",
-                 "### Median runs", "", _improvement_markdown(study, improvement, "median"),
-                 ""]
-    text += [f"_{BEST_OF_N_NOTE}_", ""]
+                 "### Median runs", "",
+                 "With its 95 % interval over the seeds, in brackets.", "",
+                 _improvement_markdown(study, improvement, "median"), "",
+                 "### A run of the ResNet vs a run of the other", "",
+                 "The probability that a run of the ResNet has the lower norm (from the ranks "
+                 "of all runs of the two; a diverged run is worse than every finished run), "
+                 "and the runs compared.", "", _p_lower_markdown(study, improvement), ""]
+    text += [f"_{BEST_OF_N_NOTE}_", "", f"_{UNCERTAINTY_NOTE}_", ""]
     return "\n".join(text)
+
+
+def _p_lower_markdown(study: Study, improvement: pd.DataFrame) -> str:
+    """One row per other network, one column per metric: P(the ResNet's run is lower)."""
+    names = labels(study)
+    rows = improvement[improvement["statistic"] == "median"]
+    metrics = list(dict.fromkeys(rows["metric"]))
+    body = []
+    for other, group in rows.groupby("versus", sort=False):
+        by_metric = {rec["metric"]: rec for rec in group.to_dict("records")}
+        cells = [f"vs {names.get(other, other)}"]
+        cells += [fmt(by_metric[m]["p_resnet_lower"]) for m in metrics]
+        rec = group.iloc[0]
+        cells.append(f"{rec['runs_resnet']} × {rec['runs_other']}")
+        body.append(cells)
+    return md_table(["ResNet", *[f"P(lower {METRIC_NAMES[m]})" for m in metrics],
+                     "runs compared"], body, [False] + [True] * (len(metrics) + 1))
+
+
+def _percentile_cell(rec: dict, metric: str, q: int) -> str:
+    """A percentile of the summary; the median with its interval."""
+    if q != 50:
+        return fmt(rec[f"{metric}_p{q}"])
+    return fmt_ci(rec[f"{metric}_p50"], rec[f"{metric}_p50_lo"], rec[f"{metric}_p50_hi"])
 
 
 def _improvement_markdown(study: Study, improvement: pd.DataFrame, statistic: str) -> str:
@@ -189,6 +228,8 @@ def _improvement_markdown(study: Study, improvement: pd.DataFrame, statistic: st
             rec = by_metric[metric]
             ours = ("—" if not math.isfinite(rec["improvement_pct"])
                     else f"{rec['improvement_pct']:.2f} %")
+            if math.isfinite(rec["improvement_pct"]) and not math.isnan(rec["improvement_lo"]):
+                ours += f" [{fmt(rec['improvement_lo'], 2)}, {fmt(rec['improvement_hi'], 2)}]"
             paper = ("" if not math.isfinite(rec["paper_pct"])
                      else f" ({rec['paper_pct']:.2f} %)")
             cells.append(ours + paper)
@@ -207,8 +248,9 @@ def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.Da
              f"{rec['plants_all_diverged']} ({100 * rec['share_all_diverged']:.0f} %)",
              "—" if not math.isfinite(rec["plants_beating_none"])
              else str(int(rec["plants_beating_none"])),
-             fmt(rec["best_cost_median"]), fmt(rec["best_e_rms_median"]),
-             fmt(rec["median_e_rms_median"]), f"{100 * rec['diverged_share']:.1f} %"]
+             *[fmt_ci(rec[c], rec[f"{c}_lo"], rec[f"{c}_hi"])
+               for c in ("best_cost_median", "best_e_rms_median", "median_e_rms_median")],
+             f"{100 * rec['diverged_share']:.1f} %"]
             for rec in architectures.to_dict("records")]
     text = [f"# Robustness over {n} plant draws: {study.name}", "",
             f"The paper's conclusion rests on one random plant (A, x0, ω). This study draws {n} "
@@ -216,25 +258,28 @@ def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.Da
             f"{len(study.monte_carlo.seed_range())} seeds each. Per architecture: on how many "
             "plants it diverged in every run, on how many its best J is below the robust "
             "controller alone (or it finished a run where that diverged), and medians over "
-            "the plants (of the best J and ‖e_rms‖: over the plants where it finished a run).",
+            "the plants (of the best J and ‖e_rms‖: over the plants where it finished a run), "
+            "each with its 95 % interval over the plant draws in brackets.",
             "", md_table(header, body, [False] + [True] * 7), ""]
     if len(spread):
         names = labels(study)
-        header = ["vs", "statistic", "metric", "plants compared", "ResNet better", "median",
-                  "q25", "q75", "min", "max", "paper (one plant)"]
+        header = ["vs", "statistic", "metric", "plants compared", "ResNet better",
+                  "median [95 % CI]", "q25", "q75", "min", "max", "paper (one plant)"]
         body = [[names.get(rec["versus"], rec["versus"]), rec["statistic"],
                  METRIC_NAMES[rec["metric"]], f"{rec['plants_defined']} of {rec['plants']}",
-                 str(rec["plants_resnet_better"])]
-                + [fmt(rec[k], 1) for k in ("median", "q25", "q75", "min", "max")]
+                 str(rec["plants_resnet_better"]),
+                 fmt_ci(rec["median"], rec["median_lo"], rec["median_hi"], 1)]
+                + [fmt(rec[k], 1) for k in ("q25", "q75", "min", "max")]
                 + ["—" if not math.isfinite(rec["paper_pct"]) else f"{rec['paper_pct']:.2f}"]
                 for rec in spread.to_dict("records")
                 if rec["metric"] in ("e_rms", "f_tilde_rms", "cost")]
         text += ["## Decrease of the norms from each network to the ResNet over plants, %", "",
                  "Per plant, the decrease (ResNet vs the other network) at the best-J runs and "
                  "at the median runs; here its spread over the plants where both have the "
-                 "run compared (robustness_spread.csv has ‖u_rms‖ too).", "",
+                 "run compared, the median with its 95 % interval over those plant draws "
+                 "(robustness_spread.csv has ‖u_rms‖ too).", "",
                  md_table(header, body, [False, False, False] + [True] * 8), ""]
-    text += [f"- {line}" for line in lines] + [""]
+    text += [f"- {line}" for line in lines] + ["", f"_{UNCERTAINTY_NOTE}_", ""]
     return "\n".join(text)
 
 

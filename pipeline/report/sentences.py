@@ -3,8 +3,10 @@ baseline on one plant (:func:`comparison_lines`), and over plant draws
 (:func:`robustness_lines`).
 
 Only what the stored runs support: a percentage where both architectures have a finished run,
-and otherwise what can be said (which finished, which diverged when). The robust controller
-alone (``none``) is the baseline every network must beat.
+and otherwise what can be said (which finished, which diverged when); each median and median
+decrease with its 95 % interval, and the chance that a run of the ResNet has the lower
+‖e_rms‖ (:mod:`~.uncertainty`). The robust controller alone (``none``) is the baseline every
+network must beat.
 """
 
 from __future__ import annotations
@@ -16,13 +18,22 @@ import pandas as pd
 
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
 from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
+from resnet_mc.pipeline.report.render import fmt_ci
 from resnet_mc.pipeline.report.selection import BestRun, labels, plant_keys
 from resnet_mc.pipeline.report.statistics import improvement_pct, improvements, versus
+from resnet_mc.pipeline.report.uncertainty import comparison_intervals
 from resnet_mc.pipeline.study import Study
 
 
 def _pct(value: float) -> str:
     return f"{abs(value):.2f} % {'lower' if value >= 0 else 'higher'}"
+
+
+def _interval(low: float, high: float, digits: int = 2, over: str = "") -> str:
+    """`` (95 % CI 39.51 to 39.95 %)``, or nothing where the interval is undefined."""
+    if math.isnan(low) or math.isnan(high):
+        return ""
+    return f" (95 % CI{over} {low:.{digits}f} to {high:.{digits}f} %)"
 
 
 def comparison_lines(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
@@ -38,7 +49,8 @@ def comparison_lines(study: Study, rows: Sequence[BestRun], summary: pd.DataFram
     by_name = {r.architecture: r for r in rows
                if r.plant_seed == plant and r.selection == "best J"}
     if improvement is None:
-        improvement = improvements(study, rows, summary, reference)
+        improvement = comparison_intervals(study, frame,
+                                           improvements(study, rows, summary, reference))
     lines: list[str] = []
     pair = versus(study)
     if pair is not None:
@@ -47,6 +59,7 @@ def comparison_lines(study: Study, rows: Sequence[BestRun], summary: pd.DataFram
                                & (improvement["plant_seed"].astype("Int64").fillna(-1)
                                   == (-1 if plant is None else plant))]
             lines += _versus_lines(by_name[pair[0]], by_name[other], mine)
+            lines += _p_lower_lines(by_name[pair[0]], by_name[other], mine)
     baseline = next((a.name for a in study.architectures if a.kind == "none"), None)
     if baseline is not None:
         lines += _baseline_lines(by_name, by_name[baseline], frame, plant)
@@ -84,9 +97,11 @@ def _versus_lines(res: BestRun, other: BestRun, improvement: pd.DataFrame) -> li
         if math.isfinite(e50["improvement_pct"]):
             lines.append(
                 f"Median runs, ResNet vs {name} (the typical run of {res.runs} and "
-                f"{other.runs}): ‖e_rms‖ {e50['resnet']:.3f} vs {e50['other']:.3f}, "
-                f"{_pct(e50['improvement_pct'])}; ‖f̃_rms‖ {f50['resnet']:.3f} vs "
-                f"{f50['other']:.3f}, {_pct(f50['improvement_pct'])}.")
+                f"{other.runs}; in brackets the 95 % interval over the seeds): "
+                + "; ".join(f"{METRIC_NAMES[m]} {_with_interval(rec, 'resnet')} vs "
+                            f"{_with_interval(rec, 'other')}, {_pct(rec['improvement_pct'])}"
+                            f"{_interval(rec['improvement_lo'], rec['improvement_hi'])}"
+                            for m, rec in (("e_rms", e50), ("f_tilde_rms", f50))) + ".")
         else:
             which = [r.label for r, m in ((res, "resnet"), (other, "other"))
                      if not math.isfinite(e50[m])]
@@ -117,6 +132,23 @@ def _versus_lines(res: BestRun, other: BestRun, improvement: pd.DataFrame) -> li
     return [f"Both the ResNet and {name} diverged in every run (median times "
             f"{res.t_diverged_median:.3g} s and {other.t_diverged_median:.3g} s): the data "
             "support no comparison between them."]
+
+
+def _with_interval(rec: Mapping, which: str) -> str:
+    return fmt_ci(rec[which], rec[f"{which}_lo"], rec[f"{which}_hi"])
+
+
+def _p_lower_lines(res: BestRun, other: BestRun, improvement: pd.DataFrame) -> list[str]:
+    """The chance that a run of the ResNet has the lower ‖e_rms‖ than a run of the other."""
+    rec = improvement[(improvement["statistic"] == "median")
+                      & (improvement["metric"] == "e_rms")]
+    if res.runs == 0 or other.runs == 0 or not len(rec):
+        return []
+    rec = rec.iloc[0]
+    return [f"A run of the ResNet has a lower ‖e_rms‖ than a run of {other.label} with "
+            f"probability {rec['p_resnet_lower']:.3f} (from the ranks of their "
+            f"{res.runs} × {other.runs} pairs of runs; a diverged run counts as worse than "
+            "every finished one, two diverged runs as a tie)."]
 
 
 def _baseline_lines(by_name: Mapping[str, BestRun], none: BestRun, frame: pd.DataFrame,
@@ -176,7 +208,8 @@ def robustness_lines(study: Study, architectures: pd.DataFrame, spread: pd.DataF
             paper = "" if not math.isfinite(rec["paper_pct"]) else \
                 f" (paper, one plant: {rec['paper_pct']:.2f} %)"
             lines.append(
-                f"ResNet vs {name}, {what}, decrease of {metric}: median {rec['median']:.1f} % "
+                f"ResNet vs {name}, {what}, decrease of {metric}: median {rec['median']:.1f} %"
+                f"{_interval(rec['median_lo'], rec['median_hi'], 1, ' over plant draws')} "
                 f"over the {rec['plants_defined']} of {n} plants where both have one "
                 f"(interquartile {rec['q25']:.1f} to {rec['q75']:.1f} %, range "
                 f"{rec['min']:.1f} to {rec['max']:.1f} %); the ResNet's is smaller on "

@@ -6,7 +6,8 @@ run counting as +inf (worse than any finished run), so that a median is the medi
 diverged or not; percentiles are observed values (inverted CDF). :func:`improvements`: the
 ResNet vs each other network (:func:`versus`, the fully-connected DNN first), the decrease of
 each norm in percent, at the best-J runs and at the median runs. :func:`robustness`: for a
-study over many plant draws, the same per plant and its spread over plants.
+study over many plant draws, the same per plant and its spread over plants, each median over
+plants with its interval over the plant draws (:mod:`~.uncertainty`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from resnet_mc.pipeline.report.selection import (
     plant_value,
     study_plants,
 )
+from resnet_mc.pipeline.report.uncertainty import plant_median_interval
 from resnet_mc.pipeline.study import Study
 
 
@@ -147,10 +149,13 @@ def robustness(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
         Per architecture: plants, plants_all_diverged (and share), plants_beating_none
         (best J below the baseline's, or a finished run where the baseline diverged in every
         run), median over plants of the best J / ‖e_rms‖ (plants with a finished run) and of
-        the median ‖e_rms‖, and the share of all runs that diverged.
+        the median ‖e_rms‖, each with its 95 % interval over the plant draws (``_lo``,
+        ``_hi``; :func:`~.uncertainty.plant_median_interval`), and the share of all runs
+        that diverged.
     spread : DataFrame
         Per other network (versus), statistic (best / median) and metric: plants,
-        plants_defined, plants where the ResNet's norm is smaller, and the median, 25th /
+        plants_defined, plants where the ResNet's norm is smaller, and the median (with its
+        95 % interval over the plant draws compared, ``median_lo``, ``median_hi``), 25th /
         75th percentile, min and max of the improvement over plants (linear interpolation),
         and the paper's value (of its one plant).
     """
@@ -168,16 +173,19 @@ def robustness(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
             beating = sum(1 for r in finished if (none_by_plant[r.plant_seed].seed is None
                                                   or r.cost < none_by_plant[r.plant_seed].cost))
         all_div = sum(1 for r in mine if r.all_diverged)
-        records.append({
+        record = {
             "architecture": arch.name, "label": mine[0].label if mine else arch.name,
             "plants": len(mine), "plants_all_diverged": all_div,
             "share_all_diverged": all_div / len(mine) if mine else math.nan,
             "plants_beating_none": beating,
-            "best_cost_median": _median([r.cost for r in finished]),
-            "best_e_rms_median": _median([r.e_rms for r in finished]),
-            "median_e_rms_median": _median(stats["e_rms_p50"].to_numpy(dtype=float)),
-            "runs": runs, "diverged_share": diverged / runs if runs else math.nan,
-        })
+        }
+        for column, values in (("best_cost_median", [r.cost for r in finished]),
+                               ("best_e_rms_median", [r.e_rms for r in finished]),
+                               ("median_e_rms_median", stats["e_rms_p50"].to_numpy(dtype=float))):
+            record[column] = _median(values)
+            record[f"{column}_lo"], record[f"{column}_hi"] = plant_median_interval(values)
+        records.append({**record, "runs": runs,
+                        "diverged_share": diverged / runs if runs else math.nan})
     spread = []
     for (other, statistic, metric), group in improvement.groupby(
             ["versus", "statistic", "metric"], sort=False):
@@ -185,10 +193,11 @@ def robustness(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
         defined = values[np.isfinite(values)]
         q = (np.percentile(defined, [50, 25, 75]) if len(defined)
              else [math.nan] * 3)
+        low, high = plant_median_interval(defined)
         spread.append({
             "versus": other, "statistic": statistic, "metric": metric, "plants": len(values),
             "plants_defined": len(defined), "plants_resnet_better": int((defined > 0).sum()),
-            "median": q[0], "q25": q[1], "q75": q[2],
+            "median": q[0], "median_lo": low, "median_hi": high, "q25": q[1], "q75": q[2],
             "min": defined.min() if len(defined) else math.nan,
             "max": defined.max() if len(defined) else math.nan,
             "paper_pct": group["paper_pct"].iloc[0],

@@ -3,8 +3,8 @@
 The error and weight plots of the ResNet and the fully-connected DNN (the paper's), the
 ResNet vs the shallow networks, the ResNet under e-modification with its ultimate bound
 (another study's best weights re-run here, :mod:`~.weights_from`), the distributions over
-seeds and, for a study over many plant draws, the decrease per plant draw; each drawn by
-:mod:`~.figures`.
+seeds, for a study over many plant draws the decrease per plant draw, and the best-of-N
+curve (:mod:`~.best_of_n`); each drawn by :mod:`~.figures`.
 """
 
 from __future__ import annotations
@@ -18,9 +18,10 @@ import pandas as pd
 
 from resnet_mc.pipeline import trace
 from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report.best_of_n import best_of_n_caption, best_of_n_figure
 from resnet_mc.pipeline.report.checks import FigureRun
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
-from resnet_mc.pipeline.report.reference import Reference
+from resnet_mc.pipeline.report.reference import Reference, paper_runs
 from resnet_mc.pipeline.report.selection import BestRun, labels, plant_keys, resnet_of
 from resnet_mc.pipeline.report.statistics import comparison_pair
 from resnet_mc.pipeline.report.weights_from import Rerun
@@ -29,8 +30,8 @@ from resnet_mc.pipeline.study import Study
 
 def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
                    traces: Mapping[str, FigureRun], emod: Rerun | None,
-                   reference: Reference, improvement: pd.DataFrame, plant: int | None,
-                   folder: Path) -> list[tuple[str, str, list[Path]]]:
+                   reference: Reference, improvement: pd.DataFrame, curve: pd.DataFrame,
+                   plant: int | None, folder: Path) -> list[tuple[str, str, list[Path]]]:
     """Draw every figure that applies; returns (stem, caption, paths) per figure."""
     made: list[tuple[str, str, list[Path]]] = []
     names = labels(study)
@@ -155,4 +156,6 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
             "no comparison on that plant (one of the two diverged in every run).",
             figures.robustness_figure(seeds, panels, "Decrease from each network to the "
                                                      "ResNet, per plant draw"))
+    add("fig7-best-of-n", best_of_n_caption(study, paper_runs(), curve),
+        best_of_n_figure(study, curve, paper_runs(), f"Best of N runs{where}"))
     return made

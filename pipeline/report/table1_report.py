@@ -1,6 +1,7 @@
 """The report of a plain study: Table I, distributions, comparisons, figures, ``index.md``.
 
-:func:`build_table1_report` computes Table I, the distributions and the comparisons,
+:func:`build_table1_report` computes Table I, the distributions and the comparisons (with
+their intervals, :mod:`~.uncertainty`) and the best-of-N curve (:mod:`~.best_of_n`),
 re-simulates the runs the figures show with recording on (checking that each reproduces its
 stored J, :mod:`~.checks`), re-runs another study's best ResNet weights where the paper does
 (:mod:`~.weights_from`), draws the figures (:mod:`~.table1_figures`) and writes everything,
@@ -17,10 +18,16 @@ from pathlib import Path
 import pandas as pd
 
 from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.report.best_of_n import best_of_n_lines, best_of_n_table
 from resnet_mc.pipeline.report.checks import FigureRun, check_lines, figure_run
-from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE
+from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE, SUMMARY_METRICS
 from resnet_mc.pipeline.report.outcome import Report
-from resnet_mc.pipeline.report.reference import REFERENCE_FILE, Reference, load_reference
+from resnet_mc.pipeline.report.reference import (
+    REFERENCE_FILE,
+    Reference,
+    load_reference,
+    paper_runs,
+)
 from resnet_mc.pipeline.report.render import (
     has_paper,
     robustness_markdown,
@@ -34,6 +41,11 @@ from resnet_mc.pipeline.report.selection import table1
 from resnet_mc.pipeline.report.sentences import comparison_lines, robustness_lines
 from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, robustness
 from resnet_mc.pipeline.report.table1_figures import table1_figures
+from resnet_mc.pipeline.report.uncertainty import (
+    UNCERTAINTY_NOTE,
+    comparison_intervals,
+    median_intervals,
+)
 from resnet_mc.pipeline.report.weights_from import rerun_best_weights
 from resnet_mc.pipeline.study import Study
 
@@ -46,7 +58,9 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
     """
     reference = load_reference(study.name)
     rows = table1(study, frame, reference)
-    summary = distribution_summary(study, frame)
+    say("bootstrap intervals")
+    summary = median_intervals(study, frame, distribution_summary(study, frame),
+                               SUMMARY_METRICS)
     notes = _coverage_notes(study, frame)
     plant = study.plant.plant_seeds()[0]
     report = Report(study, folder, rows, [], notes=notes)
@@ -68,7 +82,8 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
                      and r.plant_seed == plant) + 1
         rows.insert(index, emod.row)
 
-    improvement = improvements(study, rows, summary, reference)
+    improvement = comparison_intervals(study, frame,
+                                       improvements(study, rows, summary, reference))
     report.comparison = comparison_lines(study, rows, summary, frame, reference, plant,
                                          improvement)
     if len(study.plant.plant_seeds()) > 1:
@@ -97,11 +112,17 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
         files += [folder / "robustness.md", write_csv(archs, folder / "robustness.csv"),
                   write_csv(spread, folder / "robustness_spread.csv")]
 
+    say("best of N")
+    curve = best_of_n_table(study, frame)
+    files.append(write_csv(curve, folder / "best_of_n.csv"))
+    best_lines = best_of_n_lines(study, curve, paper_runs())
+
     say("drawing the figures")
     figure_list = table1_figures(study, rows, frame, traces, emod, reference, improvement,
-                                 plant, folder)
+                                 curve, plant, folder)
     files += [p for _, _, paths in figure_list for p in paths]
-    report.index.write_text(_index(report, figure_list, frame, reference), encoding="utf-8")
+    report.index.write_text(_index(report, figure_list, frame, reference, best_lines),
+                            encoding="utf-8")
     files.append(report.index)
     return report
 
@@ -121,7 +142,7 @@ def _coverage_notes(study: Study, frame: pd.DataFrame) -> list[str]:
 
 
 def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
-           frame: pd.DataFrame, reference: Reference) -> str:
+           frame: pd.DataFrame, reference: Reference, best_lines: Sequence[str]) -> str:
     study = report.study
     versions = sorted(set(frame["version"]))
     created = pd.to_datetime(frame["created_at"])
@@ -150,8 +171,17 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     if report.robustness is not None:
         text.append("- [Robustness over plant draws](robustness.md) "
                     "([CSV](robustness.csv), [spread](robustness_spread.csv))")
+    text.append("- [Best of N](best_of_n.csv): per architecture"
+                + (" and plant" if multi else "") + ", the expected J of the best-J run of N "
+                "runs drawn from the stored ones, that run's expected ‖e_rms‖ and the "
+                "probability that all N diverged, N = 1 to all")
     text += ["", "## What the data support", ""]
-    text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N_NOTE}_", ""]
+    text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N_NOTE}_", "",
+                                                            f"_{UNCERTAINTY_NOTE}_", ""]
+    text += ["## Best of N", "",
+             "How optimistic the best-J run of N is, and how many runs a ranking needs"
+             + (f" (plant seed {study.plant.plant_seeds()[0]})" if multi else "") + ":", ""]
+    text += [f"- {line}" for line in best_lines] + [""]
     if not multi:
         text += ["## Table I", "", _md_tables_only(report), ""]
     text += ["## Figures", ""]
