@@ -19,7 +19,8 @@ resume) sees a batch completely or not at all. Readers skip names starting with 
 lists the batch files; :mod:`.integrity` checks them (readable, of this schema and study, no
 run twice); :mod:`.reading` reads rows back through those checks; :mod:`.quarantine` moves
 damaged files aside (``--repair``); :mod:`.manifest` holds the manifest, the study guard
-and the lock. Callers use the names re-exported here (``storage.read_runs``, ...).
+and the lock; :mod:`.compaction` rewrites a folder's many small batch files into few large
+ones. Callers use the names re-exported here (``storage.read_runs``, ...).
 """
 
 from resnet_mc.pipeline.storage.batches import (
@@ -27,6 +28,11 @@ from resnet_mc.pipeline.storage.batches import (
     make_table,
     remove_temporary_files,
     write_batch,
+)
+from resnet_mc.pipeline.storage.compaction import (
+    CompactionSummary,
+    compact,
+    plan_compaction,
 )
 from resnet_mc.pipeline.storage.integrity import (
     RUN_COLUMNS,
@@ -52,6 +58,7 @@ from resnet_mc.pipeline.storage.schema import (
     FILE_SCHEMA,
     KEY_COLUMNS,
     META_ARCHITECTURE,
+    META_COVERS,
     META_SCHEMA_VERSION,
     META_STUDY_HASH,
     META_STUDY_TOML,
@@ -76,6 +83,7 @@ __all__ = [
     "FILE_SCHEMA",
     "KEY_COLUMNS",
     "META_ARCHITECTURE",
+    "META_COVERS",
     "META_SCHEMA_VERSION",
     "META_STUDY_HASH",
     "META_STUDY_TOML",
@@ -85,6 +93,7 @@ __all__ = [
     "SCHEMA_ADVICE",
     "SCHEMA_CHANGES",
     "SCHEMA_VERSION",
+    "CompactionSummary",
     "Damage",
     "DamagedBatches",
     "DamagedManifest",
@@ -98,6 +107,7 @@ __all__ = [
     "Writer",
     "batch_files",
     "check_study",
+    "compact",
     "file_table",
     "inspect_batches",
     "key_columns",
@@ -106,6 +116,7 @@ __all__ = [
     "move_aside",
     "now_utc",
     "package_version",
+    "plan_compaction",
     "quarantine_damaged",
     "read_manifest",
     "read_runs",

@@ -4,17 +4,21 @@
 columns a caller asks for; all columns of the rare files that share a run) and returns an
 :class:`Inspection`: the tables it read and one :class:`Damage` per file that cannot be
 used as it is. A file is damaged when it is not readable Parquet (empty, truncated); when
-its schema is not exactly :data:`FILE_SCHEMA` with the four ``resnet_mc`` metadata keys, or
-of another :data:`SCHEMA_VERSION`; when its rows belong to a grid point the manifest does not
-record or to another architecture than its folder's; or when it holds a run (:data:`RUN_COLUMNS`)
-that another file holds too. Of such files, one whose rows are all found, identical, in
-another is a *copy* (of two identical files, the later by name); the others are in
-*conflict*. :meth:`Inspection.intact` raises one error that lists them and the way out,
-``mc run --repair`` (:mod:`.quarantine`).
+its schema is not exactly :data:`FILE_SCHEMA` with the four ``resnet_mc`` metadata keys (and
+:data:`META_COVERS` in a compacted file), or of another :data:`SCHEMA_VERSION`; when its
+rows belong to a grid point the manifest does not record or to another architecture than
+its folder's; or when it holds a run (:data:`RUN_COLUMNS`) that another file holds too. Of
+such files, one whose rows are all found, identical, in another is a *copy* (of two
+identical files, the later by name); the others are in *conflict*.
+:meth:`Inspection.intact` raises one error that lists them and the way out,
+``mc run --repair`` (:mod:`.quarantine`). A file that a compacted file of its folder covers
+(:data:`META_COVERS`; left by a compaction that was killed) is *superseded*: its rows are in
+the compacted file, so it is neither read nor damage, and the next compaction removes it.
 """
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
@@ -32,6 +36,7 @@ from resnet_mc.pipeline.storage.schema import (
     FILE_SCHEMA,
     KEY_COLUMNS,
     META_ARCHITECTURE,
+    META_COVERS,
     META_SCHEMA_VERSION,
     META_STUDY_HASH,
     META_STUDY_TOML,
@@ -79,10 +84,14 @@ class Inspection:
     """What :func:`inspect_batches` found in one results folder."""
 
     results: ResultsDir
-    #: The asked-for columns of each file without damage of its own, in file order.
+    #: The files without damage of their own, not superseded, in file order.
+    paths: list[Path]
+    #: The asked-for columns of each of :attr:`paths`.
     tables: list[pa.Table]
     #: One entry per damaged file, in file order.
     damage: list[Damage]
+    #: Files whose rows a compacted file holds (neither read nor damage), in file order.
+    superseded: list[Path]
 
     def intact(self) -> list[pa.Table]:
         """The tables read, if no file is damaged.
@@ -126,9 +135,22 @@ def inspect_batches(results: ResultsDir, points: Collection[str] | None,
         else:
             paths.append(path)
             tables.append(table)
-    damage += _stored_twice(paths, tables)
+    covered = {path.parent / name for path, table in zip(paths, tables, strict=True)
+               for name in covers(table.schema)}
+    superseded = [path for path in batch_files(results) if path in covered]
+    kept = [(path, table) for path, table in zip(paths, tables, strict=True)
+            if path not in covered]
+    paths, tables = [path for path, _ in kept], [table for _, table in kept]
+    damage = [d for d in damage if d.path not in covered] + _stored_twice(paths, tables)
     damage.sort(key=lambda d: d.path)
-    return Inspection(results, [t.select(list(columns)) for t in tables], damage)
+    return Inspection(results, paths, [t.select(list(columns)) for t in tables], damage,
+                      superseded)
+
+
+def covers(schema: pa.Schema) -> list[str]:
+    """The names of the files a compacted file's rows come from (none for a batch file)."""
+    text = (schema.metadata or {}).get(META_COVERS)
+    return [] if text is None else json.loads(text)
 
 
 def describe(results: ResultsDir, damage: Sequence[Damage]) -> str:
@@ -158,8 +180,9 @@ def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
             if problem is not None:
                 return None, Damage(path, *problem)
             stored = [c for c in columns if c not in PARTITION_COLUMNS]
-            # A batch is small: reading its columns in threads costs more than it saves.
-            table = file.read(columns=stored, use_threads=False)
+            # A batch is small: reading its columns in threads costs more than it saves;
+            # a compacted file has several row groups.
+            table = file.read(columns=stored, use_threads=file.metadata.num_row_groups > 1)
     except (pa.ArrowException, OSError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return None, Damage(path, "unreadable", f"not readable as Parquet ({size} bytes; "
@@ -179,9 +202,12 @@ def _schema_problem(schema: pa.Schema) -> tuple[DamageKind, str] | None:
     if version != str(SCHEMA_VERSION):
         return "version", (f"written with results schema version {version}; this resnet-mc "
                            f"({package_version()}) reads version {SCHEMA_VERSION}")
-    if metadata.keys() != BATCH_METADATA:
-        keys = sorted(k.decode(errors="replace") for k in metadata.keys() ^ BATCH_METADATA)
+    if metadata.keys() - {META_COVERS} != BATCH_METADATA:
+        keys = sorted(k.decode(errors="replace")
+                      for k in (metadata.keys() - {META_COVERS}) ^ BATCH_METADATA)
         return "schema", f"its file metadata keys differ from a batch file's ({', '.join(keys)})"
+    if META_COVERS in metadata and not _names(metadata[META_COVERS]):
+        return "schema", f"its {META_COVERS.decode()} is not a JSON list of file names"
     fields = schema.remove_metadata()
     if fields.equals(FILE_SCHEMA):
         return None
@@ -196,6 +222,16 @@ def _schema_problem(schema: pa.Schema) -> tuple[DamageKind, str] | None:
                      if not g.equals(w))
     return "schema", (f"not the results schema: column {got.name} is {_field_type(got)}, "
                       f"expected {_field_type(want)}")
+
+
+def _names(text: bytes) -> bool:
+    """Whether ``text`` is a JSON list of file names (what :data:`META_COVERS` holds)."""
+    try:
+        names = json.loads(text)
+    except ValueError:
+        return False
+    return isinstance(names, list) and all(isinstance(n, str) and n.endswith(".parquet")
+                                           and "/" not in n for n in names)
 
 
 def _field_type(field: pa.Field) -> str:

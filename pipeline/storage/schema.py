@@ -97,6 +97,10 @@ META_STUDY_TOML = b"resnet_mc.study_toml"
 META_STUDY_HASH = b"resnet_mc.study_hash"
 META_SCHEMA_VERSION = b"resnet_mc.schema_version"
 META_ARCHITECTURE = b"resnet_mc.architecture"
+#: The one more key of a compacted file (:mod:`.compaction`): the JSON list of the names of
+#: the files of its folder whose rows it holds, all of them, so that one of those files still
+#: there after a crash is known to be superseded, never read twice.
+META_COVERS = b"resnet_mc.covers"
 
 #: The values of :func:`key_columns` of one run: (*grid values, architecture, plant_seed, seed).
 RunKey = tuple[Any, ...]

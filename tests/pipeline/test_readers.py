@@ -3,11 +3,12 @@
 A small real study is run through the CLI; pandas, pyarrow.dataset, polars and DuckDB each
 read its ``runs/`` folder as their documentation says to read a hive-partitioned dataset,
 and each must give exactly the rows :func:`storage.read_runs` gives (same columns, same
-values, every row once).
+values, every row once), of the batch files as written and once compacted.
 """
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,7 +19,9 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pytest
 
+from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.storage import FILE_SCHEMA, SCHEMA, ResultsDir, read_runs
+from resnet_mc.pipeline.study import load_study
 
 from .conftest import TINY_STUDY, run_mc
 
@@ -26,14 +29,19 @@ KEYS = ["architecture", "plant_seed", "seed"]
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> Path:
-    """The ``runs/`` folder of the tiny study, run through ``mc run`` in batches of 2."""
+def folders(tmp_path_factory) -> dict[str, Path]:
+    """The ``runs/`` folder of the tiny study, run through ``mc run`` in batches of 2, as
+    written (``batches``) and a compacted copy (``compacted``)."""
     folder = tmp_path_factory.mktemp("readers")
     study = folder / "tiny.toml"
     study.write_text(TINY_STUDY)
     done = run_mc("run", study, "--results", folder / "results", "--quiet", "--batch-size", "2")
     assert done.returncode == 0, done.stderr
-    return folder / "results" / "tiny" / "runs"
+    shutil.copytree(folder / "results", folder / "compacted")
+    compacted = ResultsDir.of(folder / "compacted", "tiny")
+    with storage.lock(compacted):
+        assert storage.compact(compacted, load_study(study)).files_after == 3
+    return {"batches": folder / "results" / "tiny" / "runs", "compacted": compacted.runs}
 
 
 def _duckdb(runs: Path) -> pa.Table:
@@ -59,8 +67,10 @@ def _rows(table: pa.Table) -> pd.DataFrame:
     return frame[SCHEMA.names].sort_values(KEYS).reset_index(drop=True)
 
 
+@pytest.mark.parametrize("files", ["batches", "compacted"])
 @pytest.mark.parametrize("reader", READERS)
-def test_every_reader_gives_the_stored_rows(runs, reader):
+def test_every_reader_gives_the_stored_rows(folders, reader, files):
+    runs = folders[files]
     table = READERS[reader](runs)
     # The partition column comes last, as every hive reader puts it.
     assert table.column_names == [*FILE_SCHEMA.names, "architecture"]
