@@ -7,6 +7,7 @@ traceback; nothing written.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from pathlib import Path
 
@@ -48,6 +49,42 @@ def test_shipped_studies_load():
 
     smoke = load_study(STUDIES / "smoke.toml")
     assert smoke.n_runs <= 64
+
+
+#: The hash of every shipped study, pinned: their runs are stored under these hashes, and a
+#: new setting at its default must leave a study's canonical form (and hash) as it was.
+SHIPPED_HASHES = {
+    "ablation.toml": "37dec7d01396bf15",
+    "authors-code.toml": "5e585de8e6e5b13d",
+    "init-scale.toml": "3d3acfa68dec9545",
+    "paper-emod.toml": "9392e3c58f403b20",
+    "paper-table1.toml": "36f6f52ed1d4df32",
+    "robustness.toml": "6b605998eab34a24",
+    "sensitivity.toml": "b804155a90c09b85",
+    "smoke.toml": "7962af9ed4bd1ae9",
+}
+
+
+#: ... and of their grid points (the ``study_hash`` of their rows): the SHA-256 of the points'
+#: hashes joined by spaces, first 16 hex digits.
+SHIPPED_POINT_HASHES = {
+    "ablation.toml": "b7ddfd98021ac2b9",
+    "authors-code.toml": "21871a0c6b914662",
+    "init-scale.toml": "40048f795904431f",
+    "paper-emod.toml": "ccd01babf76e6e15",
+    "paper-table1.toml": "901cea39e3be3f0e",
+    "robustness.toml": "00bf265c98f1900b",
+    "sensitivity.toml": "fff3792aecc8d43a",
+    "smoke.toml": "2a33547b341b2eda",
+}
+
+
+def test_shipped_studies_keep_their_hashes():
+    studies = {name: load_study(STUDIES / name) for name in SHIPPED_HASHES}
+    assert {name: study.hash for name, study in studies.items()} == SHIPPED_HASHES
+    points = {name: hashlib.sha256(" ".join(p.hash for p in study.grid_points()).encode())
+              .hexdigest()[:16] for name, study in studies.items()}
+    assert points == SHIPPED_POINT_HASHES
 
 
 @pytest.mark.parametrize(("key", "vocabulary"), [
