@@ -9,10 +9,12 @@ if that point were a study of its own (it is: ``point.study``):
   (a diverged run counting as +inf, :func:`~.statistics.distribution_summary`), and the
   ResNet's decrease from that architecture's norms (:func:`~.statistics.improvements`: the
   fully-connected DNN and every other network, not ``none``), with whether the runs
-  compared diverged.
+  compared diverged; each median and median decrease with its interval over the seeds, and
+  the probability that a run of the ResNet has the lower norm (:mod:`~.uncertainty`).
 - :func:`improvement_spread`: per grid point, over the plant draws: on how many the
   ResNet's norm is lower, on how many the other network's run diverged (and the ResNet's
-  did not), and the median and 10th / 90th percentile of the decrease where both finished.
+  did not), and the median (with its interval over the plant draws) and 10th / 90th
+  percentile of the decrease where both finished.
 - :func:`divergence_spread`: per grid point and architecture, the share of runs diverged
   and of plant draws where every run diverged.
 
@@ -31,6 +33,11 @@ from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE
 from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
 from resnet_mc.pipeline.report.selection import labels, table1
 from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, versus
+from resnet_mc.pipeline.report.uncertainty import (
+    comparison_intervals,
+    median_intervals,
+    plant_median_interval,
+)
 from resnet_mc.pipeline.study import GridPoint, Study
 
 #: The norms of the sensitivity tables and figures.
@@ -97,26 +104,29 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
     ``diverged``, ``diverged_share``, ``best_seed``, ``best_cost``, ``best_e_rms``,
     ``best_f_tilde_rms`` (the best-J run, ties to the lowest seed; NaN when every run
     diverged), ``median_e_rms``, ``median_f_tilde_rms`` (the median run, a diverged run
-    counting as +inf), ``t_diverged_median``, and for every network the ResNet is compared
-    with (:func:`~.statistics.versus`): ``decrease_<statistic>_<metric>_pct``, the ResNet's
-    decrease from its norm in percent (NaN where a run compared diverged), and
-    ``comparison_<statistic>`` (``compared``, ``other diverged``, ``resnet diverged``,
-    ``both diverged``, ``no runs``). Empty strings and NaN on the other rows.
+    counting as +inf; each with its 95 % interval over the seeds, ``_lo`` and ``_hi``),
+    ``t_diverged_median``, and for every network the ResNet is compared with
+    (:func:`~.statistics.versus`): ``decrease_<statistic>_<metric>_pct``, the ResNet's
+    decrease from its norm in percent (NaN where a run compared diverged; at the median runs
+    with its interval over the seeds, ``_lo`` and ``_hi``), ``comparison_<statistic>``
+    (``compared``, ``other diverged``, ``resnet diverged``, ``both diverged``, ``no runs``)
+    and ``p_resnet_lower_<metric>``, the probability that a run of the ResNet has the lower
+    norm (:func:`~.uncertainty.p_lower`). Empty strings and NaN on the other rows.
     """
     pair = versus(study)
     records: list[dict[str, Any]] = []
     for point in study.grid_points():
         sub = point_rows(study, frame, point)
         rows = table1(point.study, sub)
-        summary = distribution_summary(point.study, sub)
-        improvement = improvements(point.study, rows, summary, reference)
+        summary = median_intervals(point.study, sub, distribution_summary(point.study, sub),
+                                   METRICS)
+        improvement = comparison_intervals(
+            point.study, sub, improvements(point.study, rows, summary, reference), METRICS)
         medians = {(_key(p), a): rec for p, a, rec in
                    zip(summary["plant_seed"], summary["architecture"],
                        summary.to_dict("records"), strict=True)}
-        decrease = {(_key(p), v, s, m): x for p, v, s, m, x in
-                    zip(improvement["plant_seed"], improvement["versus"],
-                        improvement["statistic"], improvement["metric"],
-                        improvement["improvement_pct"], strict=True)}
+        decrease = {(_key(rec["plant_seed"]), rec["versus"], rec["statistic"], rec["metric"]):
+                    rec for rec in improvement.to_dict("records")}
         best_of = {(_key(r.plant_seed), r.architecture): r for r in rows}
         for r in rows:
             plant = _key(r.plant_seed)
@@ -128,15 +138,19 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
                 "diverged_share": r.diverged / r.runs if r.runs else math.nan,
                 "best_seed": r.seed, "best_cost": r.cost,
                 **{f"best_{m}": r.value(m) for m in METRICS},
-                **{f"median_{m}": float(med[f"{m}_p50"]) for m in METRICS},
+                **{f"median_{m}{end}": float(med[f"{m}_p50{end}"]) for m in METRICS
+                   for end in ("", "_lo", "_hi")},
                 "t_diverged_median": r.t_diverged_median,
             }
             compared = pair is not None and r.architecture in pair[1]
             for statistic in STATISTICS:
                 for metric in METRICS:
-                    record[f"decrease_{statistic}_{metric}_pct"] = (
-                        decrease[(plant, r.architecture, statistic, metric)] if compared
-                        else math.nan)
+                    rec = decrease.get((plant, r.architecture, statistic, metric), {})
+                    column = f"decrease_{statistic}_{metric}_pct"
+                    record[column] = rec["improvement_pct"] if compared else math.nan
+                    if statistic == "median":
+                        record[f"{column}_lo"] = rec["improvement_lo"] if compared else math.nan
+                        record[f"{column}_hi"] = rec["improvement_hi"] if compared else math.nan
                 record[f"comparison_{statistic}"] = ""
                 if compared:
                     res, oth = best_of[(plant, pair[0])], r
@@ -146,6 +160,10 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
                         values = [float(medians[(plant, name)]["e_rms_p50"])
                                   for name in (pair[0], r.architecture)]
                     record[f"comparison_{statistic}"] = _comparison(*values)
+            for metric in METRICS:
+                record[f"p_resnet_lower_{metric}"] = (
+                    decrease[(plant, r.architecture, "median", metric)]["p_resnet_lower"]
+                    if compared else math.nan)
             records.append(record)
     table = pd.DataFrame.from_records(records)
     for column in ("plant_seed", "best_seed"):
@@ -174,9 +192,12 @@ def improvement_spread(study: Study, table: pd.DataFrame,
     ``plants_other_diverged`` (the other's run diverged, the ResNet's did not),
     ``plants_resnet_diverged``, ``plants_both_diverged``, ``plants_advantage``
     (``plants_resnet_lower + plants_other_diverged``) and its share of the plants,
-    ``plants_at_least_paper`` (a decrease at least the paper's), and the median, 10th and
-    90th percentile (linear interpolation), min and max of the decrease over the plants
-    compared, and ``paper_pct`` (the paper's decrease, fully-connected only).
+    ``plants_at_least_paper`` (a decrease at least the paper's), and the median (with its
+    95 % interval over the plant draws compared, ``median_pct_lo``, ``median_pct_hi``),
+    10th and 90th percentile (linear interpolation), min and max of the decrease over the
+    plants compared, ``p_resnet_lower_median`` (the median over all plant draws of the
+    probability that a run of the ResNet has the lower norm; the same for both statistics)
+    and ``paper_pct`` (the paper's decrease, fully-connected only).
     """
     pair = versus(study)
     records = []
@@ -202,6 +223,9 @@ def improvement_spread(study: Study, table: pd.DataFrame,
                     lower = int((defined > 0).sum())
                     other_div = int((outcome == OTHER_DIVERGED).sum())
                     plants = len(mine)
+                    low, high = plant_median_interval(defined)
+                    p_runs = mine[f"p_resnet_lower_{metric}"].to_numpy(dtype=float)
+                    p_runs = p_runs[~np.isnan(p_runs)]
                     records.append({
                         **point.as_dict(), "point": point.index, "versus": other,
                         "statistic": statistic, "metric": metric, "plants": plants,
@@ -213,9 +237,12 @@ def improvement_spread(study: Study, table: pd.DataFrame,
                         "share_advantage": (lower + other_div) / plants if plants else math.nan,
                         "plants_at_least_paper": (int((defined >= paper).sum())
                                                   if math.isfinite(paper) else 0),
-                        "median_pct": q[0], f"p{BAND[0]}_pct": q[1], f"p{BAND[1]}_pct": q[2],
+                        "median_pct": q[0], "median_pct_lo": low, "median_pct_hi": high,
+                        f"p{BAND[0]}_pct": q[1], f"p{BAND[1]}_pct": q[2],
                         "min_pct": defined.min() if len(defined) else math.nan,
                         "max_pct": defined.max() if len(defined) else math.nan,
+                        "p_resnet_lower_median": (float(np.median(p_runs)) if len(p_runs)
+                                                  else math.nan),
                         "paper_pct": paper,
                     })
     return pd.DataFrame.from_records(records)

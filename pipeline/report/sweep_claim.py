@@ -2,12 +2,14 @@
 fully-connected DNN's), in sentences, every number computed from the sweep's spreads.
 
 :func:`claim_lines` gives the verdict over the whole grid (where the ResNet's advantage
-holds, how large it is, where it reaches the paper's decrease, at the best-J and at the
-median runs), then one sentence per grid point.
+holds, how large it is, with the median decrease's interval over the plant draws, where it
+reaches the paper's decrease, at the best-J and at the median runs), then one sentence per
+grid point, with the chance that a run of the ResNet has the lower ‖e_rms‖.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -20,10 +22,13 @@ from resnet_mc.pipeline.study import GridPoint, Study
 
 
 def _size(rec: Mapping[str, Any]) -> str:
-    """The decrease over the plant draws compared: one value, or median and band."""
+    """The decrease over the plant draws compared: one value, or the median with its 95 %
+    interval over those plant draws and the band."""
     if rec["plants_compared"] == 1:
         return f"{rec['median_pct']:.1f} %"
-    return (f"median {rec['median_pct']:.1f} % ({BAND[0]}–{BAND[1]} %: "
+    low, high = rec["median_pct_lo"], rec["median_pct_hi"]
+    interval = "" if math.isnan(low) else f"95 % CI {low:.1f} to {high:.1f} %; "
+    return (f"median {rec['median_pct']:.1f} % ({interval}{BAND[0]}–{BAND[1]} %: "
             f"{rec[f'p{BAND[0]}_pct']:.1f} to {rec[f'p{BAND[1]}_pct']:.1f} %)")
 
 
@@ -157,5 +162,9 @@ def claim_lines(study: Study, spread: pd.DataFrame, divergence: pd.DataFrame,
         text += (" Median runs: " + (f"lower on {m['plants_resnet_lower']} of "
                                      f"{m['plants_compared']}; decrease {_size(m)}."
                                      if m["plants_compared"] else "never both finished."))
+        if not math.isnan(m["p_resnet_lower_median"]):
+            text += (f" A run of the ResNet has a lower ‖e_rms‖ than a run of the "
+                     f"fully-connected DNN with probability {m['p_resnet_lower_median']:.3f} "
+                     f"(the median over the {_plural(m['plants'], 'plant draw')}).")
         lines.append(text)
     return lines

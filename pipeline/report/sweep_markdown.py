@@ -11,7 +11,7 @@ from typing import Any
 import pandas as pd
 
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
-from resnet_mc.pipeline.report.render import fmt, md_table
+from resnet_mc.pipeline.report.render import fmt, fmt_ci, md_table
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.statistics import versus
 from resnet_mc.pipeline.report.sweep import (
@@ -27,6 +27,7 @@ from resnet_mc.pipeline.report.sweep import (
     show,
     symbol,
 )
+from resnet_mc.pipeline.report.uncertainty import UNCERTAINTY_NOTE
 from resnet_mc.pipeline.study import Study
 
 
@@ -41,7 +42,11 @@ def _decrease_cell(study: Study, rec: Mapping[str, Any], statistic: str, metric:
     if not outcome:
         return ""
     if outcome == COMPARED:
-        return f"{rec[f'decrease_{statistic}_{metric}_pct']:.1f} %"
+        column = f"decrease_{statistic}_{metric}_pct"
+        if statistic == "median" and not math.isnan(rec[f"{column}_lo"]):
+            return f"{rec[column]:.1f} % [{fmt(rec[f'{column}_lo'], 1)}, " \
+                   f"{fmt(rec[f'{column}_hi'], 1)}]"
+        return f"{rec[column]:.1f} %"
     other = short_name(study, rec["architecture"])
     return {OTHER_DIVERGED: f"{other} diverged", RESNET_DIVERGED: "ResNet diverged",
             BOTH_DIVERGED: "both diverged", NO_RUNS: "no runs"}[outcome]
@@ -52,8 +57,9 @@ def spread_markdown(study: Study, spread: pd.DataFrame, versus_name: str) -> str
     keys = list(study.grid_columns)
     rows = spread[spread["versus"] == versus_name]
     header = [symbol(k) for k in keys] + ["statistic", "metric", "advantage", "compared",
-                                          "ResNet lower", "other diverged", "median",
-                                          f"p{BAND[0]}", f"p{BAND[1]}", "≥ paper"]
+                                          "ResNet lower", "other diverged",
+                                          "median [95 % CI]", f"p{BAND[0]}", f"p{BAND[1]}",
+                                          "≥ paper", "P(lower), median"]
     body = []
     for rec in rows.to_dict("records"):
         body.append([show(rec[k]) for k in keys] + [
@@ -61,9 +67,11 @@ def spread_markdown(study: Study, spread: pd.DataFrame, versus_name: str) -> str
             f"{rec['plants_advantage']} of {rec['plants']}",
             str(rec["plants_compared"]), str(rec["plants_resnet_lower"]),
             str(rec["plants_other_diverged"]),
-            *[fmt(rec[c], 1) for c in ("median_pct", f"p{BAND[0]}_pct", f"p{BAND[1]}_pct")],
-            str(rec["plants_at_least_paper"]) if math.isfinite(rec["paper_pct"]) else "—"])
-    return md_table(header, body, [True] * len(keys) + [False, False] + [True] * 8)
+            fmt_ci(rec["median_pct"], rec["median_pct_lo"], rec["median_pct_hi"], 1),
+            *[fmt(rec[c], 1) for c in (f"p{BAND[0]}_pct", f"p{BAND[1]}_pct")],
+            str(rec["plants_at_least_paper"]) if math.isfinite(rec["paper_pct"]) else "—",
+            fmt(rec["p_resnet_lower_median"])])
+    return md_table(header, body, [True] * len(keys) + [False, False] + [True] * 9)
 
 
 def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame,
@@ -83,15 +91,18 @@ def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame
             "larger); “FC diverged” (or another network's name): that network's run "
             "compared diverged while the ResNet's finished.", ""]
     text += ["## What the sweep shows about the paper's claim", ""]
-    text += [f"- {line}" for line in lines] + ["", f"_{BEST_OF_N}_", ""]
+    text += [f"- {line}" for line in lines] + ["", f"_{BEST_OF_N}_", "",
+                                                f"_{UNCERTAINTY_NOTE}_", ""]
     if pair is not None:
         for other in pair[1]:
             text += [f"## ResNet vs {names[other]}, over plant draws", "",
                      "Per grid point: plant draws where the ResNet's advantage holds (its "
                      "norm lower, or it finished where the other diverged), where both "
-                     "finished, and the decrease over those (median, "
-                     f"{BAND[0]}th and {BAND[1]}th percentile, %); ≥ paper: plant draws with "
-                     "a decrease at least the paper's.", "",
+                     "finished, and the decrease over those (median with its 95 % interval "
+                     f"over those plant draws, {BAND[0]}th and {BAND[1]}th percentile, %); "
+                     "≥ paper: plant draws with a decrease at least the paper's; P(lower): "
+                     "the median over the plant draws of the probability that a run of the "
+                     "ResNet has the lower norm.", "",
                      spread_markdown(study, spread, other), ""]
     header = [symbol(k) for k in keys] + ["Architecture", "runs", "diverged", "share",
                                           "all diverged on"]
@@ -105,18 +116,24 @@ def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame
     header = [symbol(k) for k in keys] + [
         "plant", "Architecture", "runs", "diverged", "best ‖e_rms‖", "median ‖e_rms‖",
         "best ‖f̃_rms‖", "median ‖f̃_rms‖", "decrease best ‖e_rms‖", "decrease median ‖e_rms‖",
-        "decrease best ‖f̃_rms‖", "decrease median ‖f̃_rms‖"]
+        "decrease best ‖f̃_rms‖", "decrease median ‖f̃_rms‖", "P(lower ‖e_rms‖)"]
     body = []
     for rec in table.to_dict("records"):
         best = [fmt(rec[f"best_{m}"]) if not pd.isna(rec["best_seed"]) else
                 ("diverged" if rec["runs"] else "—") for m in METRICS]
+        median = [fmt_ci(rec[f"median_{m}"], rec[f"median_{m}_lo"], rec[f"median_{m}_hi"])
+                  for m in METRICS]
         body.append([show(rec[k]) for k in keys] + [
             "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["label"],
             str(rec["runs"]), f"{rec['diverged']} ({100 * rec['diverged_share']:.0f} %)"
             if rec["runs"] else "0",
-            best[0], fmt(rec["median_e_rms"]), best[1], fmt(rec["median_f_tilde_rms"]),
-            *[_decrease_cell(study, rec, s, m) for m in METRICS for s in STATISTICS]])
+            best[0], median[0], best[1], median[1],
+            *[_decrease_cell(study, rec, s, m) for m in METRICS for s in STATISTICS],
+            "" if math.isnan(rec["p_resnet_lower_e_rms"]) else fmt(rec["p_resnet_lower_e_rms"])])
     text += ["## Every grid point, plant draw and architecture", "",
-             "Decrease columns: the ResNet's, from this row's architecture's norm.", "",
-             md_table(header, body, [True] * (len(keys) + 1) + [False] + [True] * 10), ""]
+             "Decrease columns: the ResNet's, from this row's architecture's norm; medians and "
+             "median decreases with their 95 % interval over the seeds. P(lower ‖e_rms‖): the "
+             "probability that a run of the ResNet has a lower ‖e_rms‖ than a run of this "
+             "row's architecture.", "",
+             md_table(header, body, [True] * (len(keys) + 1) + [False] + [True] * 11), ""]
     return "\n".join(text)

@@ -32,6 +32,7 @@ from resnet_mc.pipeline.report.sweep import (
 from resnet_mc.pipeline.report.sweep_claim import claim_lines
 from resnet_mc.pipeline.report.sweep_figures import sensitivity_figures
 from resnet_mc.pipeline.report.sweep_markdown import sensitivity_markdown, spread_markdown
+from resnet_mc.pipeline.report.uncertainty import UNCERTAINTY_NOTE
 from resnet_mc.pipeline.study import Study
 
 
@@ -117,12 +118,14 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     text += ["## Tables", "",
              "- [Sensitivity](sensitivity.md) ([CSV](sensitivity.csv)): per grid point, plant "
              "draw and architecture: runs, diverged share, best-J and median ‖e_rms‖ and "
-             "‖f̃_rms‖, the ResNet's decrease from each other network's",
+             "‖f̃_rms‖, the ResNet's decrease from each other network's (medians with their "
+             "intervals over the seeds) and the chance that a run of the ResNet is lower",
              "- [Over plant draws](sensitivity_spread.csv): per grid point, the spread of the "
-             "decrease over the plant draws; [divergence](sensitivity_divergence.csv) per grid "
-             "point and architecture", "",
+             "decrease over the plant draws (its median with an interval over them); "
+             "[divergence](sensitivity_divergence.csv) per grid point and architecture", "",
              "## What the sweep shows about the paper's claim", ""]
-    text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N}_", ""]
+    text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N}_", "",
+                                                            f"_{UNCERTAINTY_NOTE}_", ""]
     pair = versus(study)
     dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
     if pair is not None and dense is not None:

@@ -180,7 +180,9 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
                                                             f"_{UNCERTAINTY_NOTE}_", ""]
     text += ["## Best of N", "",
              "How optimistic the best-J run of N is, and how many runs a ranking needs"
-             + (f" (plant seed {study.plant.plant_seeds()[0]})" if multi else "") + ":", ""]
+             + (f" (plant seed {study.plant.plant_seeds()[0]})" if multi else "")
+             + ": the exact expectation over every choice of N of the stored runs (where a "
+             "bootstrap interval of a minimum would say nothing), from best_of_n.csv.", ""]
     text += [f"- {line}" for line in best_lines] + [""]
     if not multi:
         text += ["## Table I", "", _md_tables_only(report), ""]

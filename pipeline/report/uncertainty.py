@@ -44,10 +44,10 @@ UNCERTAINTY_NOTE = (
     "counts as +inf, so an interval that ends in “diverged” means that in some resamples "
     "the median run diverged. Best-J values (a minimum over the runs) get none: a "
     "resample's minimum is never below the sample's, so a bootstrap of a minimum says "
-    "nothing about the best of more runs (best_of_n.csv shows how the best depends on the "
-    "number of runs). P(lower): the probability that a run of the ResNet has a lower norm "
-    "than a run of the other network, exact from the ranks (Mann–Whitney U / (n₁ n₂), ties "
-    "counting ½, a diverged run worse than every finished run).")
+    "nothing about the best of more runs. P(lower): the probability that a run of the "
+    "ResNet has a lower norm than a run of the other network, exact from the ranks "
+    "(Mann–Whitney U / (n₁ n₂), ties counting ½, a diverged run worse than every finished "
+    "run).")
 
 
 def run_median(values: np.ndarray, axis: int = -1) -> np.ndarray:
