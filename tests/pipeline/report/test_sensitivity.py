@@ -246,3 +246,68 @@ def test_the_claim_and_the_papers_settings_come_from_the_reference_file():
     assert load_reference("b", text).settings == {"sigma_e": 3.0, "dt": 1e-3}
     shipped = load_reference("sensitivity")
     assert shipped.settings["sigma_e"] == 2.0 and set(paper_claim()) == {"e_rms", "f_tilde_rms"}
+
+
+def _scipy_interval(samples, statistic) -> tuple[float, float]:
+    """The reports' interval, as docs/report.md states it: scipy's percentile bootstrap,
+    2000 resamples, a generator seeded 0; NaN for a sample of fewer than two."""
+    import warnings
+
+    from scipy import stats
+
+    if min(len(s) for s in samples) < 2:
+        return math.nan, math.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # its standard error of +inf values
+        result = stats.bootstrap(samples, statistic, n_resamples=2000, method="percentile",
+                                 paired=False, vectorized=True, rng=np.random.default_rng(0))
+    return tuple(map(float, result.confidence_interval))
+
+
+def _median(x, axis=-1):
+    return np.percentile(x, 50, axis=axis, method="inverted_cdf")
+
+
+def _decrease(resnet, other, axis=-1):
+    """The decrease between the median runs; 100 % where only the other's diverged."""
+    ours, theirs = _median(resnet, axis), _median(other, axis)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isinf(theirs), 100.0, 100 * (theirs - ours) / theirs)
+
+
+def test_intervals_equal_the_parquet_rows(swept):
+    """Every interval and P(lower) of sensitivity.csv, recomputed from the Parquet rows with
+    scipy and a pairwise count (no code of the report stage)."""
+    _, results, report, _ = swept
+    rows = pd.read_parquet(results / "tiny-sweep" / "runs")
+    rows["architecture"] = rows["architecture"].astype(str)
+    written = _written(report)
+    values = {key: np.where(runs["status"] == "ok", runs["e_rms"], np.inf)
+              for key, runs in rows.groupby(CELL)}
+    for key, rec in written.iterrows():
+        low, high = _scipy_interval((values[key],), _median)
+        np.testing.assert_array_equal([rec["median_e_rms_lo"], rec["median_e_rms_hi"]],
+                                      [low, high], err_msg=str(key))
+        if key[2] not in OTHERS:
+            assert math.isnan(rec["p_resnet_lower_e_rms"])
+            continue
+        ours, theirs = values[(key[0], key[1], "resnet")], values[key]
+        pairs = (ours[:, None] < theirs[None, :]) + 0.5 * (ours[:, None] == theirs[None, :])
+        assert rec["p_resnet_lower_e_rms"] == pytest.approx(pairs.mean(), abs=1e-12)
+        expected = ((math.nan, math.nan) if math.isnan(rec["decrease_median_e_rms_pct"])
+                    else _scipy_interval((ours, theirs), _decrease))
+        np.testing.assert_array_equal(
+            [rec["decrease_median_e_rms_pct_lo"], rec["decrease_median_e_rms_pct_hi"]],
+            expected, err_msg=str(key))
+    spread = pd.read_csv(report / "sensitivity_spread.csv")
+    for rec in spread[spread["metric"] == "e_rms"].to_dict("records"):
+        cells = written.xs(rec["versus"], level=2).loc[rec["sigma_e"]]
+        per_plant = cells[f"decrease_{rec['statistic']}_e_rms_pct"].dropna().to_numpy()
+        np.testing.assert_array_equal([rec["median_pct_lo"], rec["median_pct_hi"]],
+                                      _scipy_interval((per_plant,), np.median))
+        assert rec["p_resnet_lower_median"] == np.median(cells["p_resnet_lower_e_rms"])
+    md = (report / "sensitivity.md").read_text()
+    fc = written.loc[(5.0, 22, "fully-connected")]
+    assert (f"{fc['decrease_median_e_rms_pct']:.1f} % [{fc['decrease_median_e_rms_pct_lo']:.1f}, "
+            f"{fc['decrease_median_e_rms_pct_hi']:.1f}]") in md
+    assert "percentile bootstrap of scipy.stats.bootstrap (2000 resamples" in md

@@ -185,3 +185,71 @@ def test_comparison_columns_from_the_rows():
         cell = summary[(summary["plant_seed"] == plant)
                        & (summary["architecture"] == "resnet")].iloc[0]
         assert (cell["e_rms_p50_lo"], cell["e_rms_p50_hi"]) == median_interval(values[0])
+
+
+# --- in the Table I reports ---------------------------------------------------------------
+
+
+def test_the_table1_reports_intervals_equal_the_parquet_rows(smoke):
+    """summary.csv's and improvement.csv's intervals, recomputed from the stored runs with
+    scipy as docs/report.md states them."""
+    from resnet_mc.pipeline.storage import ResultsDir, read_runs
+
+    from .test_sensitivity import _decrease, _median, _scipy_interval
+
+    _, results, _ = smoke
+    folder = results / "smoke" / "report"
+    stored = read_runs(ResultsDir.of(results, "smoke")).to_pandas()
+    stored["architecture"] = stored["architecture"].astype(str)
+
+    def runs(arch, metric):
+        mine = stored[stored["architecture"] == arch]
+        return np.where(mine["status"] == "ok", mine[metric], np.inf)
+
+    summary = pd.read_csv(folder / "summary.csv")
+    for rec in summary.to_dict("records"):
+        for metric in ("cost", "e_rms", "f_tilde_rms", "u_rms"):
+            assert (rec[f"{metric}_p50_lo"], rec[f"{metric}_p50_hi"]) == _scipy_interval(
+                (runs(rec["architecture"], metric),), _median)
+            assert rec[f"{metric}_p50_lo"] <= rec[f"{metric}_p50"] <= rec[f"{metric}_p50_hi"]
+    improvement = pd.read_csv(folder / "improvement.csv")
+    median = improvement[improvement["statistic"] == "median"]
+    assert len(median) == 4 * 2  # 4 metrics x (fully-connected, shallow-8)
+    for rec in median.to_dict("records"):
+        ours, theirs = runs("resnet", rec["metric"]), runs(rec["versus"], rec["metric"])
+        assert (rec["improvement_lo"], rec["improvement_hi"]) == _scipy_interval(
+            (ours, theirs), _decrease)
+        assert (rec["other_lo"], rec["other_hi"]) == _scipy_interval((theirs,), _median)
+        assert rec["p_resnet_lower"] == _brute_p_lower(ours, theirs)
+    assert improvement.loc[improvement["statistic"] == "best", "improvement_lo"].isna().all()
+    e_rms = median[(median["versus"] == "fully-connected") & (median["metric"] == "e_rms")]
+    rec = e_rms.iloc[0]
+    index = (folder / "index.md").read_text()
+    assert (f"{rec['improvement_pct']:.2f} % lower (95 % CI {rec['improvement_lo']:.2f} to "
+            f"{rec['improvement_hi']:.2f} %)") in index
+    assert (f"A run of the ResNet has a lower ‖e_rms‖ than a run of Fully-connected with "
+            f"probability {rec['p_resnet_lower']:.3f}") in index
+    assert "percentile bootstrap of scipy.stats.bootstrap" in (folder / "summary.md").read_text()
+
+
+def test_the_robustness_intervals_are_over_plant_draws(plants):
+    from .test_sensitivity import _scipy_interval
+
+    _, results, _ = plants
+    folder = results / "plants" / "report"
+    improvement = pd.read_csv(folder / "improvement.csv")
+    spread = pd.read_csv(folder / "robustness_spread.csv")
+    for rec in spread.to_dict("records"):
+        mine = improvement[(improvement["versus"] == rec["versus"])
+                           & (improvement["statistic"] == rec["statistic"])
+                           & (improvement["metric"] == rec["metric"])]
+        per_plant = mine["improvement_pct"].dropna().to_numpy()
+        np.testing.assert_array_equal([rec["median_lo"], rec["median_hi"]],
+                                      _scipy_interval((per_plant,), np.median))
+    archs = pd.read_csv(folder / "robustness.csv").set_index("architecture")
+    table1 = pd.read_csv(folder / "table1.csv")
+    best = table1[table1["status"] == "best"].groupby("architecture")["e_rms"]
+    for arch, values in best:
+        np.testing.assert_array_equal(
+            archs.loc[arch, ["best_e_rms_median_lo", "best_e_rms_median_hi"]].to_numpy(float),
+            _scipy_interval((values.to_numpy(),), np.median))
