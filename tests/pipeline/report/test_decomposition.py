@@ -1,0 +1,295 @@
+"""The decomposition of the ResNet's advantage (shortcut feedback, initial weights, learning).
+
+A small ablation (2 values of σ_e × 2 plant draws × 3 seeds, tiny networks, a 1 s horizon)
+is run by ``mc run``; :func:`decomposition_report` is made of its stored rows, and every
+number it writes is recomputed here from the Parquet rows with plain pandas (no code of the
+report stage). A second frame, the same rows with some runs marked diverged, exercises the
+comparator falling back to ``none`` and a step that ends in divergence.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from resnet_mc.pipeline.report.decomposition_report import decomposition_report
+from resnet_mc.pipeline.report.selection import read_frame
+from resnet_mc.pipeline.storage import ResultsDir
+from resnet_mc.pipeline.study import load_study
+
+from .conftest import check_figures, invoke
+
+#: 2 gains x 2 plant draws x 3 seeds x 5 architectures = 60 runs, under a second. With no
+#: sliding-mode term, at sigma_e = 0.8 the fully-connected DNN and the robust controller alone
+#: diverge in every run on plant 23 (so the comparator diverged: nothing to split there);
+#: every other run finishes, and sigma_e = 2 is the paper's gain (the headline sentences).
+STUDY = """\
+name = "tiny-ablation"
+description = "decomposition test"
+
+[plant]
+n = 4
+
+[simulation]
+t_final = 1.0
+dt = 1e-3
+
+[controller]
+sigma_s = 0.0
+gamma = 1.0
+
+[monte_carlo]
+seeds = 3
+weight_init = 0.3
+
+[sweep]
+sigma_e = [0.8, 2.0]
+plant_seed = [22, 23]
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "resnet-frozen"
+kind = "resnet"
+blocks = 3
+width = 4
+gamma = 0.0
+
+[[architecture]]
+name = "identity"
+kind = "identity"
+
+[[architecture]]
+name = "fully-connected"
+kind = "fully-connected"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "none"
+kind = "none"
+"""
+
+KEY = ["sigma_e", "plant_seed", "statistic", "metric"]
+METRICS = ("e_rms", "f_tilde_rms", "cost")
+STEPS = ("feedback", "weights", "learning")
+ENDS = ("identity", "resnet-frozen", "resnet")  # after the comparator, in step order
+
+
+@pytest.fixture(scope="module")
+def ran(tmp_path_factory):
+    """The study run: (study, results root, its stored rows as pandas reads them)."""
+    folder = tmp_path_factory.mktemp("ablation")
+    path = folder / "tiny-ablation.toml"
+    path.write_text(STUDY)
+    results = folder / "results"
+    done = invoke("run", path, "--results", results, "--jobs", "1", "--quiet")
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = pd.read_parquet(results / "tiny-ablation" / "runs")
+    rows["architecture"] = rows["architecture"].astype(str)
+    return load_study(path), results, rows
+
+
+def _doctored(rows: pd.DataFrame) -> pd.DataFrame:
+    """The rows with the DNN diverged in every run at (2, 22) and the frozen ResNet in 2 of
+    3 runs at (2, 23), so that its median run diverged."""
+    rows = rows.copy()
+    at = rows["sigma_e"] == 2.0
+    rows.loc[at & (rows["plant_seed"] == 22) & (rows["architecture"] == "fully-connected"),
+             "status"] = "diverged"
+    frozen = at & (rows["plant_seed"] == 23) & (rows["architecture"] == "resnet-frozen")
+    rows.loc[frozen & (rows["seed"] < 2), "status"] = "diverged"
+    return rows
+
+
+@pytest.fixture(scope="module", params=["stored", "doctored"])
+def made(request, ran, tmp_path_factory):
+    """(the rows, the report folder, what decomposition_report returned)."""
+    study, results, rows = ran
+    frame = read_frame(ResultsDir.of(results, study.name))
+    if request.param == "doctored":
+        frame, rows = _doctored(frame), _doctored(rows)
+    folder = tmp_path_factory.mktemp(request.param)
+    return rows, folder, decomposition_report(study, frame, folder)
+
+
+def _value(runs: pd.DataFrame, statistic: str, metric: str) -> float:
+    """Best-J run's (least J, ties to the lowest seed) or the median run's value, a
+    diverged run counting as +inf (the median: the ceil(n/2)-th smallest)."""
+    ok = runs["status"] == "ok"
+    if statistic == "best":
+        finished = runs[ok].sort_values(["cost", "seed"])
+        return float(finished.iloc[0][metric]) if len(finished) else math.inf
+    values = sorted(np.where(ok, runs[metric], np.inf))
+    return float(values[math.ceil(len(values) / 2) - 1])
+
+
+def expected_table(rows: pd.DataFrame) -> pd.DataFrame:
+    records = []
+    for (sigma_e, plant), cell in rows.groupby(["sigma_e", "plant_seed"]):
+        by = {a: runs for a, runs in cell.groupby("architecture")}
+        for statistic in ("best", "median"):
+            dense = _value(by["fully-connected"], statistic, "e_rms")
+            comparator = "fully-connected" if math.isfinite(dense) else "none"
+            for metric in METRICS:
+                values = [_value(by[a], statistic, metric) for a in (comparator, *ENDS)]
+                total = values[0] - values[-1]
+                split = all(map(math.isfinite, values)) and total > 0
+                record = {"sigma_e": sigma_e, "plant_seed": plant, "statistic": statistic,
+                          "metric": metric, "comparator": comparator, "split": split,
+                          "values": values,
+                          "total_pct": 100 * total / values[0] if math.isfinite(total)
+                          else math.nan}
+                for step, before, after in zip(STEPS, values, values[1:], strict=False):
+                    record[f"step_{step}"] = before - after
+                    record[f"share_{step}"] = (before - after) / total if split else math.nan
+                    record[f"outcome_{step}"] = (
+                        "compared" if math.isfinite(before) and math.isfinite(after) else
+                        "starts from divergence" if math.isfinite(after) else
+                        "ends in divergence" if math.isfinite(before) else "both diverged")
+                records.append(record)
+    return pd.DataFrame(records).set_index(KEY)
+
+
+def test_the_frames_exercise_divergence(ran):
+    """What the report must handle: a comparator that diverged (the DNN, then none), the
+    comparator falling back to none, and a frozen ResNet whose median run diverged."""
+    _, _, rows = ran
+    for frame, fallback in ((rows, 0), (_doctored(rows), 2)):
+        table = expected_table(frame).xs("e_rms", level="metric")
+        assert math.isinf(table.loc[(0.8, 23, "best"), "values"][0])
+        assert ((table["comparator"] == "none")
+                & table["values"].map(lambda v: math.isfinite(v[0]))).sum() == fallback
+        assert table["split"].sum() >= 4
+    doctored = expected_table(_doctored(rows)).loc[(2.0, 23, "median", "e_rms")]
+    assert math.isinf(doctored["values"][2]) and math.isfinite(doctored["values"][3])
+
+
+def test_every_draw_equals_the_parquet_rows(made):
+    rows, folder, made = made
+    expected = expected_table(rows)
+    written = pd.read_csv(folder / "decomposition.csv", keep_default_na=False,
+                          na_values=[""]).set_index(KEY)
+    assert sorted(written.index) == sorted(expected.index)
+    written = written.loc[expected.index]
+    assert (written["comparator"] == expected["comparator"]).all()
+    values = np.array(expected["values"].tolist())
+    for k, role in enumerate(("comparator", "identity", "frozen", "resnet")):
+        np.testing.assert_allclose(written[f"value_{role}"], values[:, k], rtol=1e-12)
+    np.testing.assert_allclose(written["total_pct"], expected["total_pct"], rtol=1e-9)
+    for step in STEPS:
+        assert (written[f"outcome_{step}"] == expected[f"outcome_{step}"]).all()
+        compared = expected[f"outcome_{step}"] == "compared"
+        np.testing.assert_allclose(written.loc[compared, f"step_{step}"],
+                                   expected.loc[compared, f"step_{step}"], rtol=1e-9)
+        assert written.loc[~compared, f"step_{step}"].isna().all()
+        np.testing.assert_allclose(written[f"share_{step}"], expected[f"share_{step}"],
+                                   rtol=1e-9, atol=1e-12)
+    # a reason wherever there are no shares, and the shares sum to 1 where there are
+    split = expected["split"]
+    assert written.loc[split, "reason"].isna().all()
+    assert written.loc[~split, "reason"].notna().all()
+    diverged = expected["values"].map(lambda v: any(map(math.isinf, v)))
+    assert written.loc[diverged, "reason"].str.startswith("diverged: ").all()
+    total = written.loc[split, [f"share_{s}" for s in STEPS]].sum(axis=1)
+    np.testing.assert_allclose(total, 1.0, rtol=1e-9)
+    returned = made.table.set_index(KEY).loc[expected.index]  # what the lead gets back
+    np.testing.assert_array_equal(returned["total"].to_numpy(), written["total"].to_numpy())
+
+
+def test_spread_over_plant_draws_equals_the_parquet_rows(made):
+    rows, folder, made = made
+    expected = expected_table(rows)
+    spread = pd.read_csv(folder / "decomposition_spread.csv", keep_default_na=False,
+                         na_values=[""])
+    assert len(spread) == 2 * 2 * len(METRICS)
+    for rec in spread.to_dict("records"):
+        at = expected.xs((rec["sigma_e"], rec["statistic"], rec["metric"]),
+                         level=["sigma_e", "statistic", "metric"])
+        split = at[at["split"]]
+        assert rec["draws"] == 2 and rec["draws_split"] == len(split)
+        assert rec["draws_vs_baseline"] == (at["comparator"] == "none").sum()
+        for column in ("total_pct", *(f"share_{s}" for s in STEPS)):
+            for name, q in (("median", 0.5), ("p10", 0.1), ("p90", 0.9)):
+                want = split[column].quantile(q) if len(split) else math.nan
+                assert rec[f"{column}_{name}"] == pytest.approx(want, rel=1e-9, nan_ok=True)
+        for step in STEPS:
+            outcome = at[f"outcome_{step}"]
+            lower = ((outcome == "compared") & (at[f"step_{step}"] > 0)).sum()
+            start = (outcome == "starts from divergence").sum()
+            assert rec[f"{step}_lower"] == lower
+            assert rec[f"{step}_from_divergence"] == start
+            assert rec[f"{step}_to_divergence"] == (outcome == "ends in divergence").sum()
+            assert rec[f"{step}_helps"] == lower + start
+        assert pd.isna(rec["not_split"]) == bool(at["split"].all())
+
+
+def _pct(share: float) -> str:
+    return f"{round(100 * share)} %"
+
+
+def test_sentences_and_markdown_say_the_numbers(made):
+    rows, folder, made = made
+    expected = expected_table(rows)
+    page = (folder / "decomposition.md").read_text()
+    section = "\n".join(made.lines)
+    assert section.startswith("## Where the ResNet's advantage comes from")
+    assert all(f"- {line}" in section and f"- {line}" in page for line in made.sentences)
+    for statistic, run in (("median", "the median run"), ("best", "the best-J run")):
+        at = expected.xs((2.0, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
+        shares = at.loc[at["split"], "share_learning"]
+        line = next(s for s in made.sentences if s.startswith(f"At σ_e = 2, on {run}"))
+        if not len(shares):
+            assert "cannot be split" in line
+            continue
+        assert (f"learning gives {_pct(shares.median())} (10–90 %: "
+                f"{round(100 * shares.quantile(0.1))} to {_pct(shares.quantile(0.9))})") in line
+        assert f"so {round(100 - 100 * shares.median())} % of it is there before" in line
+        assert f"over the {len(shares)} of 2 plant draws" in line
+        other = next(s for s in made.sentences
+                     if s.startswith(f"At the other grid points, on {run}"))
+        at = expected.xs((0.8, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
+        shares = at.loc[at["split"], "share_learning"]
+        assert f"σ_e = 0.8: {_pct(shares.median())} (" in other
+        assert f"on {len(shares)} of 2 plant draws" in other
+    # a draw that cannot be split says why, in the tables and on the page
+    assert "diverged: Fully-connected and None (no network)" in section
+    if (expected["outcome_weights"] == "ends in divergence").any():  # the doctored rows
+        assert "diverged: ResNet (γ = 0)" in section and "; diverges on 1 |" in section
+        assert "2 of 2 (1 from divergence)" in section  # learning, from the frozen one
+    assert "| 0.8 | 23 | best | none | diverged |" in page
+    for metric in ("‖e_rms‖", "‖f̃_rms‖", "J"):
+        for run in ("best-J runs", "median runs"):
+            assert f"### {metric}, {run}" in section
+    names = [p.name for p in made.files]
+    assert names == ["decomposition.md", "decomposition.csv", "decomposition_spread.csv",
+                     "decomposition-e_rms.png", "decomposition-e_rms.pdf"]
+    assert all(p.exists() for p in made.files)
+    check_figures(folder, ["decomposition-e_rms"])
+
+
+def test_a_study_without_a_sweep_and_one_without_the_steps(ran, tmp_path):
+    """One grid point (the σ_e = 2 point as a study of its own): the same numbers, the
+    headline sentences at its settings; without identity, no decomposition at all."""
+    study, results, rows = ran
+    point = study.grid_points()[1]
+    frame = read_frame(ResultsDir.of(results, study.name))
+    one = decomposition_report(point.study, frame[frame["sigma_e"] == 2.0], tmp_path)
+    swept = expected_table(rows).xs(2.0, level="sigma_e")
+    table = one.table.set_index(["plant_seed", "statistic", "metric"]).loc[swept.index]
+    np.testing.assert_allclose(table["share_learning"], swept["share_learning"], rtol=1e-9)
+    assert len(one.sentences) == 2
+    assert one.sentences[0].startswith("At this study's settings (σ_e = 2), on the median run")
+    check_figures(tmp_path, ["decomposition-e_rms"])
+    from dataclasses import replace
+    lacking = replace(point.study, architectures=tuple(
+        a for a in point.study.architectures if a.kind != "identity"))
+    assert decomposition_report(lacking, frame, tmp_path / "none") is None
+    assert not (tmp_path / "none").exists()
