@@ -234,11 +234,13 @@ def decomposition_report(study: Study, frame: pd.DataFrame, folder: Path
     sentences = decomposition_sentences(study, spread, who, reference)
     figure = decomposition_figure(study, spread, reference, folder)
     section = _section(study, spread, who, sentences, figure)
-    page = [f"# Decomposition: {study.name}", "", *section[2:],
-            "## Every grid point, plant draw and statistic, ‖e_rms‖", "",
-            "Each architecture's run (best-J or median; “diverged”: it diverged); decrease: "
-            "from the comparator to the ResNet, in percent of the comparator's; each step's "
-            "share of it.", "", _draws_markdown(study, table, who), ""]
+    page = [f"# Decomposition: {study.name}, every plant draw", "",
+            "The ResNet's decrease of ‖e_rms‖ at each grid point, plant draw and statistic: "
+            "each architecture's run (best-J or median; “diverged”: it diverged), the "
+            "decrease from the comparator to the ResNet in percent of the comparator's, and "
+            "each step's share of it, or why there is none. The spread over plant draws, the "
+            "other norms and the figure are in index.md; every number is in "
+            "decomposition.csv.", "", _draws_markdown(study, table, who), ""]
     (folder / "decomposition.md").write_text("\n".join(page), encoding="utf-8")
     files = [folder / "decomposition.md", write_csv(table, folder / "decomposition.csv"),
              write_csv(spread, folder / "decomposition_spread.csv"), *figure[2]]

@@ -241,7 +241,8 @@ def test_sentences_and_markdown_say_the_numbers(made):
     page = (folder / "decomposition.md").read_text()
     section = "\n".join(made.lines)
     assert section.startswith("## Where the ResNet's advantage comes from")
-    assert all(f"- {line}" in section and f"- {line}" in page for line in made.sentences)
+    assert all(f"- {line}" in section for line in made.sentences)
+    assert "(decomposition.md)" in section and "(decomposition-e_rms.png)" in section
     for statistic, run in (("median", "the median run"), ("best", "the best-J run")):
         at = expected.xs((2.0, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
         shares = at.loc[at["split"], "share_learning"]
