@@ -68,7 +68,7 @@ def roles(study: Study) -> Roles | None:
                   if a.kind == "fully-connected" and a.controller.gamma > 0), None)
     baseline = next((a.name for a in study.architectures if a.kind == "none"), None)
     if (resnet is None or resnet.controller.gamma == 0 or not frozen or identity is None
-            or dense is baseline is None):
+            or (dense is None and baseline is None)):
         return None
     same = [a for a in frozen if a.layout_args() == resnet.layout_args()]
     return Roles(resnet.name, (same or frozen)[0].name, identity, dense, baseline)
