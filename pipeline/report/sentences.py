@@ -16,12 +16,12 @@ from collections.abc import Mapping, Sequence
 
 import pandas as pd
 
-from resnet_mc.pipeline.report.metrics import METRIC_NAMES
+from resnet_mc.pipeline.report.metrics import IMPROVEMENT_METRICS, METRIC_NAMES
 from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
 from resnet_mc.pipeline.report.render import fmt_ci
 from resnet_mc.pipeline.report.selection import BestRun, labels, plant_keys
 from resnet_mc.pipeline.report.statistics import improvement_pct, improvements, versus
-from resnet_mc.pipeline.report.uncertainty import comparison_intervals
+from resnet_mc.pipeline.report.uncertainty import comparison_intervals, median_intervals
 from resnet_mc.pipeline.study import Study
 
 
@@ -44,13 +44,17 @@ def comparison_lines(study: Study, rows: Sequence[BestRun], summary: pd.DataFram
 
     Only what the stored runs support: a percentage where both architectures have a
     finished run, and otherwise what can be said (which finished, which diverged when).
+    ``improvement`` is :func:`~.uncertainty.comparison_intervals`' frame; without it, it is
+    computed from ``summary`` (:func:`~.statistics.distribution_summary`'s, without its
+    intervals) and ``frame``.
     """
     plant = study.plant.plant_seeds()[0] if plant_seed is None else plant_seed
     by_name = {r.architecture: r for r in rows
                if r.plant_seed == plant and r.selection == "best J"}
     if improvement is None:
-        improvement = comparison_intervals(study, frame,
-                                           improvements(study, rows, summary, reference))
+        improvement = comparison_intervals(
+            study, frame, improvements(study, rows, summary, reference),
+            median_intervals(study, frame, summary, IMPROVEMENT_METRICS))
     lines: list[str] = []
     pair = versus(study)
     if pair is not None:

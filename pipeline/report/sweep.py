@@ -121,7 +121,8 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
         summary = median_intervals(point.study, sub, distribution_summary(point.study, sub),
                                    METRICS)
         improvement = comparison_intervals(
-            point.study, sub, improvements(point.study, rows, summary, reference), METRICS)
+            point.study, sub, improvements(point.study, rows, summary, reference), summary,
+            METRICS)
         medians = {(_key(p), a): rec for p, a, rec in
                    zip(summary["plant_seed"], summary["architecture"],
                        summary.to_dict("records"), strict=True)}

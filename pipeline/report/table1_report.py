@@ -83,7 +83,7 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
         rows.insert(index, emod.row)
 
     improvement = comparison_intervals(study, frame,
-                                       improvements(study, rows, summary, reference))
+                                       improvements(study, rows, summary, reference), summary)
     report.comparison = comparison_lines(study, rows, summary, frame, reference, plant,
                                          improvement)
     if len(study.plant.plant_seeds()) > 1:

@@ -191,11 +191,13 @@ COMPARISON_COLUMNS: tuple[str, ...] = (
 
 
 def comparison_intervals(study: Study, frame: pd.DataFrame, improvement: pd.DataFrame,
-                         metrics: Sequence[str] | None = None) -> pd.DataFrame:
+                         summary: pd.DataFrame, metrics: Sequence[str] | None = None
+                         ) -> pd.DataFrame:
     """``improvement`` (:func:`~.statistics.improvements` of ``frame``) with the columns of
     :data:`COMPARISON_COLUMNS`.
 
-    On a ``median`` row: the intervals of the two median runs and of the decrease between
+    On a ``median`` row: the intervals of the two median runs (from ``summary``, the
+    :func:`median_intervals` of ``frame`` for these metrics) and of the decrease between
     them, over the seeds of the plant draw; on a ``best`` row these are NaN (a minimum gets
     none). On every row: ``p_resnet_lower`` (:func:`p_lower` of that metric over all runs
     of the plant draw, the same for both statistics) and the runs behind it. Rows of a metric
@@ -204,15 +206,8 @@ def comparison_intervals(study: Study, frame: pd.DataFrame, improvement: pd.Data
     resnet = next((a.name for a in study.architectures if a.kind == "resnet"), None)
     groups = _groups(frame)
     empty = frame.iloc[:0]
-    medians: dict[tuple[int, str, str], tuple[float, float]] = {}
-
-    def median_of(plant: int, arch: str, metric: str, values: np.ndarray
-                  ) -> tuple[float, float]:
-        # the ResNet's median is compared with every other network: bootstrap it once
-        if (plant, arch, metric) not in medians:
-            medians[(plant, arch, metric)] = median_interval(values)
-        return medians[(plant, arch, metric)]
-
+    medians = {(_key(rec["plant_seed"]), rec["architecture"]): rec
+               for rec in summary.to_dict("records")}
     records = []
     for rec in improvement.to_dict("records"):
         row = dict.fromkeys(COMPARISON_COLUMNS, math.nan)
@@ -224,9 +219,9 @@ def comparison_intervals(study: Study, frame: pd.DataFrame, improvement: pd.Data
             row.update(p_resnet_lower=p_lower(ours, theirs), runs_resnet=len(ours),
                        runs_other=len(theirs))
             if rec["statistic"] == "median":
-                row["resnet_lo"], row["resnet_hi"] = median_of(plant, resnet, metric, ours)
-                row["other_lo"], row["other_hi"] = median_of(plant, rec["versus"], metric,
-                                                             theirs)
+                for side, arch in (("resnet", resnet), ("other", rec["versus"])):
+                    for end in ("lo", "hi"):
+                        row[f"{side}_{end}"] = medians[(plant, arch)][f"{metric}_p50_{end}"]
                 row["improvement_lo"], row["improvement_hi"] = decrease_interval(ours, theirs)
         records.append(row)
     added = pd.DataFrame.from_records(records, columns=list(COMPARISON_COLUMNS),

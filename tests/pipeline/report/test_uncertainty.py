@@ -162,7 +162,7 @@ def test_comparison_columns_from_the_rows():
     summary = uncertainty.median_intervals(study, frame, tables.distribution_summary(
         study, frame), ["e_rms"])
     improvement = uncertainty.comparison_intervals(
-        study, frame, tables.improvements(study, rows, summary))
+        study, frame, tables.improvements(study, rows, summary), summary, ["e_rms"])
     assert list(summary.columns[summary.columns.get_loc("e_rms_p50"):][:3]) == [
         "e_rms_p50", "e_rms_p50_lo", "e_rms_p50_hi"]
     for plant in (0, 1):
@@ -181,7 +181,9 @@ def test_comparison_columns_from_the_rows():
         best = improvement[(improvement["plant_seed"] == plant)
                            & (improvement["statistic"] == "best")]
         assert best["improvement_lo"].isna().all()  # a minimum gets no interval
-        assert (best["p_resnet_lower"].to_numpy()[:1] == rec["p_resnet_lower"]).all()
+        assert (best.loc[best["metric"] == "e_rms", "p_resnet_lower"] == rec["p_resnet_lower"]
+                ).all()
+        assert best.loc[best["metric"] == "cost", "p_resnet_lower"].isna().all()
         cell = summary[(summary["plant_seed"] == plant)
                        & (summary["architecture"] == "resnet")].iloc[0]
         assert (cell["e_rms_p50_lo"], cell["e_rms_p50_hi"]) == median_interval(values[0])
