@@ -33,10 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-NETWORK_KINDS: tuple[str, ...] = ("resnet", "fully-connected", "shallow", "identity", "none")
-#: Kinds without weights: Φ(x) = x (what a ResNet outputs at zero weights) and Φ ≡ 0.
-WEIGHTLESS_KINDS: tuple[str, ...] = ("identity", "none")
-GRADIENT_LAYOUTS: tuple[str, ...] = ("consistent", "authors-code")
+from resnet_mc.kernels.vocabulary import GRADIENT_LAYOUTS, NETWORK_KINDS, WEIGHTLESS_KINDS
 
 
 class NetworkLayout(NamedTuple):

@@ -15,14 +15,9 @@ from typing import NamedTuple
 import numpy as np
 
 from resnet_mc.kernels.batched import DEFAULT_LANES, batch_kernel_for
-from resnet_mc.kernels.closed_loop import (
-    ADAPTATION_LAWS,
-    METRIC_FIELDS,
-    N_METRICS,
-    run_kernel,
-    run_many_kernel,
-)
+from resnet_mc.kernels.closed_loop import METRIC_FIELDS, N_METRICS, run_kernel, run_many_kernel
 from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
+from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
 

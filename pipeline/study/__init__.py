@@ -10,7 +10,7 @@ errors and the typed table reader of validation. This module re-exports the publ
 and the kernels' vocabulary a study file is checked against.
 """
 
-from resnet_mc.kernels import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS
+from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS, GRADIENT_LAYOUTS, NETWORK_KINDS
 from resnet_mc.pipeline.study.changes import describe_changes
 from resnet_mc.pipeline.study.errors import StudyError
 from resnet_mc.pipeline.study.model import GridPoint, Study

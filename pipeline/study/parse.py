@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from resnet_mc.kernels import (
+from resnet_mc.kernels.layout import network_layout
+from resnet_mc.kernels.vocabulary import (
     ADAPTATION_LAWS,
     GRADIENT_LAYOUTS,
     NETWORK_KINDS,
     WEIGHTLESS_KINDS,
-    network_layout,
 )
 from resnet_mc.pipeline.randomness import Plant
 from resnet_mc.pipeline.study.errors import StudyError, _describe
