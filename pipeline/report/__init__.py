@@ -5,14 +5,16 @@ new folder that then replaces it (:mod:`~.swap`); :func:`rich_table1` (:mod:`~.c
 its table for the terminal. One module per topic:
 
 - a plain study (:mod:`~.table1_report`): the run each architecture is represented by
-  (:mod:`~.selection`), distributions and comparisons (:mod:`~.statistics`), what the data
-  support (:mod:`~.sentences`), Markdown / LaTeX / CSV (:mod:`~.render`), the figures
-  (:mod:`~.table1_figures`, drawn by :mod:`~.figures`) and another study's best weights
-  re-run (:mod:`~.weights_from`);
+  (:mod:`~.selection`), distributions and comparisons (:mod:`~.statistics`), the best-of-N
+  curve (:mod:`~.best_of_n`), what the data support (:mod:`~.sentences`), Markdown / LaTeX /
+  CSV (:mod:`~.render`), the figures (:mod:`~.table1_figures`, drawn by :mod:`~.figures`)
+  and another study's best weights re-run (:mod:`~.weights_from`);
 - a swept study (:mod:`~.sweep_report`): the numbers per grid point (:mod:`~.sweep`), the
   paper's claim in sentences (:mod:`~.sweep_claim`), ``sensitivity.md``
   (:mod:`~.sweep_markdown`) and the figures against each swept setting (:mod:`~.sweep_figures`);
-- both: the re-simulation checks (:mod:`~.checks`), the metrics and their names
+- both: the intervals of every median and decrease and the chance that one run beats
+  another (:mod:`~.uncertainty`), the re-simulation checks (:mod:`~.checks`), the metrics
+  and their names
   (:mod:`~.metrics`), what a report made (:mod:`~.outcome`), the paper's numbers
   (:mod:`~.reference`, from the data file ``paper_reference.toml`` beside it) and the page
   ``index.html`` (:mod:`~.html_page`, its Markdown converted by :mod:`~.md_html`).
