@@ -149,3 +149,42 @@ def test_the_curve_covers_every_plant(plants):
     curve = pd.read_csv(results / "plants" / "report" / "best_of_n.csv")
     assert sorted(set(curve["plant_seed"])) == [3, 4, 5]
     assert len(curve) == 3 * 4 * 4  # plants x architectures x N = 1..4
+
+
+def test_the_sentences_say_from_which_n_the_resnet_leads():
+    """A ResNet whose typical run is worse than the other's but whose best runs are better:
+    its best of N is the lower only from some N on, and the sentence says from which."""
+    import tomllib
+
+    from resnet_mc.pipeline.report.best_of_n import best_of_n_lines, best_of_n_table
+    from resnet_mc.pipeline.study import parse_study
+
+    from .test_tables import STUDY
+
+    study = parse_study(tomllib.loads(STUDY), file="hand-made.toml", text=STUDY)
+    records = []
+    for plant in (0, 1):
+        for seed in range(40):
+            good = seed % 10 == 0  # 4 of 40 ResNet runs are excellent, the rest poor
+            for arch, e in (("resnet", 0.1 if good else 1.0), ("fully-connected", 0.5),
+                            ("none", 0.7)):
+                cost = 10 * e + seed * 1e-3
+                status = "diverged" if arch == "none" and seed < 5 else "ok"
+                records.append({"architecture": arch, "plant_seed": plant, "seed": seed,
+                                "status": status, "cost": cost, "e_rms": e})
+    frame = pd.DataFrame.from_records(records)
+    frame["plant_seed"] = frame["plant_seed"].astype("Int64")
+    curve = best_of_n_table(study, frame)
+    mine = curve[(curve["plant_seed"] == 0)]
+    ours = mine[mine["architecture"] == "resnet"]["expected_e_rms_of_best"].to_numpy()
+    theirs = mine[mine["architecture"] == "fully-connected"]["expected_e_rms_of_best"].to_numpy()
+    first = next(n for n in range(1, 41) if (ours[n - 1:] < theirs[n - 1:]).all())
+    assert 1 < first < 40
+    lines = best_of_n_lines(study, curve, paper_runs())
+    [versus] = [line for line in lines if line.startswith("Best of N, ResNet vs")]
+    assert versus.endswith(f"it is the lower from N = {first} on.")
+    assert ours[0] > 0.5 and f"{100 * (ours[0] - 0.5) / 0.5:.1f} % higher at N = 1" in versus
+    [none] = [line for line in lines if line.startswith("Best of N, None")]
+    assert "12.5 % of single runs diverged" in none  # 5 of its 40
+    none_curve = mine[mine["architecture"] == "none"]
+    assert none_curve.iloc[1]["p_best_diverged"] == pytest.approx(5 * 4 / (40 * 39))
