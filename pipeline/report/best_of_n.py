@@ -194,7 +194,7 @@ def best_of_n_figure(study: Study, curve: pd.DataFrame, paper_n: int, title: str
                 ax.axvline(paper_n, color="#555555", linestyle=(0, (1, 2)), linewidth=1.0,
                            label=f"the paper's N = {paper_n:,}" if ax is top else None)
         bottom.set_xscale("log")
-        bottom.set_xlim(1, largest)
+        bottom.set_xlim(1, 1.25 * largest)  # room for the mark at N = all runs
         ticks = shown_n(largest, paper_n)
         bottom.set_xticks(ticks, [f"{t:,}" for t in ticks])
         bottom.minorticks_off()
