@@ -1,11 +1,10 @@
-"""The decomposition's part of a report: sentences, Markdown and files of :mod:`~.decomposition`.
+"""The decomposition's part of a report: the Markdown and files of :mod:`~.decomposition`.
 
 :func:`decomposition_report` is the one entry point: for a study with the architectures the
 steps need it writes ``decomposition.md``, ``decomposition.csv`` (per grid point, plant draw,
 statistic and metric), ``decomposition_spread.csv`` (over plant draws) and the figure
 (:mod:`~.decomposition_figures`), and returns a :class:`Decomposition` whose ``lines`` are a
-section for ``index.md``. :func:`decomposition_sentences` says, from the data, what part of
-the ResNet's decrease of ‖e_rms‖ learning gives at the paper's settings and elsewhere.
+section for ``index.md``, with the sentences of :mod:`~.decomposition_sentences`.
 """
 
 from __future__ import annotations
@@ -29,15 +28,18 @@ from resnet_mc.pipeline.report.decomposition import (
     roles,
 )
 from resnet_mc.pipeline.report.decomposition_figures import decomposition_figure
+from resnet_mc.pipeline.report.decomposition_sentences import (
+    RUNS,
+    decomposition_sentences,
+    percent,
+    share_text,
+)
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
-from resnet_mc.pipeline.report.reference import Reference, load_reference
+from resnet_mc.pipeline.report.reference import load_reference
 from resnet_mc.pipeline.report.render import fmt, md_table, write_csv
 from resnet_mc.pipeline.report.selection import labels
-from resnet_mc.pipeline.report.sweep import BAND, STATISTICS, point_text, show, symbol
-from resnet_mc.pipeline.study import GridPoint, Study
-
-#: How the sentences and tables name a statistic's runs.
-RUNS = {"best": "the best-J run", "median": "the median run"}
+from resnet_mc.pipeline.report.sweep import BAND, STATISTICS, show, symbol
+from resnet_mc.pipeline.study import Study
 
 
 @dataclass(frozen=True)
@@ -51,91 +53,6 @@ class Decomposition:
     sentences: list[str]
     lines: list[str]
     files: list[Path]
-
-
-def _percent(share: float) -> str:
-    return f"{round(100 * share)} %"  # an int: never "-0 %"
-
-
-def _share(rec: Mapping[str, Any], column: str, *, band: bool = False, note: str = "") -> str:
-    """A median over plant draws and its 10–90 % range: ``12 % (5 to 20 %)``; with
-    ``band``, ``12 % (10–90 %: 5 to 20 %)``; ``note`` inside the brackets, after the range.
-    Shares are fractions, ``total_pct`` percent."""
-    scale = 0.01 if column == "total_pct" else 1.0
-    median, low, high = (scale * rec[f"{column}_{q}"] for q in ("median", *(f"p{b}" for b in
-                                                                          BAND)))
-    if not math.isfinite(median):
-        return "—"
-    where = f"{BAND[0]}–{BAND[1]} %: " if band else ""
-    return f"{_percent(median)} ({where}{round(100 * low)} to {_percent(high)}{note})"
-
-
-def _where(study: Study, point: GridPoint, who: Roles) -> str:
-    if point.values:
-        return point_text(point)
-    sigma_e = study.architecture(who.resnet).controller.sigma_e
-    return f"this study's settings (σ_e = {show(sigma_e)})"
-
-
-def _against(rec: Mapping[str, Any], who: Roles) -> str:
-    """From which comparator the decrease is, in words."""
-    if who.dense is None or rec["draws_vs_baseline"] == rec["draws"]:
-        return ("from the controller without a network (`none`"
-                + ("; the fully-connected DNN diverged)" if who.dense else ")"))
-    if rec["draws_vs_baseline"]:
-        return (f"from the fully-connected DNN (from `none` on {rec['draws_vs_baseline']} "
-                "plant draws, where the DNN's run diverged)")
-    return "from the fully-connected DNN"
-
-
-def _at_paper(reference: Reference, point: GridPoint) -> bool:
-    """The point is at the paper's settings (of the swept ones that the paper gives)."""
-    return all(reference.settings.get(k, v) == v for k, v in point.values)
-
-
-def _headline(study: Study, rec: Mapping[str, Any], point: GridPoint, who: Roles) -> str:
-    at = f"At {_where(study, point, who)}, on {RUNS[rec['statistic']]}"
-    if not rec["draws_split"]:
-        return (f"{at}, the ResNet's decrease of ‖e_rms‖ cannot be split on any of the "
-                f"{rec['draws']} plant draws ({rec['not_split']}).")
-    others = f"; on the others: {rec['not_split']}" if rec["not_split"] else ""
-    before = round(100 - 100 * rec["share_learning_median"])
-    return (f"{at}, learning gives {_share(rec, 'share_learning', band=True)} of the ResNet's "
-            f"decrease of ‖e_rms‖ {_against(rec, who)}, so {before} % of it is there before "
-            f"any weight adapts: the shortcut's feedback gives "
-            f"{_share(rec, 'share_feedback')}, the frozen initial weights "
-            f"{_share(rec, 'share_weights')} (medians over the {rec['draws_split']} of "
-            f"{rec['draws']} plant draws where every run compared finished and the ResNet's "
-            f"‖e_rms‖ is lower{others}; the decrease itself is {_share(rec, 'total_pct')} of "
-            f"the comparator's ‖e_rms‖). Learning lowers ‖e_rms‖ on {rec['learning_helps']} "
-            f"of {rec['draws']} plant draws, the shortcut's feedback on "
-            f"{rec['feedback_helps']}, the initial weights on {rec['weights_helps']}.")
-
-
-def decomposition_sentences(study: Study, spread: pd.DataFrame, who: Roles,
-                            reference: Reference) -> list[str]:
-    """What part of the ResNet's decrease of ‖e_rms‖ learning gives, in sentences: in detail
-    at each grid point at the paper's settings (or the study's one point), then learning's
-    share at every other grid point; every number from ``spread``."""
-    rows = spread[spread["metric"] == "e_rms"].set_index(["point", "statistic"])
-    points = study.grid_points()
-    head = [p for p in points if _at_paper(reference, p)]
-    lines = [_headline(study, rows.loc[(p.index, s)].to_dict() | {"statistic": s}, p, who)
-             for p in head for s in ("median", "best")]
-    others = [p for p in points if p not in head]
-    for statistic in ("median", "best") if others else ():
-        cells = []
-        for point in others:
-            rec = rows.loc[(point.index, statistic)]
-            cells.append(f"{point_text(point)}: " + (
-                _share(rec, "share_learning", note=f", on {rec['draws_split']} of "
-                                                   f"{rec['draws']} plant draws")
-                if rec["draws_split"]
-                else "not split on any plant draw"))
-        lines.append(f"At the {'other ' if head else ''}grid points, on {RUNS[statistic]}, "
-                     "learning gives this share of the ResNet's decrease of ‖e_rms‖ (median "
-                     f"and {BAND[0]}–{BAND[1]} % over plant draws): " + "; ".join(cells) + ".")
-    return lines
 
 
 def _helps(rec: Mapping[str, Any], step: str) -> str:
@@ -158,8 +75,8 @@ def _spread_markdown(study: Study, rows: pd.DataFrame) -> str:
         vs = rec["draws_vs_baseline"]
         comparator = "none" if vs == rec["draws"] else f"FC (none on {vs})" if vs else "FC"
         body.append(([show(rec[k]) for k in keys] or ["all runs"]) + [
-            comparator, f"{rec['draws_split']} of {rec['draws']}", _share(rec, "total_pct"),
-            *[c for s in STEPS for c in (_share(rec, f"share_{s}"), _helps(rec, s))],
+            comparator, f"{rec['draws_split']} of {rec['draws']}", share_text(rec, "total_pct"),
+            *[c for s in STEPS for c in (share_text(rec, f"share_{s}"), _helps(rec, s))],
             rec["not_split"] or "—"])
     return md_table(header, body, [True] * max(len(keys), 1) + [False] + [True] * 8 + [False])
 
@@ -208,7 +125,7 @@ def _draws_markdown(study: Study, table: pd.DataFrame, who: Roles) -> str:
         *[STEP_NAMES[s] for s in STEPS], "not split"]
     body = []
     for rec in table[table["metric"] == "e_rms"].to_dict("records"):
-        shares = ["—" if rec["reason"] else _percent(rec[f"share_{s}"]) for s in STEPS]
+        shares = ["—" if rec["reason"] else percent(rec[f"share_{s}"]) for s in STEPS]
         body.append([show(rec[k]) for k in keys] + [
             "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["statistic"],
             rec["comparator"], *[fmt(rec[f"value_{r}"]) for r in ROLES],
