@@ -144,13 +144,14 @@ def test_a_changed_study_is_refused(copy, tmp_path):
 def test_resume_after_compaction_runs_only_the_missing_seeds(stored, tmp_path):
     study, results = stored
     resumed = tmp_path / "results"
-    part = run_mc("run", study, "--results", resumed, "--quiet", "--seeds", "0:3")
-    assert part.returncode == 0, part.stderr
+    shutil.copytree(results, resumed)
     folder = ResultsDir.of(resumed, "tiny")
+    for path in folder.runs.glob("*/part-000004-000005-*.parquet"):  # seeds 4 and 5 to run
+        path.unlink()
     assert _compact(study, folder).files_after == 3
     rest = run_mc("run", study, "--results", resumed, "--quiet")
     assert rest.returncode == 0, rest.stderr
-    assert "9 runs (" in rest.stdout and "9 of 18 were already stored" in rest.stdout
+    assert "6 runs (" in rest.stdout and "12 of 18 were already stored" in rest.stdout
     # Not the version column: it names the commit, and the tree may get one in between.
     pd.testing.assert_frame_equal(rows(resumed, "tiny").drop(columns="version"),
                                   rows(results, "tiny").drop(columns="version"),
