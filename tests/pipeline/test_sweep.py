@@ -394,7 +394,8 @@ def test_folder_of_the_previous_schema_is_refused_clearly(tmp_path, tiny):
         refused = run_mc(command, tiny, "--results", results)
         assert refused.returncode == 2
         message = " ".join(refused.stderr.split())
-        assert "results schema version 1" in message and "writes version 3" in message
+        assert "results schema version 1" in message
+        assert f"writes version {SCHEMA_VERSION}" in message
         assert "--force-new" in message and "Traceback" not in refused.stderr
     fresh = run_mc("run", tiny, "--results", results, "--force-new", "--quiet")
     assert fresh.returncode == 0 and "moved the old runs aside" in fresh.stdout
