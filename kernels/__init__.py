@@ -20,7 +20,7 @@ prefer_wide_vectors()
 # The kernel modules import numba: only after the two settings above.
 
 from resnet_mc.kernels.batched import DEFAULT_LANES
-from resnet_mc.kernels.closed_loop import ADAPTATION_LAWS, ESCAPE_NORM, METRIC_FIELDS
+from resnet_mc.kernels.closed_loop import ESCAPE_NORM, METRIC_FIELDS
 from resnet_mc.kernels.layout import (
     GRADIENT_LAYOUTS,
     NETWORK_KINDS,
@@ -30,9 +30,12 @@ from resnet_mc.kernels.layout import (
 )
 from resnet_mc.kernels.network import forward, phi_prime, phi_prime_t_e
 from resnet_mc.kernels.plant import plant_drift, regressor
+from resnet_mc.kernels.scenario import Scenario
 from resnet_mc.kernels.simulate import METHODS, RunMetrics, Trace, simulate, simulate_trace
+from resnet_mc.kernels.vocabulary import ACTIVATIONS, ADAPTATION_LAWS
 
 __all__ = [
+    "ACTIVATIONS",
     "ADAPTATION_LAWS",
     "DEFAULT_LANES",
     "ESCAPE_NORM",
@@ -42,6 +45,7 @@ __all__ = [
     "NETWORK_KINDS",
     "NetworkLayout",
     "RunMetrics",
+    "Scenario",
     "Trace",
     "WEIGHTLESS_KINDS",
     "forward",

@@ -41,6 +41,13 @@ def jit(func: F) -> F:
     return numba.njit(**JIT_OPTIONS)(func)
 
 
+def jit_per_process(func: F) -> F:
+    """Like :func:`jit`, but never written to Numba's cache: for a kernel that closes over a
+    user's function (a plant of a study), whose cache key would differ in every process and
+    whose source may change between runs. Compiled once per process that calls it."""
+    return numba.njit(**{**JIT_OPTIONS, "cache": False})(func)
+
+
 def jit_inline(func: F) -> F:
     """Like :func:`jit`, and inlined into its callers at Numba IR level.
 

@@ -39,6 +39,13 @@ How it is made fast
   shared by all runs is tabulated once per call and gathered per lane.
 - tanh, sin and sech are :mod:`~resnet_mc.kernels.elementary`'s vectorizable versions.
 
+Scenarios (:mod:`~resnet_mc.kernels.scenario`) are compile-time choices too: the factory
+builds one kernel per (n, w, lanes, :class:`~resnet_mc.kernels.scenario.Variant`), and the
+paper's variant compiles to the code it was before they existed. A user's plant function is
+called once per lane and step (it is scalar code); a given reference replaces the table
+computed here; a disturbance is added in the Euler step; under measurement noise the
+network and the control law see x̂ = x + v, gathered per lane like the reference.
+
 Every lane performs exactly the floating-point operations of the per-run kernel in the same
 order, so the two agree bit for bit (tested).
 """
@@ -50,10 +57,19 @@ import math
 import numpy as np
 
 from resnet_mc.kernels import elementary
-from resnet_mc.kernels._jit import jit, jit_inline
+from resnet_mc.kernels._jit import jit, jit_inline, jit_per_process
 from resnet_mc.kernels._lanes import chunks, u64, zeros_aligned
+from resnet_mc.kernels.activation import TANH
 from resnet_mc.kernels.batched_network import forward_pass, reverse_pass, work_arrays
 from resnet_mc.kernels.closed_loop import ESCAPE_NORM, write_diverged, write_finished
+from resnet_mc.kernels.scenario import (
+    PAPER,
+    RUN_DISTURBANCE,
+    SHARED_DISTURBANCE,
+    TABLE_REFERENCE,
+    USER_PLANT,
+    Variant,
+)
 
 #: Runs advanced together by default (see ``make bench`` for the choice).
 DEFAULT_LANES = 32
@@ -102,6 +118,17 @@ def _plant_drift(A, x, y, f, n, lanes):
 
 
 @jit
+def _user_drift(drift, params, x, x_lane, f, n, lanes):
+    """f = drift(x, params) for every lane: the user's plant function, one lane at a time."""
+    for s in range(lanes):
+        for j in range(n):
+            x_lane[j] = x[j * lanes + s]
+        fx = drift(x_lane, params)
+        for j in range(n):
+            f[j * lanes + s] = fx[j]
+
+
+@jit
 def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, theta_bound,
                 lanes):
     """Put run ``run`` (its initial weights and state, zero sums) into lane ``s``.
@@ -138,42 +165,54 @@ def reference_table(omega, dt, n_steps):
     return xd, xd_dot
 
 
-_KERNELS: dict[tuple[int, int, int], object] = {}
+_KERNELS: dict[tuple, object] = {}
 
 
-def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES):
+def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES, variant: Variant = PAPER,
+                     drift=None):
     """The batched closed-loop kernel for state width n, hidden width w and ``lanes`` lanes.
 
     Every matrix of a layout built by :func:`~resnet_mc.kernels.layout.network_layout`
     is n×w (a block's first), w×w (middle) or w×n (last); the returned kernel has these
-    sizes as compile-time constants. Built once per (n, w, lanes) and process; its machine
-    code is loaded from Numba's cache after the first process.
+    sizes, and the choices of ``variant`` (``drift``: the user's plant function of a
+    :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant), as compile-time constants.
+    Built once per (n, w, lanes, variant, drift) and process; without a user's function its
+    machine code is loaded from Numba's cache after the first process, with one it is
+    compiled once in each process (:func:`~resnet_mc.kernels._jit.jit_per_process`).
     """
-    key = (int(n), int(width), int(lanes))
+    key = (int(n), int(width), int(lanes), *(int(v) for v in variant), drift)
     if key not in _KERNELS:
         _KERNELS[key] = _make_batch_kernel(*key)
     return _KERNELS[key]
 
 
-def _make_batch_kernel(n: int, w: int, lanes: int):  # noqa: C901 - one fused time loop
+def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C901 - one loop
+                       plant: int, reference: int, disturbance: int, noise: int, drift):
     signal_rows = max(n, w)  # the packing of the reverse pass's signals (batched_network)
     decay_row = 2 * signal_rows  # of backprop_in
     norm_row = signal_rows  # of backprop_out: ‖Δθ̂‖²
+    slope_rows = 0 if activation == TANH else 1  # tanh's φ′ comes from φ: no slopes stored
+    compile_ = jit if drift is None else jit_per_process
 
-    @jit
+    @compile_
     def batch_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
                      act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation,
-                     sigma_theta, gradient_layout, q, r, metrics):
+                     sigma_theta, gradient_layout, q, r, metrics, scenario):
         """Simulate every row of ``theta0`` (B, P); write ``metrics[b]`` for each run b.
 
         Columns of ``metrics`` are :data:`~resnet_mc.kernels.closed_loop.METRIC_FIELDS`;
-        arguments as in :func:`~resnet_mc.kernels.closed_loop.run_kernel`. ``fan_in`` and
+        arguments as in the per-run kernel
+        (:func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`). ``fan_in`` and
         ``fan_out`` must follow the n×w, w×w, w×n pattern the kernel was built for.
         """
+        params, xd_given, xd_dot_given, d_shared, d_runs, noise_runs = scenario
         n_runs = theta0.shape[0]
         n_weights = theta0.shape[1]
         layout_arrays = (fan_in, fan_out, offset, block_start, act_offset)
-        xd_table, xd_dot_table = reference_table(omega, dt, n_steps)
+        if reference == TABLE_REFERENCE:
+            xd_table, xd_dot_table = xd_given, xd_dot_given
+        else:
+            xd_table, xd_dot_table = reference_table(omega, dt, n_steps)
         theta = zeros_aligned(n_weights * lanes)
         x = zeros_aligned(n * lanes)
         e = zeros_aligned(n * lanes)
@@ -183,7 +222,13 @@ def _make_batch_kernel(n: int, w: int, lanes: int):  # noqa: C901 - one fused ti
         phi = zeros_aligned(n * lanes)
         f = zeros_aligned(n * lanes)
         y = zeros_aligned(6 * n * lanes)
-        work = work_arrays(act_offset[act_offset.shape[0] - 1], n, signal_rows, lanes)
+        x_seen = zeros_aligned(n * lanes if noise else 0)  # x̂ = x + v, ê = x̂ − x_d
+        e_seen = zeros_aligned(n * lanes if noise else 0)
+        e_seen_sq = np.zeros(lanes)
+        d = zeros_aligned(n * lanes if disturbance else 0)  # each lane's d(t_i)
+        x_lane = np.zeros(n)
+        work = work_arrays(act_offset[act_offset.shape[0] - 1], n, signal_rows, slope_rows,
+                           lanes)
         backprop_in, backprop_out = work[3], work[4]
         sums = np.zeros(_N_SUMS * lanes)  # rows _COST … _TAIL_MAX
         e_sq = np.zeros(lanes)  # ‖e‖², ‖u‖², ‖f̃‖² of this step and ‖x‖² after it
@@ -218,13 +263,33 @@ def _make_batch_kernel(n: int, w: int, lanes: int):  # noqa: C901 - one fused ti
                     ej = x[j * lanes + s] - xd[j * lanes + s]
                     e[j * lanes + s] = ej
                     e_sq[s] += ej * ej
+            if noise:  # what the controller sees: x̂ = x + v, ê = x̂ − x_d
+                for s in range(lanes):
+                    e_seen_sq[s] = 0.0
+                for s in range(lanes):
+                    run = max(lane_run[s], 0)  # an idle lane reads some run's noise
+                    row = lane_step[s]
+                    for j in range(n):
+                        xj = x[j * lanes + s] + noise_runs[run, row, j]
+                        x_seen[j * lanes + s] = xj
+                        ej = xj - xd[j * lanes + s]
+                        e_seen[j * lanes + s] = ej
+                        e_seen_sq[s] += ej * ej
             # ---- network Φ(x; θ̂) and plant f = A y(x) ----
-            forward_pass(theta, x, phi, work, layout_arrays, shortcut, n, w, lanes)
-            _plant_drift(A, x, y, f, n, lanes)
+            if noise:
+                forward_pass(theta, x_seen, phi, work, layout_arrays, shortcut, activation,
+                             n, w, lanes)
+            else:
+                forward_pass(theta, x, phi, work, layout_arrays, shortcut, activation, n, w,
+                             lanes)
+            if plant == USER_PLANT:
+                _user_drift(drift, params, x, x_lane, f, n, lanes)
+            else:
+                _plant_drift(A, x, y, f, n, lanes)
             # ---- control law and running sums ----
             for j in range(n):
                 for s in range(lanes):
-                    ej = e[j * lanes + s]
+                    ej = e_seen[j * lanes + s] if noise else e[j * lanes + s]
                     sgn_e = 1.0 if ej > 0.0 else (-1.0 if ej < 0.0 else 0.0)
                     uj = xd_dot[j * lanes + s] - phi[j * lanes + s] - sigma_e * ej \
                         - sigma_s * sgn_e
@@ -244,27 +309,44 @@ def _make_batch_kernel(n: int, w: int, lanes: int):  # noqa: C901 - one fused ti
             if adaptation == 1:
                 for s in range(lanes):
                     backprop_in[decay_row * lanes + s] = \
-                        1.0 - dt * sigma_theta * math.sqrt(e_sq[s])
+                        1.0 - dt * sigma_theta * math.sqrt(e_seen_sq[s] if noise else e_sq[s])
             elif adaptation == 2:
                 for s in range(lanes):
                     backprop_in[decay_row * lanes + s] = 1.0 - dt * sigma_theta
             for s in range(lanes):
                 backprop_out[norm_row * lanes + s] = 0.0
+            e_control = e_seen if noise else e
             if adaptation == 0:  # two call sites, so that unit_decay is a constant
                 if dt_gamma != 0.0:  # γ = 0: a frozen network keeps θ̂(0) exactly
-                    reverse_pass(theta, e, work, layout_arrays, shortcut, dt_gamma,
-                                 gradient_layout, True, n, w, signal_rows, lanes)
+                    reverse_pass(theta, e_control, work, layout_arrays, shortcut, activation,
+                                 dt_gamma, gradient_layout, True, n, w, signal_rows, lanes)
             else:
-                reverse_pass(theta, e, work, layout_arrays, shortcut, dt_gamma,
-                             gradient_layout, False, n, w, signal_rows, lanes)
+                reverse_pass(theta, e_control, work, layout_arrays, shortcut, activation,
+                             dt_gamma, gradient_layout, False, n, w, signal_rows, lanes)
             # ---- Euler step of the plant ----
             for s in range(lanes):
                 x_sq[s] = 0.0
-            for j in range(n):
-                for s in range(lanes):
-                    xj = x[j * lanes + s] + dt * (f[j * lanes + s] + u[j * lanes + s])
-                    x[j * lanes + s] = xj
-                    x_sq[s] += xj * xj
+            if disturbance == SHARED_DISTURBANCE or disturbance == RUN_DISTURBANCE:
+                for s in range(lanes):  # gather each lane's d(t_i), like x_d
+                    run = max(lane_run[s], 0)
+                    row = lane_step[s]
+                    for j in range(n):
+                        if disturbance == SHARED_DISTURBANCE:
+                            d[j * lanes + s] = d_shared[row, j]
+                        else:
+                            d[j * lanes + s] = d_runs[run, row, j]
+                for j in range(n):
+                    for s in range(lanes):
+                        xj = x[j * lanes + s] + dt * (f[j * lanes + s] + u[j * lanes + s]
+                                                      + d[j * lanes + s])
+                        x[j * lanes + s] = xj
+                        x_sq[s] += xj * xj
+            else:
+                for j in range(n):
+                    for s in range(lanes):
+                        xj = x[j * lanes + s] + dt * (f[j * lanes + s] + u[j * lanes + s])
+                        x[j * lanes + s] = xj
+                        x_sq[s] += xj * xj
             # ---- per lane: escaped, finished, or go on; refill from the queue ----
             for s in range(lanes):
                 i = lane_step[s]  # the step just taken

@@ -12,8 +12,9 @@ and in the per-run kernel's order of operations, so that both agree bit for bit:
   V ← decay·V + dt·γ·φ ⊗ g_z in one pass over θ̂.
 
 Arguments: the network as ``layout_arrays = (fan_in, fan_out, offset, block_start,
-act_offset)`` (:attr:`~resnet_mc.kernels.layout.NetworkLayout.arrays`) and ``shortcut``;
-the lanes' scratch as ``work`` (:func:`work_arrays`). Sizes — n, the hidden width w, the
+act_offset)`` (:attr:`~resnet_mc.kernels.layout.NetworkLayout.arrays`), ``shortcut`` and the
+activation's code (:mod:`~resnet_mc.kernels.activation`); the lanes' scratch as ``work``
+(:func:`work_arrays`). Sizes — n, the hidden width w, the
 lane count, a matrix's fan-in and fan-out — are separate scalar arguments, compile-time
 constants at every call (:mod:`~resnet_mc.kernels._jit`): every matrix of a block is n×w
 (its first), w×w or w×n (its last), and each helper gets the loop counts it unrolls from
@@ -28,6 +29,7 @@ from __future__ import annotations
 from resnet_mc.kernels import elementary
 from resnet_mc.kernels._jit import jit, jit_inline
 from resnet_mc.kernels._lanes import chunks, u64, zeros_aligned
+from resnet_mc.kernels.activation import TANH, activate
 
 #: Rows of a weight matrix handled by one pass of the fused backward/update loop. Kept small
 #: so that the loop touches few enough distinct rows of θ for LLVM's runtime alias checks.
@@ -37,19 +39,21 @@ _COLS_PER_PASS = 2
 
 
 @jit_inline
-def work_arrays(n_layer_inputs, n, signal_rows, lanes):
+def work_arrays(n_layer_inputs, n, signal_rows, slope_rows, lanes):
     """The lanes' scratch of both passes: ``(layer_inputs, matrix_output, grad_block_out,
-    backprop_in, backprop_out)``.
+    backprop_in, backprop_out, layer_slopes)``.
 
     ``layer_inputs`` (``n_layer_inputs`` = ``act_offset[M]`` rows) holds every matrix's
-    input φ_{p,j}; ``matrix_output`` the product Vᵀφ of the current matrix;
+    input φ_{p,j}, ``layer_slopes`` φ′ there when ``slope_rows`` is 1 (an activation other
+    than tanh; else it is empty); ``matrix_output`` the product Vᵀφ of the current matrix;
     ``grad_block_out`` the gradient of eᵀΦ with respect to the current block's output;
     ``backprop_in`` and ``backprop_out`` are packed as the module docstring says. Inlined
     into the kernel, like :func:`forward_pass`.
     """
     return (zeros_aligned(n_layer_inputs * lanes), zeros_aligned(signal_rows * lanes),
             zeros_aligned(n * lanes), zeros_aligned((2 * signal_rows + 1) * lanes),
-            zeros_aligned((signal_rows + 1) * lanes))
+            zeros_aligned((signal_rows + 1) * lanes),
+            zeros_aligned(n_layer_inputs * lanes * slope_rows))
 
 
 # ---- forward: Vᵀφ of one matrix ----
@@ -106,18 +110,19 @@ def forward_matrix(theta, offset, fan_in, fan_out, layer_inputs, input_row, matr
 
 
 @jit_inline
-def forward_pass(theta, x, phi, work, layout_arrays, shortcut, n, w, lanes):
+def forward_pass(theta, x, phi, work, layout_arrays, shortcut, activation, n, w, lanes):
     """phi = Φ(x; θ̂) for every lane, the inputs of every matrix kept in ``work``.
 
-    Block p: φ_{p,0} = η_p, φ_{p,j+1} = tanh(V_{p,j}ᵀ φ_{p,j}) (eq:varphi_pj), output
+    Block p: φ_{p,0} = η_p, φ_{p,j+1} = φ(V_{p,j}ᵀ φ_{p,j}) (eq:varphi_pj; φ = tanh, or the
+    ``activation`` of :mod:`~resnet_mc.kernels.activation`, whose φ′ is kept too), output
     Φ_p = V_{p,k}ᵀ φ_{p,k}; η_{p+1} = η_p + Φ_p (ResNet, eq:eta_p_recursion) or Φ_p
-    (no shortcut); without blocks Φ = x with the shortcut (identity), else 0. ``n``, ``w``
-    and ``lanes`` are compile-time constants. Inlined into its one caller, the kernel: as a
-    jit function of its own it would add a round of optimizing and compiling its callees'
-    code to a cold compile.
+    (no shortcut); without blocks Φ = x with the shortcut (identity), else 0. ``n``, ``w``,
+    ``activation`` and ``lanes`` are compile-time constants. Inlined into its caller, the
+    kernel: as a jit function of its own it would add a round of optimizing and compiling its
+    callees' code to a cold compile.
     """
     _, _, offset, block_start, act_offset = layout_arrays
-    layer_inputs, matrix_output, _, _, _ = work
+    layer_inputs, matrix_output, _, _, _, layer_slopes = work
     n_blocks = block_start.shape[0] - 1
     for i in range(n * lanes):
         phi[i] = x[i] if n_blocks > 0 or shortcut else 0.0  # phi holds the running η_p
@@ -137,10 +142,16 @@ def forward_pass(theta, x, phi, work, layout_arrays, shortcut, n, w, lanes):
             else:  # w x n
                 forward_matrix(theta, offset[m], w, n, layer_inputs, act_offset[m],
                                matrix_output, lanes)
-            if m < last:  # hidden layer: φ = tanh(Vᵀ φ)
+            if m < last:  # hidden layer: φ = tanh(Vᵀ φ), or another activation and φ′
                 next_start = act_offset[m + 1] * lanes
-                for i in range(w * lanes):
-                    layer_inputs[u64(next_start + i)] = elementary.tanh(matrix_output[i])
+                if activation == TANH:
+                    for i in range(w * lanes):
+                        layer_inputs[u64(next_start + i)] = elementary.tanh(matrix_output[i])
+                else:
+                    for i in range(w * lanes):
+                        h, slope = activate(matrix_output[i], activation)
+                        layer_inputs[u64(next_start + i)] = h
+                        layer_slopes[u64(next_start + i)] = slope
         if shortcut:
             for i in range(n * lanes):
                 phi[i] += matrix_output[i]
@@ -265,18 +276,19 @@ def backprop_update_matrix(theta, offset, fan_in, fan_out, backprop_in, backprop
 
 
 @jit
-def reverse_pass(theta, e, work, layout_arrays, shortcut, dt_gamma, gradient_layout,
-                 unit_decay, n, w, signal_rows, lanes):
+def reverse_pass(theta, e, work, layout_arrays, shortcut, activation, dt_gamma,
+                 gradient_layout, unit_decay, n, w, signal_rows, lanes):
     """θ̂ ← decay·θ̂ + dt·γ·Φ′ᵀe for every lane, as one reverse pass over the network.
 
     The decay of each lane is row ``2 signal_rows`` of ``backprop_in``; leaves ‖Δθ̂‖² in row
     ``signal_rows`` of ``backprop_out`` (zeroed by the caller). ``layer_inputs`` must hold
     the inputs stored by :func:`forward_pass` at the same x and θ̂. ``unit_decay`` (a
     constant at each call site) drops the exact product 1·θ̂ of the plain gradient law;
-    ``n``, ``w``, ``signal_rows`` (= max(n, w)) and ``lanes`` are compile-time constants.
+    ``activation``, ``n``, ``w``, ``signal_rows`` (= max(n, w)) and ``lanes`` are
+    compile-time constants.
     """
     fan_in, _, offset, block_start, act_offset = layout_arrays
-    layer_inputs, _, grad_block_out, backprop_in, backprop_out = work
+    layer_inputs, _, grad_block_out, backprop_in, backprop_out, layer_slopes = work
     n_blocks = block_start.shape[0] - 1
     for i in range(n * lanes):
         grad_block_out[i] = e[i]  # ∂(eᵀΦ)/∂Φ
@@ -300,10 +312,14 @@ def reverse_pass(theta, e, work, layout_arrays, shortcut, dt_gamma, gradient_lay
             else:  # w x n
                 backprop_update_matrix(theta, offset[m], w, n, backprop_in, backprop_out,
                                        signal_rows, gradient_layout, unit_decay, lanes)
-            if m > first:  # through the tanh that made this matrix's input: φ′ = 1 − φ²
-                for i in range(fi * lanes):
-                    h = layer_inputs[u64(input_start + i)]
-                    backprop_in[i] = backprop_out[i] * (1.0 - h * h)
+            if m > first:  # through the φ that made this matrix's input: tanh′ = 1 − φ²
+                if activation == TANH:
+                    for i in range(fi * lanes):
+                        h = layer_inputs[u64(input_start + i)]
+                        backprop_in[i] = backprop_out[i] * (1.0 - h * h)
+                else:
+                    for i in range(fi * lanes):
+                        backprop_in[i] = backprop_out[i] * layer_slopes[u64(input_start + i)]
         if shortcut:
             for i in range(n * lanes):
                 grad_block_out[i] += backprop_out[i]

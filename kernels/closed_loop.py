@@ -16,6 +16,11 @@ f̃ = f(x) − Φ(x; θ̂) and ‖u_rms‖; ‖e(T)‖ from the final state; e_t
 Divergence: after a step, if x or θ̂ holds a non-finite value, or ‖x‖ > 1e6 or ‖θ̂‖ > 1e6,
 the run stops with ``diverged`` set, ``steps`` the number of steps taken (that one included)
 and every other metric +inf. Kernels never raise on it.
+
+A :class:`~resnet_mc.kernels.scenario.Scenario` may replace the plant, the reference, add a
+disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module); the
+kernel is then built for its :class:`~resnet_mc.kernels.scenario.Variant`
+(:func:`per_run_kernel_for`), the choices made at compile time as in the batched kernel.
 """
 
 from __future__ import annotations
@@ -24,11 +29,17 @@ import math
 
 import numpy as np
 
-from resnet_mc.kernels._jit import jit
+from resnet_mc.kernels._jit import jit, jit_per_process
 from resnet_mc.kernels.network import forward_kernel, max_width, reverse_kernel
 from resnet_mc.kernels.plant import drift_kernel
-
-ADAPTATION_LAWS: tuple[str, ...] = ("gradient", "e-mod", "sigma-mod")
+from resnet_mc.kernels.scenario import (
+    PAPER,
+    RUN_DISTURBANCE,
+    SHARED_DISTURBANCE,
+    TABLE_REFERENCE,
+    USER_PLANT,
+    Variant,
+)
 
 #: Column order of the metrics array every closed-loop kernel writes.
 METRIC_FIELDS: tuple[str, ...] = (
@@ -75,119 +86,171 @@ def write_finished(metrics, row, n_steps, dt, q_ee_r_uu, ee, ff, uu, e_final, ta
     metrics[row, 8] = 0.0
 
 
-@jit
-def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
-               act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-               gradient_layout, q, r, record_every, weight_indices, rec_t, rec_norms, rec_e,
-               rec_x, rec_xd, rec_w, metrics, row):
-    """One closed-loop run, one step at a time (the per-run reference kernel).
+_KERNELS: dict[tuple, object] = {}
 
-    Writes the run's metrics into ``metrics[row]`` (columns :data:`METRIC_FIELDS`).
-    With ``record_every = k > 0`` step i is recorded when ``i % k == 0`` into
-    ``rec_t[i // k]``, ``rec_norms[i // k] = (‖e‖, ‖f̃‖, ‖u‖)``, ``rec_e``, ``rec_x``,
-    ``rec_xd`` (n each) and ``rec_w = θ̂[weight_indices]``. Returns the number of recorded
-    samples. ``adaptation``: 0 gradient, 1 e-mod, 2 σ-mod; ``gradient_layout``: 0
-    consistent, 1 authors-code.
+
+def per_run_kernel_for(variant: Variant = PAPER, drift=None):
+    """The per-run closed-loop kernel of ``variant`` (``drift``: the user's plant function).
+
+    Built once per (variant, drift) and process. Without a user's function its machine code
+    is cached by Numba across processes; a kernel that closes over one is compiled in each
+    process that uses it (:func:`~resnet_mc.kernels._jit.jit_per_process`).
     """
-    n = x0.shape[0]
-    n_weights = theta0.shape[0]
-    width = max_width(fan_in, fan_out, n)
-    layout_arrays = (fan_in, fan_out, offset, block_start, act_offset)
-    x = x0.copy()
-    theta = theta0.copy()
-    layer_inputs = np.zeros(act_offset[act_offset.shape[0] - 1])
-    block_out = np.zeros(n)
-    phi = np.zeros(n)
-    f = np.zeros(n)
-    y = np.zeros(6 * n)
-    e = np.zeros(n)
-    u = np.zeros(n)
-    xd = np.zeros(n)
-    xd_dot = np.zeros(n)
-    g_out = np.zeros(n)
-    g_z = np.zeros(width)
-    g_h = np.zeros(width)
-    step = dt * gamma
-    cost = 0.0
-    ee_sum = 0.0
-    ff_sum = 0.0
-    uu_sum = 0.0
-    tail = 0.0
-    n_rec = 0
-    for i in range(n_steps):
-        t = i * dt
-        for j in range(n):
-            wt = omega[j] * t
-            xd[j] = 0.5 + math.sin(wt)
-            xd_dot[j] = omega[j] * math.cos(wt)
-        ee = 0.0
-        for j in range(n):
-            e[j] = x[j] - xd[j]
-            ee += e[j] * e[j]
-        forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, phi)
-        drift_kernel(A, x, y, f)
-        uu = 0.0
-        ff = 0.0
-        for j in range(n):
-            u[j] = xd_dot[j] - phi[j] - sigma_e * e[j] - sigma_s * sgn(e[j])
-            uu += u[j] * u[j]
-            ft = f[j] - phi[j]
-            ff += ft * ft
-        cost += q * ee + r * uu
-        ee_sum += ee
-        ff_sum += ff
-        uu_sum += uu
-        if 2 * i >= n_steps:
-            tail = max(tail, math.sqrt(ee))
-        if record_every > 0 and i % record_every == 0:
-            rec_t[n_rec] = t
-            rec_norms[n_rec, 0] = math.sqrt(ee)
-            rec_norms[n_rec, 1] = math.sqrt(ff)
-            rec_norms[n_rec, 2] = math.sqrt(uu)
-            for j in range(n):
-                rec_e[n_rec, j] = e[j]
-                rec_x[n_rec, j] = x[j]
-                rec_xd[n_rec, j] = xd[j]
-            for w in range(weight_indices.shape[0]):
-                rec_w[n_rec, w] = theta[weight_indices[w]]
-            n_rec += 1
-        if adaptation == 1:
-            decay = 1.0 - dt * sigma_theta * math.sqrt(ee)
-        elif adaptation == 2:
-            decay = 1.0 - dt * sigma_theta
-        else:
-            decay = 1.0
-        if n_weights > 0 and (step != 0.0 or adaptation != 0):  # γ = 0: frozen, θ̂ = θ̂(0)
-            reverse_kernel(e, theta, layout_arrays, shortcut, layer_inputs, gradient_layout,
-                           decay, step, g_out, g_z, g_h, theta)
-        xx = 0.0
-        for j in range(n):
-            x[j] += dt * (f[j] + u[j])
-            xx += x[j] * x[j]
-        tt = 0.0
-        for k in range(n_weights):
-            tt += theta[k] * theta[k]
-        if not (math.sqrt(xx) <= ESCAPE_NORM and math.sqrt(tt) <= ESCAPE_NORM):
-            write_diverged(metrics, row, i + 1, dt)
-            return n_rec
-    t = n_steps * dt
-    ee = 0.0
-    for j in range(n):
-        ej = x[j] - (0.5 + math.sin(omega[j] * t))
-        ee += ej * ej
-    write_finished(metrics, row, n_steps, dt, cost, ee_sum, ff_sum, uu_sum, math.sqrt(ee), tail)
-    return n_rec
+    key = (tuple(int(v) for v in variant), drift)
+    if key not in _KERNELS:
+        _KERNELS[key] = _make_per_run_kernel(*key[0], drift)
+    return _KERNELS[key]
 
 
-@jit
-def run_many_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
-                    act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                    gradient_layout, q, r, metrics):
-    """:func:`run_kernel` for every row of ``theta0`` (B, P), no recording."""
-    empty_i = np.zeros(0, dtype=np.int64)
-    e1 = np.zeros(0)
-    e2 = np.zeros((0, 0))
-    for row in range(theta0.shape[0]):
-        run_kernel(A, x0, omega, theta0[row], fan_in, fan_out, offset, block_start, shortcut,
+def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbance: int,  # noqa: C901
+                         noise: int, drift):
+    compile_ = jit if drift is None else jit_per_process
+
+    @compile_
+    def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
                    act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                   gradient_layout, q, r, 0, empty_i, e1, e2, e2, e2, e2, e2, metrics, row)
+                   gradient_layout, q, r, record_every, weight_indices, rec_t, rec_norms, rec_e,
+                   rec_x, rec_xd, rec_w, metrics, scenario):
+        """Every row of ``theta0`` (B, P), one run after the other, one step at a time.
+
+        Writes run b's metrics into ``metrics[b]`` (columns :data:`METRIC_FIELDS`). With
+        ``record_every = k > 0`` step i of each run is recorded when ``i % k == 0`` into
+        ``rec_t[i // k]``, ``rec_norms[i // k] = (‖e‖, ‖f̃‖, ‖u‖)``, ``rec_e``, ``rec_x``,
+        ``rec_xd`` (n each) and ``rec_w = θ̂[weight_indices]`` (meant for B = 1). Returns the
+        number of samples recorded of the last run. ``adaptation``: 0 gradient, 1 e-mod,
+        2 σ-mod; ``gradient_layout``: 0 consistent, 1 authors-code; ``scenario``: the arrays
+        of :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says.
+        """
+        params, xd_given, xd_dot_given, d_shared, d_runs, noise_runs = scenario
+        n = x0.shape[0]
+        n_weights = theta0.shape[1]
+        width = max_width(fan_in, fan_out, n)
+        layout_arrays = (fan_in, fan_out, offset, block_start, act_offset)
+        layer_inputs = np.zeros(act_offset[act_offset.shape[0] - 1])
+        layer_slopes = np.zeros(act_offset[act_offset.shape[0] - 1])
+        block_out = np.zeros(n)
+        phi = np.zeros(n)
+        f = np.zeros(n)
+        y = np.zeros(6 * n)
+        e = np.zeros(n)
+        u = np.zeros(n)
+        xd = np.zeros(n)
+        xd_dot = np.zeros(n)
+        x_seen = np.zeros(n)  # x̂ = x + v under measurement noise
+        e_seen = np.zeros(n)  # ê = x̂ − x_d
+        g_out = np.zeros(n)
+        g_z = np.zeros(width)
+        g_h = np.zeros(width)
+        step = dt * gamma
+        n_rec = 0
+        for row in range(theta0.shape[0]):
+            x = x0.copy()
+            theta = theta0[row].copy()
+            cost = 0.0
+            ee_sum = 0.0
+            ff_sum = 0.0
+            uu_sum = 0.0
+            tail = 0.0
+            n_rec = 0
+            diverged = False
+            for i in range(n_steps):
+                t = i * dt
+                if reference == TABLE_REFERENCE:
+                    for j in range(n):
+                        xd[j] = xd_given[i, j]
+                        xd_dot[j] = xd_dot_given[i, j]
+                else:
+                    for j in range(n):
+                        wt = omega[j] * t
+                        xd[j] = 0.5 + math.sin(wt)
+                        xd_dot[j] = omega[j] * math.cos(wt)
+                ee = 0.0
+                for j in range(n):
+                    e[j] = x[j] - xd[j]
+                    ee += e[j] * e[j]
+                ee_seen = ee
+                if noise:
+                    ee_seen = 0.0
+                    for j in range(n):
+                        x_seen[j] = x[j] + noise_runs[row, i, j]
+                        e_seen[j] = x_seen[j] - xd[j]
+                        ee_seen += e_seen[j] * e_seen[j]
+                    forward_kernel(x_seen, theta, layout_arrays, shortcut, activation,
+                                   layer_inputs, layer_slopes, block_out, phi)
+                else:
+                    forward_kernel(x, theta, layout_arrays, shortcut, activation,
+                                   layer_inputs, layer_slopes, block_out, phi)
+                if plant == USER_PLANT:
+                    fx = drift(x, params)
+                    for j in range(n):
+                        f[j] = fx[j]
+                else:
+                    drift_kernel(A, x, y, f)
+                uu = 0.0
+                ff = 0.0
+                for j in range(n):
+                    ej = e_seen[j] if noise else e[j]
+                    u[j] = xd_dot[j] - phi[j] - sigma_e * ej - sigma_s * sgn(ej)
+                    uu += u[j] * u[j]
+                    ft = f[j] - phi[j]
+                    ff += ft * ft
+                cost += q * ee + r * uu
+                ee_sum += ee
+                ff_sum += ff
+                uu_sum += uu
+                if 2 * i >= n_steps:
+                    tail = max(tail, math.sqrt(ee))
+                if record_every > 0 and i % record_every == 0:
+                    rec_t[n_rec] = t
+                    rec_norms[n_rec, 0] = math.sqrt(ee)
+                    rec_norms[n_rec, 1] = math.sqrt(ff)
+                    rec_norms[n_rec, 2] = math.sqrt(uu)
+                    for j in range(n):
+                        rec_e[n_rec, j] = e[j]
+                        rec_x[n_rec, j] = x[j]
+                        rec_xd[n_rec, j] = xd[j]
+                    for k in range(weight_indices.shape[0]):
+                        rec_w[n_rec, k] = theta[weight_indices[k]]
+                    n_rec += 1
+                if adaptation == 1:
+                    decay = 1.0 - dt * sigma_theta * math.sqrt(ee_seen)
+                elif adaptation == 2:
+                    decay = 1.0 - dt * sigma_theta
+                else:
+                    decay = 1.0
+                if n_weights > 0 and (step != 0.0 or adaptation != 0):  # γ = 0: θ̂ = θ̂(0)
+                    reverse_kernel(e_seen if noise else e, theta, layout_arrays, shortcut,
+                                   activation, layer_inputs, layer_slopes, gradient_layout,
+                                   decay, step, g_out, g_z, g_h, theta)
+                xx = 0.0
+                for j in range(n):
+                    if disturbance == SHARED_DISTURBANCE:
+                        x[j] += dt * (f[j] + u[j] + d_shared[i, j])
+                    elif disturbance == RUN_DISTURBANCE:
+                        x[j] += dt * (f[j] + u[j] + d_runs[row, i, j])
+                    else:
+                        x[j] += dt * (f[j] + u[j])
+                    xx += x[j] * x[j]
+                tt = 0.0
+                for k in range(n_weights):
+                    tt += theta[k] * theta[k]
+                if not (math.sqrt(xx) <= ESCAPE_NORM and math.sqrt(tt) <= ESCAPE_NORM):
+                    write_diverged(metrics, row, i + 1, dt)
+                    diverged = True
+                    break
+            if diverged:
+                continue
+            t = n_steps * dt
+            ee = 0.0
+            for j in range(n):
+                if reference == TABLE_REFERENCE:
+                    ej = x[j] - xd_given[n_steps, j]
+                else:
+                    ej = x[j] - (0.5 + math.sin(omega[j] * t))
+                ee += ej * ej
+            write_finished(metrics, row, n_steps, dt, cost, ee_sum, ff_sum, uu_sum,
+                           math.sqrt(ee), tail)
+        return n_rec
+
+    return run_kernel
+

@@ -1,4 +1,4 @@
-"""tanh, sech, sin and exp written in plain arithmetic, so that they vectorize.
+"""tanh, sech, sin, exp, sigmoid and softplus written in plain arithmetic, so that they vectorize.
 
 The closed loop evaluates about 130 transcendental functions per run and step (the
 hidden layers' tanh and the plant's tanh, sin, sech). Numba lowers ``math.tanh`` and
@@ -27,6 +27,13 @@ Methods (classic Cody–Waite range reduction, polynomials on the reduced range)
 - tanh(x) = −expm1(−2|x|) / (2 + expm1(−2|x|)) with the sign of x: no cancellation anywhere.
 - sech(x) = 2e^{−|x|} / (1 + e^{−2|x|}), with e^{−|x|} scaled by 2⁶⁴ like exp, so that
   sech is subnormal, not 0, for 708 < |x| < 745.8.
+- sigmoid(x) = 1 / (1 + e^{−x}) as 1 / (1 + t) for x ≥ 0 and t / (1 + t) below, with
+  t = e^{−|x|} (no overflow, no cancellation).
+- log1p_unit(t) = ln(1 + t) for 0 ≤ t ≤ 1 (fdlibm's log1p on this range): u = 1 + t, whose
+  rounding error c = t − (u − 1) is exact, then ln u = k·ln 2 + ln(1 + f) with f = u − 1 or
+  u/2 − 1 (both exact, |f| < 0.42) by fdlibm's degree-14 polynomial in s = f/(2 + f), and
+  c/u added for the rounding of u.
+- softplus(x) = ln(1 + e^x) = max(x, 0) + log1p_unit(e^{−|x|}).
 - sin(x): x = k·π/2 + r with π/2 split in three parts of 31, 32 and 53 significant bits,
   then the sine or cosine series of r by k mod 4. For |x| ≤ :data:`SIN_MAX_ARG` = 2²¹
   (|k| < 2²¹), k times the first and second part is exact, and so is x − k·(first part):
@@ -54,6 +61,9 @@ ULP_BOUNDS: dict[str, int] = {
     "sin": 3,
     "expm1_negative": 2,
     "exp_negative": 1,
+    "sigmoid": 3,
+    "log1p_unit": 1,
+    "softplus": 2,
 }
 
 #: sin(x) is reduced exactly up to this |x| and is NaN beyond it.
@@ -89,6 +99,18 @@ _P2 = -2.77777777770155933842e-03
 _P3 = 6.61375632143793436117e-05
 _P4 = -1.65339022054652515390e-06
 _P5 = 4.13813679705723846039e-08
+
+_SQRT2 = 1.4142135623730951
+_LN2_HI_LOG = 6.93147180369123816490e-01  # fdlibm e_log.c: ln 2 in two parts
+_LN2_LO_LOG = 1.90821492927058770002e-10
+# fdlibm e_log.c: ln(1 + f) = f − f²/2 + s·(f²/2 + R(s²)), R(z) = Lg1 z + … + Lg7 z⁷
+_LG1 = 6.666666666666735130e-01
+_LG2 = 3.999999999940941908e-01
+_LG3 = 2.857142874366239149e-01
+_LG4 = 2.222219843214978396e-01
+_LG5 = 1.818357216161805012e-01
+_LG6 = 1.531383769920937332e-01
+_LG7 = 1.479819860511658591e-01
 
 _TWO_OVER_PI = 0.6366197723675814
 _PIO2_1 = 1.5707963267341256  # π/2 in three parts of 31, 32 and 53 significant bits
@@ -199,3 +221,32 @@ def sin(x):
     v = -v if quadrant & 2 else v
     # −0 would come out +0 (r·r²·p is +0); past the exact range, ±inf and NaN give NaN
     return x if x == 0.0 else (v if abs(x) <= SIN_MAX_ARG else math.nan)
+
+
+@jit
+def sigmoid(x):
+    """1 / (1 + e^{−x}): 1 / (1 + t) for x ≥ 0, t / (1 + t) below, t = e^{−|x|}."""
+    t = exp_negative(-abs(x))
+    return (1.0 if x >= 0.0 else t) / (1.0 + t)
+
+
+@jit
+def log1p_unit(t):
+    """ln(1 + t) for 0 ≤ t ≤ 1 (fdlibm's log1p there; see the module docstring)."""
+    u = 1.0 + t
+    c = (t - (u - 1.0)) / u  # the rounding error of 1 + t, relative to u
+    big = u > _SQRT2
+    f = u * 0.5 - 1.0 if big else u - 1.0
+    k = 1.0 if big else 0.0
+    s = f / (2.0 + f)
+    z = s * s
+    w = z * z
+    r = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7))) + w * (_LG2 + w * (_LG4 + w * _LG6))
+    hfsq = 0.5 * f * f
+    return k * _LN2_HI_LOG - ((hfsq - (s * (hfsq + r) + (k * _LN2_LO_LOG + c))) - f)
+
+
+@jit
+def softplus(x):
+    """ln(1 + e^x) = max(x, 0) + ln(1 + e^{−|x|}), without overflow."""
+    return max(x, 0.0) + log1p_unit(exp_negative(-abs(x)))

@@ -33,7 +33,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from resnet_mc.kernels.vocabulary import GRADIENT_LAYOUTS, NETWORK_KINDS, WEIGHTLESS_KINDS
+from resnet_mc.kernels.vocabulary import (
+    ACTIVATIONS,
+    GRADIENT_LAYOUTS,
+    NETWORK_KINDS,
+    WEIGHTLESS_KINDS,
+)
 
 
 class NetworkLayout(NamedTuple):
@@ -59,6 +64,9 @@ class NetworkLayout(NamedTuple):
     act_offset : ndarray of int64, shape (M + 1,)
         Where the input of matrix ``i`` is kept in a forward-pass activation buffer of
         ``act_offset[M]`` entries.
+    activation : str
+        The hidden layers' φ, one of :data:`~resnet_mc.kernels.vocabulary.ACTIVATIONS`
+        (``"tanh"``, the paper's, by default).
     """
 
     kind: str
@@ -70,6 +78,7 @@ class NetworkLayout(NamedTuple):
     shortcut: bool
     n_weights: int
     act_offset: np.ndarray
+    activation: str = "tanh"
 
     @property
     def n_matrices(self) -> int:
@@ -84,6 +93,11 @@ class NetworkLayout(NamedTuple):
         """``(fan_in, fan_out, offset, block_start, act_offset)``: the ``layout_arrays``
         tuple the network kernels take."""
         return self.fan_in, self.fan_out, self.offset, self.block_start, self.act_offset
+
+    @property
+    def activation_code(self) -> int:
+        """The activation's index in ``ACTIVATIONS``, as the kernels take it."""
+        return ACTIVATIONS.index(self.activation)
 
     def matrix_shapes(self) -> list[tuple[int, int]]:
         """``[(fan_in, fan_out), …]`` of every matrix in network order."""
@@ -103,6 +117,7 @@ def network_layout(
     blocks: int = 1,
     hidden_layers: int = 1,
     width: int | None = None,
+    activation: str = "tanh",
 ) -> NetworkLayout:
     """Build the :class:`NetworkLayout` of one architecture.
 
@@ -121,6 +136,9 @@ def network_layout(
         k_p, hidden layers per block (1 for shallow).
     width : int, optional
         Neurons per hidden layer (default ``n``). For shallow, the hidden width H.
+    activation : {"tanh", "sigmoid", "swish", "softplus"}
+        φ of every hidden layer (:mod:`~resnet_mc.kernels.activation`). The weightless kinds
+        have no hidden layer and take only the default.
 
     Returns
     -------
@@ -133,6 +151,12 @@ def network_layout(
     """
     if kind not in NETWORK_KINDS:
         raise ValueError(f"kind must be one of {', '.join(NETWORK_KINDS)}; got {kind!r}")
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"activation must be one of {', '.join(ACTIVATIONS)}; "
+                         f"got {activation!r}")
+    if kind in WEIGHTLESS_KINDS and activation != "tanh":
+        raise ValueError(f"a {kind!r} network has no hidden layer, so no activation; "
+                         f"got activation={activation!r}")
     n = _positive_int("n", n)
     if kind in WEIGHTLESS_KINDS:
         shapes: list[list[tuple[int, int]]] = []
@@ -168,6 +192,7 @@ def network_layout(
         shortcut=kind in ("resnet", "identity"),
         n_weights=int(offset[-1]),
         act_offset=act_offset,
+        activation=activation,
     )
 
 

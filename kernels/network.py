@@ -1,9 +1,10 @@
 """The network's passes, one run at a time: Φ(x; θ), Φ′ᵀe fused with the update, and Φ′.
 
 The jitted kernels take the network as ``layout_arrays = (fan_in, fan_out, offset,
-block_start, act_offset)`` and ``shortcut`` (see :mod:`~resnet_mc.kernels.layout`, also
-for the flat weight layout and the gradient layouts); the public functions at the end
-validate their arguments and call them. Paper references (``\\label`` names of
+block_start, act_offset)``, ``shortcut`` and the activation's code (see
+:mod:`~resnet_mc.kernels.layout`, also for the flat weight layout and the gradient layouts,
+and :mod:`~resnet_mc.kernels.activation`); the public functions at the end validate their
+arguments and call them. Paper references (``\\label`` names of
 ``resnet-adaptive-control.tex``):
 
 - block :math:`\\Phi_p(\\eta) = V_{p,k}^T \\tanh(\\dots V_{p,1}^T \\tanh(V_{p,0}^T \\eta))`
@@ -23,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from resnet_mc.kernels import elementary
 from resnet_mc.kernels._jit import jit
+from resnet_mc.kernels.activation import TANH, activate
 from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
 
 # --------------------------------------------------------------------------------------
@@ -33,12 +34,15 @@ from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
 
 
 @jit
-def forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, out):
+def forward_kernel(x, theta, layout_arrays, shortcut, activation, layer_inputs, layer_slopes,
+                   block_out, out):
     """Φ(x; θ) into ``out`` (n,), keeping every matrix input in ``layer_inputs``.
 
     ``layer_inputs[act_offset[i]:act_offset[i] + fan_in[i]]`` receives the input of matrix
-    ``i`` (η_p for a block's first matrix, φ_{p,j} = tanh(V_{p,j-1}ᵀ φ_{p,j-1}) otherwise),
-    which is what the reverse pass needs. ``block_out`` is scratch of n entries.
+    ``i`` (η_p for a block's first matrix, φ_{p,j} = φ(V_{p,j-1}ᵀ φ_{p,j-1}) otherwise),
+    which is what the reverse pass needs, and ``layer_slopes`` (same layout) φ′ there,
+    except for tanh (``activation`` 0), whose φ′ = 1 − φ² the reverse pass takes from φ.
+    ``block_out`` is scratch of n entries.
     Implements eq:varphi_pj, eq:ResNet1_arch and eq:eta_p_recursion; without blocks
     Φ(x) = x with the shortcut (``identity``), 0 without (``none``).
     """
@@ -64,7 +68,10 @@ def forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, o
                     acc = 0.0
                     for a in range(fi):
                         acc += theta[off + a * fo + b] * layer_inputs[h0 + a]
-                    layer_inputs[z0 + b] = elementary.tanh(acc)
+                    h, slope = activate(acc, activation)
+                    layer_inputs[z0 + b] = h
+                    if activation != TANH:
+                        layer_slopes[z0 + b] = slope
             else:
                 for b in range(fo):
                     acc = 0.0
@@ -80,8 +87,8 @@ def forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, o
 
 
 @jit
-def reverse_kernel(e, theta, layout_arrays, shortcut, layer_inputs, gradient_layout, decay,
-                   step, g_out, g_z, g_h, theta_out):
+def reverse_kernel(e, theta, layout_arrays, shortcut, activation, layer_inputs, layer_slopes,
+                   gradient_layout, decay, step, g_out, g_z, g_h, theta_out):
     """Reverse pass for Φ′ᵀe, fused with the weight update.
 
     Writes ``theta_out[k] = decay * theta[k] + step * (Φ′ᵀ e)[k]`` for every weight k,
@@ -92,8 +99,8 @@ def reverse_kernel(e, theta, layout_arrays, shortcut, layer_inputs, gradient_lay
 
     ``gradient_layout`` 0 writes the consistent gradient block G[a, b] = φ[a]·g[b] at
     ``a*fan_out + b``; 1 writes it at ``b*fan_in + a`` (Gᵀ in C order, the authors' code).
-    ``layer_inputs`` must hold the inputs stored by :func:`forward_kernel` at the same x and
-    θ. ``g_out`` (n), ``g_z`` and ``g_h`` (max width) are scratch.
+    ``layer_inputs`` and ``layer_slopes`` must hold what :func:`forward_kernel` stored at the
+    same x and θ. ``g_out`` (n), ``g_z`` and ``g_h`` (max width) are scratch.
     """
     fan_in, fan_out, offset, block_start, act_offset = layout_arrays
     n = e.shape[0]
@@ -129,10 +136,13 @@ def reverse_kernel(e, theta, layout_arrays, shortcut, layer_inputs, gradient_lay
                         k = off + b * fi + a
                         theta_out[k] = decay * theta[k] + ha * g_z[b]
             if i > first:
-                # h = tanh(z_prev): dL/dz_prev = dL/dh * (1 - h^2)
+                # h = φ(z_prev): dL/dz_prev = dL/dh * φ′, for tanh 1 - h^2
                 for a in range(fi):
-                    h = layer_inputs[h0 + a]
-                    g_z[a] = g_h[a] * (1.0 - h * h)
+                    if activation == TANH:
+                        h = layer_inputs[h0 + a]
+                        g_z[a] = g_h[a] * (1.0 - h * h)
+                    else:
+                        g_z[a] = g_h[a] * layer_slopes[h0 + a]
         if shortcut:
             for j in range(n):
                 g_out[j] += g_h[j]
@@ -154,7 +164,7 @@ def _matmul(a, b):
 
 
 @jit
-def jacobian_kernel(x, theta, layout_arrays, shortcut, out):
+def jacobian_kernel(x, theta, layout_arrays, shortcut, activation, out):
     """The full Jacobian Φ′ = ∂Φ/∂θ (n × P) into ``out``, following the paper's recursion.
 
     For each block p (eq:Lambda_p0, eq:Lambda_pj, eq:Phi_pj):
@@ -171,9 +181,11 @@ def jacobian_kernel(x, theta, layout_arrays, shortcut, out):
     if n_blocks == 0:
         return
     layer_inputs = np.zeros(act_offset[act_offset.shape[0] - 1])
+    layer_slopes = np.zeros(act_offset[act_offset.shape[0] - 1])
     block_out = np.zeros(n)
     phi = np.zeros(n)
-    forward_kernel(x, theta, layout_arrays, shortcut, layer_inputs, block_out, phi)
+    forward_kernel(x, theta, layout_arrays, shortcut, activation, layer_inputs, layer_slopes,
+                   block_out, phi)
     chain = np.eye(n)  # C_p = prod_{l>p} (I + Xi_l)
     for p in range(n_blocks - 1, -1, -1):
         first = block_start[p]
@@ -195,11 +207,11 @@ def jacobian_kernel(x, theta, layout_arrays, shortcut, out):
                 for b in range(fo):
                     vt[b, a] = theta[off + a * fo + b]
             if i > first:
-                # B_{j-1} = B_j V_jᵀ φ'_j, with φ'_j = diag(1 - φ_j²)
+                # B_{j-1} = B_j V_jᵀ φ'_j, with φ'_j = diag(φ′) (tanh: 1 - φ_j²)
                 nxt = _matmul(back, vt)
                 for a in range(fi):
                     h = layer_inputs[h0 + a]
-                    d = 1.0 - h * h
+                    d = 1.0 - h * h if activation == TANH else layer_slopes[h0 + a]
                     for r in range(n):
                         nxt[r, a] *= d
                 back = nxt
@@ -233,19 +245,21 @@ def _as_vector(name: str, value: object, size: int) -> np.ndarray:
 
 
 def _buffers(layout: NetworkLayout) -> tuple[np.ndarray, ...]:
+    """``(layer_inputs, layer_slopes, block_out, g_out, g_z, g_h)`` of the passes."""
     width = int(max_width(layout.fan_in, layout.fan_out, layout.n))
-    layer_inputs = np.zeros(int(layout.act_offset[-1]))
-    return (layer_inputs, np.zeros(layout.n), np.zeros(layout.n), np.zeros(width),
-            np.zeros(width))
+    size = int(layout.act_offset[-1])
+    return (np.zeros(size), np.zeros(size), np.zeros(layout.n), np.zeros(layout.n),
+            np.zeros(width), np.zeros(width))
 
 
 def forward(layout: NetworkLayout, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Φ(x; θ), the network output (eq:ResNet1_arch). Jit-compiled core."""
     x = _as_vector("x", x, layout.n)
     theta = _as_vector("theta", theta, layout.n_weights)
-    layer_inputs, block_out, _, _, _ = _buffers(layout)
+    layer_inputs, layer_slopes, block_out, _, _, _ = _buffers(layout)
     out = np.zeros(layout.n)
-    forward_kernel(x, theta, layout.arrays, layout.shortcut, layer_inputs, block_out, out)
+    forward_kernel(x, theta, layout.arrays, layout.shortcut, layout.activation_code,
+                   layer_inputs, layer_slopes, block_out, out)
     return out
 
 
@@ -265,12 +279,14 @@ def phi_prime_t_e(
     x = _as_vector("x", x, layout.n)
     theta = _as_vector("theta", theta, layout.n_weights)
     e = _as_vector("e", e, layout.n)
-    layer_inputs, block_out, g_out, g_z, g_h = _buffers(layout)
+    layer_inputs, layer_slopes, block_out, g_out, g_z, g_h = _buffers(layout)
     phi = np.zeros(layout.n)
-    forward_kernel(x, theta, layout.arrays, layout.shortcut, layer_inputs, block_out, phi)
+    act = layout.activation_code
+    forward_kernel(x, theta, layout.arrays, layout.shortcut, act, layer_inputs, layer_slopes,
+                   block_out, phi)
     out = np.zeros(layout.n_weights)
-    reverse_kernel(e, theta, layout.arrays, layout.shortcut, layer_inputs, code, 0.0, 1.0,
-                   g_out, g_z, g_h, out)
+    reverse_kernel(e, theta, layout.arrays, layout.shortcut, act, layer_inputs, layer_slopes,
+                   code, 0.0, 1.0, g_out, g_z, g_h, out)
     return out
 
 
@@ -283,5 +299,5 @@ def phi_prime(layout: NetworkLayout, x: np.ndarray, theta: np.ndarray) -> np.nda
     x = _as_vector("x", x, layout.n)
     theta = _as_vector("theta", theta, layout.n_weights)
     out = np.zeros((layout.n, layout.n_weights))
-    jacobian_kernel(x, theta, layout.arrays, layout.shortcut, out)
+    jacobian_kernel(x, theta, layout.arrays, layout.shortcut, layout.activation_code, out)
     return out

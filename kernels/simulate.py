@@ -2,9 +2,10 @@
 
 :func:`simulate` runs a batch of Monte Carlo runs (one row of initial weights each) on one
 plant and returns their metrics; :func:`simulate_trace` re-runs one of them with its time
-series recorded. Both only check and convert their arguments before calling down to
-:func:`~resnet_mc.kernels.batched.batch_kernel` or
-:func:`~resnet_mc.kernels.closed_loop.run_kernel`.
+series recorded. Both only check and convert their arguments before calling down to the
+kernel of their :class:`~resnet_mc.kernels.scenario.Variant`
+(:func:`~resnet_mc.kernels.batched.batch_kernel_for`,
+:func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`).
 """
 
 from __future__ import annotations
@@ -15,8 +16,15 @@ from typing import NamedTuple
 import numpy as np
 
 from resnet_mc.kernels.batched import DEFAULT_LANES, batch_kernel_for
-from resnet_mc.kernels.closed_loop import METRIC_FIELDS, N_METRICS, run_kernel, run_many_kernel
+from resnet_mc.kernels.closed_loop import METRIC_FIELDS, N_METRICS, per_run_kernel_for
 from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
+from resnet_mc.kernels.scenario import (
+    Scenario,
+    checked_scenario,
+    finite_array,
+    scenario_arrays,
+    variant_of,
+)
 from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
@@ -104,30 +112,35 @@ def _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
     )
 
 
-def _plant(layout: NetworkLayout, A, x0, omega) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _plant(layout: NetworkLayout, A, x0, omega,
+           scenario: Scenario | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A, x0 and ω checked; A (ω) may be None where the scenario has a drift (a reference)."""
     n = layout.n
-    A = np.ascontiguousarray(A, dtype=np.float64)
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
-    omega = np.ascontiguousarray(omega, dtype=np.float64)
-    if A.shape != (n, 6 * n):
-        raise ValueError(f"A must have shape ({n}, {6 * n}), got {A.shape}")
     if x0.shape != (n,):
         raise ValueError(f"x0 must have shape ({n},), got {x0.shape}")
-    if omega.shape != (n,):
-        raise ValueError(f"omega must have shape ({n},), got {omega.shape}")
-    for name, arr in (("A", A), ("x0", x0), ("omega", omega)):
-        _finite_array(name, arr)
+    arrays = [("x0", x0)]
+    if A is None and (scenario is None or scenario.drift is None):
+        raise ValueError("A is None: give A, or a scenario with a drift")
+    if A is None:
+        A = np.zeros((0, 0))
+    else:
+        A = np.ascontiguousarray(A, dtype=np.float64)
+        if A.shape != (n, 6 * n):
+            raise ValueError(f"A must have shape ({n}, {6 * n}), got {A.shape}")
+        arrays.insert(0, ("A", A))
+    if omega is None and (scenario is None or scenario.reference is None):
+        raise ValueError("omega is None: give omega, or a scenario with a reference")
+    if omega is None:
+        omega = np.zeros(0)
+    else:
+        omega = np.ascontiguousarray(omega, dtype=np.float64)
+        if omega.shape != (n,):
+            raise ValueError(f"omega must have shape ({n},), got {omega.shape}")
+        arrays.append(("omega", omega))
+    for name, arr in arrays:
+        finite_array(name, arr)
     return A, x0, omega
-
-
-def _finite_array(name: str, arr: np.ndarray) -> None:
-    """Refuse NaN or ±inf entries, which the kernels would carry into every metric."""
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        where = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"{name} must be finite; {name}[{', '.join(map(str, where))}] = "
-                         f"{float(arr[where])!r} ({int(bad.sum())} of {arr.size} entries are "
-                         "not finite)")
 
 
 def _hidden_width(layout: NetworkLayout) -> int:
@@ -171,15 +184,18 @@ def simulate(
     r: float = 0.01,
     method: str = "batched",
     lanes: int = DEFAULT_LANES,
+    scenario: Scenario | None = None,
 ) -> RunMetrics:
     """Simulate Monte Carlo runs of the closed loop on one plant.
 
     Parameters
     ----------
     layout : NetworkLayout
-        The architecture (:func:`~resnet_mc.kernels.layout.network_layout`).
+        The architecture (:func:`~resnet_mc.kernels.layout.network_layout`), its activation
+        included.
     A, x0, omega : ndarray
-        The plant (n × 6n), the initial state (n,) and the reference frequencies (n,).
+        The plant (n × 6n), the initial state (n,) and the reference frequencies (n,). A is
+        None with a scenario's drift, ω None with a scenario's reference.
     theta0 : ndarray, shape (B, P) or (P,)
         Initial weights, one row per run.
     dt, n_steps : float, int
@@ -197,6 +213,10 @@ def simulate(
         They give the same numbers.
     lanes : int
         Runs advanced together by the batched kernel.
+    scenario : Scenario, optional
+        A plant, reference, disturbance or measurement noise other than the paper's
+        (:mod:`~resnet_mc.kernels.scenario`; per-run arrays have one row per run of
+        ``theta0``). Default: the paper's closed loop.
 
     Returns
     -------
@@ -207,11 +227,11 @@ def simulate(
     ------
     ValueError
         An argument of the wrong shape or value; a NaN or ±inf entry of ``A``, ``x0``,
-        ``omega`` or ``theta0`` (the message names the argument and the first such entry).
+        ``omega``, ``theta0`` or a scenario's array (the message names the argument and the
+        first such entry).
     """
     ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
                       gradient_layout, q, r)
-    A, x0, omega = _plant(layout, A, x0, omega)
     theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
     if theta0.ndim == 1:
         theta0 = theta0[None, :]
@@ -220,20 +240,35 @@ def simulate(
             f"theta0 must have shape (runs, {layout.n_weights}) for this {layout.kind} network,"
             f" got {theta0.shape}"
         )
-    _finite_array("theta0", theta0)
+    scenario = checked_scenario(scenario, n=layout.n, runs=theta0.shape[0],
+                                n_steps=ctl.n_steps)
+    A, x0, omega = _plant(layout, A, x0, omega, scenario)
+    finite_array("theta0", theta0)
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     metrics = np.zeros((theta0.shape[0], N_METRICS))
     if theta0.shape[0] == 0:
         return RunMetrics.from_array(metrics)
+    variant = variant_of(layout.activation_code, scenario)
+    drift = None if scenario is None else scenario.drift
+    arrays = scenario_arrays(scenario)
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
-        kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes))
-        kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics)
+        kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes), variant, drift)
+        kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics, arrays)
     else:
-        run_many_kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics)
+        per_run_kernel_for(variant, drift)(
+            A, x0, omega, theta0, *_layout_args(layout), *ctl, 0, np.zeros(0, dtype=np.int64),
+            *_recording(0, layout.n, 0), metrics, arrays)
     return RunMetrics.from_array(metrics)
+
+
+def _recording(samples: int, n: int, weights: int) -> tuple[np.ndarray, ...]:
+    """The per-run kernel's recording arrays: ``rec_t, rec_norms, rec_e, rec_x, rec_xd,
+    rec_w`` for ``samples`` samples of ``n`` states and ``weights`` weights."""
+    return (np.zeros(samples), np.zeros((samples, 3)), np.zeros((samples, n)),
+            np.zeros((samples, n)), np.zeros((samples, n)), np.zeros((samples, weights)))
 
 
 def simulate_trace(
@@ -255,21 +290,24 @@ def simulate_trace(
     r: float = 0.01,
     record_every: int = 1,
     weight_indices: np.ndarray | None = None,
+    scenario: Scenario | None = None,
 ) -> Trace:
     """Re-simulate one run with its time series recorded (for figures and ``mc trace``).
 
     Samples steps i = 0, k, 2k, … (k = ``record_every``) before each update: t, ‖e‖,
     ‖f̃‖, ‖u‖, e, x, x_d and θ̂[weight_indices] (default: the first ten weights, or all of
     them if there are fewer). A diverged run's series stops at the last step it took.
-    Same arguments as :func:`simulate` for one run; the core is jit-compiled.
+    Same arguments as :func:`simulate` for one run (a scenario's per-run arrays have one
+    row); the core is jit-compiled.
     """
     ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
                       gradient_layout, q, r)
-    A, x0, omega = _plant(layout, A, x0, omega)
+    scenario = checked_scenario(scenario, n=layout.n, runs=1, n_steps=ctl.n_steps)
+    A, x0, omega = _plant(layout, A, x0, omega, scenario)
     theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
     if theta0.shape != (layout.n_weights,):
         raise ValueError(f"theta0 must have shape ({layout.n_weights},), got {theta0.shape}")
-    _finite_array("theta0", theta0)
+    finite_array("theta0", theta0)
     if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) \
             or record_every < 1:
         raise ValueError(f"record_every must be a positive integer, got {record_every!r}")
@@ -281,17 +319,13 @@ def simulate_trace(
             or (layout.n_weights == 0 and weight_indices.size):
         raise ValueError(f"weight_indices must be indices into the {layout.n_weights} weights")
     k = int(record_every)
-    n_rec = (ctl.n_steps + k - 1) // k
-    n = layout.n
-    rec_t = np.zeros(n_rec)
-    rec_norms = np.zeros((n_rec, 3))
-    rec_e = np.zeros((n_rec, n))
-    rec_x = np.zeros((n_rec, n))
-    rec_xd = np.zeros((n_rec, n))
-    rec_w = np.zeros((n_rec, weight_indices.shape[0]))
+    recording = _recording((ctl.n_steps + k - 1) // k, layout.n, weight_indices.shape[0])
+    rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w = recording
     metrics = np.zeros((1, N_METRICS))
-    got = run_kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, k, weight_indices,
-                     rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, metrics, 0)
+    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario),
+                                None if scenario is None else scenario.drift)
+    got = kernel(A, x0, omega, theta0[None, :], *_layout_args(layout), *ctl, k, weight_indices,
+                 *recording, metrics, scenario_arrays(scenario))
     return Trace(
         t=rec_t[:got],
         e_norm=rec_norms[:got, 0].copy(),

@@ -1,4 +1,5 @@
-"""The kernels' vocabulary: the names of the network kinds, adaptation laws, gradient layouts.
+"""The kernels' vocabulary: the names of the network kinds, adaptation laws, gradient layouts
+and activations.
 
 These tuples are what a study file is checked against and what the public functions accept;
 a name's index is the integer code the jitted kernels receive (``ADAPTATION_LAWS.index``,
@@ -17,3 +18,5 @@ WEIGHTLESS_KINDS: tuple[str, ...] = ("identity", "none")
 GRADIENT_LAYOUTS: tuple[str, ...] = ("consistent", "authors-code")
 #: The adaptation law: the gradient law, or it with the e- or σ-modification.
 ADAPTATION_LAWS: tuple[str, ...] = ("gradient", "e-mod", "sigma-mod")
+#: The hidden layers' activation φ (see :mod:`.activation`); tanh is the paper's.
+ACTIVATIONS: tuple[str, ...] = ("tanh", "sigmoid", "swish", "softplus")

@@ -10,7 +10,7 @@ Conventions
 * A network is described by a list of blocks, each block a list of weight-matrix shapes
   ``(fan_in, fan_out)``: ``V_{p,j}`` is ``L_{p,j} x L_{p,j+1}`` and the block maps
   ``eta_p -> Phi_p = V_{p,k_p}^T phi(V_{p,k_p-1}^T ... phi(V_{p,0}^T eta_p))`` (the paper's
-  ``Phi_p`` with ``phi = tanh``, no biases).
+  ``Phi_p`` with ``phi = tanh``, no biases; or another smooth ``phi``, :data:`ACTIVATIONS`).
 * ``theta`` stacks the matrices in network order; each matrix is stored row by row (C order):
   ``theta[offset + a*fan_out + b] == V[a, b]`` (contract, "Layout of a network").
 * The paper's ``vec`` is defined row by row, but its Kronecker identity
@@ -29,6 +29,21 @@ from typing import NamedTuple
 import numpy as np
 
 KINDS = ("resnet", "fully-connected", "shallow", "identity", "none")
+
+
+def _sigmoid(z):
+    with np.errstate(over="ignore"):
+        return 1.0 / (1.0 + np.exp(-z))
+
+
+#: Each activation phi and its derivative phi'(z), straight from their definitions.
+ACTIVATIONS = {
+    "tanh": (np.tanh, lambda z: 1.0 - np.tanh(z) ** 2),
+    "sigmoid": (_sigmoid, lambda z: _sigmoid(z) * (1.0 - _sigmoid(z))),
+    "swish": (lambda z: z * _sigmoid(z),
+              lambda z: _sigmoid(z) + z * _sigmoid(z) * (1.0 - _sigmoid(z))),
+    "softplus": (lambda z: np.logaddexp(0.0, z), _sigmoid),
+}
 
 # Divergence rule of the contract ("Closed loop"): a run stops after a step that leaves any
 # of x or theta non-finite, or ||x|| > 1e6, or ||theta|| > 1e6.
@@ -54,12 +69,15 @@ class NaiveNet:
     shortcut : bool
         True for the ResNet (eq:ResNet1_arch) and for ``identity`` (no blocks: Phi(x) = x);
         False for a plain composition of blocks.
+    activation : str
+        ``phi`` of the hidden layers, a key of :data:`ACTIVATIONS`.
     """
 
     kind: str
     n: int
     blocks: list = field(default_factory=list)
     shortcut: bool = False
+    activation: str = "tanh"
 
     @property
     def shapes(self) -> list[tuple[int, int]]:
@@ -81,7 +99,7 @@ class NaiveNet:
 
 
 def describe(kind: str, n: int, *, blocks: int = 1, hidden_layers: int = 1,
-             width: int | None = None) -> NaiveNet:
+             width: int | None = None, activation: str = "tanh") -> NaiveNet:
     """Build a :class:`NaiveNet` from the contract's ``network_layout`` arguments.
 
     resnet / fully-connected: ``blocks`` blocks, each ``hidden_layers`` hidden layers of
@@ -92,9 +110,10 @@ def describe(kind: str, n: int, *, blocks: int = 1, hidden_layers: int = 1,
     w = n if width is None else width
     if kind in ("resnet", "fully-connected"):
         blk = [(n, w)] + [(w, w)] * (hidden_layers - 1) + [(w, n)]
-        return NaiveNet(kind, n, [list(blk) for _ in range(blocks)], kind == "resnet")
+        return NaiveNet(kind, n, [list(blk) for _ in range(blocks)], kind == "resnet",
+                        activation)
     if kind == "shallow":
-        return NaiveNet(kind, n, [[(n, w), (w, n)]], False)
+        return NaiveNet(kind, n, [[(n, w), (w, n)]], False, activation)
     if kind == "identity":
         return NaiveNet(kind, n, [], True)
     if kind == "none":
@@ -105,8 +124,8 @@ def describe(kind: str, n: int, *, blocks: int = 1, hidden_layers: int = 1,
 def from_layout(layout) -> NaiveNet:
     """Rebuild a :class:`NaiveNet` from the contract's ``NetworkLayout`` fields.
 
-    Uses only ``kind, n, fan_in, fan_out, block_start, shortcut``; the offsets are
-    recomputed independently (and compared with ``layout.offset`` by the tests).
+    Uses only ``kind, n, fan_in, fan_out, block_start, shortcut, activation``; the offsets
+    are recomputed independently (and compared with ``layout.offset`` by the tests).
     """
     fan_in = [int(v) for v in layout.fan_in]
     fan_out = [int(v) for v in layout.fan_out]
@@ -114,7 +133,8 @@ def from_layout(layout) -> NaiveNet:
     blocks = [[(fan_in[i], fan_out[i]) for i in range(bs[p], bs[p + 1])]
               for p in range(len(bs) - 1)]
     blocks = [b for b in blocks if b]
-    return NaiveNet(str(layout.kind), int(layout.n), blocks, bool(layout.shortcut))
+    return NaiveNet(str(layout.kind), int(layout.n), blocks, bool(layout.shortcut),
+                    str(layout.activation))
 
 
 def unpack(net: NaiveNet, theta: np.ndarray) -> list[list[np.ndarray]]:
@@ -134,17 +154,20 @@ def unpack(net: NaiveNet, theta: np.ndarray) -> list[list[np.ndarray]]:
 # ---------------------------------------------------------------------------------------
 # Forward pass, eq:varphi_pj, eq:eta_p_recursion, eq:ResNet1_arch
 # ---------------------------------------------------------------------------------------
-def block_hidden(V: list[np.ndarray], eta: np.ndarray) -> list[np.ndarray]:
-    """``[varphi_{p,0}, ..., varphi_{p,k_p}]`` of one block (eq:varphi_pj), phi = tanh."""
+def block_hidden(V: list[np.ndarray], eta: np.ndarray,
+                 activation: str = "tanh") -> list[np.ndarray]:
+    """``[varphi_{p,0}, ..., varphi_{p,k_p}]`` of one block (eq:varphi_pj), phi = tanh (or
+    ``activation``)."""
+    phi = ACTIVATIONS[activation][0]
     varphi = [np.asarray(eta, dtype=float)]
     for j in range(1, len(V)):
-        varphi.append(np.tanh(V[j - 1].T @ varphi[j - 1]))
+        varphi.append(phi(V[j - 1].T @ varphi[j - 1]))
     return varphi
 
 
-def block_output(V: list[np.ndarray], eta: np.ndarray) -> np.ndarray:
+def block_output(V: list[np.ndarray], eta: np.ndarray, activation: str = "tanh") -> np.ndarray:
     """``Phi_p^{theta_p}(eta_p) = V_{p,k_p}^T varphi_{p,k_p}``."""
-    return V[-1].T @ block_hidden(V, eta)[-1]
+    return V[-1].T @ block_hidden(V, eta, activation)[-1]
 
 
 def block_inputs(net: NaiveNet, x: np.ndarray, theta: np.ndarray) -> list[np.ndarray]:
@@ -152,7 +175,7 @@ def block_inputs(net: NaiveNet, x: np.ndarray, theta: np.ndarray) -> list[np.nda
     mats = unpack(net, theta)
     etas = [np.asarray(x, dtype=float)]
     for V in mats[:-1]:
-        out = block_output(V, etas[-1])
+        out = block_output(V, etas[-1], net.activation)
         etas.append(etas[-1] + out if net.shortcut else out)
     return etas
 
@@ -167,7 +190,7 @@ def forward(net: NaiveNet, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
         return x.copy() if net.shortcut else np.zeros(net.n)
     mats = unpack(net, theta)
     eta_m = block_inputs(net, x, theta)[-1]
-    out = block_output(mats[-1], eta_m)
+    out = block_output(mats[-1], eta_m, net.activation)
     return eta_m + out if net.shortcut else out
 
 
@@ -184,12 +207,15 @@ def colstack_to_c_order(fan_in: int, fan_out: int) -> np.ndarray:
     return np.arange(fan_in * fan_out).reshape(fan_out, fan_in).T.ravel()
 
 
-def _activation_jacobians(V: list[np.ndarray], varphi: list[np.ndarray]) -> list[np.ndarray]:
-    """``varphi'_{p,l} = phi'(V_{p,l-1}^T varphi_{p,l-1}) = diag(1 - tanh^2)``, l = 1..k_p.
+def _activation_jacobians(V: list[np.ndarray], varphi: list[np.ndarray],
+                          activation: str = "tanh") -> list[np.ndarray]:
+    """``varphi'_{p,l} = diag(phi'(V_{p,l-1}^T varphi_{p,l-1}))`` (tanh: ``1 - tanh^2``),
+    l = 1..k_p.
 
     Index 0 of the returned list is a placeholder (None) so indices match the paper's ``l``.
     """
-    return [None] + [np.diag(1.0 - varphi[l] ** 2) for l in range(1, len(V))]
+    dphi = ACTIVATIONS[activation][1]
+    return [None] + [np.diag(dphi(V[l - 1].T @ varphi[l - 1])) for l in range(1, len(V))]
 
 
 def _chain(V, dphi, start: int, size: int) -> np.ndarray:
@@ -200,13 +226,14 @@ def _chain(V, dphi, start: int, size: int) -> np.ndarray:
     return prod
 
 
-def block_lambda_kron(V: list[np.ndarray], eta: np.ndarray) -> list[np.ndarray]:
+def block_lambda_kron(V: list[np.ndarray], eta: np.ndarray,
+                      activation: str = "tanh") -> list[np.ndarray]:
     """``[Lambda_{p,0}, ..., Lambda_{p,k_p}]`` exactly as eq:Lambda_p0 / eq:Lambda_pj.
 
     Columns are in the column-stacked vec order of each ``V_{p,j}`` (see module docstring).
     """
-    varphi = block_hidden(V, eta)
-    dphi = _activation_jacobians(V, varphi)
+    varphi = block_hidden(V, eta, activation)
+    dphi = _activation_jacobians(V, varphi, activation)
     out = []
     for j in range(len(V)):
         L_next = V[j].shape[1]  # L_{p,j+1}
@@ -215,10 +242,10 @@ def block_lambda_kron(V: list[np.ndarray], eta: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def block_xi(V: list[np.ndarray], eta: np.ndarray) -> np.ndarray:
+def block_xi(V: list[np.ndarray], eta: np.ndarray, activation: str = "tanh") -> np.ndarray:
     """``Xi_p = dPhi_p/deta_p`` (eq:Phi_pj)."""
-    varphi = block_hidden(V, eta)
-    dphi = _activation_jacobians(V, varphi)
+    varphi = block_hidden(V, eta, activation)
+    dphi = _activation_jacobians(V, varphi, activation)
     return _chain(V, dphi, 1, V[0].shape[1]) @ V[0].T
 
 
@@ -227,7 +254,7 @@ def _phi_prime_blocks(net: NaiveNet, x, theta) -> list[list[np.ndarray]]:
     mats = unpack(net, theta)
     etas = block_inputs(net, x, theta)
     m = len(mats)
-    xis = [block_xi(mats[p], etas[p]) for p in range(m)]
+    xis = [block_xi(mats[p], etas[p], net.activation) for p in range(m)]
     out = []
     for p in range(m):
         # eq:Phi_p_prime: (prod_{l=p+1}^m (I + Xi_l)) Lambda_p; without shortcuts
@@ -235,7 +262,7 @@ def _phi_prime_blocks(net: NaiveNet, x, theta) -> list[list[np.ndarray]]:
         left = np.eye(net.n)
         for l in range(p + 1, m):
             left = ((np.eye(net.n) + xis[l]) if net.shortcut else xis[l]) @ left
-        out.append([left @ lam for lam in block_lambda_kron(mats[p], etas[p])])
+        out.append([left @ lam for lam in block_lambda_kron(mats[p], etas[p], net.activation)])
     return out
 
 

@@ -1,4 +1,5 @@
-"""The vectorizable tanh / sin / sech / exp of ``kernels.elementary`` against the exact values.
+"""The vectorizable tanh / sin / sech / exp / sigmoid / softplus of ``kernels.elementary``
+against the exact values.
 
 The kernels use these instead of libm so that LLVM can vectorize across runs. Each must stay
 within its :data:`~resnet_mc.kernels.elementary.ULP_BOUNDS` entry (the number the docs
@@ -24,6 +25,9 @@ from resnet_mc.kernels.elementary import SIN_MAX_ARG, ULP_BOUNDS
 
 LD = np.longdouble
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "numerics.md"
+#: The activations' functions (sigmoid, softplus and their log1p) are documented with them.
+SCENARIO_DOCS = DOCS.with_name("scenarios.md")
+ACTIVATION_FUNCTIONS = ("sigmoid", "log1p_unit", "softplus")
 BIGGEST = np.finfo(float).max
 SMALLEST = 5e-324  # the smallest subnormal, 2⁻¹⁰⁷⁴
 TINY = np.finfo(float).tiny  # the smallest normal, 2⁻¹⁰²²
@@ -39,6 +43,9 @@ EXACT = {
     "sin": np.sin,
     "expm1_negative": np.expm1,
     "exp_negative": np.exp,
+    "sigmoid": lambda x: 1.0 / (1.0 + np.exp(-x)),
+    "log1p_unit": np.log1p,
+    "softplus": lambda x: np.logaddexp(LD(0), x),
 }
 
 
@@ -56,11 +63,15 @@ def _evaluate(name, x):
 
 
 def _ulp_errors(name, x):
-    """|got − exact| in ulp of the exact value (2⁻¹⁰⁷⁴ for a subnormal one)."""
-    with np.errstate(over="ignore"):  # cosh overflows to inf where sech is 0
+    """|got − exact| in ulp of the exact value (2⁻¹⁰⁷⁴ for a subnormal one; 0 where both are
+    the same infinity, as softplus(inf))."""
+    with np.errstate(over="ignore"):  # cosh (exp) overflows to inf where sech (sigmoid) is 0
         exact = EXACT[name](np.asarray(x, dtype=LD))
-    ulp = np.spacing(np.maximum(np.abs(exact.astype(np.float64)), TINY)).astype(LD)
-    return (np.abs(_evaluate(name, x).astype(LD) - exact) / ulp).astype(np.float64)
+    got = _evaluate(name, x).astype(LD)
+    finite = np.isfinite(exact)
+    ulp = np.spacing(np.maximum(np.abs(np.where(finite, exact, 1.0).astype(np.float64)), TINY))
+    errors = np.abs(got - np.where(finite, exact, 0.0)) / ulp.astype(LD)
+    return np.where(finite, errors, np.where(got == exact, 0.0, np.inf)).astype(np.float64)
 
 
 def _bit_patterns(rng, size, largest):
@@ -98,7 +109,19 @@ def _exp_arguments(rng):
                                    rng.uniform(-750, 0, 700_000)]))
 
 
+def _sigmoid_arguments(rng):
+    return np.concatenate([_bit_patterns(rng, 300_000, BIGGEST), rng.uniform(-40, 40, 500_000),
+                           rng.uniform(-750, 750, 200_000)])
+
+
+def _log1p_arguments(rng):
+    return np.abs(np.concatenate([_bit_patterns(rng, 300_000, 1.0), rng.uniform(0, 1, 700_000)]))
+
+
 ARGUMENTS = {
+    "sigmoid": _sigmoid_arguments,
+    "softplus": _sigmoid_arguments,
+    "log1p_unit": _log1p_arguments,
     "tanh": _tanh_arguments,
     "sech": _sech_arguments,
     "sin": _sin_arguments,
@@ -212,6 +235,35 @@ def test_odd_and_even_functions_anywhere(x):
     _holds_anywhere("sin", x)
 
 
+def test_sigmoid_and_softplus_edges():
+    x = np.array([0.0, -0.0, SMALLEST, -SMALLEST, 40.0, -40.0, 800.0, -800.0, BIGGEST,
+                  -BIGGEST, np.inf, -np.inf])
+    _assert_same(_evaluate("sigmoid", x),
+                 [0.5, 0.5, 0.5, 0.5, 1.0, math.exp(-40.0) / (1.0 + math.exp(-40.0)), 1.0, 0.0,
+                  1.0, 0.0, 1.0, 0.0])
+    ln2 = math.log(2.0)
+    _assert_same(_evaluate("softplus", x),
+                 [ln2, ln2, ln2, ln2, 40.0, math.log1p(math.exp(-40.0)), 800.0, 0.0, BIGGEST,
+                  0.0, np.inf, 0.0])
+    t = np.array([0.0, SMALLEST, TINY, 1e-300, 1.0])
+    _assert_same(_evaluate("log1p_unit", t), [0.0, SMALLEST, TINY, 1e-300, ln2])
+
+
+@needs_extended
+@settings(max_examples=300, deadline=None)
+@given(st.floats())
+def test_activation_functions_anywhere(x):
+    assert 0.0 <= _holds_anywhere("sigmoid", x) <= 1.0 or math.isnan(x)
+    assert _holds_anywhere("softplus", x) >= 0.0 or math.isnan(x)
+
+
+@needs_extended
+@settings(max_examples=300, deadline=None)
+@given(st.floats(min_value=0.0, max_value=1.0))
+def test_log1p_anywhere_in_its_domain(t):
+    _holds_anywhere("log1p_unit", t)
+
+
 @needs_extended
 @settings(max_examples=300, deadline=None)
 @given(st.floats(max_value=0.0))
@@ -221,6 +273,7 @@ def test_exponentials_anywhere_in_their_domain(x):
 
 
 def test_docs_state_the_bounds():
-    text = DOCS.read_text(encoding="utf-8")
     for name, bound in ULP_BOUNDS.items():
-        assert f"`{name}` ≤ {bound} ulp" in text, f"{DOCS.name} does not say `{name}` ≤ {bound} ulp"
+        docs = SCENARIO_DOCS if name in ACTIVATION_FUNCTIONS else DOCS
+        text = docs.read_text(encoding="utf-8")
+        assert f"`{name}` ≤ {bound} ulp" in text, f"{docs.name} does not say `{name}` ≤ {bound} ulp"

@@ -1,0 +1,165 @@
+"""The world a closed loop runs in beyond the paper's: :class:`Scenario` and its :class:`Variant`.
+
+The paper's loop is ẋ = A·y(x) + u with x_d = 0.5 + sin(ω t), the exact state measured and
+tanh networks. A :class:`Scenario` replaces any part of it, as arrays and a function:
+
+- ``drift``: a plant ẋ = f(x) + u of the user's, a Numba-compiled ``drift(x, params)``
+  returning f(x) as an array of shape (n,), with ``params`` a float64 array (A is unused);
+- ``reference``: the tables ``(x_d, ẋ_d)`` of the reference at t_i = i·dt, i = 0 … N, each
+  (N + 1, n) (ω is unused);
+- ``disturbance``: d(t_i) added to the input, ẋ = f(x) + u + d, i = 0 … N − 1: one table
+  (N, n) for every run, or one per run (B, N, n);
+- ``measurement_noise``: v_i (B, N, n), the controller sees x̂ = x + v and ê = x̂ − x_d in
+  place of x and e: u = ẋ_d − Φ(x̂) − σ_e ê − σ_s sgn(ê), θ̂̇ = γ Φ′(x̂)ᵀ ê (and ‖ê‖ in the
+  e-modification). The metrics stay those of the true state: J, ‖e_rms‖, e_tail_max and
+  ‖e(T)‖ of e = x − x_d, ‖f̃_rms‖ of f̃ = f(x) − Φ(x̂) (the model error the loop acts on),
+  and the divergence test of x.
+
+The kernels take no randomness: noise arrives drawn (``resnet_mc.pipeline.randomness``).
+Which parts are replaced, and the activation, are the :class:`Variant`, a compile-time
+choice: each variant is its own compiled kernel, so the paper's one (:data:`PAPER`) is the
+code it always was. :func:`checked_scenario` validates one for a call of the kernels and
+:func:`scenario_arrays` packs it for their last argument.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+#: Variant.plant: f(x) = A·y(x), or the user's ``drift(x, params)``.
+BASIS_PLANT, USER_PLANT = 0, 1
+#: Variant.reference: the sinusoid of ω, or given tables.
+SINUSOID_REFERENCE, TABLE_REFERENCE = 0, 1
+#: Variant.disturbance: none, one table for all runs, or one per run.
+NO_DISTURBANCE, SHARED_DISTURBANCE, RUN_DISTURBANCE = 0, 1, 2
+
+
+class Scenario(NamedTuple):
+    """The parts of the closed loop that differ from the paper's (see the module docstring).
+
+    Attributes
+    ----------
+    drift : Numba dispatcher or None
+        ``drift(x, params) -> (n,)``; None: f(x) = A·y(x).
+    params : ndarray or None
+        ``drift``'s parameters (float64, 1-D).
+    reference : (ndarray, ndarray) or None
+        ``(x_d, ẋ_d)``, each (n_steps + 1, n); None: x_d = 0.5 + sin(ω t).
+    disturbance : ndarray or None
+        d(t_i), (n_steps, n) for every run or (B, n_steps, n) one per run; None: d = 0.
+    measurement_noise : ndarray or None
+        v_i, (B, n_steps, n); None: the controller sees x.
+    """
+
+    drift: Any = None
+    params: np.ndarray | None = None
+    reference: tuple[np.ndarray, np.ndarray] | None = None
+    disturbance: np.ndarray | None = None
+    measurement_noise: np.ndarray | None = None
+
+
+class Variant(NamedTuple):
+    """The compile-time choices of one closed-loop kernel (codes, see the module constants)."""
+
+    activation: int = 0
+    plant: int = BASIS_PLANT
+    reference: int = SINUSOID_REFERENCE
+    disturbance: int = NO_DISTURBANCE
+    noise: bool = False
+
+
+#: The paper's closed loop: every kernel built for it is the code it was before scenarios.
+PAPER = Variant()
+
+
+def variant_of(activation: int, scenario: Scenario | None) -> Variant:
+    """The :class:`Variant` of a network's activation code and a scenario (None: the paper's)."""
+    if scenario is None:
+        return Variant(activation=activation)
+    disturbance = (NO_DISTURBANCE if scenario.disturbance is None
+                   else SHARED_DISTURBANCE if scenario.disturbance.ndim == 2 else RUN_DISTURBANCE)
+    return Variant(
+        activation=activation,
+        plant=BASIS_PLANT if scenario.drift is None else USER_PLANT,
+        reference=SINUSOID_REFERENCE if scenario.reference is None else TABLE_REFERENCE,
+        disturbance=disturbance,
+        noise=scenario.measurement_noise is not None,
+    )
+
+
+def scenario_arrays(scenario: Scenario | None) -> tuple[np.ndarray, ...]:
+    """``(params, x_d, ẋ_d, shared d, per-run d, v)``, an empty array for each part not given.
+
+    One tuple type for every variant: the kernels read only the parts their variant uses.
+    """
+    scenario = scenario or Scenario()
+    empty2, empty3 = np.zeros((0, 0)), np.zeros((0, 0, 0))
+    xd, xd_dot = scenario.reference if scenario.reference is not None else (empty2, empty2)
+    d = scenario.disturbance
+    return (
+        np.zeros(0) if scenario.params is None else scenario.params,
+        xd, xd_dot,
+        d if d is not None and d.ndim == 2 else empty2,
+        d if d is not None and d.ndim == 3 else empty3,
+        empty3 if scenario.measurement_noise is None else scenario.measurement_noise,
+    )
+
+
+def finite_array(name: str, arr: np.ndarray) -> None:
+    """Refuse NaN or ±inf entries, which the kernels would carry into every metric."""
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} must be finite; {name}[{', '.join(map(str, where))}] = "
+                         f"{float(arr[where])!r} ({int(bad.sum())} of {arr.size} entries are "
+                         "not finite)")
+
+
+def _table(name: str, value: object, shapes: tuple[tuple[int, ...], ...]) -> np.ndarray:
+    arr = np.ascontiguousarray(value, dtype=np.float64)
+    if arr.shape not in shapes:
+        allowed = " or ".join(str(shape) for shape in shapes)
+        raise ValueError(f"{name} must have shape {allowed}, got {arr.shape}")
+    finite_array(name, arr)
+    return arr
+
+
+def checked_scenario(scenario: Scenario | None, *, n: int, runs: int,
+                     n_steps: int) -> Scenario | None:
+    """``scenario`` with its arrays as C-contiguous float64, for ``runs`` runs of ``n_steps``.
+
+    Raises
+    ------
+    ValueError
+        A part of the wrong shape or with a NaN or ±inf entry (the message names it), or a
+        ``drift`` that is not a Numba-compiled function.
+    """
+    if scenario is None:
+        return None
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    drift, params = scenario.drift, scenario.params
+    if drift is not None and not hasattr(drift, "py_func"):
+        raise ValueError("scenario.drift must be a Numba-compiled function "
+                         f"(numba.njit(drift)), got {drift!r}")
+    if params is not None:
+        params = np.ascontiguousarray(params, dtype=np.float64)
+        if params.ndim != 1:
+            raise ValueError(f"scenario.params must be a vector, got shape {params.shape}")
+        finite_array("scenario.params", params)
+    reference = scenario.reference
+    if reference is not None:
+        if len(reference) != 2:
+            raise ValueError("scenario.reference must be (x_d, xd_dot), two tables")
+        reference = tuple(_table(f"scenario.reference[{k}]", table, ((n_steps + 1, n),))
+                          for k, table in enumerate(reference))
+    disturbance = scenario.disturbance
+    if disturbance is not None:
+        disturbance = _table("scenario.disturbance", disturbance,
+                             ((n_steps, n), (runs, n_steps, n)))
+    noise = scenario.measurement_noise
+    if noise is not None:
+        noise = _table("scenario.measurement_noise", noise, ((runs, n_steps, n),))
+    return Scenario(drift, params, reference, disturbance, noise)
