@@ -93,11 +93,13 @@ from suite.config import FULL, PAPER_ARCHITECTURES, QUICK, Config, Controller, l
 from suite.kernels import measure_kernels
 from suite.machine import load_average, machine_info, measure_dgemm, peak_assumption
 from suite.mc import measure_mc
+from suite.reads import markdown as reads_markdown
+from suite.reads import measure_reads
 from suite.report import Report
 from suite.table1 import measure_table1, paper_study_dt
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
-SECTIONS = ("kernels", "compile", "mc", "table1")
+SECTIONS = ("kernels", "compile", "mc", "table1", "reads")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -165,15 +167,20 @@ def run(argv: Sequence[str] | None = None,
         compiled = compile_bench.finish()
     study_dt = paper_study_dt()
     table1 = measure_table1(config, study_dt) if "table1" in sections else []
+    reads = measure_reads(config) if "reads" in sections else None
     machine["load_after"] = load_average()
 
     report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc, study_dt,
                     table1)
     text = report.markdown()
+    as_json = report.to_json()
+    if reads is not None:
+        text = text.rstrip("\n") + "\n\n" + reads_markdown(reads)
+        as_json["reads"] = asdict(reads)
     emit(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "latest.md").write_text(text)
-    (args.out / "latest.json").write_text(json.dumps(report.to_json(), indent=1) + "\n")
+    (args.out / "latest.json").write_text(json.dumps(as_json, indent=1) + "\n")
     log(f"wrote {args.out / 'latest.md'} and {args.out / 'latest.json'}")
     return report
 

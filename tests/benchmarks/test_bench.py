@@ -177,4 +177,16 @@ def test_runs_as_a_script_from_any_folder(tmp_path):
     proc = subprocess.run([sys.executable, str(BENCH), "--help"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert "--only {kernels,compile,mc,table1}" in proc.stdout
+    assert "--only {kernels,compile,mc,table1,reads}" in proc.stdout
+
+
+def test_quick_reads_section_times_every_reader_before_and_after_compaction(quick_run):
+    """Issue 17: the read times of a synthesised study, before and after compaction."""
+    _, markdown, report = quick_run
+    reads = report["reads"]
+    assert reads["files_after"] < reads["files_before"]
+    assert set(reads["before_s"]) == set(reads["after_s"]) and reads["before_s"]
+    rows = section(tables(markdown), "Reads of a")
+    assert len(rows) == 1 + len(reads["before_s"])
+    for row in rows[1:]:
+        assert row[0] in reads["before_s"] and row[3].endswith("×"), row
