@@ -16,6 +16,7 @@ import pandas as pd
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import check_lines, sweep_checks
+from resnet_mc.pipeline.report.decomposition_report import decomposition_report
 from resnet_mc.pipeline.report.outcome import Report
 from resnet_mc.pipeline.report.reference import REFERENCE_FILE, load_reference, paper_claim
 from resnet_mc.pipeline.report.render import write_csv
@@ -68,9 +69,16 @@ def build_sweep_report(study: Study, frame: pd.DataFrame, folder: Path,
     say("drawing the figures")
     figure_list = sensitivity_figures(study, spread, divergence, reference, folder)
     files += [p for _, _, paths in figure_list for p in paths]
-    report.index.write_text(_index(report, figure_list, frame, spread),
+    say("decomposing the ResNet's advantage")
+    decomposition = decomposition_report(study, frame, folder)  # None without the ablation's
+    section = decomposition.lines if decomposition is not None else []
+    if decomposition is not None:
+        files += decomposition.files
+    report.index.write_text(_index(report, figure_list, frame, spread, section),
                             encoding="utf-8")
     files.append(report.index)
+    if decomposition is not None:  # the terminal's summary; index.md has them in its section
+        report.comparison += decomposition.sentences
     return report
 
 
@@ -96,7 +104,7 @@ def _sweep_coverage_notes(study: Study, table: pd.DataFrame) -> list[str]:
 
 
 def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
-                       frame: pd.DataFrame, spread: pd.DataFrame) -> str:
+           frame: pd.DataFrame, spread: pd.DataFrame, decomposition: Sequence[str] = ()) -> str:
     study = report.study
     versions = sorted(set(frame["version"]))
     created = pd.to_datetime(frame["created_at"])
@@ -132,6 +140,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
         rows = spread[(spread["versus"] == dense) & (spread["metric"] == "e_rms")]
         text += ["## ResNet vs the fully-connected DNN, ‖e_rms‖, over plant draws", "",
                  spread_markdown(study, rows, dense), ""]
+    text += list(decomposition)
     text += ["## Figures", ""]
     for stem, caption, _paths in figure_list:
         text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", "",
