@@ -337,6 +337,20 @@ def plant_drift(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.asarray(A, dtype=float) @ regressor(x)
 
 
+def lorenz(x: np.ndarray, sigma: float = 10.0, rho: float = 28.0,
+           beta: float = 8.0 / 3.0) -> np.ndarray:
+    """The Lorenz system (Lorenz 1963, eqs. 25-27): ``x' = sigma (y - x)``,
+    ``y' = rho x - y - x z``, ``z' = x y - beta z`` (the paper's sigma = 10, r = 28, b = 8/3)."""
+    return np.array([sigma * (x[1] - x[0]), rho * x[0] - x[1] - x[0] * x[2],
+                     x[0] * x[1] - beta * x[2]])
+
+
+def van_der_pol(x: np.ndarray, mu: float = 1.0) -> np.ndarray:
+    """The van der Pol oscillator (van der Pol 1926) as a first-order system:
+    ``x1' = x2``, ``x2' = mu (1 - x1^2) x2 - x1``."""
+    return np.array([x[1], mu * (1.0 - x[0] ** 2) * x[1] - x[0]])
+
+
 # ---------------------------------------------------------------------------------------
 # Closed loop: eq:u, eq:adaptation_law (+ e-mod / sigma-mod), Euler, contract metrics
 # ---------------------------------------------------------------------------------------
@@ -375,7 +389,8 @@ def reference_trajectory(omega: np.ndarray, t: float):
 def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
              sigma_e: float, sigma_s: float, gamma: float, adaptation: str = "gradient",
              sigma_theta: float = 0.0, gradient_layout: str = "consistent",
-             q: float = 1.0, r: float = 0.01, record: bool = False):
+             q: float = 1.0, r: float = 0.01, record: bool = False, drift=None,
+             reference=None, disturbance=None, noise=None):
     """One Euler closed-loop run, exactly as the contract's "Closed loop" section.
 
     Step ``i`` (``t_i = i dt``): ``e = x - x_d``; ``u = xd_dot - Phi - sigma_e e
@@ -390,6 +405,14 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
     theta, ``||x|| > 1e6`` or ``||theta|| > 1e6``) stops the run with every metric ``+inf``
     except ``steps`` (including the diverging step) and ``t_end = steps dt``.
 
+    A scenario (docs/scenarios.md) replaces parts of it: ``drift(x)`` is f(x) in place of
+    ``A y(x)``; ``reference(t)`` gives ``(x_d, xd_dot)`` in place of the sinusoid of omega;
+    ``disturbance`` (n_steps, n) is added, ``x += dt (f + u + d_i)``; with ``noise``
+    (n_steps, n) the controller sees ``x_hat = x + v_i`` and ``e_hat = x_hat - x_d``:
+    ``u = xd_dot - Phi(x_hat) - sigma_e e_hat - sigma_s sgn(e_hat)``,
+    ``theta_dot = gamma Phi'(x_hat)^T e_hat`` (``||e_hat||`` in the e-modification), while the
+    metrics are those of the true ``e = x - x_d`` and ``f~ = f(x) - Phi(x_hat)``.
+
     Returns
     -------
     NaiveMetrics, or (NaiveMetrics, NaiveTrace) when ``record``.
@@ -398,7 +421,11 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
         raise ValueError(f"unknown adaptation {adaptation!r}")
     x = np.array(x0, dtype=float)
     theta = np.array(theta0, dtype=float)
-    A = np.asarray(A, dtype=float)
+    if drift is None:
+        A = np.asarray(A, dtype=float)
+        drift = lambda state: plant_drift(A, state)  # noqa: E731
+    if reference is None:
+        reference = lambda time: reference_trajectory(omega, time)  # noqa: E731
     cost = e2 = f2 = u2 = 0.0
     tail_max = 0.0
     rec = {k: [] for k in NaiveTrace._fields}
@@ -406,15 +433,17 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
     with np.errstate(all="ignore"):
         for i in range(n_steps):
             t = i * dt
-            x_d, xd_dot = reference_trajectory(omega, t)
+            x_d, xd_dot = (np.asarray(v, dtype=float) for v in reference(t))
             e = x - x_d
-            phi = forward(net, x, theta)
-            u = xd_dot - phi - sigma_e * e - sigma_s * np.sign(e)
-            f = plant_drift(A, x)
+            x_hat = x if noise is None else x + noise[i]
+            e_hat = x_hat - x_d
+            phi = forward(net, x_hat, theta)
+            u = xd_dot - phi - sigma_e * e_hat - sigma_s * np.sign(e_hat)
+            f = np.asarray(drift(x), dtype=float)
             f_tilde = f - phi
-            theta_dot = gamma * phi_prime_t_e(net, x, theta, e, gradient_layout)
+            theta_dot = gamma * phi_prime_t_e(net, x_hat, theta, e_hat, gradient_layout)
             if adaptation == "e-mod":
-                theta_dot = theta_dot - sigma_theta * np.linalg.norm(e) * theta
+                theta_dot = theta_dot - sigma_theta * np.linalg.norm(e_hat) * theta
             elif adaptation == "sigma-mod":
                 theta_dot = theta_dot - sigma_theta * theta
             if record:
@@ -428,7 +457,7 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
             u2 += float(u @ u)
             if 2 * i >= n_steps:
                 tail_max = max(tail_max, float(np.sqrt(ee)))
-            x = x + dt * (f + u)
+            x = x + dt * (f + u) if disturbance is None else x + dt * (f + u + disturbance[i])
             theta = theta + dt * theta_dot
             steps = i + 1
             if (not np.all(np.isfinite(x)) or not np.all(np.isfinite(theta))
@@ -440,7 +469,7 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
         inf = float("inf")
         metrics = NaiveMetrics(inf, inf, inf, inf, inf, inf, steps * dt, steps, True)
     else:
-        x_d_end, _ = reference_trajectory(omega, n_steps * dt)
+        x_d_end = np.asarray(reference(n_steps * dt)[0], dtype=float)
         N = n_steps
         metrics = NaiveMetrics(cost, np.sqrt(e2 / N), np.sqrt(f2 / N), np.sqrt(u2 / N),
                                float(np.linalg.norm(x - x_d_end)), tail_max, N * dt, N, False)
