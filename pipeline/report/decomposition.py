@@ -8,10 +8,13 @@ stay θ̂(0)), ``identity`` (Φ(x) = x) and a comparator (the adaptive fully-con
 grid point, plant draw, statistic (the best-J runs, :func:`~.selection.table1`; the median runs,
 :func:`~.statistics.distribution_summary`, a diverged run counting as +inf) and metric, is
 the sum of three steps: comparator → identity (the shortcut's feedback), identity → frozen
-ResNet (its initial weights), frozen → adaptive ResNet (learning). :func:`decomposition_table`
-gives each step and its share per draw, or why there is none; :func:`decomposition_spread`
-the median and 10–90 % of each share over plant draws and on how many draws each step helps.
-Their sentences, Markdown and files are :mod:`~.decomposition_report`'s.
+ResNet (its initial weights), frozen → adaptive ResNet (learning). Where the comparator
+diverged there is no decrease to split; then the table says which step first ends the
+divergence, and splits the decrease from identity (not from the comparator) to the ResNet
+into the initial weights and learning. :func:`decomposition_table` gives all this per draw;
+:func:`decomposition_spread` the median and 10–90 % of each share over plant draws and on
+how many draws each step helps or ends the divergence. Their sentences, Markdown and files
+are :mod:`~.decomposition_report`'s.
 """
 
 from __future__ import annotations
@@ -44,6 +47,13 @@ COMPARED, FROM_DIVERGENCE, TO_DIVERGENCE, BOTH_DIVERGED, NO_RUNS = (
     "compared", "starts from divergence", "ends in divergence", "both diverged", "no runs")
 #: Why a draw has no shares: the ResNet's norm is not below the comparator's.
 NOT_LOWER = "ResNet not lower than the comparator"
+#: Which step first ends the comparator's divergence (column ``ended_by``; empty where the
+#: comparator finished): a step, NEVER (the adaptive ResNet diverged too) or NO_RUNS.
+NEVER = "never"
+ENDINGS: tuple[str, ...] = (*STEPS, NEVER, NO_RUNS)
+#: The split of the decrease from identity to the ResNet, where the comparator diverged.
+FROM_IDENTITY: tuple[str, ...] = ("from_identity", "from_identity_pct",
+                                  "from_identity_share_weights", "from_identity_share_learning")
 
 
 @dataclass(frozen=True)
@@ -121,6 +131,26 @@ def _split(values: Sequence[float], names: Sequence[str]) -> dict[str, Any]:
         record[f"share_{step}"] = (before - after) / total if not reason else math.nan
         record[f"outcome_{step}"] = outcome
     record["reason"] = reason
+    return record | _divergence(values)
+
+
+def _divergence(values: Sequence[float]) -> dict[str, Any]:
+    """Where the comparator (``values[0]``) diverged: the step whose end is the first run to
+    finish, and the decrease from identity to the ResNet split into the initial weights and
+    learning (its shares where all three finished and the ResNet is lower)."""
+    comparator, identity, frozen, resnet = values
+    record: dict[str, Any] = {"ended_by": ""} | dict.fromkeys(FROM_IDENTITY, math.nan)
+    if not math.isinf(comparator):
+        return record
+    record["ended_by"] = next((NO_RUNS if math.isnan(v) else step for step, v in
+                               zip(STEPS, values[1:], strict=True) if not math.isinf(v)), NEVER)
+    if math.isfinite(identity) and math.isfinite(resnet):
+        total = identity - resnet
+        record["from_identity"] = total
+        record["from_identity_pct"] = 100 * total / identity if identity != 0 else math.nan
+        if math.isfinite(frozen) and total > 0:
+            record["from_identity_share_weights"] = (identity - frozen) / total
+            record["from_identity_share_learning"] = (frozen - resnet) / total
     return record
 
 
@@ -134,7 +164,12 @@ def decomposition_table(study: Study, frame: pd.DataFrame, who: Roles) -> pd.Dat
     comparator's), per step ``step_<step>`` (its decrease; NaN unless both ends finished),
     ``share_<step>`` (its decrease over the total, where every value is finite and the total
     positive, so the shares sum to 1) and ``outcome_<step>``, and ``reason`` (empty where
-    the shares are given, else why not).
+    the shares are given, else why not). Where the comparator diverged: ``ended_by`` (the
+    first step whose end finished, :data:`NEVER` or :data:`NO_RUNS`; empty elsewhere), and,
+    measured from identity, ``from_identity`` (identity − ResNet, where both finished),
+    ``from_identity_pct`` (in percent of identity's) and ``from_identity_share_weights`` and
+    ``_learning`` (identity − frozen and frozen − ResNet over it, where the frozen ResNet
+    finished too and the decrease is positive; they sum to 1); NaN elsewhere.
     """
     names = labels(study)
     records = []
@@ -190,7 +225,11 @@ def decomposition_spread(study: Study, table: pd.DataFrame, who: Roles) -> pd.Da
     ``total_pct`` and of each ``share_<step>``, and per step: ``<step>_compared`` (both
     ends finished), ``<step>_lower`` (of those, it lowers the metric), ``<step>_from_divergence``,
     ``<step>_to_divergence``, ``<step>_helps`` (lower or from divergence), and
-    ``not_split`` (each reason and its count, ``"2 × diverged: …; 1 × …"``).
+    ``not_split`` (each reason and its count, ``"2 × diverged: …; 1 × …"``); then
+    ``draws_diverged`` (the comparator diverged), ``ended_<ending>`` (of those, the draws
+    each :data:`ENDINGS` ends, a space as ``_``), ``draws_from_identity`` (the shares from
+    identity are given) and the median, 10th and 90th percentile over those of
+    ``from_identity_pct`` and of each ``from_identity_share_<step>``.
     """
     records = []
     low, high = (f"p{b}" for b in BAND)
@@ -221,5 +260,21 @@ def decomposition_spread(study: Study, table: pd.DataFrame, who: Roles) -> pd.Da
                         f"{step}_helps": lower + start})
                 reasons = Counter(r for r in at["reason"] if r)
                 record["not_split"] = "; ".join(f"{n} × {r}" for r, n in reasons.items())
-                records.append(record)
+                records.append(record | _endings(at))
     return pd.DataFrame.from_records(records)
+
+
+def _endings(at: pd.DataFrame) -> dict[str, Any]:
+    """Over one grid point's draws: how often the comparator diverged, which step ends it,
+    and the band of the split from identity."""
+    ended = at["ended_by"]
+    record: dict[str, Any] = {"draws_diverged": int((ended != "").sum())}
+    record.update({f"ended_{e.replace(' ', '_')}": int((ended == e).sum()) for e in ENDINGS})
+    split = at[at["from_identity_share_learning"].notna()]
+    record["draws_from_identity"] = len(split)
+    low, high = (f"p{b}" for b in BAND)
+    for column in FROM_IDENTITY[1:]:
+        q = _band(split[column].to_numpy(dtype=float))
+        record.update({f"{column}_median": q[0], f"{column}_{low}": q[1],
+                       f"{column}_{high}": q[2]})
+    return record
