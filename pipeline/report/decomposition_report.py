@@ -31,6 +31,8 @@ from resnet_mc.pipeline.report.decomposition_figures import decomposition_figure
 from resnet_mc.pipeline.report.decomposition_sentences import (
     RUNS,
     decomposition_sentences,
+    fine_band,
+    fine_percent,
     percent,
     share_text,
 )
@@ -81,6 +83,30 @@ def _spread_markdown(study: Study, rows: pd.DataFrame) -> str:
     return md_table(header, body, [True] * max(len(keys), 1) + [False] + [True] * 8 + [False])
 
 
+def _ended_markdown(study: Study, spread: pd.DataFrame) -> str:
+    """One row per grid point and statistic of ‖e_rms‖: on how many draws the comparator
+    diverged, which step ends it on how many, and the split from identity."""
+    keys = list(study.grid_columns)
+    header = ([symbol(k) for k in keys] or ["grid point"]) + [
+        "runs", "diverged on", *[f"ended by {STEP_NAMES[s]}" for s in STEPS],
+        "by none (ResNet diverged too)", "from identity: split on",
+        "decrease, % of identity's", "learning's share", "initial weights' share"]
+    body = []
+    for rec in spread[spread["metric"] == "e_rms"].to_dict("records"):
+        never = str(rec["ended_never"]) + (f"; no runs on {rec['ended_no_runs']}"
+                                           if rec["ended_no_runs"] else "")
+        split = rec["draws_from_identity"]
+        body.append(([show(rec[k]) for k in keys] or ["all runs"]) + [
+            RUNS[rec["statistic"]].removeprefix("the "),
+            f"{rec['draws_diverged']} of {rec['draws']}",
+            *[str(rec[f"ended_{s}"]) for s in STEPS], never,
+            f"{split} of {rec['ended_feedback']}" if rec["ended_feedback"] else "—",
+            share_text(rec, "from_identity_pct") if split else "—",
+            fine_band(rec, "from_identity_share_learning", where="") if split else "—",
+            fine_band(rec, "from_identity_share_weights", where="") if split else "—"])
+    return md_table(header, body, [True] * max(len(keys), 1) + [False] + [True] * 9)
+
+
 def _comparators(who: Roles, names: Mapping[str, str]) -> str:
     if who.dense is None or who.baseline is None:
         return names[who.dense or str(who.baseline)]
@@ -105,6 +131,16 @@ def _section(study: Study, spread: pd.DataFrame, who: Roles, sentences: Sequence
             "[Every plant draw](decomposition.md) · [CSV](decomposition.csv) · "
             "[over plant draws](decomposition_spread.csv); docs/ablation.md explains it.", ""]
     text += [f"- {line}" for line in sentences] + [""]
+    if spread["draws_diverged"].any():
+        text += ["### Where the comparator diverged, ‖e_rms‖", "",
+                 "There is no decrease from a comparator that diverged. Per grid point: on how "
+                 "many plant draws it diverged, which step first ends the divergence (its end "
+                 "is the first run to finish: identity, the frozen ResNet, the adaptive "
+                 "ResNet, or none), and, where identity finished, the decrease from "
+                 "identity's ‖e_rms‖ to the adaptive ResNet's, **measured from the identity "
+                 "feedback, not from the comparator**, split into the initial weights and "
+                 f"learning (median and {BAND[0]}–{BAND[1]} % over those plant draws).", "",
+                 _ended_markdown(study, spread), ""]
     for metric in METRICS:
         for statistic in STATISTICS:
             rows = spread[(spread["metric"] == metric) & (spread["statistic"] == statistic)]
@@ -122,7 +158,8 @@ def _draws_markdown(study: Study, table: pd.DataFrame, who: Roles) -> str:
     header = [symbol(k) for k in keys] + [
         "plant", "runs", "comparator", "‖e_rms‖: comparator",
         *[names[n] for n in (who.identity, who.frozen, who.resnet)], "decrease",
-        *[STEP_NAMES[s] for s in STEPS], "not split"]
+        *[STEP_NAMES[s] for s in STEPS], "not split", "diverged: ended by",
+        "from identity: decrease, learning's share"]
     body = []
     for rec in table[table["metric"] == "e_rms"].to_dict("records"):
         shares = ["—" if rec["reason"] else percent(rec[f"share_{s}"]) for s in STEPS]
@@ -130,9 +167,18 @@ def _draws_markdown(study: Study, table: pd.DataFrame, who: Roles) -> str:
             "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["statistic"],
             rec["comparator"], *[fmt(rec[f"value_{r}"]) for r in ROLES],
             f"{rec['total_pct']:.1f} %" if math.isfinite(rec["total_pct"]) else "—", *shares,
-            rec["reason"] or "—"])
+            rec["reason"] or "—", rec["ended_by"] or "—", _from_identity_cell(rec)])
     return md_table(header, body, [True] * (len(keys) + 1) + [False, False] + [True] * 8
-                    + [False])
+                    + [False, False, True])
+
+
+def _from_identity_cell(rec: Mapping[str, Any]) -> str:
+    """``20.6 %, 95.6 %``: the decrease from identity and learning's share of it."""
+    if not math.isfinite(rec["from_identity_pct"]):
+        return "—"
+    share = rec["from_identity_share_learning"]
+    return f"{rec['from_identity_pct']:.1f} %, " + (
+        fine_percent(share) if math.isfinite(share) else "—")
 
 
 def decomposition_report(study: Study, frame: pd.DataFrame, folder: Path

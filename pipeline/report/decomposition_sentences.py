@@ -1,6 +1,7 @@
-"""The decomposition's sentences (:mod:`~.decomposition`): what part of the ResNet's decrease
-of ‖e_rms‖ learning gives, said from the spread over plant draws, and the few formats of a
-share that its sentences and tables (:mod:`~.decomposition_report`) write.
+"""The decomposition's sentences (:mod:`~.decomposition`): where the comparator diverged, which
+step ends the divergence and what learning gives of the decrease from identity; where it
+finished, what part of the ResNet's decrease of ‖e_rms‖ learning gives; and the few formats
+of a share that its sentences and tables (:mod:`~.decomposition_report`) write.
 
 :func:`decomposition_sentences` says it in detail at each grid point at the paper's settings
 (or a study's one point) and compactly at every other grid point; every number in it is a
@@ -15,7 +16,7 @@ from typing import Any
 
 import pandas as pd
 
-from resnet_mc.pipeline.report.decomposition import Roles
+from resnet_mc.pipeline.report.decomposition import STEPS, Roles
 from resnet_mc.pipeline.report.reference import Reference
 from resnet_mc.pipeline.report.sweep import BAND, point_text, show
 from resnet_mc.pipeline.study import GridPoint, Study
@@ -29,12 +30,21 @@ def percent(share: float) -> str:
     return f"{round(100 * share)} %"  # an int: never "-0 %"
 
 
+def fine_percent(share: float) -> str:
+    """A fraction in percent to one decimal, or to one significant digit where that would
+    show 0.0: ``92.2 %``, ``-0.01 %``."""
+    value = 100 * share
+    if value == 0 or abs(value) >= 0.05:
+        return f"{value:.1f} %"
+    return f"{value:.1g} %"
+
+
 def share_text(rec: Mapping[str, Any], column: str, *, band: bool = False,
                note: str = "") -> str:
     """A median over plant draws and its 10–90 % range: ``12 % (5 to 20 %)``; with
     ``band``, ``12 % (10–90 %: 5 to 20 %)``; ``note`` inside the brackets, after the range.
-    Shares are fractions, ``total_pct`` percent."""
-    scale = 0.01 if column == "total_pct" else 1.0
+    Shares are fractions, ``total_pct`` and ``from_identity_pct`` percent."""
+    scale = 0.01 if column.endswith("_pct") else 1.0
     median, low, high = (scale * rec[f"{column}_{q}"] for q in ("median", *(f"p{b}" for b in
                                                                           BAND)))
     if not math.isfinite(median):
@@ -85,18 +95,140 @@ def _headline(study: Study, rec: Mapping[str, Any], point: GridPoint, who: Roles
             f"on {rec['feedback_helps']}, the initial weights on {rec['weights_helps']}.")
 
 
+#: How the divergence sentences name each step that ends it.
+_ENDERS = {"feedback": "the shortcut's feedback alone", "weights": "the frozen initial weights",
+           "learning": "learning"}
+
+
+def _diverged(who: Roles) -> str:
+    """The comparators that diverged, in words (both, where the DNN falls back to none)."""
+    if who.dense is None:
+        return "`none`"
+    return "the fully-connected DNN" + (" and `none`" if who.baseline else "")
+
+
+def _draws(count: int) -> str:
+    return f"{count} plant draw" + ("s" if count != 1 else "")
+
+
+def _of(count: int, total: int) -> str:
+    if count == total:
+        return f"all {total} plant draws" if total > 1 else "its one plant draw"
+    return f"{count} of the {total} plant draws"
+
+
+def _endings(rec: Mapping[str, Any]) -> list[tuple[str, int]]:
+    """(what ends the divergence, on how many draws), in step order, the zero ones left out."""
+    parts = [(_ENDERS[s], rec[f"ended_{s}"]) for s in STEPS]
+    parts += [("nothing (the adaptive ResNet diverges too)", rec["ended_never"]),
+              ("no runs stored", rec["ended_no_runs"])]
+    return [(name, int(n)) for name, n in parts if n]
+
+
+def _ended(rec: Mapping[str, Any]) -> str:
+    """Which step ends the divergence, on how many of the draws where it diverged."""
+    parts = _endings(rec)
+    total = rec["draws_diverged"]
+    first, count = parts[0]
+    verb = "end" if first == _ENDERS["weights"] else "ends"
+    said = [f"{first} {verb} the divergence on "
+            + (("all of them" if total > 1 else "it") if count == total else f"{count} of them")]
+    for k, (name, count) in enumerate(parts[1:], start=2):
+        other = "the other " if k == len(parts) and count > 1 else ""
+        said.append(f"{name} on {other}{count}")
+    text = ", ".join(said)
+    if not rec["ended_weights"] and rec["ended_learning"] + rec["ended_never"]:
+        text += " (the frozen ResNet diverges where identity does)"
+    return text
+
+
+def _from_identity(rec: Mapping[str, Any]) -> str:
+    """The decrease from identity to the ResNet and learning's share of it, in a sentence."""
+    split, finished = rec["draws_from_identity"], rec["ended_feedback"]
+    over = ((f"those {_draws(split)}" if split > 1 else "that one plant draw")
+            if split == finished
+            else f"the {split} of those {finished} plant draws where the frozen ResNet "
+                 "finishes too and the ResNet's ‖e_rms‖ is lower")
+    return (f"Where identity finishes, measured from identity's ‖e_rms‖ (not the "
+            f"comparator's, which diverged), the adaptive ResNet lowers it by a median "
+            f"{share_text(rec, 'from_identity_pct', band=True)}, learning giving "
+            f"{fine_band(rec, 'from_identity_share_learning')} of that decrease and the "
+            f"initial weights {fine_percent(rec['from_identity_share_weights_median'])} "
+            f"({'medians over' if split > 1 else 'on'} {over}).")
+
+
+def fine_band(rec: Mapping[str, Any], column: str, *, note: str = "",
+               where: str = f"{BAND[0]}–{BAND[1]} %: ") -> str:
+    """``100.0 % (10–90 %: 99.9 to 100.2 %)``: a share's median and band, to a decimal."""
+    low, high = (fine_percent(rec[f"{column}_p{b}"]) for b in BAND)
+    return (f"{fine_percent(rec[f'{column}_median'])} ({where}{low.removesuffix(' %')} to "
+            f"{high}{note})")
+
+
+def _divergence(study: Study, rec: Mapping[str, Any], point: GridPoint, who: Roles
+                ) -> list[str]:
+    """At one grid point and statistic: on how many draws the comparator diverged, which step
+    ends it, and the split from identity (none where the comparator never diverged)."""
+    if not rec["draws_diverged"]:
+        return []
+    lines = [f"At {_where(study, point, who)}, on {RUNS[rec['statistic']]}, "
+             f"{_diverged(who)} diverge on {_of(rec['draws_diverged'], rec['draws'])}; "
+             f"{_ended(rec)}."]
+    if rec["draws_from_identity"]:
+        lines.append(_from_identity(rec))
+    return lines
+
+
+def _divergence_elsewhere(rows: pd.DataFrame, points: list[GridPoint], statistic: str,
+                          who: Roles) -> list[str]:
+    """The divergence at the other grid points, compactly, on one statistic's runs."""
+    recs = [(p, rows.loc[(p.index, statistic)]) for p in points]
+    diverged = [(p, r) for p, r in recs if r["draws_diverged"]]
+    if not diverged:
+        return []
+    cells = [f"{point_text(p)}: {r['draws_diverged']} of {r['draws']} (" + ", ".join(
+        f"{name} {'ends it ' if not k else ''}on {n}" for k, (name, n) in enumerate(_endings(r)))
+        + ")" for p, r in diverged]
+    never = [p for p, r in recs if not r["draws_diverged"]]
+    if never:
+        cells.append("on no plant draw at " + ", ".join(point_text(p) for p in never))
+    lines = [f"At the other grid points, on {RUNS[statistic]}, {_diverged(who)} diverge on "
+             "(and which step ends the divergence on how many of them): "
+             + "; ".join(cells) + "."]
+    split = [(p, r) for p, r in diverged if r["draws_from_identity"]]
+    if split:
+        lines.append(
+            "Where they diverge and identity finishes, learning gives this share of the "
+            "ResNet's decrease of ‖e_rms‖ measured from identity's (median and "
+            f"{BAND[0]}–{BAND[1]} % over plant draws; the decrease in percent of identity's "
+            "‖e_rms‖): " + "; ".join(
+                f"{point_text(p)}: " + fine_band(
+                    r, "from_identity_share_learning", where="",
+                    note=f"; a {percent(r['from_identity_pct_median'] / 100)} decrease, on "
+                         f"{_draws(r['draws_from_identity'])}") for p, r in split) + ".")
+    return lines
+
+
 def decomposition_sentences(study: Study, spread: pd.DataFrame, who: Roles,
                             reference: Reference) -> list[str]:
-    """What part of the ResNet's decrease of ‖e_rms‖ learning gives, in sentences: in detail
-    at each grid point at the paper's settings (or the study's one point), then learning's
-    share at every other grid point; every number from ``spread``."""
+    """What the ResNet's decrease of ‖e_rms‖ comes from, in sentences: in detail at each grid
+    point at the paper's settings (or the study's one point), first where the comparator
+    diverged (which step ends it, the split from identity), then learning's share where it
+    finished (left out where it diverged on every draw: nothing is split there); then the
+    same at every other grid point, compactly; every number from ``spread``."""
     rows = spread[spread["metric"] == "e_rms"].set_index(["point", "statistic"])
     points = study.grid_points()
     head = [p for p in points if _at_paper(reference, p)]
-    lines = [_headline(study, rows.loc[(p.index, s)].to_dict() | {"statistic": s}, p, who)
-             for p in head for s in ("median", "best")]
+    lines = []
+    for point in head:
+        for statistic in ("median", "best"):
+            rec = rows.loc[(point.index, statistic)].to_dict() | {"statistic": statistic}
+            lines += _divergence(study, rec, point, who)
+            if rec["draws_split"] or rec["draws_diverged"] < rec["draws"]:
+                lines.append(_headline(study, rec, point, who))
     others = [p for p in points if p not in head]
     for statistic in ("median", "best") if others else ():
+        lines += _divergence_elsewhere(rows, others, statistic, who)
         cells = []
         for point in others:
             rec = rows.loc[(point.index, statistic)]

@@ -4,7 +4,8 @@ A small ablation (2 values of σ_e × 2 plant draws × 3 seeds, tiny networks, a
 is run by ``mc run``; :func:`decomposition_report` is made of its stored rows, and every
 number it writes is recomputed here from the Parquet rows with plain pandas (no code of the
 report stage). A second frame, the same rows with some runs marked diverged, exercises the
-comparator falling back to ``none`` and a step that ends in divergence.
+comparator falling back to ``none`` and a step that ends in divergence; a third, where the
+comparator diverged, each step that can end the divergence (and none that does).
 """
 
 from __future__ import annotations
@@ -109,13 +110,32 @@ def _doctored(rows: pd.DataFrame) -> pd.DataFrame:
     return rows
 
 
-@pytest.fixture(scope="module", params=["stored", "doctored"])
+def _rescued(rows: pd.DataFrame) -> pd.DataFrame:
+    """The rows with the DNN and none diverged in every run but at (0.8, 23) (where they
+    diverged anyway), and after them: at (0.8, 22) identity, the adaptive ResNet and the
+    frozen one in 2 of 3 runs (its best-J run ends the divergence, its median run does not);
+    at (2, 22) identity and the frozen ResNet (learning ends it); at (2, 23) nothing more
+    (the shortcut's feedback ends it, as at (0.8, 23))."""
+    rows = rows.copy()
+    arch, plant, seed = rows["architecture"], rows["plant_seed"], rows["seed"]
+    at = {sigma_e: rows["sigma_e"] == sigma_e for sigma_e in (0.8, 2.0)}
+    diverged = (arch.isin(["fully-connected", "none"])
+                | (at[0.8] & (plant == 22) & (arch.isin(["identity", "resnet"])
+                                              | ((arch == "resnet-frozen") & (seed < 2))))
+                | (at[2.0] & (plant == 22) & arch.isin(["identity", "resnet-frozen"])))
+    rows.loc[diverged, "status"] = "diverged"
+    return rows
+
+
+DOCTOR = {"stored": lambda rows: rows, "doctored": _doctored, "rescued": _rescued}
+
+
+@pytest.fixture(scope="module", params=list(DOCTOR))
 def made(request, ran, tmp_path_factory):
     """(the rows, the report folder, what decomposition_report returned)."""
     study, results, rows = ran
     frame = read_frame(ResultsDir.of(results, study.name))
-    if request.param == "doctored":
-        frame, rows = _doctored(frame), _doctored(rows)
+    frame, rows = DOCTOR[request.param](frame), DOCTOR[request.param](rows)
     folder = tmp_path_factory.mktemp(request.param)
     return rows, folder, decomposition_report(study, frame, folder)
 
@@ -147,6 +167,7 @@ def expected_table(rows: pd.DataFrame) -> pd.DataFrame:
                           "values": values,
                           "total_pct": 100 * total / values[0] if math.isfinite(total)
                           else math.nan}
+                record.update(_rescue(values))
                 for step, before, after in zip(STEPS, values, values[1:], strict=False):
                     record[f"step_{step}"] = before - after
                     record[f"share_{step}"] = (before - after) / total if split else math.nan
@@ -156,6 +177,24 @@ def expected_table(rows: pd.DataFrame) -> pd.DataFrame:
                         "ends in divergence" if math.isfinite(before) else "both diverged")
                 records.append(record)
     return pd.DataFrame(records).set_index(KEY)
+
+
+def _rescue(values: list[float]) -> dict:
+    """Where the comparator diverged: the first step whose end finished (or "never"), and
+    the decrease from identity to the ResNet split into initial weights and learning."""
+    comparator, identity, frozen, resnet = values
+    record = {"ended_by": math.nan, "from_identity_pct": math.nan,
+              "from_identity_share_weights": math.nan, "from_identity_share_learning": math.nan}
+    if math.isfinite(comparator):
+        return record
+    finished = [s for s, v in zip(STEPS, values[1:], strict=True) if math.isfinite(v)]
+    record["ended_by"] = finished[0] if finished else "never"
+    if math.isfinite(identity) and math.isfinite(resnet):
+        record["from_identity_pct"] = 100 * (identity - resnet) / identity
+        if math.isfinite(frozen) and identity > resnet:
+            record["from_identity_share_weights"] = (identity - frozen) / (identity - resnet)
+            record["from_identity_share_learning"] = (frozen - resnet) / (identity - resnet)
+    return record
 
 
 def test_the_frames_exercise_divergence(ran):
@@ -170,6 +209,20 @@ def test_the_frames_exercise_divergence(ran):
         assert table["split"].sum() >= 4
     doctored = expected_table(_doctored(rows)).loc[(2.0, 23, "median", "e_rms")]
     assert math.isinf(doctored["values"][2]) and math.isfinite(doctored["values"][3])
+
+
+def test_the_rescued_frame_exercises_every_ending(ran):
+    """Where the comparator diverged: each step ends the divergence on some draw, and on one
+    nothing does; where identity finished, there is a split from identity."""
+    _, _, rows = ran
+    table = expected_table(_rescued(rows)).xs("e_rms", level="metric")
+    assert table["values"].map(lambda v: math.isinf(v[0])).all()
+    assert table["ended_by"].to_dict() == {
+        (0.8, 22, "best"): "weights", (0.8, 22, "median"): "never",
+        (0.8, 23, "best"): "feedback", (0.8, 23, "median"): "feedback",
+        (2.0, 22, "best"): "learning", (2.0, 22, "median"): "learning",
+        (2.0, 23, "best"): "feedback", (2.0, 23, "median"): "feedback"}
+    assert table["from_identity_share_learning"].notna().sum() == 4
 
 
 def test_every_draw_equals_the_parquet_rows(made):
@@ -200,6 +253,11 @@ def test_every_draw_equals_the_parquet_rows(made):
     assert written.loc[diverged, "reason"].str.startswith("diverged: ").all()
     total = written.loc[split, [f"share_{s}" for s in STEPS]].sum(axis=1)
     np.testing.assert_allclose(total, 1.0, rtol=1e-9)
+    # where the comparator diverged: which step ends it, the split from identity
+    assert (written["ended_by"].fillna("") == expected["ended_by"].fillna("")).all()
+    for column in ("from_identity_pct", "from_identity_share_weights",
+                   "from_identity_share_learning"):
+        np.testing.assert_allclose(written[column], expected[column], rtol=1e-9, atol=1e-12)
     returned = made.table.set_index(KEY).loc[expected.index]  # what the lead gets back
     np.testing.assert_array_equal(returned["total"].to_numpy(), written["total"].to_numpy())
 
@@ -229,10 +287,121 @@ def test_spread_over_plant_draws_equals_the_parquet_rows(made):
             assert rec[f"{step}_to_divergence"] == (outcome == "ends in divergence").sum()
             assert rec[f"{step}_helps"] == lower + start
         assert pd.isna(rec["not_split"]) == bool(at["split"].all())
+        ended = at["ended_by"]
+        assert rec["draws_diverged"] == ended.notna().sum()
+        for ending in (*STEPS, "never"):
+            assert rec[f"ended_{ending}"] == (ended == ending).sum()
+        assert rec["ended_no_runs"] == 0
+        rescued = at[at["from_identity_share_learning"].notna()]
+        assert rec["draws_from_identity"] == len(rescued)
+        for column in ("from_identity_pct", "from_identity_share_weights",
+                       "from_identity_share_learning"):
+            for name, q in (("median", 0.5), ("p10", 0.1), ("p90", 0.9)):
+                want = rescued[column].quantile(q) if len(rescued) else math.nan
+                assert rec[f"{column}_{name}"] == pytest.approx(want, rel=1e-9, abs=1e-12,
+                                                                 nan_ok=True)
 
 
 def _pct(share: float) -> str:
     return f"{round(100 * share)} %"
+
+
+def _fine(share: float) -> str:
+    """A share in percent to a decimal, to one significant digit where that shows 0.0."""
+    value = 100 * share
+    return f"{value:.1f} %" if value == 0 or abs(value) >= 0.05 else f"{value:.1g} %"
+
+
+#: How the sentences name what ends the divergence.
+ENDERS = {"feedback": "the shortcut's feedback alone", "weights": "the frozen initial weights",
+          "learning": "learning", "never": "nothing (the adaptive ResNet diverges too)"}
+
+
+def _endings(ended: pd.Series) -> list[tuple[str, int]]:
+    counts = ended.value_counts()
+    return [(ENDERS[e], int(counts[e])) for e in ENDERS if e in counts]
+
+
+def _check_divergence_sentences(sentences, expected, statistic, run):
+    """At sigma_e = 2 (the paper's): on how many draws the comparator diverged, which step
+    ends it on how many, the split from identity; at 0.8 the same compactly."""
+    diverged = "the fully-connected DNN and `none` diverge on "
+    at = expected.xs((2.0, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
+    ended = at["ended_by"].dropna()
+    lines = [k for k, s in enumerate(sentences) if s.startswith(f"At σ_e = 2, on {run}, "
+                                                                 f"{diverged}")]
+    assert len(lines) == (1 if len(ended) else 0)
+    if len(ended):
+        line = sentences[lines[0]]
+        n = len(ended)
+        assert f"{diverged}{'all 2 plant draws' if n == 2 else f'{n} of the 2 plant draws'}; "\
+            in line
+        parts = _endings(ended)
+        first, count = parts[0]
+        said = [f"{first} {'end' if first == ENDERS['weights'] else 'ends'} the divergence on "
+                + ("all of them" if count == n else f"{count} of them")]
+        said += [f"{name} on {'the other ' if k == len(parts) - 1 and c > 1 else ''}{c}"
+                 for k, (name, c) in enumerate(parts[1:], start=1)]
+        assert ", ".join(said) in line
+        frozen_too = "weights" not in set(ended) and set(ended) & {"learning", "never"}
+        assert ("(the frozen ResNet diverges where identity does)" in line) == bool(frozen_too)
+        split = at[at["from_identity_share_learning"].notna()]
+        if len(split):
+            after = sentences[lines[0] + 1]
+            pct, learning = split["from_identity_pct"] / 100, split["from_identity_share_learning"]
+            assert after.startswith("Where identity finishes, measured from identity's ‖e_rms‖")
+            assert (f"lowers it by a median {_pct(pct.median())} (10–90 %: "
+                    f"{round(100 * pct.quantile(0.1))} to {_pct(pct.quantile(0.9))})") in after
+            assert (f"learning giving {_fine(learning.median())} (10–90 %: "
+                    f"{_fine(learning.quantile(0.1))[:-2]} to {_fine(learning.quantile(0.9))}) "
+                    "of that decrease and the initial weights "
+                    f"{_fine(split['from_identity_share_weights'].median())}") in after
+    at = expected.xs((0.8, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
+    ended = at["ended_by"].dropna()
+    compact = [k for k, s in enumerate(sentences)
+               if s.startswith(f"At the other grid points, on {run}, {diverged}")]
+    assert len(compact) == (1 if len(ended) else 0)
+    if len(ended):
+        line = sentences[compact[0]]
+        parts = ", ".join(f"{name} {'ends it ' if not k else ''}on {c}"
+                          for k, (name, c) in enumerate(_endings(ended)))
+        assert f"σ_e = 0.8: {len(ended)} of 2 ({parts})" in line
+        split = at[at["from_identity_share_learning"].notna()]
+        if len(split):
+            after = sentences[compact[0] + 1]
+            learning = split["from_identity_share_learning"]
+            k = len(split)
+            assert after.startswith("Where they diverge and identity finishes, learning gives")
+            assert (f"σ_e = 0.8: {_fine(learning.median())} ({_fine(learning.quantile(0.1))[:-2]}"
+                    f" to {_fine(learning.quantile(0.9))}; a "
+                    f"{_pct(split['from_identity_pct'].median() / 100)} decrease, on {k} plant "
+                    f"draw{'s' if k != 1 else ''})") in after
+
+
+def _check_divergence_tables(section, page, expected):
+    """The section's table of where the comparator diverged, and each draw's row."""
+    e_rms = expected.xs("e_rms", level="metric")
+    if not e_rms["ended_by"].notna().any():
+        assert "### Where the comparator diverged" not in section
+        return
+    assert "### Where the comparator diverged, ‖e_rms‖" in section
+    assert "**measured from the identity feedback, not from the comparator**" in section
+    for (sigma_e, statistic), at in e_rms.groupby(["sigma_e", "statistic"]):
+        ended = at["ended_by"]
+        counts = " | ".join(str((ended == e).sum()) for e in ENDERS)
+        run = "best-J run" if statistic == "best" else "median run"
+        assert (f"| {sigma_e:g} | {run} | {ended.notna().sum()} of 2 | {counts} |"
+                in section)
+    for (sigma_e, plant, statistic), rec in e_rms.iterrows():
+        if pd.isna(rec["ended_by"]):
+            continue
+        cell = "—" if math.isnan(rec["from_identity_pct"]) else (
+            f"{rec['from_identity_pct']:.1f} %, "
+            + ("—" if math.isnan(rec["from_identity_share_learning"])
+               else _fine(rec["from_identity_share_learning"])))
+        row = next(r for r in page.splitlines()
+                   if r.startswith(f"| {sigma_e:g} | {plant} | {statistic} |"))
+        assert row.endswith(f"| {rec['ended_by']} | {cell} |")
 
 
 def test_sentences_and_markdown_say_the_numbers(made):
@@ -246,26 +415,35 @@ def test_sentences_and_markdown_say_the_numbers(made):
     for statistic, run in (("median", "the median run"), ("best", "the best-J run")):
         at = expected.xs((2.0, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
         shares = at.loc[at["split"], "share_learning"]
-        line = next(s for s in made.sentences if s.startswith(f"At σ_e = 2, on {run}"))
-        if not len(shares):
-            assert "cannot be split" in line
-            continue
-        assert (f"learning gives {_pct(shares.median())} (10–90 %: "
-                f"{round(100 * shares.quantile(0.1))} to {_pct(shares.quantile(0.9))})") in line
-        assert f"so {round(100 - 100 * shares.median())} % of it is there before" in line
-        assert f"over the {len(shares)} of 2 plant draws" in line
+        headline = [s for s in made.sentences
+                    if s.startswith(f"At σ_e = 2, on {run}") and " diverge on " not in s]
+        if not len(shares):  # left out where the comparator diverged on every draw
+            assert (not headline if at["ended_by"].notna().all()
+                    else "cannot be split" in headline[0])
+        else:
+            line = headline[0]
+            assert (f"learning gives {_pct(shares.median())} (10–90 %: "
+                    f"{round(100 * shares.quantile(0.1))} to "
+                    f"{_pct(shares.quantile(0.9))})") in line
+            assert f"so {round(100 - 100 * shares.median())} % of it is there before" in line
+            assert f"over the {len(shares)} of 2 plant draws" in line
         other = next(s for s in made.sentences
-                     if s.startswith(f"At the other grid points, on {run}"))
+                     if s.startswith(f"At the other grid points, on {run}, learning gives"))
         at = expected.xs((0.8, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
         shares = at.loc[at["split"], "share_learning"]
-        assert f"σ_e = 0.8: {_pct(shares.median())} (" in other
-        assert f"on {len(shares)} of 2 plant draws" in other
+        if len(shares):
+            assert f"σ_e = 0.8: {_pct(shares.median())} (" in other
+            assert f"on {len(shares)} of 2 plant draws" in other
+        else:
+            assert "σ_e = 0.8: not split on any plant draw" in other
+        _check_divergence_sentences(made.sentences, expected, statistic, run)
     # a draw that cannot be split says why, in the tables and on the page
     assert "diverged: Fully-connected and None (no network)" in section
     if (expected["outcome_weights"] == "ends in divergence").any():  # the doctored rows
         assert "diverged: ResNet (γ = 0)" in section and "; diverges on 1 |" in section
         assert "2 of 2 (1 from divergence)" in section  # learning, from the frozen one
     assert "| 0.8 | 23 | best | none | diverged |" in page
+    _check_divergence_tables(section, page, expected)
     for metric in ("‖e_rms‖", "‖f̃_rms‖", "J"):
         for run in ("best-J runs", "median runs"):
             assert f"### {metric}, {run}" in section
