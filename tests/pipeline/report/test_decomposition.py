@@ -2,10 +2,11 @@
 
 A small ablation (2 values of σ_e × 2 plant draws × 3 seeds, tiny networks, a 1 s horizon)
 is run by ``mc run``; :func:`decomposition_report` is made of its stored rows, and every
-number it writes is recomputed here from the Parquet rows with plain pandas (no code of the
-report stage). A second frame, the same rows with some runs marked diverged, exercises the
-comparator falling back to ``none`` and a step that ends in divergence; a third, where the
-comparator diverged, each step that can end the divergence (and none that does).
+number it writes is recomputed from the Parquet rows with plain pandas (no code of the
+report stage: :mod:`.decomposition_naive`). A second frame, the same rows with some runs
+marked diverged, exercises the comparator falling back to ``none`` and a step that ends in
+divergence; a third, where the comparator diverged, each step that can end the divergence
+(and none that does).
 """
 
 from __future__ import annotations
@@ -22,66 +23,16 @@ from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import load_study
 
 from .conftest import check_figures, invoke
-
-#: 2 gains x 2 plant draws x 3 seeds x 5 architectures = 60 runs, under a second. With no
-#: sliding-mode term, at sigma_e = 0.8 the fully-connected DNN and the robust controller alone
-#: diverge in every run on plant 23 (so the comparator diverged: nothing to split there);
-#: every other run finishes, and sigma_e = 2 is the paper's gain (the headline sentences).
-STUDY = """\
-name = "tiny-ablation"
-description = "decomposition test"
-
-[plant]
-n = 4
-
-[simulation]
-t_final = 1.0
-dt = 1e-3
-
-[controller]
-sigma_s = 0.0
-gamma = 1.0
-
-[monte_carlo]
-seeds = 3
-weight_init = 0.3
-
-[sweep]
-sigma_e = [0.8, 2.0]
-plant_seed = [22, 23]
-
-[[architecture]]
-name = "resnet"
-kind = "resnet"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "resnet-frozen"
-kind = "resnet"
-blocks = 3
-width = 4
-gamma = 0.0
-
-[[architecture]]
-name = "identity"
-kind = "identity"
-
-[[architecture]]
-name = "fully-connected"
-kind = "fully-connected"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "none"
-kind = "none"
-"""
-
-KEY = ["sigma_e", "plant_seed", "statistic", "metric"]
-METRICS = ("e_rms", "f_tilde_rms", "cost")
-STEPS = ("feedback", "weights", "learning")
-ENDS = ("identity", "resnet-frozen", "resnet")  # after the comparator, in step order
+from .decomposition_naive import (
+    DOCTOR,
+    KEY,
+    METRICS,
+    STEPS,
+    STUDY,
+    doctored,
+    expected_table,
+    rescued,
+)
 
 
 @pytest.fixture(scope="module")
@@ -98,37 +49,6 @@ def ran(tmp_path_factory):
     return load_study(path), results, rows
 
 
-def _doctored(rows: pd.DataFrame) -> pd.DataFrame:
-    """The rows with the DNN diverged in every run at (2, 22) and the frozen ResNet in 2 of
-    3 runs at (2, 23), so that its median run diverged."""
-    rows = rows.copy()
-    at = rows["sigma_e"] == 2.0
-    rows.loc[at & (rows["plant_seed"] == 22) & (rows["architecture"] == "fully-connected"),
-             "status"] = "diverged"
-    frozen = at & (rows["plant_seed"] == 23) & (rows["architecture"] == "resnet-frozen")
-    rows.loc[frozen & (rows["seed"] < 2), "status"] = "diverged"
-    return rows
-
-
-def _rescued(rows: pd.DataFrame) -> pd.DataFrame:
-    """The rows with the DNN and none diverged in every run but at (0.8, 23) (where they
-    diverged anyway), and after them: at (0.8, 22) identity, the adaptive ResNet and the
-    frozen one in 2 of 3 runs (its best-J run ends the divergence, its median run does not);
-    at (2, 22) identity and the frozen ResNet (learning ends it); at (2, 23) nothing more
-    (the shortcut's feedback ends it, as at (0.8, 23))."""
-    rows = rows.copy()
-    arch, plant, seed = rows["architecture"], rows["plant_seed"], rows["seed"]
-    at = {sigma_e: rows["sigma_e"] == sigma_e for sigma_e in (0.8, 2.0)}
-    diverged = (arch.isin(["fully-connected", "none"])
-                | (at[0.8] & (plant == 22) & (arch.isin(["identity", "resnet"])
-                                              | ((arch == "resnet-frozen") & (seed < 2))))
-                | (at[2.0] & (plant == 22) & arch.isin(["identity", "resnet-frozen"])))
-    rows.loc[diverged, "status"] = "diverged"
-    return rows
-
-
-DOCTOR = {"stored": lambda rows: rows, "doctored": _doctored, "rescued": _rescued}
-
 
 @pytest.fixture(scope="module", params=list(DOCTOR))
 def made(request, ran, tmp_path_factory):
@@ -140,82 +60,25 @@ def made(request, ran, tmp_path_factory):
     return rows, folder, decomposition_report(study, frame, folder)
 
 
-def _value(runs: pd.DataFrame, statistic: str, metric: str) -> float:
-    """Best-J run's (least J, ties to the lowest seed) or the median run's value, a
-    diverged run counting as +inf (the median: the ceil(n/2)-th smallest)."""
-    ok = runs["status"] == "ok"
-    if statistic == "best":
-        finished = runs[ok].sort_values(["cost", "seed"])
-        return float(finished.iloc[0][metric]) if len(finished) else math.inf
-    values = sorted(np.where(ok, runs[metric], np.inf))
-    return float(values[math.ceil(len(values) / 2) - 1])
-
-
-def expected_table(rows: pd.DataFrame) -> pd.DataFrame:
-    records = []
-    for (sigma_e, plant), cell in rows.groupby(["sigma_e", "plant_seed"]):
-        by = {a: runs for a, runs in cell.groupby("architecture")}
-        for statistic in ("best", "median"):
-            dense = _value(by["fully-connected"], statistic, "e_rms")
-            comparator = "fully-connected" if math.isfinite(dense) else "none"
-            for metric in METRICS:
-                values = [_value(by[a], statistic, metric) for a in (comparator, *ENDS)]
-                total = values[0] - values[-1]
-                split = all(map(math.isfinite, values)) and total > 0
-                record = {"sigma_e": sigma_e, "plant_seed": plant, "statistic": statistic,
-                          "metric": metric, "comparator": comparator, "split": split,
-                          "values": values,
-                          "total_pct": 100 * total / values[0] if math.isfinite(total)
-                          else math.nan}
-                record.update(_rescue(values))
-                for step, before, after in zip(STEPS, values, values[1:], strict=False):
-                    record[f"step_{step}"] = before - after
-                    record[f"share_{step}"] = (before - after) / total if split else math.nan
-                    record[f"outcome_{step}"] = (
-                        "compared" if math.isfinite(before) and math.isfinite(after) else
-                        "starts from divergence" if math.isfinite(after) else
-                        "ends in divergence" if math.isfinite(before) else "both diverged")
-                records.append(record)
-    return pd.DataFrame(records).set_index(KEY)
-
-
-def _rescue(values: list[float]) -> dict:
-    """Where the comparator diverged: the first step whose end finished (or "never"), and
-    the decrease from identity to the ResNet split into initial weights and learning."""
-    comparator, identity, frozen, resnet = values
-    record = {"ended_by": math.nan, "from_identity_pct": math.nan,
-              "from_identity_share_weights": math.nan, "from_identity_share_learning": math.nan}
-    if math.isfinite(comparator):
-        return record
-    finished = [s for s, v in zip(STEPS, values[1:], strict=True) if math.isfinite(v)]
-    record["ended_by"] = finished[0] if finished else "never"
-    if math.isfinite(identity) and math.isfinite(resnet):
-        record["from_identity_pct"] = 100 * (identity - resnet) / identity
-        if math.isfinite(frozen) and identity > resnet:
-            record["from_identity_share_weights"] = (identity - frozen) / (identity - resnet)
-            record["from_identity_share_learning"] = (frozen - resnet) / (identity - resnet)
-    return record
-
-
 def test_the_frames_exercise_divergence(ran):
     """What the report must handle: a comparator that diverged (the DNN, then none), the
     comparator falling back to none, and a frozen ResNet whose median run diverged."""
     _, _, rows = ran
-    for frame, fallback in ((rows, 0), (_doctored(rows), 2)):
+    for frame, fallback in ((rows, 0), (doctored(rows), 2)):
         table = expected_table(frame).xs("e_rms", level="metric")
         assert math.isinf(table.loc[(0.8, 23, "best"), "values"][0])
         assert ((table["comparator"] == "none")
                 & table["values"].map(lambda v: math.isfinite(v[0]))).sum() == fallback
         assert table["split"].sum() >= 4
-    doctored = expected_table(_doctored(rows)).loc[(2.0, 23, "median", "e_rms")]
-    assert math.isinf(doctored["values"][2]) and math.isfinite(doctored["values"][3])
+    marked = expected_table(doctored(rows)).loc[(2.0, 23, "median", "e_rms")]
+    assert math.isinf(marked["values"][2]) and math.isfinite(marked["values"][3])
 
 
 def test_the_rescued_frame_exercises_every_ending(ran):
     """Where the comparator diverged: each step ends the divergence on some draw, and on one
     nothing does; where identity finished, there is a split from identity."""
     _, _, rows = ran
-    table = expected_table(_rescued(rows)).xs("e_rms", level="metric")
+    table = expected_table(rescued(rows)).xs("e_rms", level="metric")
     assert table["values"].map(lambda v: math.isinf(v[0])).all()
     assert table["ended_by"].to_dict() == {
         (0.8, 22, "best"): "weights", (0.8, 22, "median"): "never",
