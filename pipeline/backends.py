@@ -24,6 +24,9 @@ Numba's cache) the first time it runs a batch and reuses them for every later ba
 worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
 so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
 they are started (see docs/clusters.md).
+
+joblib is imported when a backend is entered, so that the command line names the backends
+without loading it.
 """
 
 from __future__ import annotations
@@ -39,9 +42,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
-
-import joblib
-from joblib.externals.loky.process_executor import TerminatedWorkerError
 
 #: ``--backend`` choices.
 BACKENDS: tuple[str, ...] = ("loky", "dask", "ray")
@@ -132,7 +132,11 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
     if ray_address is not None and backend != "ray":
         raise BackendError(f"--ray-address is the address of a Ray cluster; it needs "
                            f"--backend ray, not --backend {backend}")
+    import joblib
+
     if backend == "loky":
+        from joblib.externals.loky.process_executor import TerminatedWorkerError
+
         count = jobs or joblib.cpu_count()
         with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
             yield Workers(count, f"{count} local worker processes (loky)",
@@ -147,6 +151,8 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
 
 @contextmanager
 def _dask(jobs: int | None, scheduler: str | None) -> Iterator[Workers]:
+    import joblib
+
     distributed = require("dask")
     from joblib._dask import DaskDistributedBackend
 
@@ -208,6 +214,8 @@ def _dask(jobs: int | None, scheduler: str | None) -> Iterator[Workers]:
 
 @contextmanager
 def _ray(jobs: int | None, address: str | None) -> Iterator[Workers]:
+    import joblib
+
     ray = require("ray")
     from ray.exceptions import RayActorError, WorkerCrashedError
     from ray.util.joblib.ray_backend import RayBackend

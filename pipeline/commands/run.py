@@ -1,0 +1,110 @@
+"""``mc run STUDY``: run every missing run of a study, resuming where it stopped.
+
+Checks the options, enters the backend, calls :func:`~resnet_mc.pipeline.runner.run_study`
+and says in one line how it ended: done (exit 0), interrupted (130), a worker process lost
+(1; every batch written before is kept, the same command runs the rest), or refused at
+start (2, nothing run).
+"""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+from typing import NoReturn
+
+import typer
+
+from resnet_mc.pipeline import backends, progress, runner, storage
+from resnet_mc.pipeline.commands.common import (
+    EXIT_INTERRUPTED,
+    EXIT_WORKER_LOST,
+    check_architecture,
+    err,
+    error,
+    fail,
+    load,
+    results_folder,
+    say,
+)
+from resnet_mc.pipeline.study import Study
+
+
+def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str] | None,
+        results: Path, batch_size: int | None, quiet: bool, force_new: bool, repair: bool,
+        backend: str, scheduler: str | None, ray_address: str | None) -> None:
+    """The body of ``mc run``; the options are those of :func:`resnet_mc.pipeline.cli.run`."""
+    study = load(study_file)
+    first, last = _parse_seeds(seeds) if seeds is not None else (None, None)
+    try:
+        seed_range = runner.select_seeds(study, first, last)
+    except ValueError as exc:
+        fail(str(exc))
+    for name in arch or []:
+        check_architecture(name, study, study_file)
+    selected = list(dict.fromkeys(arch)) if arch else [a.name for a in study.architectures]
+    folder = results_folder(results, study)
+    _interrupt_on_sigterm()
+    reporter = None if quiet else progress.RichReporter(study.name, err)
+    try:
+        with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
+                                  ray_address=ray_address) as workers:
+            if not quiet:
+                say(f"{study.name}: {workers.description}", error=True)
+            try:
+                summary = runner.run_study(study, folder, jobs=workers.count, seeds=seed_range,
+                                           architectures=selected, batch_size=batch_size,
+                                           force_new=force_new, repair=repair,
+                                           reporter=reporter)
+            except workers.lost as exc:
+                _worker_lost(exc)
+    except (backends.BackendError, storage.StorageError) as exc:
+        fail(str(exc))
+    except KeyboardInterrupt:  # while a cluster starts or stops: nothing was lost
+        say("interrupted", error=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    _summarise(study, folder, summary)
+
+
+def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSummary) -> None:
+    if summary.moved_aside:
+        say(f"moved the old runs aside to {summary.moved_aside}")
+    if summary.quarantined:
+        moved = summary.quarantined
+        say(f"moved {len(moved.damage)} damaged batch file(s) to {moved.folder} "
+            "(README.txt there says why):")
+        for item in moved.damage:
+            say(f"  {item.path.relative_to(folder.root)}: {item.what}")
+    if summary.new_grid_points:
+        say(f"{study.path} has {summary.new_grid_points} grid point(s) more than the "
+            f"runs stored in {folder.root}; running them, resuming the others")
+    rate = summary.runs / summary.wall_s if summary.wall_s > 0 else 0.0
+    line = (f"{study.name}: {summary.runs} runs ({summary.diverged} diverged) in "
+            f"{summary.wall_s:.1f} s, {rate:.1f} runs/s; {summary.stored_before} of "
+            f"{summary.selected} were already stored; results in {folder.runs}")
+    if summary.interrupted:
+        say(f"interrupted — {line}. Run the same command again to resume.", error=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    say(line)
+
+
+def _parse_seeds(text: str) -> tuple[int, int]:
+    first, sep, last = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(first), int(last)
+    except ValueError:
+        fail(f"--seeds {text!r}: expected A:B (seeds A to B-1), e.g. --seeds 0:100")
+
+
+def _interrupt_on_sigterm() -> None:
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def _worker_lost(exc: BaseException) -> NoReturn:
+    error(f"a worker process was lost under a batch ({type(exc).__name__}: {exc}). Every batch "
+          "written before is kept; run the same command again to run the rest.",
+          EXIT_WORKER_LOST)

@@ -1,0 +1,84 @@
+"""The command line answers at once: ``mc --help``, completion and ``import cli`` load no
+heavy package (Numba, pandas, matplotlib, ...), each checked in a fresh interpreter.
+
+Wall-clock bounds would be flaky on a shared machine; what makes ``mc`` slow to start is
+importing those packages, so the tests check which modules a start-up loaded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from resnet_mc.pipeline import cli
+from resnet_mc.pipeline import trace as tracing
+
+#: What ``mc --help`` once loaded, ~2 s of start-up between them; only the commands that use
+#: them import them now.
+HEAVY = ("numba", "pandas", "matplotlib", "scipy", "pyarrow", "joblib", "resnet_mc.kernels")
+
+#: Runs ``mc ARGV`` (or only imports the CLI) in this fresh interpreter, then prints which
+#: of HEAVY it loaded, as JSON, on the last line.
+PROBE = """\
+import json, sys
+argv = json.loads(sys.argv[1])
+from resnet_mc.pipeline.cli import app
+if argv is not None:
+    try:
+        app(argv, prog_name="mc")
+    except SystemExit:
+        pass
+print(json.dumps(sorted(m for m in json.loads(sys.argv[2]) if m in sys.modules)))
+"""
+
+
+def start(argv: list[str] | None, modules: tuple[str, ...] = HEAVY,
+          **env: str) -> tuple[list[str], list[str]]:
+    """What ``mc ARGV`` printed (its lines) and which of ``modules`` it loaded."""
+    done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(argv), json.dumps(modules)],
+                          capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "COLUMNS": "200", **env})
+    assert done.returncode == 0, done.stderr
+    *printed, loaded = done.stdout.strip().splitlines()
+    return printed, json.loads(loaded)
+
+
+@pytest.mark.parametrize("argv", [None, ["--help"], ["run", "--help"], ["status", "--help"],
+                                  ["report", "--help"], ["trace", "--help"]],
+                         ids=["import", "mc --help", "run --help", "status --help",
+                              "report --help", "trace --help"])
+def test_start_up_loads_no_heavy_package(argv):
+    assert start(argv)[1] == []
+
+
+def test_status_loads_no_report_or_plotting_module(tiny, tmp_path):
+    printed, modules = start(["status", str(tiny), "--results", str(tmp_path / "results")],
+                             ("matplotlib", "resnet_mc.pipeline.report",
+                              "resnet_mc.pipeline.trace", "joblib"))
+    assert any("tiny" in line for line in printed)
+    assert modules == []
+
+
+def test_shell_completion_answers_without_heavy_packages():
+    # What the shell runs at each TAB (typer's completion protocol): it must be quick too.
+    printed, modules = start([], _MC_COMPLETE="complete_bash", COMP_WORDS="mc run --ba",
+                             COMP_CWORD="2")
+    assert printed == ["--batch-size", "--backend"]
+    assert modules == []
+
+
+def test_completion_can_be_shown_and_installed():
+    shown = CliRunner().invoke(cli.app, ["--show-completion", "bash"], prog_name="mc")
+    assert shown.exit_code == 0
+    assert "complete -o default -F _mc_completion mc" in shown.output
+    helped = CliRunner().invoke(cli.app, ["--help"], env={"COLUMNS": "200"})
+    assert "--install-completion" in helped.output
+
+
+def test_trace_weights_default_is_the_trace_modules():
+    assert cli.TRACE_WEIGHTS == str(tracing.DEFAULT_WEIGHTS)
