@@ -5,11 +5,12 @@ This module declares the commands and their options only; each command's body li
 ``mc --help`` (and shell completion) answers at once, without Numba, pandas or matplotlib.
 
 Errors a user can cause (a bad study file, a bad option, a results folder that belongs to
-another version of the study) print one message and exit with status 2, writing nothing.
-An interrupted run (Ctrl-C, SIGTERM) keeps every finished batch and exits with status 130.
-A run stopped by a worker process lost under a batch keeps every finished batch and exits 1.
-A report whose re-simulated runs do not reproduce the stored J is written but exits with 1;
-``mc trace`` of a run whose stored J it does not reproduce writes the trace and exits with 1.
+another version of the study or cannot be written) print one message and exit with status 2,
+writing nothing. An interrupted run (Ctrl-C, SIGTERM) keeps every finished batch and exits
+with status 130. A run stopped by a worker process lost under a batch, or by a batch file it
+could not write (a full disk), keeps every finished batch and exits 1. A report whose
+re-simulated runs do not reproduce the stored J is written but exits with 1; ``mc trace`` of
+a run whose stored J it does not reproduce writes the trace and exits with 1.
 """
 
 from __future__ import annotations

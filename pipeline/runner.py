@@ -11,6 +11,10 @@ Three layers, as elsewhere in the project:
 - :func:`run_study` is the orchestrator in the parent: guard the results folder, skip what
   is stored, write each finished batch as one Parquet file, report progress to a
   :class:`~resnet_mc.pipeline.progress.Reporter` (the display lives in that module).
+
+A folder it cannot write is refused before anything runs (:class:`NotWritable`); a batch it
+cannot write (a full disk) stops the run, keeping every batch written before
+(``RunSummary.write_error``).
 """
 
 from __future__ import annotations
@@ -21,8 +25,10 @@ import threading
 import time
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from functools import cache, lru_cache
+from pathlib import Path
 from typing import Any
 
 import joblib
@@ -33,6 +39,7 @@ from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.progress import Reporter
 from resnet_mc.pipeline.randomness import Plant, initial_weights
 from resnet_mc.pipeline.storage import ResultsDir, RunKey
+from resnet_mc.pipeline.storage.batches import check_writable
 from resnet_mc.pipeline.study import Architecture, Cost, Simulation, Study
 
 #: Largest batch the automatic batch size picks: four times the batched kernel's lanes, so
@@ -219,9 +226,17 @@ def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------
 
 
+class NotWritable(storage.StorageError):
+    """The results folder cannot be written (read-only, no space): refused before any run."""
+
+
 @dataclass
 class RunSummary:
-    """What one ``mc run`` did."""
+    """What one ``mc run`` did.
+
+    ``write_error`` is the error that stopped the run when a batch file could not be
+    written (a full disk): every batch written before it is kept, none is partial.
+    """
 
     selected: int = 0
     stored_before: int = 0
@@ -232,6 +247,7 @@ class RunSummary:
     moved_aside: str | None = None
     new_grid_points: int = 0
     quarantined: storage.Quarantined | None = None
+    write_error: OSError | None = None
 
 
 def select_seeds(study: Study, first: int | None, last: int | None) -> range:
@@ -274,8 +290,9 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
     Returns
     -------
     RunSummary
-        ``interrupted`` is set when a KeyboardInterrupt stopped the run; every batch written
-        before it is complete, the batches in flight are lost.
+        ``interrupted`` is set when a KeyboardInterrupt stopped the run, ``write_error``
+        when a batch could not be written; every batch written before is complete, the
+        batches in flight are lost.
 
     Raises
     ------
@@ -283,52 +300,90 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         The folder holds runs of another version of the study (and not ``force_new``), or
         damaged batch files (:class:`storage.DamagedBatches`, and not ``repair``); nothing
         was changed.
+    NotWritable
+        The folder (or a partition folder of the selected architectures) cannot be written;
+        nothing was run.
     storage.StorageError
         Another ``mc run`` holds the folder.
     """
     summary = RunSummary()
     seeds = study.monte_carlo.seed_range() if seeds is None else seeds
     names = [a.name for a in study.architectures] if architectures is None else architectures
-    with storage.lock(results):
-        if force_new:  # for a changed study, not for damaged batch files (that is --repair)
-            try:
-                storage.check_study(results, study, batches=False)
-            except storage.StudyChanged:
-                summary.moved_aside = str(storage.move_aside(results))
-        # Every check before the first change to the folder, so that a refusal changes nothing.
-        summary.new_grid_points = storage.check_study(results, study, batches=not repair)
-        if repair:
-            summary.quarantined = storage.quarantine_damaged(results,
-                                                             storage.recorded_points(results))
-        storage.write_manifest(results, study)
-        storage.remove_temporary_files(results)
-        done = storage.stored_keys(results, storage.key_columns(study))
-        tasks = plan(study, seeds=seeds, architectures=names, done=done,
-                     batch_size=batch_size, jobs=jobs)
-        summary.selected = (study.sweep.n_points * len(names) * len(study.plant.plant_seeds())
-                            * len(seeds))
-        summary.stored_before = summary.selected - sum(len(task.seeds) for task in tasks)
-        if reporter:
-            reporter.start(summary.selected, summary.stored_before)
-        start = time.perf_counter()
-        batches = execute(tasks, jobs)
+    with ExitStack() as held:
         try:
-            for result in batches:
-                point = study.grid_points()[result.task.point].study
-                table = storage.make_table(batch_columns(study, result), point)
-                storage.write_batch(results, result.task.architecture.name, table)
-                diverged = int(np.count_nonzero(result.metrics["diverged"]))
-                summary.runs += table.num_rows
-                summary.diverged += diverged
-                if reporter:
-                    reporter.advance(table.num_rows, diverged)
-        except KeyboardInterrupt:
-            summary.interrupted = True
-        finally:
-            with warnings.catch_warnings():  # joblib warns about the batches we abandon
-                warnings.simplefilter("ignore")
-                batches.close()
-            summary.wall_s = time.perf_counter() - start
-            if reporter:
-                reporter.stop()
+            held.enter_context(storage.lock(results))
+            tasks = _prepare(study, results, summary, seeds=seeds, names=names,
+                             batch_size=batch_size, jobs=jobs, force_new=force_new,
+                             repair=repair)
+        except OSError as exc:
+            why = _describe_os_error(exc, results.root)
+            raise NotWritable(f"cannot write to {results.root} ({why}); nothing was run. Make "
+                              "the folder writable (or make room on its disk), or use another "
+                              "--results folder") from exc
+        _run_tasks(study, results, tasks, summary, jobs=jobs, reporter=reporter)
     return summary
+
+
+def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: range,
+             names: Sequence[str], batch_size: int | None, jobs: int, force_new: bool,
+             repair: bool) -> list[BatchTask]:
+    """Guard and tidy the folder (under its lock), then plan its missing runs."""
+    if force_new:  # for a changed study, not for damaged batch files (that is --repair)
+        try:
+            storage.check_study(results, study, batches=False)
+        except storage.StudyChanged:
+            summary.moved_aside = str(storage.move_aside(results))
+    # Every check before the first change to the folder, so that a refusal changes nothing.
+    summary.new_grid_points = storage.check_study(results, study, batches=not repair)
+    check_writable(results, names)
+    if repair:
+        summary.quarantined = storage.quarantine_damaged(results,
+                                                         storage.recorded_points(results))
+    storage.write_manifest(results, study)
+    storage.remove_temporary_files(results)
+    done = storage.stored_keys(results, storage.key_columns(study))
+    tasks = plan(study, seeds=seeds, architectures=names, done=done,
+                 batch_size=batch_size, jobs=jobs)
+    summary.selected = (study.sweep.n_points * len(names) * len(study.plant.plant_seeds())
+                        * len(seeds))
+    summary.stored_before = summary.selected - sum(len(task.seeds) for task in tasks)
+    return tasks
+
+
+def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summary: RunSummary,
+               *, jobs: int, reporter: Reporter | None) -> None:
+    """Run ``tasks`` and write each finished batch; stop at Ctrl-C or a batch not written."""
+    if reporter:
+        reporter.start(summary.selected, summary.stored_before)
+    start = time.perf_counter()
+    batches = execute(tasks, jobs)
+    try:
+        for result in batches:
+            point = study.grid_points()[result.task.point].study
+            table = storage.make_table(batch_columns(study, result), point)
+            try:
+                storage.write_batch(results, result.task.architecture.name, table)
+            except OSError as exc:  # write_batch leaves no partial file
+                summary.write_error = exc
+                break
+            diverged = int(np.count_nonzero(result.metrics["diverged"]))
+            summary.runs += table.num_rows
+            summary.diverged += diverged
+            if reporter:
+                reporter.advance(table.num_rows, diverged)
+    except KeyboardInterrupt:
+        summary.interrupted = True
+    finally:
+        with warnings.catch_warnings():  # joblib warns about the batches we abandon
+            warnings.simplefilter("ignore")
+            batches.close()
+        summary.wall_s = time.perf_counter() - start
+        if reporter:
+            reporter.stop()
+
+
+def _describe_os_error(exc: OSError, folder: Path) -> str:
+    what = exc.strerror or str(exc)
+    if exc.filename is None or Path(exc.filename) == folder:
+        return what
+    return f"{what}: {exc.filename}"

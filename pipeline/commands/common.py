@@ -21,6 +21,7 @@ EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 EXIT_WORKER_LOST = 1
+EXIT_WRITE_FAILED = 1
 
 out = Console()
 err = Console(stderr=True)

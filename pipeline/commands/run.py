@@ -2,8 +2,8 @@
 
 Checks the options, enters the backend, calls :func:`~resnet_mc.pipeline.runner.run_study`
 and says in one line how it ended: done (exit 0), interrupted (130), a worker process lost
-(1; every batch written before is kept, the same command runs the rest), or refused at
-start (2, nothing run).
+or a batch file that could not be written (1; every batch written before is kept, the same
+command runs the rest), or refused at start (2, nothing run).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from resnet_mc.pipeline import backends, progress, runner, storage
 from resnet_mc.pipeline.commands.common import (
     EXIT_INTERRUPTED,
     EXIT_WORKER_LOST,
+    EXIT_WRITE_FAILED,
     check_architecture,
     err,
     error,
@@ -81,6 +82,13 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
     line = (f"{study.name}: {summary.runs} runs ({summary.diverged} diverged) in "
             f"{summary.wall_s:.1f} s, {rate:.1f} runs/s; {summary.stored_before} of "
             f"{summary.selected} were already stored; results in {folder.runs}")
+    if summary.write_error is not None:
+        exc = summary.write_error
+        where = f" ({exc.filename})" if exc.filename else ""
+        error(f"cannot write a batch file: {exc.strerror or exc}{where}; the run stopped. Every "
+              f"batch written before is kept ({summary.runs} runs this time) and none is left "
+              "half-written: make room on the disk (or make the folder writable) and run the "
+              "same command again to run the rest", EXIT_WRITE_FAILED)
     if summary.interrupted:
         say(f"interrupted — {line}. Run the same command again to resume.", error=True)
         raise typer.Exit(EXIT_INTERRUPTED)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +82,28 @@ def write_batch(results: ResultsDir, architecture: str, table: pa.Table) -> Path
         temporary.unlink(missing_ok=True)
     fsync_dir(folder)
     return final
+
+
+def check_writable(results: ResultsDir, architectures: Iterable[str]) -> None:
+    """Raise the OSError that writing a batch file of ``architectures`` would raise now.
+
+    Creates and deletes a hidden temporary file in each folder a batch would be written to,
+    or in the nearest folder above it that exists (where the missing ones would be made):
+    so that a read-only folder is refused before any run, not after the first batch.
+    """
+    folders = set()
+    for architecture in architectures:
+        folder = results.partition(architecture)
+        while not folder.exists() and folder != results.root:
+            folder = folder.parent
+        folders.add(folder)
+    for folder in sorted(folders):
+        probe = folder / f".probe-{uuid.uuid4().hex[:8]}.tmp"
+        try:
+            probe.open("xb").close()
+        except OSError as exc:  # named by its folder: the probe is ours, not the user's
+            raise OSError(exc.errno, exc.strerror, str(folder)) from exc
+        probe.unlink()
 
 
 def fsync_dir(folder: Path) -> None:
