@@ -23,7 +23,9 @@ Every worker process is a long-lived Python process that loads the compiled kern
 Numba's cache) the first time it runs a batch and reuses them for every later batch. The
 worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
 so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
-they are started (see docs/clusters.md).
+they are started (see docs/clusters.md). A loky worker exits when ``mc run`` dies
+(:func:`exit_with_parent`, from its start), and a lost helper process of loky's pool (its
+resource tracker) is reported as one note (:mod:`~resnet_mc.pipeline.loky_tracker`).
 
 joblib is imported when a backend is entered, so that the command line names the backends
 without loading it.
@@ -36,10 +38,13 @@ import logging
 import os
 import signal
 import threading
+import time
+import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import cache
 from types import ModuleType
 from typing import Any
 
@@ -99,7 +104,8 @@ def require(backend: str) -> ModuleType:
 
 @contextmanager
 def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None = None,
-                ray_address: str | None = None) -> Iterator[Workers]:
+                ray_address: str | None = None,
+                note: Callable[[str], None] | None = None) -> Iterator[Workers]:
     """Make ``backend`` the joblib backend of the block; start a local cluster if needed.
 
     Parameters
@@ -113,6 +119,9 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
         Address of a running Dask scheduler (``backend="dask"`` only).
     ray_address : str, optional
         Address of a running Ray cluster (``backend="ray"`` only).
+    note : callable, optional
+        Told, in a sentence for the user, of a helper process of the pool that was lost and
+        replaced while the run went on (``backend="loky"``).
 
     Yields
     ------
@@ -132,21 +141,66 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
     if ray_address is not None and backend != "ray":
         raise BackendError(f"--ray-address is the address of a Ray cluster; it needs "
                            f"--backend ray, not --backend {backend}")
-    import joblib
-
     if backend == "loky":
-        from joblib.externals.loky.process_executor import TerminatedWorkerError
-
-        count = jobs or joblib.cpu_count()
-        with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
-            yield Workers(count, f"{count} local worker processes (loky)",
-                          (TerminatedWorkerError,))
+        with _loky(jobs, note) as workers:
+            yield workers
     elif backend == "dask":
         with _dask(jobs, scheduler) as workers:
             yield workers
     else:
         with _ray(jobs, ray_address) as workers:
             yield workers
+
+
+#: How loky's pool says its resource tracker died and was started again.
+_TRACKER_RELAUNCHED = "resource_tracker: process died unexpectedly"
+
+
+@contextmanager
+def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Workers]:
+    import joblib
+    from joblib.externals.loky.process_executor import TerminatedWorkerError
+
+    from resnet_mc.pipeline import loky_tracker
+
+    loky_tracker.install()
+    count = jobs or joblib.cpu_count()
+    shown = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: Any = None, line: str | None = None) -> None:
+        if not str(message).startswith(_TRACKER_RELAUNCHED):
+            shown(message, category, filename, lineno, file, line)
+        elif note is not None:
+            note("a helper process of the worker pool (loky's resource tracker) was lost and "
+                 "replaced; no batch was affected")
+
+    warnings.showwarning = show
+    try:
+        with joblib.parallel_config(backend="loky", inner_max_num_threads=1,
+                                    initializer=exit_with_parent, initargs=(os.getpid(),)):
+            yield Workers(count, f"{count} local worker processes (loky)",
+                          (TerminatedWorkerError,))
+    finally:
+        warnings.showwarning = shown
+
+
+@cache
+def exit_with_parent(parent: int | None = None) -> None:
+    """Start (once per process) a thread that ends this process when its parent is gone.
+
+    Each loky worker runs it when it starts, with the pid of ``mc run`` (which may be gone
+    already), and :func:`.runner.run_batch` in a worker of any backend, without (the parent
+    it has now), so that a killed ``mc run`` leaves no worker behind, busy or idle.
+    """
+    parent = os.getppid() if parent is None else parent
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 @contextmanager

@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import math
 import os
-import threading
 import time
 import warnings
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
-from functools import cache, lru_cache
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +35,7 @@ import numpy as np
 
 from resnet_mc import kernels
 from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.backends import exit_with_parent
 from resnet_mc.pipeline.progress import Reporter
 from resnet_mc.pipeline.randomness import Plant, initial_weights
 from resnet_mc.pipeline.storage import ResultsDir, RunKey
@@ -89,15 +89,16 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
     task : BatchTask
     driver_pid : int, optional
         Process id of the ``mc run`` that sent the task. In any other process (a worker),
-        a watchdog is started once that ends the worker when its parent dies, so that a
-        killed ``mc run`` leaves no idle workers behind.
+        a watchdog is started once that ends the worker when its parent dies
+        (:func:`.backends.exit_with_parent`), so that a killed ``mc run`` leaves no workers
+        behind.
 
     Returns
     -------
     BatchResult
     """
     if driver_pid is not None and driver_pid != os.getpid():
-        _exit_with_parent()
+        exit_with_parent()
     arch, plant = task.architecture, task.plant
     layout = _layout(arch, plant.n)
     theta0 = initial_weights(task.seeds, layout.n_weights, task.weight_init)
@@ -113,19 +114,6 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
     )
     wall_s = time.perf_counter() - start
     return BatchResult(task, {k: np.asarray(v) for k, v in metrics._asdict().items()}, wall_s)
-
-
-@cache
-def _exit_with_parent() -> None:
-    """Start (once per process) a thread that ends this process when its parent is gone."""
-    parent = os.getppid()
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def execute(tasks: Iterable[BatchTask], jobs: int) -> Iterator[BatchResult]:
@@ -264,7 +252,8 @@ def select_seeds(study: Study, first: int | None, last: int | None) -> range:
 def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | None = None,
               architectures: Sequence[str] | None = None, batch_size: int | None = None,
               force_new: bool = False, repair: bool = False,
-              reporter: Reporter | None = None) -> RunSummary:
+              reporter: Reporter | None = None,
+              note: Callable[[str], None] | None = None) -> RunSummary:
     """Run every missing run of ``study`` (or of the selected seeds and architectures).
 
     Parameters
@@ -286,6 +275,9 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         Move damaged batch files to quarantine (:func:`storage.quarantine_damaged`) instead
         of refusing them; their missing seeds are run with the others.
     reporter : Reporter, optional
+    note : callable, optional
+        Told, before the runs start, in a sentence for the user, what this run found of an
+        earlier one that was killed (its lock, its unfinished temporary files).
 
     Returns
     -------
@@ -309,25 +301,29 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
     summary = RunSummary()
     seeds = study.monte_carlo.seed_range() if seeds is None else seeds
     names = [a.name for a in study.architectures] if architectures is None else architectures
+    stale = _stale_writer(results)
     with ExitStack() as held:
         try:
             held.enter_context(storage.lock(results))
-            tasks = _prepare(study, results, summary, seeds=seeds, names=names,
-                             batch_size=batch_size, jobs=jobs, force_new=force_new,
-                             repair=repair)
+            tasks, leftovers = _prepare(study, results, summary, seeds=seeds, names=names,
+                                        batch_size=batch_size, jobs=jobs, force_new=force_new,
+                                        repair=repair)
         except OSError as exc:
             why = _describe_os_error(exc, results.root)
             raise NotWritable(f"cannot write to {results.root} ({why}); nothing was run. Make "
                               "the folder writable (or make room on its disk), or use another "
                               "--results folder") from exc
+        if note and (stale is not None or leftovers):
+            note(_stale_note(stale, leftovers))
         _run_tasks(study, results, tasks, summary, jobs=jobs, reporter=reporter)
     return summary
 
 
 def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: range,
              names: Sequence[str], batch_size: int | None, jobs: int, force_new: bool,
-             repair: bool) -> list[BatchTask]:
-    """Guard and tidy the folder (under its lock), then plan its missing runs."""
+             repair: bool) -> tuple[list[BatchTask], int]:
+    """Guard and tidy the folder (under its lock), then plan: the tasks and the number of
+    unfinished temporary files of an earlier, killed run that were removed."""
     if force_new:  # for a changed study, not for damaged batch files (that is --repair)
         try:
             storage.check_study(results, study, batches=False)
@@ -340,14 +336,14 @@ def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: r
         summary.quarantined = storage.quarantine_damaged(results,
                                                          storage.recorded_points(results))
     storage.write_manifest(results, study)
-    storage.remove_temporary_files(results)
+    leftovers = storage.remove_temporary_files(results)
     done = storage.stored_keys(results, storage.key_columns(study))
     tasks = plan(study, seeds=seeds, architectures=names, done=done,
                  batch_size=batch_size, jobs=jobs)
     summary.selected = (study.sweep.n_points * len(names) * len(study.plant.plant_seeds())
                         * len(seeds))
     summary.stored_before = summary.selected - sum(len(task.seeds) for task in tasks)
-    return tasks
+    return tasks, leftovers
 
 
 def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summary: RunSummary,
@@ -380,6 +376,29 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
         summary.wall_s = time.perf_counter() - start
         if reporter:
             reporter.stop()
+
+
+def _stale_writer(results: ResultsDir) -> int | None:
+    """The process id of an earlier ``mc run`` that died holding the folder's lock.
+
+    :func:`storage.lock` empties the lock file before it lets go, so a free lock whose file
+    still holds a process id was held by a process that was killed.
+    """
+    if storage.running_writer(results) is not None:
+        return None  # a live writer: storage.lock refuses this run
+    try:
+        text = results.lock_file.read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    return int(text) if text.isdecimal() else None
+
+
+def _stale_note(pid: int | None, leftovers: int) -> str:
+    who = "an earlier mc run of this study" if pid is None else \
+        f"the last mc run of this study (pid {pid})"
+    files = f"; its {leftovers} unfinished temporary file(s) were removed" if leftovers else ""
+    return (f"{who} ended without finishing (it was killed){files}; every batch it wrote is "
+            "kept, and this run runs the rest")
 
 
 def _describe_os_error(exc: OSError, folder: Path) -> str:

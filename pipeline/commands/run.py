@@ -8,6 +8,7 @@ command runs the rest), or refused at start (2, nothing run).
 
 from __future__ import annotations
 
+import re
 import signal
 from pathlib import Path
 from typing import NoReturn
@@ -46,16 +47,20 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
     folder = results_folder(results, study)
     _interrupt_on_sigterm()
     reporter = None if quiet else progress.RichReporter(study.name, err)
+
+    def note(line: str) -> None:
+        say(f"note: {line}", error=True)
+
     try:
         with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
-                                  ray_address=ray_address) as workers:
+                                  ray_address=ray_address, note=note) as workers:
             if not quiet:
                 say(f"{study.name}: {workers.description}", error=True)
             try:
                 summary = runner.run_study(study, folder, jobs=workers.count, seeds=seed_range,
                                            architectures=selected, batch_size=batch_size,
                                            force_new=force_new, repair=repair,
-                                           reporter=reporter)
+                                           reporter=reporter, note=note)
             except workers.lost as exc:
                 _worker_lost(exc)
     except (backends.BackendError, storage.StorageError) as exc:
@@ -113,6 +118,15 @@ def _interrupt_on_sigterm() -> None:
 
 
 def _worker_lost(exc: BaseException) -> NoReturn:
-    error(f"a worker process was lost under a batch ({type(exc).__name__}: {exc}). Every batch "
-          "written before is kept; run the same command again to run the rest.",
+    error(f"a worker process was lost under a batch ({type(exc).__name__}: {_why_lost(exc)}). "
+          "Every batch written before is kept; run the same command again to run the rest.",
           EXIT_WORKER_LOST)
+
+
+def _why_lost(exc: BaseException) -> str:
+    """loky's exit codes of the lost workers, or the first line of the error."""
+    text = str(exc).strip()
+    codes = re.search(r"exit codes of the workers are (\{[^}]*\})", text)
+    if codes:
+        return f"exit codes {codes.group(1)}"
+    return text.splitlines()[0] if text else "no detail"
