@@ -1,4 +1,4 @@
-"""The ``mc`` command line: ``mc run``, ``mc status``, ``mc report`` and ``mc trace`` STUDY.
+"""The ``mc`` command line: ``mc run``, ``status``, ``report``, ``trace``, ``compact``, ``query``.
 
 This module declares the commands and their options only; each command's body lives in
 :mod:`resnet_mc.pipeline.commands` and is imported when that command runs, so that
@@ -135,3 +135,29 @@ def trace(
 
     command(study_file, arch=arch, seed=seed, plant_seed=plant_seed, output=output,
             results=results, record_every=record_every, weights=weights)
+
+
+@app.command()
+def compact(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None:
+    """Rewrite a study's batch files into few large ones (rows unchanged; safe to kill)."""
+    from resnet_mc.pipeline.commands.compact import compact as command
+
+    command(study_file, results=results)
+
+
+@app.command()
+def query(
+    study_file: StudyArg,
+    sql: Annotated[str, typer.Argument(metavar="SQL", show_default=False,
+                                       help="DuckDB SQL on the views runs and study, e.g. "
+                                            "\"SELECT architecture, median(cost) FROM runs "
+                                            "GROUP BY 1\".")],
+    output: Annotated[Path | None, typer.Option(
+        "--output", "-o", metavar="FILE.csv|FILE.parquet", show_default="print a table",
+        help="Write the whole result to this file.")] = None,
+    results: ResultsOpt = Path("results"),
+) -> None:
+    """SQL over a study's stored runs (DuckDB), printed as a table or written to a file."""
+    from resnet_mc.pipeline.commands.query import query as command
+
+    command(study_file, sql, output=output, results=results)

@@ -48,10 +48,9 @@ def start(argv: list[str] | None, modules: tuple[str, ...] = HEAVY,
     return printed, json.loads(loaded)
 
 
-@pytest.mark.parametrize("argv", [None, ["--help"], ["run", "--help"], ["status", "--help"],
-                                  ["report", "--help"], ["trace", "--help"]],
-                         ids=["import", "mc --help", "run --help", "status --help",
-                              "report --help", "trace --help"])
+@pytest.mark.parametrize("argv", [None, ["--help"], *([command, "--help"] for command in (
+    "run", "status", "report", "trace", "compact", "query"))],
+    ids=lambda argv: "import" if argv is None else "mc " + " ".join(argv))
 def test_start_up_loads_no_heavy_package(argv):
     assert start(argv)[1] == []
 
