@@ -238,17 +238,6 @@ class RunSummary:
     write_error: OSError | None = None
 
 
-def select_seeds(study: Study, first: int | None, last: int | None) -> range:
-    """The study's seeds, cut to ``[first, last)`` (``--seeds A:B``); ValueError if outside."""
-    full = study.monte_carlo.seed_range()
-    lo = full.start if first is None else first
-    hi = full.stop if last is None else last
-    if not (full.start <= lo < hi <= full.stop):
-        raise ValueError(f"--seeds {lo}:{hi} is not a non-empty part of the study's seeds "
-                         f"{full.start}:{full.stop}")
-    return range(lo, hi)
-
-
 def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | None = None,
               architectures: Sequence[str] | None = None, batch_size: int | None = None,
               force_new: bool = False, repair: bool = False,

@@ -36,11 +36,7 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
         backend: str, scheduler: str | None, ray_address: str | None) -> None:
     """The body of ``mc run``; the options are those of :func:`resnet_mc.pipeline.cli.run`."""
     study = load(study_file)
-    first, last = _parse_seeds(seeds) if seeds is not None else (None, None)
-    try:
-        seed_range = runner.select_seeds(study, first, last)
-    except ValueError as exc:
-        fail(str(exc))
+    seed_range = study.monte_carlo.seed_range() if seeds is None else _seeds(seeds, study)
     for name in arch or []:
         check_architecture(name, study, study_file)
     selected = list(dict.fromkeys(arch)) if arch else [a.name for a in study.architectures]
@@ -100,14 +96,20 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
     say(line)
 
 
-def _parse_seeds(text: str) -> tuple[int, int]:
+def _seeds(text: str, study: Study) -> range:
+    """``--seeds A:B``: the study's seeds A to B-1, refused unless a non-empty part of them."""
     first, sep, last = text.partition(":")
     try:
         if not sep:
             raise ValueError
-        return int(first), int(last)
+        lo, hi = int(first), int(last)
     except ValueError:
         fail(f"--seeds {text!r}: expected A:B (seeds A to B-1), e.g. --seeds 0:100")
+    full = study.monte_carlo.seed_range()
+    if not (full.start <= lo < hi <= full.stop):
+        fail(f"--seeds {lo}:{hi} is not a non-empty part of the study's seeds "
+             f"{full.start}:{full.stop}")
+    return range(lo, hi)
 
 
 def _interrupt_on_sigterm() -> None:
