@@ -29,7 +29,7 @@ from resnet_mc.kernels.layout import (
     network_layout,
 )
 from resnet_mc.kernels.network import forward, phi_prime, phi_prime_t_e
-from resnet_mc.kernels.plant import plant_drift, regressor
+from resnet_mc.kernels.plant import plant_drift, regressor, sinusoid_tables
 from resnet_mc.kernels.scenario import Scenario
 from resnet_mc.kernels.simulate import METHODS, RunMetrics, Trace, simulate, simulate_trace
 from resnet_mc.kernels.vocabulary import ACTIVATIONS, ADAPTATION_LAWS
@@ -56,4 +56,5 @@ __all__ = [
     "regressor",
     "simulate",
     "simulate_trace",
+    "sinusoid_tables",
 ]

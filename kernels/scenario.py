@@ -4,7 +4,8 @@ The paper's loop is ẋ = A·y(x) + u with x_d = 0.5 + sin(ω t), the exact stat
 tanh networks. A :class:`Scenario` replaces any part of it, as arrays and a function:
 
 - ``drift``: a plant ẋ = f(x) + u of the user's, a Numba-compiled ``drift(x, params)``
-  returning f(x) as an array of shape (n,), with ``params`` a float64 array (A is unused);
+  returning f(x) as an array of shape (n,), with ``params`` a float64 array or a named
+  tuple of floats (A is unused);
 - ``reference``: the tables ``(x_d, ẋ_d)`` of the reference at t_i = i·dt, i = 0 … N, each
   (N + 1, n) (ω is unused);
 - ``disturbance``: d(t_i) added to the input, ẋ = f(x) + u + d, i = 0 … N − 1: one table
@@ -43,8 +44,8 @@ class Scenario(NamedTuple):
     ----------
     drift : Numba dispatcher or None
         ``drift(x, params) -> (n,)``; None: f(x) = A·y(x).
-    params : ndarray or None
-        ``drift``'s parameters (float64, 1-D).
+    params : ndarray, named tuple of floats, or None
+        ``drift``'s parameters (a float64 vector, or e.g. ``params.rho`` in a named tuple).
     reference : (ndarray, ndarray) or None
         ``(x_d, ẋ_d)``, each (n_steps + 1, n); None: x_d = 0.5 + sin(ω t).
     disturbance : ndarray or None
@@ -144,7 +145,11 @@ def checked_scenario(scenario: Scenario | None, *, n: int, runs: int,
     if drift is not None and not hasattr(drift, "py_func"):
         raise ValueError("scenario.drift must be a Numba-compiled function "
                          f"(numba.njit(drift)), got {drift!r}")
-    if params is not None:
+    if isinstance(params, tuple):
+        if not all(isinstance(v, float) for v in params):
+            raise ValueError(f"scenario.params as a tuple must hold floats, got {params!r}")
+        finite_array("scenario.params", np.array(params, dtype=np.float64))
+    elif params is not None:
         params = np.ascontiguousarray(params, dtype=np.float64)
         if params.ndim != 1:
             raise ValueError(f"scenario.params must be a vector, got shape {params.shape}")

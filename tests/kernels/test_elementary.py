@@ -69,7 +69,9 @@ def _ulp_errors(name, x):
         exact = EXACT[name](np.asarray(x, dtype=LD))
     got = _evaluate(name, x).astype(LD)
     finite = np.isfinite(exact)
-    ulp = np.spacing(np.maximum(np.abs(np.where(finite, exact, 1.0).astype(np.float64)), TINY))
+    with np.errstate(over="ignore"):  # the spacing of the largest double is inf
+        ulp = np.spacing(np.maximum(np.abs(np.where(finite, exact, 1.0).astype(np.float64)),
+                                    TINY))
     errors = np.abs(got - np.where(finite, exact, 0.0)) / ulp.astype(LD)
     return np.where(finite, errors, np.where(got == exact, 0.0, np.inf)).astype(np.float64)
 
