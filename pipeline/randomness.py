@@ -6,13 +6,19 @@ purpose has its own stream, a :class:`numpy.random.SeedSequence` of the seed wit
 
 - **Plant** of draw ``plant_seed``:
   ``rng = numpy.random.default_rng(numpy.random.SeedSequence(plant_seed, spawn_key=(0,)))``,
-  then, in this order, ``A = rng.uniform(0, 0.1, (n, 6n))``, ``x0 = rng.uniform(0, 2, n)``,
-  ``omega = rng.uniform(0, 20, n)``.
+  then, in this order, ``A = rng.uniform(0, a, (n, 6n))``, ``x0 = rng.uniform(0, 2, n)``,
+  ``omega = rng.uniform(0, w, n)`` with ``a = plant.bound`` (0.1) and
+  ``w = reference.omega_max`` (20), the paper's.
 - **Initial weights** of Monte Carlo run ``seed``:
   ``numpy.random.default_rng(numpy.random.SeedSequence(seed, spawn_key=(1,))).uniform(-a, a, P)``
   with ``a = monte_carlo.weight_init`` and ``P`` the network's number of weights, in the
   kernels' flat layout (matrix by matrix in network order, each matrix in C order; see
   :mod:`resnet_mc.kernels`).
+- **Disturbance and measurement noise** of Monte Carlo run ``seed`` (where the study has
+  them): ``rng = numpy.random.default_rng(numpy.random.SeedSequence(seed, spawn_key=(2,)))``,
+  then, in this order, ``w = rng.standard_normal((N, n))`` for a white-noise input
+  disturbance, d_i = (σ / √dt)·w_i, and ``v = rng.standard_normal((N, n))`` for the
+  measurement noise, v_i = σ_v·v_i (N = t_final / dt steps).
 
 (Before results schema 3 both used ``default_rng(seed)`` directly, so run ``s``'s first
 weights were an affine image of plant ``s``'s ``A``: the Monte Carlo runs were not
@@ -26,16 +32,23 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 #: The ``spawn_key`` of each purpose's :class:`numpy.random.SeedSequence`.
 PLANT_STREAM = 0
 WEIGHT_STREAM = 1
+NOISE_STREAM = 2
+
+#: The paper's plant draw: A ~ U(0, PAPER_BOUND), ω ~ U(0, PAPER_OMEGA_MAX).
+PAPER_BOUND = 0.1
+PAPER_OMEGA_MAX = 20.0
 
 
 def stream(seed: int, purpose: int) -> np.random.Generator:
-    """The generator of ``purpose`` (:data:`PLANT_STREAM`, :data:`WEIGHT_STREAM`) for ``seed``."""
+    """The generator of ``purpose`` (:data:`PLANT_STREAM`, :data:`WEIGHT_STREAM`,
+    :data:`NOISE_STREAM`) for ``seed``."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(purpose,)))
 
 
@@ -43,16 +56,25 @@ def stream(seed: int, purpose: int) -> np.random.Generator:
 class Plant:
     """One plant instance: ẋ = A·y(x) + u, x(0) = x0, reference x_d,i = 0.5 + sin(ω_i t).
 
+    A plant of a study's Python module has no A: ``drift`` names its function (a
+    :class:`~resnet_mc.pipeline.study.user_code.UserFunction`) and ``params`` its
+    parameters, in the study file's order. ``omega`` is None where the study gives no
+    sinusoid frequencies (a Python reference).
+
     Attributes
     ----------
-    A : ndarray, shape (n, 6n)
+    A : ndarray, shape (n, 6n), or None
     x0 : ndarray, shape (n,)
-    omega : ndarray, shape (n,)
+    omega : ndarray, shape (n,), or None
+    drift : UserFunction or None
+    params : tuple of (name, value)
     """
 
-    A: np.ndarray = field(repr=False)
+    A: np.ndarray | None = field(repr=False)
     x0: np.ndarray = field(repr=False)
-    omega: np.ndarray = field(repr=False)
+    omega: np.ndarray | None = field(repr=False)
+    drift: Any = None
+    params: tuple[tuple[str, float], ...] = ()
 
     @property
     def n(self) -> int:
@@ -60,7 +82,8 @@ class Plant:
         return int(self.x0.shape[0])
 
 
-def draw_plant(plant_seed: int, n: int) -> Plant:
+def draw_plant(plant_seed: int, n: int, bound: float = PAPER_BOUND,
+               omega_max: float = PAPER_OMEGA_MAX) -> Plant:
     """Draw the plant of ``plant_seed`` (A, then x0, then omega from its plant stream).
 
     Parameters
@@ -69,15 +92,19 @@ def draw_plant(plant_seed: int, n: int) -> Plant:
         Seed of the plant stream, ``stream(plant_seed, PLANT_STREAM)``.
     n : int
         State dimension.
+    bound : float
+        a of A ~ U(0, a) (the paper's 0.1).
+    omega_max : float
+        The reference frequencies ω ~ U(0, omega_max) (the paper's 20).
 
     Returns
     -------
     Plant
     """
     rng = stream(plant_seed, PLANT_STREAM)
-    A = rng.uniform(0.0, 0.1, (n, 6 * n))
+    A = rng.uniform(0.0, bound, (n, 6 * n))
     x0 = rng.uniform(0.0, 2.0, n)
-    omega = rng.uniform(0.0, 20.0, n)
+    omega = rng.uniform(0.0, omega_max, n)
     return Plant(A=A, x0=x0, omega=omega)
 
 
@@ -102,3 +129,35 @@ def initial_weights(seeds: Sequence[int], n_weights: int, weight_init: float) ->
     for row, seed in enumerate(seeds):
         theta0[row] = stream(seed, WEIGHT_STREAM).uniform(-weight_init, weight_init, n_weights)
     return theta0
+
+
+def noise_draws(seeds: Sequence[int], n_steps: int, n: int, *, white: bool,
+                measurement: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The standard normal draws of the Monte Carlo runs ``seeds``' noise, one row per run.
+
+    Parameters
+    ----------
+    seeds : sequence of int
+        Monte Carlo seeds; row ``k`` comes from ``stream(seeds[k], NOISE_STREAM)``.
+    n_steps, n : int
+        Euler steps and state dimension.
+    white, measurement : bool
+        Whether the study has a white-noise disturbance (drawn first) and measurement noise
+        (drawn second, after the disturbance's draws where there are both).
+
+    Returns
+    -------
+    (ndarray or None, ndarray or None)
+        The disturbance's and the measurement noise's N(0, 1) draws, each (len(seeds),
+        n_steps, n) float64, or None where the study has none; the caller scales them.
+    """
+    shape = (len(seeds), n_steps, n)
+    disturbance = np.empty(shape) if white else None
+    noise = np.empty(shape) if measurement else None
+    for row, seed in enumerate(seeds):
+        rng = stream(seed, NOISE_STREAM)
+        if disturbance is not None:
+            disturbance[row] = rng.standard_normal((n_steps, n))
+        if noise is not None:
+            noise[row] = rng.standard_normal((n_steps, n))
+    return disturbance, noise

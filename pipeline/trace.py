@@ -2,9 +2,11 @@
 
 A run is fixed by its study, architecture, plant seed and Monte Carlo seed (see
 :mod:`~resnet_mc.pipeline.randomness`), so it can be re-run at any time. :func:`resimulate`
-does so with recording on, through :func:`resnet_mc.kernels.simulate_trace`; its per-run
-kernel gives the same numbers as the batched kernel of ``mc run``, so the J it returns equals
-the stored J (:func:`same_cost` is the check the report makes). :func:`trace_table` turns a
+does so with recording on, through :func:`resnet_mc.kernels.simulate_trace`, in the study's
+scenario (its plant, reference, disturbance and the run's own noise draws:
+:func:`~resnet_mc.pipeline.study.inputs.kernel_inputs`); its per-run kernel gives the same
+numbers as the batched kernel of ``mc run``, so the J it returns equals the stored J
+(:func:`same_cost` is the check the report makes). :func:`trace_table` turns a
 recording into the table ``mc trace`` writes as Parquet.
 """
 
@@ -22,6 +24,7 @@ from resnet_mc import kernels
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.randomness import initial_weights
 from resnet_mc.pipeline.study import Architecture, Study
+from resnet_mc.pipeline.study.inputs import kernel_inputs
 
 #: Weights recorded by default: ten, as in the paper's weight plot.
 DEFAULT_WEIGHTS = 10
@@ -75,8 +78,9 @@ def check_plant_seed(study: Study, plant_seed: int | None) -> int | None:
         return seeds[0]
     if plant_seed not in seeds:
         if seeds == [None]:
-            raise TraceError(f"{study.path or study.name} takes its plant from "
-                             f"{study.plant.file}; it has no plant seeds, drop --plant-seed")
+            source = study.plant.file or (study.plant.drift and study.plant.drift.path)
+            raise TraceError(f"{study.path or study.name} takes its plant from {source}; it "
+                             "has no plant seeds, drop --plant-seed")
         raise TraceError(f"--plant-seed {plant_seed}: {study.path or study.name} has plant "
                          f"seeds {seeds[0]}..{seeds[-1]}")
     return plant_seed
@@ -114,14 +118,15 @@ def resimulate(study: Study, architecture: str, seed: int, plant_seed: int | Non
     half_width = study.monte_carlo.weight_init if weight_init is None else weight_init
     theta0 = initial_weights([seed], layout.n_weights, half_width)[0]
     controller = arch.controller
+    A, x0, omega, scenario = kernel_inputs(plant, study.scenario, study.simulation, [seed])
     return kernels.simulate_trace(
-        layout, plant.A, plant.x0, plant.omega, theta0,
+        layout, A, x0, omega, theta0,
         dt=study.simulation.dt, n_steps=study.simulation.n_steps,
         sigma_e=controller.sigma_e, sigma_s=controller.sigma_s, gamma=controller.gamma,
         adaptation=controller.adaptation, sigma_theta=controller.sigma_theta,
         gradient_layout=controller.gradient_layout, q=study.cost.q, r=study.cost.r,
         record_every=record_every,
-        weight_indices=spread_weight_indices(layout.n_weights, weights),
+        weight_indices=spread_weight_indices(layout.n_weights, weights), scenario=scenario,
     )
 
 

@@ -27,3 +27,7 @@ MAX_GRID_POINTS = 10**4
 
 #: The most runs (grid points x architectures x plant draws x seeds) of one study.
 MAX_RUNS = 10**7
+
+#: The most noise draws (n x t_final / dt) per run of a white-noise disturbance or of the
+#: measurement noise: a batch holds its runs' draws (8 MB per run at this limit).
+MAX_NOISE_VALUES = 10**6

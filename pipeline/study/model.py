@@ -7,7 +7,9 @@ with every default filled in and every architecture's controller resolved; two f
 mean the same study have the same canonical form and therefore the same :attr:`Study.hash`.
 ``description`` is documentation and is left out of both. The hash of a grid point is the
 hash of its study, so a grid point has the same hash as the same settings written without a
-sweep.
+sweep. A scenario setting (a plant kind, a reference, a disturbance, an activation) enters
+the canonical form only where it is not the paper's, so that every study written before
+scenarios keeps its hash; a Python module enters it by the SHA-256 of its text.
 """
 
 from __future__ import annotations
@@ -22,11 +24,14 @@ from typing import Any
 from resnet_mc.pipeline.study.settings import (
     Architecture,
     Cost,
+    Disturbance,
     MonteCarlo,
     PlantSpec,
+    Reference,
+    ScenarioSpec,
     Simulation,
 )
-from resnet_mc.pipeline.study.sweep import SWEEPABLE, Sweep
+from resnet_mc.pipeline.study.sweep import PARAMS_PREFIX, Sweep, sweep_home
 
 
 @dataclass(frozen=True)
@@ -50,6 +55,9 @@ class Study:
         The swept settings (none for a study without ``[sweep]``). In a swept study the
         fields above hold the *first* grid point's values; the settings of every grid point
         are in :meth:`grid_points` (``point.study``), which is what the runner uses.
+    reference, disturbance
+        The scenario's reference x_d and input disturbance and measurement noise (the
+        paper's: 0.5 + sin(ω t), none).
     """
 
     name: str
@@ -62,6 +70,13 @@ class Study:
     path: str = ""
     text: str = ""
     sweep: Sweep = field(default_factory=Sweep)
+    reference: Reference = field(default_factory=Reference)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+
+    @property
+    def scenario(self) -> ScenarioSpec:
+        """The reference and the disturbance, as a batch of runs needs them."""
+        return ScenarioSpec(self.reference, self.disturbance)
 
     def architecture(self, name: str) -> Architecture:
         """The architecture called ``name`` (KeyError if none)."""
@@ -133,16 +148,24 @@ class Study:
         """This study with the swept ``values`` set and no sweep (values must be valid)."""
         by_table: dict[str, dict[str, Any]] = {}
         for key, value in values.items():
-            table, name = SWEEPABLE[key]
+            table, name = sweep_home(key)
             by_table.setdefault(table, {})[name] = value
         controller = by_table.get("controller", {})
+        plant = dict(by_table.get("plant", {}))
+        params = {name[len(PARAMS_PREFIX):]: plant.pop(name) for name in list(plant)
+                  if name.startswith(PARAMS_PREFIX)}
+        reference = replace(self.reference, **by_table.get("reference", {}))
         return replace(
             self,
             architectures=tuple(replace(a, controller=replace(a.controller, **controller))
                                 for a in self.architectures),
+            plant=replace(self.plant, **plant, omega_max=reference.omega_max,
+                          params=tuple((k, params.get(k, v)) for k, v in self.plant.params)),
             simulation=replace(self.simulation, **by_table.get("simulation", {})),
             cost=replace(self.cost, **by_table.get("cost", {})),
             monte_carlo=replace(self.monte_carlo, **by_table.get("monte_carlo", {})),
+            reference=reference,
+            disturbance=replace(self.disturbance, **by_table.get("disturbance", {})),
             sweep=Sweep(),
         )
 
@@ -155,14 +178,7 @@ class Study:
         leaves the swept keys out of their tables; a study without a sweep has none, so its
         form (and hash) is what it was before sweeps existed.
         """
-        plant: dict[str, Any] = {"n": self.plant.n}
-        if self.plant.seed_list is not None:
-            plant["seed_list"] = list(self.plant.seed_list)
-        elif self.plant.seeds is not None:
-            plant["seeds"] = list(self.plant.seeds)
-        else:
-            plant["file"] = self.plant.file
-            plant["sha256"] = self.plant.sha256
+        plant = _plant_canonical(self.plant)
         architectures = []
         for arch in self.architectures:
             entry: dict[str, Any] = {"name": arch.name, "kind": arch.kind, **arch.layout_args()}
@@ -179,12 +195,19 @@ class Study:
             },
             "architectures": architectures,
         }
+        swept_tables = {sweep_home(key)[0] for key, _ in self.sweep.axes}
+        for table, settings, default in (("reference", self.reference, Reference()),
+                                         ("disturbance", self.disturbance, Disturbance())):
+            if settings != default or table in swept_tables:
+                canonical[table] = _scenario_canonical(settings)
         if self.sweep.axes:
             for key, _ in self.sweep.axes:
-                table, name = SWEEPABLE[key]
+                table, name = sweep_home(key)
                 if table == "controller":
                     for entry in architectures:
                         del entry["controller"][name]
+                elif name.startswith(PARAMS_PREFIX):
+                    del canonical["plant"]["params"][name[len(PARAMS_PREFIX):]]
                 else:
                     del canonical[table][name]
             canonical["sweep"] = {key: list(values) for key, values in self.sweep.axes}
@@ -195,6 +218,39 @@ class Study:
         """First 16 hex digits of the SHA-256 of the canonical form (as sorted JSON)."""
         text = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _plant_canonical(plant: PlantSpec) -> dict[str, Any]:
+    """The plant's entry of the canonical form (as before scenarios for the paper's kinds)."""
+    entry: dict[str, Any] = {"n": plant.n}
+    if plant.kind == "python":
+        assert plant.drift is not None and plant.x0 is not None
+        return {**entry, "kind": "python", "module": plant.drift.path,
+                "function": plant.drift.function, "sha256": plant.drift.sha256,
+                "params": dict(plant.params), "x0": list(plant.x0)}
+    if plant.seed_list is not None:
+        entry["seed_list"] = list(plant.seed_list)
+    elif plant.seeds is not None:
+        entry["seeds"] = list(plant.seeds)
+    else:
+        entry["file"] = plant.file
+        entry["sha256"] = plant.sha256
+    if plant.kind == "random-basis" and plant.bound != PlantSpec.bound:
+        entry["bound"] = plant.bound
+    return entry
+
+
+def _scenario_canonical(settings: Reference | Disturbance) -> dict[str, Any]:
+    """A reference's or disturbance's entry: every field, a module by its path, function and
+    the SHA-256 of its text."""
+    entry: dict[str, Any] = {}
+    for name, value in vars(settings).items():
+        if name == "function":
+            if value is not None:
+                entry.update(module=value.path, function=value.function, sha256=value.sha256)
+        else:
+            entry[name] = list(value) if isinstance(value, tuple) else value
+    return entry
 
 
 @dataclass(frozen=True)

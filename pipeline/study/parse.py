@@ -1,8 +1,9 @@
 """Reading a study file: :func:`load_study` (tomllib) and :func:`parse_study` (validation).
 
 A study file declares one Monte Carlo study: a plant, a horizon, controller gains, a cost,
-a range of seeds and one or more architectures. :func:`load_study` turns it into a frozen
-:class:`~resnet_mc.pipeline.study.model.Study` or raises
+a range of seeds, one or more architectures and, where it is not the paper's, a scenario (a
+reference, a disturbance: :mod:`~resnet_mc.pipeline.study.scenario`). :func:`load_study`
+turns it into a frozen :class:`~resnet_mc.pipeline.study.model.Study` or raises
 :class:`~resnet_mc.pipeline.study.errors.StudyError`, whose message names the file, the key
 and what is allowed. Every key is checked: an unknown key is an error, never ignored. A
 swept study is validated at each of its grid points, with the rules of a study without a
@@ -19,6 +20,7 @@ from typing import Any
 
 from resnet_mc.kernels.layout import network_layout
 from resnet_mc.kernels.vocabulary import (
+    ACTIVATIONS,
     ADAPTATION_LAWS,
     GRADIENT_LAYOUTS,
     NETWORK_KINDS,
@@ -32,7 +34,13 @@ from resnet_mc.pipeline.study.limits import (
     MAX_WEIGHTS,
 )
 from resnet_mc.pipeline.study.model import Study
-from resnet_mc.pipeline.study.plants import _plant
+from resnet_mc.pipeline.study.plants import _plant, check_drift
+from resnet_mc.pipeline.study.scenario import (
+    _activation,
+    _disturbance,
+    _reference,
+    check_reference,
+)
 from resnet_mc.pipeline.study.settings import (
     _ARCH_KEYS,
     _TABLE_KEYS,
@@ -44,7 +52,7 @@ from resnet_mc.pipeline.study.settings import (
     PlantSpec,
     Simulation,
 )
-from resnet_mc.pipeline.study.sweep import SWEEPABLE, Sweep, _at_point, _sweep
+from resnet_mc.pipeline.study.sweep import PARAMS_PREFIX, Sweep, _at_point, _sweep, sweep_home
 from resnet_mc.pipeline.study.toml_table import _REQUIRED, _Table
 
 
@@ -107,7 +115,7 @@ def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
     for values in sweep.combinations():
         try:
             point = _point(top, values, plant, name=name, description=description, path=file,
-                           text=text)
+                           text=text, base=base, plant_seeds=plant_seeds)
         except StudyError as exc:
             raise _at_point(exc, values, sweep) from None
         if first is None:
@@ -131,15 +139,35 @@ def _not_too_many_runs(point: Study, n_points: int) -> None:
 
 
 def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: str,
-           description: str, path: str, text: str) -> Study:
-    """The study of one grid point: the tables with the swept ``values`` filled in."""
+           description: str, path: str, text: str, base: Path, plant_seeds: Any) -> Study:
+    """The study of one grid point: the tables with the swept ``values`` filled in.
+
+    ``plant`` is the study's; a grid point that sweeps a plant setting reads its own.
+    """
 
     def table(name: str, *, required: bool = True) -> _Table:
         found = top.table(name, _TABLE_KEYS[name], required=required)
-        extra = {SWEEPABLE[k][1]: v for k, v in values.items() if SWEEPABLE[k][0] == name}
-        return _Table({**found.data, **extra}, found.key, found.file, found.allowed)
+        extra = {key: v for k, v in values.items() for home, key in [sweep_home(k)]
+                 if home == name}
+        data = {**found.data, **{k: v for k, v in extra.items()
+                                 if not k.startswith(PARAMS_PREFIX)}}
+        params = {k[len(PARAMS_PREFIX):]: v for k, v in extra.items()
+                  if k.startswith(PARAMS_PREFIX)}
+        if params:
+            data["params"] = {**data.get("params", {}), **params}
+        return _Table(data, found.key, found.file, found.allowed)
 
+    plant_table = table("plant")
+    if any(sweep_home(key)[0] == "plant" for key in values):
+        plant = _plant(plant_table, base, plant_seeds)
+    if plant.kind == "python":
+        check_drift(plant_table, plant)
     simulation = _simulation(table("simulation"))
+    reference_table = table("reference", required=False)
+    reference = _reference(reference_table, plant, base)
+    check_reference(reference_table, reference, plant.n, simulation)
+    plant = replace(plant, omega_max=reference.omega_max, omega=reference.omega)
+    disturbance = _disturbance(table("disturbance", required=False), plant.n, simulation)
     controller = _controller(table("controller"), None)
     cost_table = table("cost", required=False)
     cost = Cost(q=cost_table.number("q", Cost.q, minimum=0.0),
@@ -152,7 +180,7 @@ def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: st
     architectures = _architectures(top, controller, plant.n)
     return Study(name=name, description=description, plant=plant, simulation=simulation,
                  cost=cost, monte_carlo=monte_carlo, architectures=architectures, path=path,
-                 text=text)
+                 text=text, reference=reference, disturbance=disturbance)
 
 
 def _simulation(table: _Table) -> Simulation:
@@ -229,6 +257,7 @@ def _architecture(table: _Table, controller: Controller, n: int) -> Architecture
     name = table.name("name")
     kind = table.string("kind", choices=NETWORK_KINDS, example='"resnet"')
     controller = _controller(table, controller)
+    activation = _activation(table, kind, kind in WEIGHTLESS_KINDS, ACTIVATIONS)
     if kind in WEIGHTLESS_KINDS:
         what = "Φ(x) = x, no weights" if kind == "identity" else "no network"
         for key in ("blocks", "hidden_layers", "width"):
@@ -252,4 +281,4 @@ def _architecture(table: _Table, controller: Controller, n: int) -> Architecture
         table.fail("", f"the network has {count} weights (blocks = {blocks}, hidden_layers = "
                        f"{hidden_layers}, width = {width}, n = {n}); at most {MAX_WEIGHTS} "
                        "weights per network")
-    return Architecture(name, kind, blocks, hidden_layers, width, controller)
+    return Architecture(name, kind, blocks, hidden_layers, width, controller, activation)

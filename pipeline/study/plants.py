@@ -1,47 +1,163 @@
-"""Reading a study's ``[plant]`` table: plant seeds, or a plant file (JSON of A, ω, x0).
+"""Reading a study's ``[plant]`` table: the random basis, a plant file, or a Python module.
 
 ``_plant`` validates the table (with the plant seeds of a ``[sweep]``, if any) and returns
-the :class:`~resnet_mc.pipeline.study.settings.PlantSpec`; a plant file is read here, its
-numbers checked and digested for the study's hash.
+the :class:`~resnet_mc.pipeline.study.settings.PlantSpec` of its ``kind``:
+
+- ``random-basis`` (the paper's; the default): ``seed``, ``n`` and the bound ``a`` of
+  A ~ U(0, a) (``bound``, 0.1);
+- ``file``: a JSON file of A, ω and x0, read here, its numbers checked and digested for the
+  study's hash;
+- ``python``: ``drift(x, params) -> ẋ`` of the module ``module`` (beside the study file),
+  ``params`` a table of numbers, ``x0`` the initial state. The module's text is read here
+  (it is part of the hash); :func:`check_drift` compiles the function with Numba and calls
+  it once on x0, at each grid point (``params`` may be swept).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import keyword
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from resnet_mc.pipeline.randomness import Plant
+from resnet_mc.pipeline.study.errors import _describe
 from resnet_mc.pipeline.study.limits import MAX_N
-from resnet_mc.pipeline.study.settings import PlantSpec
+from resnet_mc.pipeline.study.settings import PLANT_KINDS, PlantSpec
 from resnet_mc.pipeline.study.toml_table import _REQUIRED, _Table
+from resnet_mc.pipeline.study.user_code import UserCodeError, parameters, read_module
+
+#: The keys of each plant kind (besides ``kind``).
+_KIND_KEYS = {
+    "random-basis": ("seed", "n", "bound"),
+    "file": ("file", "n"),
+    "python": ("module", "function", "params", "x0", "n"),
+}
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
 def _plant(table: _Table, base: Path,
            swept: tuple[tuple[int, int] | None, tuple[int, ...] | None] | None = None,
            ) -> PlantSpec:
+    kind = _kind(table)
+    if kind == "python":
+        _only_keys_of(table, kind)
+        return _python_plant(table, base, swept)
     if swept is not None:
         if table.has("file"):
             table.fail("file", "sweep.plant_seed draws the plants, a plant file is one given "
                                "plant: remove one of the two")
+        _only_keys_of(table, kind)
         seeds, seed_list = swept
-        return PlantSpec(n=_n(table), seeds=seeds, seed_list=seed_list)
+        return PlantSpec(n=_n(table), seeds=seeds, seed_list=seed_list, bound=_bound(table))
     if table.has("seed") == table.has("file"):
         table.fail("", "give exactly one of seed (a plant seed or [first, last_exclusive]) "
                        'or file (e.g. file = "data/authors-plant.json")')
+    _only_keys_of(table, kind)
     if table.has("seed"):
         seeds = table.seed_range("seed", count_means_range=False, example="0")
-        return PlantSpec(n=_n(table), seeds=seeds)
+        return PlantSpec(n=_n(table), seeds=seeds, bound=_bound(table))
     file = table.string("file", example='"data/authors-plant.json"')
     plant, digest = _read_plant_file(table, base / file)
     n = _n(table, plant.n)
     if n != plant.n:
         table.fail("n", f"plant.n = {n} does not fit {file}, whose plant has n = {plant.n} "
                         f"(A is {plant.n}x{6 * plant.n}); remove plant.n or set it to {plant.n}")
-    return PlantSpec(n=n, file=file, data=plant, sha256=digest)
+    return PlantSpec(n=n, file=file, data=plant, sha256=digest, kind="file")
+
+
+def _only_keys_of(table: _Table, kind: str) -> None:
+    for key in table.data:
+        if key != "kind" and key not in _KIND_KEYS[kind]:
+            table.fail(key, f'is not a setting of a {kind} plant (kind = "{kind}" takes '
+                            f'{", ".join(_KIND_KEYS[kind])})')
+
+
+def _bound(table: _Table) -> float:
+    return table.number("bound", PlantSpec.bound, positive=True, example="0.1")
+
+
+def _kind(table: _Table) -> str:
+    """The plant's kind: as given, else ``python`` for a module, ``file`` for a file."""
+    if table.has("kind"):
+        return table.string("kind", choices=PLANT_KINDS, example='"python"')
+    if table.has("module"):
+        return "python"
+    return "file" if table.has("file") and not table.has("seed") else "random-basis"
+
+
+def _python_plant(table: _Table, base: Path, swept: Any) -> PlantSpec:
+    """A plant of a Python module: its text read, x0 and params checked (not yet compiled)."""
+    if swept is not None:
+        table.fail("module", "sweep.plant_seed draws plants of the random basis; a python "
+                             "plant is one given plant: remove one of the two")
+    module = table.string("module", example='"plants/lorenz.py"')
+    function = table.string("function", "drift", example='"drift"')
+    try:
+        drift = read_module(base, module, function)
+    except UserCodeError as exc:
+        table.fail("module", str(exc))
+    x0 = _vector(table, "x0", example="[1.0, 1.0, 1.0]")
+    n = _n(table, len(x0))
+    if n != len(x0):
+        table.fail("n", f"plant.n = {n} does not fit x0, which has {len(x0)} entries; remove "
+                        f"plant.n or set it to {len(x0)}")
+    return PlantSpec(n=n, kind="python", drift=drift, params=_params(table), x0=x0)
+
+
+def _vector(table: _Table, name: str, *, example: str) -> tuple[float, ...]:
+    """A list of 1 … MAX_N finite numbers."""
+    value = table._get(name, _REQUIRED, "a list of numbers (the initial state, n of them)",
+                       example)
+    if not isinstance(value, list) or not value or not _numbers_only(value) \
+            or any(isinstance(v, list) for v in value):
+        table.fail(name, f"must be a list of numbers, e.g. {name} = {example}; got "
+                         f"{_describe(value)}")
+    if len(value) > MAX_N:
+        table.fail(name, f"has {len(value)} entries; at most {MAX_N} (the largest n)")
+    inner = _Table({str(i): v for i, v in enumerate(value)}, table.path(name), table.file,
+                   tuple(str(i) for i in range(len(value))))
+    return tuple(inner.number(str(i)) for i in range(len(value)))
+
+
+def _params(table: _Table) -> tuple[tuple[str, float], ...]:
+    """``params``: a table of numbers whose keys are Python names (``params.rho``)."""
+    raw = table.data.get("params", {})
+    if not isinstance(raw, dict):
+        table.fail("params", f"must be a table of numbers, e.g. params = {{rho = 28.0}}; got "
+                             f"{_describe(raw)}")
+    for name in raw:
+        if not _IDENTIFIER.match(name) or keyword.iskeyword(name):
+            table.fail(f"params.{name}", "is not a Python name; drift reads each parameter as "
+                                         "params.<name>: use letters, digits and _")
+    inner = _Table(raw, table.path("params"), table.file, tuple(raw))
+    return tuple((name, inner.number(name)) for name in raw)
+
+
+def check_drift(table: _Table, plant: PlantSpec) -> None:
+    """Compile a Python plant's drift and call it once on x0: a finite array of shape (n,)."""
+    assert plant.drift is not None and plant.x0 is not None
+    drift = plant.drift
+    try:
+        value = drift.call(np.array(plant.x0), parameters(plant.params))
+    except UserCodeError as exc:
+        table.fail("function", str(exc))
+    except Exception as exc:  # noqa: BLE001 - whatever the user's function raises
+        table.fail("function", f"{drift.function}(x0, params) of {drift.path} raised "
+                               f"{type(exc).__name__}: {exc}")
+    call = f"{drift.function}(x0, params) of {drift.path}"
+    if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu":
+        table.fail("function", f"{call} must return an array of {plant.n} numbers; got "
+                               f"{type(value).__name__}")
+    if value.shape != (plant.n,):
+        table.fail("function", f"{call} must return an array of shape ({plant.n},), the "
+                               f"shape of x0; got shape {value.shape}")
+    if not np.isfinite(value).all():
+        table.fail("function", f"{call} must be finite; got {value.tolist()}")
 
 
 def _n(table: _Table, default: Any = _REQUIRED) -> int:

@@ -2,15 +2,27 @@
 
 :class:`PlantSpec` (``[plant]``), :class:`Simulation` (``[simulation]``), :class:`Controller`
 (``[controller]``, and an architecture's own overrides), :class:`Cost` (``[cost]``),
-:class:`MonteCarlo` (``[monte_carlo]``) and :class:`Architecture` (one ``[[architecture]]``).
-The ``_*_KEYS`` tuples are the keys each table of a study file may hold.
+:class:`MonteCarlo` (``[monte_carlo]``), :class:`Architecture` (one ``[[architecture]]``),
+and the scenario's :class:`Reference` (``[reference]``) and :class:`Disturbance`
+(``[disturbance]``), together a grid point's :class:`ScenarioSpec`. The ``_*_KEYS``
+tuples are the keys each table of a study file may hold.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, replace
 
-from resnet_mc.pipeline.randomness import Plant, draw_plant
+import numpy as np
+
+from resnet_mc.pipeline.randomness import PAPER_BOUND, PAPER_OMEGA_MAX, Plant, draw_plant
+from resnet_mc.pipeline.study.user_code import UserFunction
+
+#: ``[plant] kind``: the paper's random A·y(x), a plant file, or a function of a module.
+PLANT_KINDS: tuple[str, ...] = ("random-basis", "file", "python")
+#: ``[reference] kind``: c + a sin(ω t + φ), or a function ``xd(t) -> (x_d, ẋ_d)``.
+REFERENCE_KINDS: tuple[str, ...] = ("sinusoid", "python")
+#: ``[disturbance] kind``: d = 0, a sinusoid, or Gaussian white noise.
+DISTURBANCE_KINDS: tuple[str, ...] = ("none", "sinusoid", "white")
 
 
 @dataclass(frozen=True)
@@ -31,7 +43,7 @@ class Architecture:
 
     ``blocks``, ``hidden_layers`` and ``width`` are ``None`` for the weightless kinds
     ``"identity"`` (Φ(x) = x) and ``"none"`` (Φ ≡ 0). ``controller.gamma == 0`` is a frozen
-    network: its weights stay θ̂(0).
+    network: its weights stay θ̂(0). ``activation`` is φ of the hidden layers.
     """
 
     name: str
@@ -40,21 +52,34 @@ class Architecture:
     hidden_layers: int | None
     width: int | None
     controller: Controller
+    activation: str = "tanh"
 
-    def layout_args(self) -> dict[str, int]:
-        """Keyword arguments of :func:`resnet_mc.kernels.network_layout` (besides kind, n)."""
+    def layout_args(self) -> dict[str, int | str]:
+        """Keyword arguments of :func:`resnet_mc.kernels.network_layout` (besides kind, n).
+
+        ``activation`` only where it is not the default tanh, so that the canonical form
+        (which holds these) of a tanh network is what it was before activations.
+        """
         if self.blocks is None:  # identity, none
             return {}
-        return {"blocks": self.blocks, "hidden_layers": self.hidden_layers, "width": self.width}
+        args: dict[str, int | str] = {"blocks": self.blocks, "hidden_layers": self.hidden_layers,
+                                      "width": self.width}
+        if self.activation != "tanh":
+            args["activation"] = self.activation
+        return args
 
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """Where the plant(s) come from: seeds ``[first, last)``, a list of seeds, or a file.
+    """Where the plant(s) come from: seeds ``[first, last)``, a list of seeds, a file, or a
+    function of a Python module (``kind``, one of :data:`PLANT_KINDS`).
 
     ``seed_list`` holds the plant seeds of ``sweep.plant_seed`` when they are not one
     contiguous range (a contiguous list is stored as ``seeds``, so that it means, and hashes,
-    the same as ``plant.seed = [first, last_exclusive]``).
+    the same as ``plant.seed = [first, last_exclusive]``). A random-basis plant draws A from
+    U(0, ``bound``) and its reference frequencies from U(0, ``omega_max``); ``omega``, where
+    the study gives them, replaces the drawn (or the file's) frequencies. A Python plant is
+    ``drift`` with ``params`` from ``x0``.
     """
 
     n: int
@@ -63,6 +88,13 @@ class PlantSpec:
     data: Plant | None = None
     sha256: str | None = None
     seed_list: tuple[int, ...] | None = None
+    kind: str = "random-basis"
+    bound: float = PAPER_BOUND
+    omega_max: float = PAPER_OMEGA_MAX
+    omega: tuple[float, ...] | None = None
+    drift: UserFunction | None = None
+    params: tuple[tuple[str, float], ...] = ()
+    x0: tuple[float, ...] | None = None
 
     def plant_seeds(self) -> list[int | None]:
         """The plant seeds of the study (``[None]`` for a plant from a file)."""
@@ -78,11 +110,17 @@ class PlantSpec:
         return 1 if self.seeds is None else self.seeds[1] - self.seeds[0]
 
     def plant(self, plant_seed: int | None) -> Plant:
-        """The plant of ``plant_seed`` (the file's plant for ``None``)."""
+        """The plant of ``plant_seed`` (the file's or the module's plant for ``None``)."""
+        omega = None if self.omega is None else np.array(self.omega)
+        if self.kind == "python":
+            assert self.x0 is not None
+            return Plant(A=None, x0=np.array(self.x0), omega=omega, drift=self.drift,
+                         params=self.params)
         if plant_seed is None:
             assert self.data is not None
-            return self.data
-        return draw_plant(plant_seed, self.n)
+            return self.data if omega is None else replace(self.data, omega=omega)
+        plant = draw_plant(plant_seed, self.n, self.bound, self.omega_max)
+        return plant if omega is None else replace(plant, omega=omega)
 
 
 @dataclass(frozen=True)
@@ -118,15 +156,69 @@ class MonteCarlo:
         return range(*self.seeds)
 
 
+@dataclass(frozen=True)
+class Reference:
+    """The reference x_d: ``offset + amplitude·sin(ω t + phase)`` (the paper's 0.5 + sin ω t,
+    ω_i ~ U(0, ``omega_max``) with the plant or given as ``omega``), or ``function``
+    ``xd(t) -> (x_d, ẋ_d)`` of a Python module. Offset, amplitude and phase are a number
+    (every state) or one per state."""
+
+    kind: str = "sinusoid"
+    offset: float | tuple[float, ...] = 0.5
+    amplitude: float | tuple[float, ...] = 1.0
+    phase: float | tuple[float, ...] = 0.0
+    omega_max: float = PAPER_OMEGA_MAX
+    omega: tuple[float, ...] | None = None
+    function: UserFunction | None = None
+
+    @property
+    def is_paper(self) -> bool:
+        """Whether x_d = 0.5 + sin(ω t): the kernels then take ω, no tables."""
+        return (self.kind == "sinusoid" and self.offset == 0.5 and self.amplitude == 1.0
+                and self.phase == 0.0)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """The input disturbance d in ẋ = f(x) + u + d and the measurement noise.
+
+    ``kind`` ``"none"``; ``"sinusoid"``: d_i(t) = amplitude·sin(2π·frequency·t) on every
+    state (frequency in Hz); ``"white"``: Gaussian white noise of intensity σ, per step
+    d_i ~ N(0, σ²/dt). ``measurement_noise`` σ_v: the controller sees x + v, v ~ N(0, σ_v²)
+    per step and state. The random draws are each run's own (``SeedSequence(seed,
+    spawn_key=(2,))``, :mod:`~resnet_mc.pipeline.randomness`).
+    """
+
+    kind: str = "none"
+    amplitude: float = 0.0
+    frequency: float = 0.0
+    intensity: float = 0.0
+    measurement_noise: float = 0.0
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """A grid point's world besides the plant: its reference and its disturbance (what a
+    batch of its runs needs with the plant instance, see
+    :func:`~resnet_mc.pipeline.study.inputs.kernel_inputs`)."""
+
+    reference: Reference = field(default_factory=Reference)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+
+
 #: The keys a study file may hold: at its top level, in an [[architecture]], in each table.
 _TOP_KEYS = ("name", "description", "plant", "simulation", "controller", "cost",
-             "monte_carlo", "sweep", "architecture")
+             "monte_carlo", "reference", "disturbance", "sweep", "architecture")
 _CONTROLLER_KEYS = tuple(f.name for f in fields(Controller))
-_ARCH_KEYS = ("name", "kind", "blocks", "hidden_layers", "width", *_CONTROLLER_KEYS)
+_ARCH_KEYS = ("name", "kind", "blocks", "hidden_layers", "width", "activation",
+              *_CONTROLLER_KEYS)
 _TABLE_KEYS = {
-    "plant": ("seed", "file", "n"),
+    "plant": ("kind", "seed", "file", "n", "bound", "module", "function", "params", "x0"),
     "simulation": ("t_final", "dt"),
     "controller": _CONTROLLER_KEYS,
     "cost": ("q", "r"),
     "monte_carlo": ("seeds", "weight_init"),
+    "reference": ("kind", "offset", "amplitude", "phase", "omega_max", "omega", "module",
+                  "function"),
+    "disturbance": ("kind", "amplitude", "frequency", "intensity", "measurement_noise"),
 }

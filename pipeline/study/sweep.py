@@ -1,11 +1,14 @@
 """Sweeps: the settings a ``[sweep]`` may vary, :class:`Sweep` itself, and reading the table.
 
-A ``[sweep]`` table gives some settings (:data:`SWEEPABLE`) as lists of values; the study
-is then the Cartesian product of the swept values (its grid points) × plant draws ×
-architectures × seeds. ``_sweep`` checks the table as lists (known keys, not empty, no value
-twice, a key swept and not also set), and swept plant seeds become the study's plant draws;
-``_at_point`` turns an error found at one grid point into an error of the swept value behind
-it (``sweep.dt[2]``). :data:`PARAMETER_COLUMNS` are the settings every result row carries.
+A ``[sweep]`` table gives some settings (:data:`SWEEPABLE`, the scenario's
+:data:`SCENARIO_SWEEPABLE`, and a Python plant's parameters as ``params.<name>``) as lists of
+values; the study is then the Cartesian product of the swept values (its grid points) ×
+plant draws × architectures × seeds. ``_sweep`` checks the table as lists (known keys, not
+empty, no value twice, a key swept and not also set), and swept plant seeds become the
+study's plant draws; ``_at_point`` turns an error found at one grid point into an error of
+the swept value behind it (``sweep.dt[2]``). :data:`PARAMETER_COLUMNS` are the settings every
+result row carries; a swept scenario setting is a column of its study's rows only
+(:func:`scenario_columns`), so that the rows of every other study keep their schema.
 """
 
 from __future__ import annotations
@@ -40,6 +43,40 @@ PARAMETER_COLUMNS: tuple[str, ...] = (
     "dt", "adaptation", "sigma_e", "sigma_s", "gamma", "sigma_theta", "gradient_layout",
     "weight_init", "q", "r",
 )
+
+#: The scenario's settings a ``[sweep]`` may vary, by their name in ``[sweep]`` (and their
+#: column) -> (their table, their key in it). Numbers, each a float64 column of the rows of
+#: a study that sweeps it (:func:`scenario_columns`).
+SCENARIO_SWEEPABLE: dict[str, tuple[str, str]] = {
+    "plant_bound": ("plant", "bound"),
+    "omega_max": ("reference", "omega_max"),
+    "reference_offset": ("reference", "offset"),
+    "reference_amplitude": ("reference", "amplitude"),
+    "reference_phase": ("reference", "phase"),
+    "disturbance_amplitude": ("disturbance", "amplitude"),
+    "disturbance_frequency": ("disturbance", "frequency"),
+    "disturbance_intensity": ("disturbance", "intensity"),
+    "measurement_noise": ("disturbance", "measurement_noise"),
+}
+#: A Python plant's parameter ``rho`` is swept as ``params.rho`` (``[sweep.params] rho = …``).
+PARAMS_PREFIX = "params."
+
+
+def sweep_home(key: str) -> tuple[str, str]:
+    """(table, key) of the setting that swept ``key`` varies (``params.rho``: ("plant",
+    "params.rho")); KeyError for a key no sweep may hold."""
+    if key in SWEEPABLE:
+        return SWEEPABLE[key]
+    if key in SCENARIO_SWEEPABLE:
+        return SCENARIO_SWEEPABLE[key]
+    if key.startswith(PARAMS_PREFIX):
+        return "plant", key
+    raise KeyError(key)
+
+
+def scenario_columns(keys: tuple[str, ...]) -> tuple[str, ...]:
+    """The swept ``keys`` that are not columns of every row: scenario settings, float64 each."""
+    return tuple(k for k in keys if k not in SWEEPABLE)
 
 
 @dataclass(frozen=True)
@@ -95,7 +132,16 @@ _NOT_SWEEPABLE = {
     "width": _NETWORKS_ARE_LISTED,
     "name": "the study name is not a setting",
     "description": "the description is not a setting",
+    "activation": _NETWORKS_ARE_LISTED,
+    "module": "a module is one plant (or reference); make one study per module",
+    "function": "a function is one plant (or reference); make one study per function",
+    "x0": "the initial state is part of a given plant; make one study per initial state",
+    "omega": "given frequencies are one reference; sweep omega_max (drawn frequencies) or "
+             "make one study per set of frequencies",
 }
+#: The bare name of a setting that a [sweep] may vary by its table and key.
+_BARE = {home: name for name, home in SCENARIO_SWEEPABLE.items()} | {("plant", "seed"):
+                                                                      "plant_seed"}
 _SWEEP_EXAMPLES = {"adaptation": '"gradient", "e-mod"',
                    "gradient_layout": '"consistent", "authors-code"',
                    "dt": "1e-3, 5e-4", "weight_init": "0.05, 0.5", "plant_seed": "0, 3, 7"}
@@ -113,7 +159,7 @@ def _sweep(top: _Table) -> tuple[list[tuple[str, list[Any]]],
         return [], None
     raw = top.data["sweep"]
     file = top.file
-    sweepable = ", ".join(SWEEPABLE)
+    sweepable = ", ".join([*SWEEPABLE, *SCENARIO_SWEEPABLE, PARAMS_PREFIX + "<name>"])
     if not isinstance(raw, dict):
         raise StudyError(file, "sweep", f"must be a table of lists, e.g. [sweep] sigma_e = "
                                         f"[2.0, 5.0]; got {_describe(raw)}")
@@ -122,13 +168,20 @@ def _sweep(top: _Table) -> tuple[list[tuple[str, list[Any]]],
                                         "sigma_e = [2.0, 5.0]) or remove the [sweep] table")
     axes: list[tuple[str, list[Any]]] = []
     plant_seeds = None
-    for key, value in raw.items():
+    entries = list(raw.items())
+    if isinstance(raw.get("params"), dict):  # [sweep.params] rho = [...]
+        index = next(i for i, (key, _) in enumerate(entries) if key == "params")
+        entries[index:index + 1] = [(PARAMS_PREFIX + name, values)
+                                    for name, values in raw["params"].items()]
+    for key, value in entries:
         where = f"sweep.{key}"
-        if key not in SWEEPABLE:
+        if key.startswith(PARAMS_PREFIX):
+            _swept_parameter(top, key, where)
+        elif key not in SWEEPABLE and key not in SCENARIO_SWEEPABLE:
             if key in _TABLE_KEYS and isinstance(value, dict) and value:
                 inner = next(iter(value))
-                bare = "plant_seed" if (key, inner) == ("plant", "seed") else inner
-                if bare in SWEEPABLE:
+                bare = _BARE.get((key, inner), inner)
+                if bare in SWEEPABLE or bare in SCENARIO_SWEEPABLE:
                     message = (f"write a swept key by its bare name, e.g. [sweep] {bare} = "
                                f"[...] (not {key}.{inner}); sweepable: {sweepable}")
                 else:
@@ -141,8 +194,12 @@ def _sweep(top: _Table) -> tuple[list[tuple[str, list[Any]]],
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
                 message = f"unknown key{hint}; allowed in [sweep]: {sweepable}"
             raise StudyError(file, where, message)
-        home_table, home_key = SWEEPABLE[key]
+        home_table, home_key = sweep_home(key)
         home = top.data.get(home_table)
+        if isinstance(home, dict) and home_key.startswith(PARAMS_PREFIX):
+            home = home.get("params")
+            home_key = home_key[len(PARAMS_PREFIX):]
+            home_table = "plant.params"
         if isinstance(home, dict) and home_key in home:
             raise StudyError(file, where, f"is also set as {home_table}.{home_key} = "
                                           f"{_toml(home[home_key])}; a setting is either set "
@@ -169,6 +226,17 @@ def _sweep(top: _Table) -> tuple[list[tuple[str, list[Any]]],
         axes.append((key, values))
     _no_swept_overrides(top, [key for key, _ in axes])
     return axes, plant_seeds
+
+
+def _swept_parameter(top: _Table, key: str, where: str) -> None:
+    """``params.<name>`` is swept only where the plant is a Python module's."""
+    plant = top.data.get("plant")
+    is_python = isinstance(plant, dict) and (plant.get("kind") == "python"
+                                              or ("kind" not in plant and "module" in plant))
+    if not is_python:
+        raise StudyError(top.file, where, 'sweeps a parameter of a python plant (kind = '
+                                          '"python", its params table); this study\'s plant '
+                                          "has no params")
 
 
 def _swept_plant_seeds(value: Any, where: str, file: str
@@ -236,7 +304,7 @@ def _no_swept_overrides(top: _Table, swept: list[str]) -> None:
         if not isinstance(entry, dict):
             continue
         for key in swept:
-            if SWEEPABLE[key][0] == "controller" and key in entry:
+            if sweep_home(key)[0] == "controller" and key in entry:
                 label = f"architecture[{index}]"
                 if isinstance(entry.get("name"), str):
                     label += f" ({entry['name']})"
@@ -252,17 +320,17 @@ def _at_point(exc: StudyError, values: Mapping[str, Any], sweep: Sweep) -> Study
         return exc
     where = ", ".join(f"{k} = {_toml(v)}" for k, v in values.items())
     for key, value in values.items():
-        table, name = SWEEPABLE[key]
+        table, name = sweep_home(key)
         in_architecture = re.fullmatch(rf"(architecture\[\d+\].*)\.{re.escape(name)}", exc.key)
         if exc.key == f"{table}.{name}" or (table == "controller" and in_architecture):
             index = next(i for i, v in enumerate(sweep.values(key)) if v is value)
             others = ", ".join(f"{k} = {_toml(v)}" for k, v in values.items()
-                               if k != key and SWEEPABLE[k][0] == table)
+                               if k != key and sweep_home(k)[0] == table)
             message = exc.message + (f" (with {others})" if others else "")
             if in_architecture and exc.key != f"{table}.{name}":
                 message = f"for {in_architecture.group(1)}: {message}"
             return StudyError(exc.file, f"sweep.{key}[{index}]", message)
-    tables = {SWEEPABLE[k][0] for k in values}
+    tables = {sweep_home(k)[0] for k in values}
     if exc.key.split(".")[0] in tables or (
             "controller" in tables and exc.key.startswith("architecture[")):
         return StudyError(exc.file, exc.key, exc.message + f" (at the grid point {where})")
