@@ -191,7 +191,6 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
     signal_rows = max(n, w)  # the packing of the reverse pass's signals (batched_network)
     decay_row = 2 * signal_rows  # of backprop_in
     norm_row = signal_rows  # of backprop_out: ‖Δθ̂‖²
-    slope_rows = 0 if activation == TANH else 1  # tanh's φ′ comes from φ: no slopes stored
     compile_ = jit if drift is None else jit_per_process
 
     @compile_
@@ -205,12 +204,14 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
         (:func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`). ``fan_in`` and
         ``fan_out`` must follow the n×w, w×w, w×n pattern the kernel was built for.
         """
-        params, xd_given, xd_dot_given, d_shared, d_runs, noise_runs = scenario
+        # The scenario's arrays and scratch exist only in the variants that use them (every
+        # branch on a variant's constant is pruned before typing): the paper's kernel is the
+        # code it was.
         n_runs = theta0.shape[0]
         n_weights = theta0.shape[1]
         layout_arrays = (fan_in, fan_out, offset, block_start, act_offset)
         if reference == TABLE_REFERENCE:
-            xd_table, xd_dot_table = xd_given, xd_dot_given
+            xd_table, xd_dot_table = scenario[1], scenario[2]
         else:
             xd_table, xd_dot_table = reference_table(omega, dt, n_steps)
         theta = zeros_aligned(n_weights * lanes)
@@ -222,13 +223,19 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
         phi = zeros_aligned(n * lanes)
         f = zeros_aligned(n * lanes)
         y = zeros_aligned(6 * n * lanes)
-        x_seen = zeros_aligned(n * lanes if noise else 0)  # x̂ = x + v, ê = x̂ − x_d
-        e_seen = zeros_aligned(n * lanes if noise else 0)
-        e_seen_sq = np.zeros(lanes)
-        d = zeros_aligned(n * lanes if disturbance else 0)  # each lane's d(t_i)
-        x_lane = np.zeros(n)
-        work = work_arrays(act_offset[act_offset.shape[0] - 1], n, signal_rows, slope_rows,
-                           lanes)
+        if noise:
+            x_seen = zeros_aligned(n * lanes)  # x̂ = x + v, ê = x̂ − x_d
+            e_seen = zeros_aligned(n * lanes)
+            e_seen_sq = np.zeros(lanes)
+        if disturbance == SHARED_DISTURBANCE or disturbance == RUN_DISTURBANCE:
+            d = zeros_aligned(n * lanes)  # each lane's d(t_i)
+        if plant == USER_PLANT:
+            x_lane = np.zeros(n)
+        work = work_arrays(act_offset[act_offset.shape[0] - 1], n, signal_rows, lanes)
+        if activation == TANH:
+            slopes = work[0]  # never read: tanh's φ′ comes from φ
+        else:
+            slopes = zeros_aligned(act_offset[act_offset.shape[0] - 1] * lanes)
         backprop_in, backprop_out = work[3], work[4]
         sums = np.zeros(_N_SUMS * lanes)  # rows _COST … _TAIL_MAX
         e_sq = np.zeros(lanes)  # ‖e‖², ‖u‖², ‖f̃‖² of this step and ‖x‖² after it
@@ -270,26 +277,29 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                     run = max(lane_run[s], 0)  # an idle lane reads some run's noise
                     row = lane_step[s]
                     for j in range(n):
-                        xj = x[j * lanes + s] + noise_runs[run, row, j]
+                        xj = x[j * lanes + s] + scenario[5][run, row, j]
                         x_seen[j * lanes + s] = xj
                         ej = xj - xd[j * lanes + s]
                         e_seen[j * lanes + s] = ej
                         e_seen_sq[s] += ej * ej
             # ---- network Φ(x; θ̂) and plant f = A y(x) ----
             if noise:
-                forward_pass(theta, x_seen, phi, work, layout_arrays, shortcut, activation,
-                             n, w, lanes)
+                forward_pass(theta, x_seen, phi, work, slopes, layout_arrays, shortcut,
+                             activation, n, w, lanes)
             else:
-                forward_pass(theta, x, phi, work, layout_arrays, shortcut, activation, n, w,
-                             lanes)
+                forward_pass(theta, x, phi, work, slopes, layout_arrays, shortcut, activation,
+                             n, w, lanes)
             if plant == USER_PLANT:
-                _user_drift(drift, params, x, x_lane, f, n, lanes)
+                _user_drift(drift, scenario[0], x, x_lane, f, n, lanes)
             else:
                 _plant_drift(A, x, y, f, n, lanes)
             # ---- control law and running sums ----
             for j in range(n):
                 for s in range(lanes):
-                    ej = e_seen[j * lanes + s] if noise else e[j * lanes + s]
+                    if noise:
+                        ej = e_seen[j * lanes + s]
+                    else:
+                        ej = e[j * lanes + s]
                     sgn_e = 1.0 if ej > 0.0 else (-1.0 if ej < 0.0 else 0.0)
                     uj = xd_dot[j * lanes + s] - phi[j * lanes + s] - sigma_e * ej \
                         - sigma_s * sgn_e
@@ -306,23 +316,32 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                     sums[_TAIL_MAX * lanes + s] = max(sums[_TAIL_MAX * lanes + s],
                                                       math.sqrt(e_sq[s]))
             # ---- adaptation law: reverse pass fused with the update ----
-            if adaptation == 1:
+            if adaptation == 1 and noise:
                 for s in range(lanes):
                     backprop_in[decay_row * lanes + s] = \
-                        1.0 - dt * sigma_theta * math.sqrt(e_seen_sq[s] if noise else e_sq[s])
+                        1.0 - dt * sigma_theta * math.sqrt(e_seen_sq[s])
+            elif adaptation == 1:
+                for s in range(lanes):
+                    backprop_in[decay_row * lanes + s] = \
+                        1.0 - dt * sigma_theta * math.sqrt(e_sq[s])
             elif adaptation == 2:
                 for s in range(lanes):
                     backprop_in[decay_row * lanes + s] = 1.0 - dt * sigma_theta
             for s in range(lanes):
                 backprop_out[norm_row * lanes + s] = 0.0
-            e_control = e_seen if noise else e
+            if noise:
+                e_control = e_seen
+            else:
+                e_control = e
             if adaptation == 0:  # two call sites, so that unit_decay is a constant
                 if dt_gamma != 0.0:  # γ = 0: a frozen network keeps θ̂(0) exactly
-                    reverse_pass(theta, e_control, work, layout_arrays, shortcut, activation,
-                                 dt_gamma, gradient_layout, True, n, w, signal_rows, lanes)
+                    reverse_pass(theta, e_control, work, slopes, layout_arrays, shortcut,
+                                 activation, dt_gamma, gradient_layout, True, n, w,
+                                 signal_rows, lanes)
             else:
-                reverse_pass(theta, e_control, work, layout_arrays, shortcut, activation,
-                             dt_gamma, gradient_layout, False, n, w, signal_rows, lanes)
+                reverse_pass(theta, e_control, work, slopes, layout_arrays, shortcut,
+                             activation, dt_gamma, gradient_layout, False, n, w, signal_rows,
+                             lanes)
             # ---- Euler step of the plant ----
             for s in range(lanes):
                 x_sq[s] = 0.0
@@ -332,9 +351,9 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                     row = lane_step[s]
                     for j in range(n):
                         if disturbance == SHARED_DISTURBANCE:
-                            d[j * lanes + s] = d_shared[row, j]
+                            d[j * lanes + s] = scenario[3][row, j]
                         else:
-                            d[j * lanes + s] = d_runs[run, row, j]
+                            d[j * lanes + s] = scenario[4][run, row, j]
                 for j in range(n):
                     for s in range(lanes):
                         xj = x[j * lanes + s] + dt * (f[j * lanes + s] + u[j * lanes + s]

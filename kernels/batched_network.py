@@ -39,21 +39,19 @@ _COLS_PER_PASS = 2
 
 
 @jit_inline
-def work_arrays(n_layer_inputs, n, signal_rows, slope_rows, lanes):
+def work_arrays(n_layer_inputs, n, signal_rows, lanes):
     """The lanes' scratch of both passes: ``(layer_inputs, matrix_output, grad_block_out,
-    backprop_in, backprop_out, layer_slopes)``.
+    backprop_in, backprop_out)``.
 
     ``layer_inputs`` (``n_layer_inputs`` = ``act_offset[M]`` rows) holds every matrix's
-    input φ_{p,j}, ``layer_slopes`` φ′ there when ``slope_rows`` is 1 (an activation other
-    than tanh; else it is empty); ``matrix_output`` the product Vᵀφ of the current matrix;
+    input φ_{p,j}; ``matrix_output`` the product Vᵀφ of the current matrix;
     ``grad_block_out`` the gradient of eᵀΦ with respect to the current block's output;
     ``backprop_in`` and ``backprop_out`` are packed as the module docstring says. Inlined
     into the kernel, like :func:`forward_pass`.
     """
     return (zeros_aligned(n_layer_inputs * lanes), zeros_aligned(signal_rows * lanes),
             zeros_aligned(n * lanes), zeros_aligned((2 * signal_rows + 1) * lanes),
-            zeros_aligned((signal_rows + 1) * lanes),
-            zeros_aligned(n_layer_inputs * lanes * slope_rows))
+            zeros_aligned((signal_rows + 1) * lanes))
 
 
 # ---- forward: Vᵀφ of one matrix ----
@@ -110,11 +108,13 @@ def forward_matrix(theta, offset, fan_in, fan_out, layer_inputs, input_row, matr
 
 
 @jit_inline
-def forward_pass(theta, x, phi, work, layout_arrays, shortcut, activation, n, w, lanes):
+def forward_pass(theta, x, phi, work, layer_slopes, layout_arrays, shortcut, activation, n, w,
+                 lanes):
     """phi = Φ(x; θ̂) for every lane, the inputs of every matrix kept in ``work``.
 
     Block p: φ_{p,0} = η_p, φ_{p,j+1} = φ(V_{p,j}ᵀ φ_{p,j}) (eq:varphi_pj; φ = tanh, or the
-    ``activation`` of :mod:`~resnet_mc.kernels.activation`, whose φ′ is kept too), output
+    ``activation`` of :mod:`~resnet_mc.kernels.activation`, whose φ′ goes to
+    ``layer_slopes``, laid out like ``layer_inputs``; unused for tanh), output
     Φ_p = V_{p,k}ᵀ φ_{p,k}; η_{p+1} = η_p + Φ_p (ResNet, eq:eta_p_recursion) or Φ_p
     (no shortcut); without blocks Φ = x with the shortcut (identity), else 0. ``n``, ``w``,
     ``activation`` and ``lanes`` are compile-time constants. Inlined into its caller, the
@@ -122,7 +122,7 @@ def forward_pass(theta, x, phi, work, layout_arrays, shortcut, activation, n, w,
     callees' code to a cold compile.
     """
     _, _, offset, block_start, act_offset = layout_arrays
-    layer_inputs, matrix_output, _, _, _, layer_slopes = work
+    layer_inputs, matrix_output, _, _, _ = work
     n_blocks = block_start.shape[0] - 1
     for i in range(n * lanes):
         phi[i] = x[i] if n_blocks > 0 or shortcut else 0.0  # phi holds the running η_p
@@ -276,19 +276,20 @@ def backprop_update_matrix(theta, offset, fan_in, fan_out, backprop_in, backprop
 
 
 @jit
-def reverse_pass(theta, e, work, layout_arrays, shortcut, activation, dt_gamma,
+def reverse_pass(theta, e, work, layer_slopes, layout_arrays, shortcut, activation, dt_gamma,
                  gradient_layout, unit_decay, n, w, signal_rows, lanes):
     """θ̂ ← decay·θ̂ + dt·γ·Φ′ᵀe for every lane, as one reverse pass over the network.
 
     The decay of each lane is row ``2 signal_rows`` of ``backprop_in``; leaves ‖Δθ̂‖² in row
     ``signal_rows`` of ``backprop_out`` (zeroed by the caller). ``layer_inputs`` must hold
-    the inputs stored by :func:`forward_pass` at the same x and θ̂. ``unit_decay`` (a
+    the inputs (and ``layer_slopes`` the φ′) stored by :func:`forward_pass` at the same x and
+    θ̂. ``unit_decay`` (a
     constant at each call site) drops the exact product 1·θ̂ of the plain gradient law;
     ``activation``, ``n``, ``w``, ``signal_rows`` (= max(n, w)) and ``lanes`` are
     compile-time constants.
     """
     fan_in, _, offset, block_start, act_offset = layout_arrays
-    layer_inputs, _, grad_block_out, backprop_in, backprop_out, layer_slopes = work
+    layer_inputs, _, grad_block_out, backprop_in, backprop_out = work
     n_blocks = block_start.shape[0] - 1
     for i in range(n * lanes):
         grad_block_out[i] = e[i]  # ∂(eᵀΦ)/∂Φ
