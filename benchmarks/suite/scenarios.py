@@ -1,0 +1,211 @@
+"""Scenarios' cost: the paper's kernels before and after, and a user's plant against the basis.
+
+Two measurements, each in fresh processes whose timings are interleaved repeat by repeat and
+reported as medians (the load average beside them):
+
+- *The paper's scenario, before and after* (``--baseline CHECKOUT``): the batched kernel
+  (L = 32, 128 runs) and the per-run kernel (8 runs) of every paper architecture on the
+  benchmark plant (seed 0, n = 10, dt = 1e-3, σ_e = 5, as in the kernel timings), 2,000
+  steps, once with this checkout's ``resnet_mc`` and once with the baseline's (a checkout of
+  an earlier commit: its ``kernels/`` and ``pipeline/`` folders), one process per tree and
+  repeat. The ratio after / before is the change in µs per simulated step.
+- *A user's plant* (Lorenz, ``studies/plants/lorenz.py``, n = 3) against the built-in random
+  basis at the same n: the batched kernel of the same network (the paper's ResNet, 10
+  blocks of width 10, and the shallow-100 net) in the same process, interleaved; and, in a
+  fresh process, the first call of the user's kernel (it compiles: a kernel that calls a
+  user's function is compiled once per process and never cached on disk) and the next call
+  (warm: the same process reuses it for every later batch).
+
+Run from ``benchmarks/``: ``../.venv/bin/python -m suite.scenarios --baseline ../old`` (a
+``git worktree add ../old <commit>``); it prints markdown and writes ``results/scenarios.md``
+and ``.json``. ``--quick`` is a smoke pass of tiny sizes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .config import PAPER_ARCHITECTURES, ROOT, log
+from .environment import CALLER_ENV
+from .machine import load_average
+
+OUT = ROOT / "benchmarks" / "results"
+LORENZ = ROOT / "studies" / "plants" / "lorenz.py"
+USER_NETWORKS = {"resnet": ("resnet", {"blocks": 10, "hidden_layers": 1, "width": 10}),
+                 "shallow-100": ("shallow", {"width": 100})}
+GAINS = {"dt": 1e-3, "sigma_e": 5.0, "sigma_s": 2.0, "gamma": 1.0}
+
+
+# ---- in the measuring process --------------------------------------------------------------
+
+def _paper_timings(steps: int, batched_runs: int, per_run_runs: int) -> dict[str, float]:
+    """µs per simulated step of each paper architecture, batched and per-run (one timing)."""
+    from resnet_mc.kernels import network_layout, simulate
+    from resnet_mc.pipeline.randomness import draw_plant, initial_weights
+
+    plant = draw_plant(0, 10)
+    out: dict[str, float] = {}
+    for arch in PAPER_ARCHITECTURES:
+        layout = network_layout(arch.kind, 10, **arch.layout)
+        theta0 = initial_weights(range(batched_runs), layout.n_weights, 0.05)
+        for method, runs in (("batched", batched_runs), ("per-run", per_run_runs)):
+            simulate(layout, plant.A, plant.x0, plant.omega, theta0[:1], n_steps=2,
+                     method=method, **GAINS)  # loads (or compiles) the kernel
+            start = time.perf_counter()
+            metrics = simulate(layout, plant.A, plant.x0, plant.omega, theta0[:runs],
+                               n_steps=steps, method=method, **GAINS)
+            out[f"{arch.name}/{method}"] = ((time.perf_counter() - start)
+                                            / int(metrics.steps.sum()) * 1e6)
+    return out
+
+
+def _user_timings(steps: int, runs: int, repeats: int) -> dict[str, Any]:
+    """The user's kernel's first and second call, then µs per step of user and basis."""
+    import numpy as np
+
+    from resnet_mc.kernels import Scenario, network_layout, simulate
+    from resnet_mc.pipeline.randomness import draw_plant, initial_weights
+    from resnet_mc.pipeline.study.user_code import parameters, read_module
+
+    drift = read_module(LORENZ.parent, LORENZ.name, "drift").compiled()
+    params = parameters((("sigma", 10.0), ("rho", 28.0), ("beta", 8.0 / 3.0)))
+    basis = draw_plant(0, 3)
+    x0, omega = np.array([0.0, 1.0, 0.0]), np.array([1.0, 1.0, 2.0])
+    cases = {"user": (None, Scenario(drift=drift, params=params)), "basis": (basis.A, None)}
+    out: dict[str, Any] = {"first_call_s": {}, "warm_call_s": {}, "us_per_step": {}}
+    layouts = {name: network_layout(kind, 3, **kw) for name, (kind, kw) in USER_NETWORKS.items()}
+    theta0 = {name: initial_weights(range(runs), lay.n_weights, 0.05)
+              for name, lay in layouts.items()}
+
+    def call(name: str, case: str, count: int, n_steps: int) -> tuple[float, int]:
+        A, scenario = cases[case]
+        start = time.perf_counter()
+        metrics = simulate(layouts[name], A, x0, omega, theta0[name][:count], n_steps=n_steps,
+                           scenario=scenario, **GAINS)
+        return time.perf_counter() - start, int(metrics.steps.sum())
+
+    for name in layouts:
+        for case in cases:
+            out["first_call_s"][f"{name}/{case}"] = call(name, case, 1, 2)[0]
+            out["warm_call_s"][f"{name}/{case}"] = call(name, case, 1, 2)[0]
+    samples: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        for name in layouts:
+            for case in cases:
+                seconds, taken = call(name, case, runs, steps)
+                samples.setdefault(f"{name}/{case}", []).append(seconds / taken * 1e6)
+    out["us_per_step"] = {key: statistics.median(v) for key, v in samples.items()}
+    return out
+
+
+def probe(argv: Sequence[str]) -> None:
+    """The measuring process: ``--probe paper|user JSON-ARGS``; prints one JSON line."""
+    kind, args = argv[0], json.loads(argv[1])
+    result = _paper_timings(**args) if kind == "paper" else _user_timings(**args)
+    print(json.dumps(result))
+
+
+# ---- the orchestrating process ----------------------------------------------------------
+
+def _package_of(checkout: Path, folder: Path) -> Path:
+    """A folder whose ``resnet_mc`` package is ``checkout``'s kernels/ and pipeline/."""
+    package = folder / "resnet_mc"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    for part in ("kernels", "pipeline"):
+        (package / part).symlink_to((checkout / part).resolve(), target_is_directory=True)
+    return folder
+
+
+def _run_probe(kind: str, args: dict[str, Any], package: Path | None) -> dict[str, Any]:
+    env = dict(CALLER_ENV)
+    if package is not None:  # this package before the installed (editable) one
+        env["PYTHONPATH"] = os.pathsep.join([str(package), env.get("PYTHONPATH", "")])
+    done = subprocess.run([sys.executable, "-m", "suite.scenarios", "--probe", kind,
+                           json.dumps(args)], cwd=ROOT / "benchmarks", env=env,
+                          capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"the {kind} probe failed:\n{done.stderr}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def measure(baseline: Path | None, *, steps: int, repeats: int) -> dict[str, Any]:
+    """Both measurements (the first only with a baseline), interleaved repeat by repeat."""
+    result: dict[str, Any] = {"load_before": load_average()}
+    paper_args = {"steps": steps, "batched_runs": 128, "per_run_runs": 8}
+    if baseline is not None:
+        with tempfile.TemporaryDirectory(prefix="bench-baseline-") as tmp:
+            package = _package_of(baseline, Path(tmp))
+            samples: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
+            for rep in range(repeats):
+                log(f"scenarios: paper scenario, repeat {rep + 1}/{repeats}")
+                for label, pkg in (("before", package), ("after", None)):
+                    for key, value in _run_probe("paper", paper_args, pkg).items():
+                        samples[label].setdefault(key, []).append(value)
+        result["paper"] = {label: {k: statistics.median(v) for k, v in by_key.items()}
+                           for label, by_key in samples.items()}
+        result["paper_samples"] = samples
+    log("scenarios: a user's plant (the first call compiles its kernel)")
+    result["user"] = _run_probe("user", {"steps": steps, "runs": 128, "repeats": repeats}, None)
+    result["load_after"] = load_average()
+    return result
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The two tables."""
+    lines = ["## Scenarios", "", f"Load average before {result['load_before']}, after "
+             f"{result['load_after']}; medians of interleaved repeats, µs per simulated step.",
+             ""]
+    if "paper" in result:
+        before, after = result["paper"]["before"], result["paper"]["after"]
+        lines += ["### The paper's scenario, before and after", "",
+                  "| kernel | before | after | after / before |", "|---|---|---|---|"]
+        lines += [f"| {key} | {before[key]:.3f} | {after[key]:.3f} | "
+                  f"{after[key] / before[key]:.3f} |" for key in before]
+        lines.append("")
+    user = result["user"]
+    lines += ["### A user's plant (Lorenz) against the random basis, n = 3", "",
+              "| network | basis µs/step | Lorenz µs/step | Lorenz / basis | first call, s "
+              "(user / basis) | warm call, s (user / basis) |", "|---|---|---|---|---|---|"]
+    for name in USER_NETWORKS:
+        speed, first, warm = user["us_per_step"], user["first_call_s"], user["warm_call_s"]
+        lines.append(f"| {name} | {speed[f'{name}/basis']:.3f} | {speed[f'{name}/user']:.3f} | "
+                     f"{speed[f'{name}/user'] / speed[f'{name}/basis']:.3f} | "
+                     f"{first[f'{name}/user']:.1f} / {first[f'{name}/basis']:.1f} | "
+                     f"{warm[f'{name}/user']:.4f} / {warm[f'{name}/basis']:.4f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "--probe":
+        probe(argv[1:])
+        return
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--baseline", type=Path, help="a checkout of the code to compare with")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--quick", action="store_true", help="20 steps, one repeat: a smoke pass")
+    p.add_argument("--out", type=Path, default=OUT)
+    args = p.parse_args(argv)
+    steps, repeats = (20, 1) if args.quick else (args.steps, args.repeats)
+    result = measure(args.baseline, steps=steps, repeats=repeats)
+    text = markdown(result)
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "scenarios.md").write_text(text)
+    (args.out / "scenarios.json").write_text(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
