@@ -20,7 +20,7 @@ from resnet_mc.pipeline.study import load_study
 from resnet_mc.pipeline.study.inputs import kernel_inputs
 
 from . import naive
-from .test_closed_loop import FLOAT_FIELDS, METHOD_RTOL, assert_metrics_close
+from .test_closed_loop import FLOAT_FIELDS
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 EXAMPLE_RTOL = 1e-12
@@ -73,10 +73,8 @@ def test_example_study_against_the_naive_euler_loop(name):
     scenario = scenario._replace(reference=tuple(r[:N_STEPS + 1] for r in scenario.reference))
     c = arch.controller
     gains = dict(dt=dt, n_steps=N_STEPS, sigma_e=c.sigma_e, sigma_s=c.sigma_s, gamma=c.gamma)
+    # (the batched kernel, mc run's; test_scenario.py has it equal the per-run one bit for bit)
     batched = kernels.simulate(layout, A, x0, omega, theta0, scenario=scenario, **gains)
-    per_run = kernels.simulate(layout, A, x0, omega, theta0, scenario=scenario,
-                               method="per-run", **gains)
-    assert_metrics_close(batched, per_run, METHOD_RTOL)
     for row, seed in enumerate(SEEDS):
         ref = naive.simulate(net, None, x0, None, theta0[row], **gains,
                              **_naive_scenario(name, seed, dt, study.plant.n,
