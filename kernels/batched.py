@@ -5,7 +5,8 @@ tracking error eq: e, the control law eq:u, the adaptation law eq:adaptation_law
 Euler step of eq: xDot), laid out for SIMD: every per-run quantity is a lane array
 (:mod:`~resnet_mc.kernels._lanes`, one run per lane), so each matrix–vector product, tanh
 and weight update is one vector operation across runs. The network's two passes are
-:mod:`~resnet_mc.kernels.batched_network`'s; this module owns the time loop around them.
+:mod:`~resnet_mc.kernels.batched_network`'s, the plant's drift and the reference table
+:mod:`~resnet_mc.kernels.batched_plant`'s; this module owns the time loop around them.
 
 How it is made fast
 -------------------
@@ -56,11 +57,11 @@ import math
 
 import numpy as np
 
-from resnet_mc.kernels import elementary
-from resnet_mc.kernels._jit import jit, jit_inline, jit_per_process
-from resnet_mc.kernels._lanes import chunks, u64, zeros_aligned
+from resnet_mc.kernels._jit import jit, jit_per_process
+from resnet_mc.kernels._lanes import u64, zeros_aligned
 from resnet_mc.kernels.activation import TANH
 from resnet_mc.kernels.batched_network import forward_pass, reverse_pass, work_arrays
+from resnet_mc.kernels.batched_plant import basis_drift, reference_table, user_drift
 from resnet_mc.kernels.closed_loop import ESCAPE_NORM, write_diverged, write_finished
 from resnet_mc.kernels.scenario import (
     PAPER,
@@ -86,48 +87,6 @@ _BOUND_GROWTH = 1.0 + 1e-12
 _SURELY_INSIDE = ESCAPE_NORM * (1.0 - 1e-9)
 
 
-@jit_inline
-def _drift_chunk(A, j, k0, width, y, f, first, lanes):
-    """f[j, :] (+)= Σ_{k0 ≤ k < k0 + width} A[j, k] y[k, :], in the per-run kernel's order."""
-    for s in range(lanes):
-        acc = 0.0 if first else f[u64(j * lanes + s)]
-        for k in range(width):
-            acc += A[j, k0 + k] * y[u64((k0 + k) * lanes + s)]
-        f[u64(j * lanes + s)] = acc
-
-
-@jit_inline
-def _plant_drift(A, x, y, f, n, lanes):
-    """f = A y(x) for every lane: the plant's drift (eq: xDot) with the regressor y(x) of
-    :mod:`~resnet_mc.kernels.plant` kept in ``y``. ``n`` and ``lanes`` are compile-time
-    constants; inlined into the kernel, its one caller."""
-    for i in range(n * lanes):
-        xj = x[i]
-        y[i] = xj
-        y[n * lanes + i] = elementary.tanh(xj)
-        y[2 * n * lanes + i] = elementary.sin(xj)
-        y[3 * n * lanes + i] = elementary.sech(xj)
-        y[4 * n * lanes + i] = xj * xj
-        y[5 * n * lanes + i] = xj * xj * xj
-    n_chunks, chunk, rest = chunks(6 * n)
-    for j in range(n):
-        for c in range(n_chunks):
-            _drift_chunk(A, j, c * chunk, chunk, y, f, c == 0, lanes)
-        if rest > 0:
-            _drift_chunk(A, j, n_chunks * chunk, rest, y, f, False, lanes)
-
-
-@jit
-def _user_drift(drift, params, x, x_lane, f, n, lanes):
-    """f = drift(x, params) for every lane: the user's plant function, one lane at a time."""
-    for s in range(lanes):
-        for j in range(n):
-            x_lane[j] = x[j * lanes + s]
-        fx = drift(x_lane, params)
-        for j in range(n):
-            f[j * lanes + s] = fx[j]
-
-
 @jit
 def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, theta_bound,
                 lanes):
@@ -145,24 +104,6 @@ def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, theta_b
         x[j * lanes + s] = x0[j]
     for k in range(theta0.shape[1]):
         theta[k * lanes + s] = theta0[run, k] if run >= 0 else 0.0
-
-
-@jit
-def reference_table(omega, dt, n_steps):
-    """x_d(t_i) and ẋ_d(t_i) for i = 0 … n_steps, shape (n_steps + 1, n) each.
-
-    Evaluated exactly as the per-run kernel does (t = i·dt, libm sin and cos).
-    """
-    n = omega.shape[0]
-    xd = np.empty((n_steps + 1, n))
-    xd_dot = np.empty((n_steps + 1, n))
-    for i in range(n_steps + 1):
-        t = i * dt
-        for j in range(n):
-            wt = omega[j] * t
-            xd[i, j] = 0.5 + math.sin(wt)
-            xd_dot[i, j] = omega[j] * math.cos(wt)
-    return xd, xd_dot
 
 
 _KERNELS: dict[tuple, object] = {}
@@ -290,9 +231,9 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                 forward_pass(theta, x, phi, work, slopes, layout_arrays, shortcut, activation,
                              n, w, lanes)
             if plant == USER_PLANT:
-                _user_drift(drift, scenario[0], x, x_lane, f, n, lanes)
+                user_drift(drift, scenario[0], x, x_lane, f, n, lanes)
             else:
-                _plant_drift(A, x, y, f, n, lanes)
+                basis_drift(A, x, y, f, n, lanes)
             # ---- control law and running sums ----
             for j in range(n):
                 for s in range(lanes):
