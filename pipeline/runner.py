@@ -236,10 +236,6 @@ class RunSummary:
     new_grid_points: int = 0
     quarantined: storage.Quarantined | None = None
     write_error: OSError | None = None
-    #: The compaction of a study this run completed (None when it left runs missing), or
-    #: why it could not be written (the batch files are then kept as they are).
-    compacted: storage.CompactionSummary | None = None
-    compact_error: OSError | None = None
 
 
 def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | None = None,
@@ -309,19 +305,7 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         if note and (stale is not None or leftovers):
             note(_stale_note(stale, leftovers))
         _run_tasks(study, results, tasks, summary, jobs=jobs, reporter=reporter)
-        if _completed(study, summary, seeds, names):
-            try:
-                summary.compacted = storage.compact(results, study)
-            except OSError as exc:  # crash-safe: the batch files stay as they were
-                summary.compact_error = exc
     return summary
-
-
-def _completed(study: Study, summary: RunSummary, seeds: range, names: Sequence[str]) -> bool:
-    """Whether this run leaves the whole study stored (then its files are compacted)."""
-    return (not summary.interrupted and summary.write_error is None
-            and seeds == study.monte_carlo.seed_range()
-            and set(names) == {a.name for a in study.architectures})
 
 
 def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: range,

@@ -93,12 +93,6 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
     if summary.interrupted:
         say(f"interrupted — {line}. Run the same command again to resume.", error=True)
         raise typer.Exit(EXIT_INTERRUPTED)
-    if summary.compacted is not None and summary.compacted.files_before:
-        say(f"{study.name} is complete: {summary.compacted}")
-    if summary.compact_error is not None:
-        say(f"note: {study.name} is complete but its batch files were not compacted "
-            f"({summary.compact_error.strerror or summary.compact_error}); every run is kept; "
-            "mc compact does it later", error=True)
     say(line)
 
 

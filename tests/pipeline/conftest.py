@@ -88,7 +88,7 @@ kind = "none"
 """
 
 #: Columns that legitimately differ between two runs of the same study.
-VOLATILE = ["wall_s", "created_at", "version"]  # version: the commit, which moves
+VOLATILE = ["wall_s", "created_at"]
 
 
 def mc_command() -> list[str]:

@@ -20,34 +20,14 @@ BEST_J = ("SELECT DISTINCT ON (architecture) architecture, seed, cost AS best_J 
 
 @pytest.fixture(scope="module")
 def stored(tmp_path_factory):
-    """The tiny study run in batches of 2 seeds (9 files), and its rows. It is run in two
-    parts (--seeds), so neither mc run completes it and compacts it."""
+    """The tiny study run in batches of 2 seeds (9 files), and its rows."""
     folder = tmp_path_factory.mktemp("compact-query")
     study = folder / "tiny.toml"
     study.write_text(TINY_STUDY)
-    for part in ("0:4", "4:6"):
-        done = run_mc("run", study, "--results", folder / "results", "--quiet",
-                      "--batch-size", "2", "--jobs", "1", "--seeds", part)
-        assert done.returncode == 0, done.stderr
-        assert "compacted" not in done.stdout
-    assert len(list((folder / "results").rglob("*.parquet"))) == 9
-    return study, folder / "results", rows(folder / "results", "tiny")
-
-
-def test_a_run_that_completes_the_study_compacts_it(stored, tmp_path):
-    """The whole study in one mc run: its batch files end compacted, the rows unchanged."""
-    study, _, before = stored
-    results = tmp_path / "results"
-    done = run_mc("run", study, "--results", results, "--quiet", "--batch-size", "2",
+    done = run_mc("run", study, "--results", folder / "results", "--quiet", "--batch-size", "2",
                   "--jobs", "1")
     assert done.returncode == 0, done.stderr
-    lines = done.stdout.strip().splitlines()
-    assert lines[0] == "tiny is complete: compacted 9 batch files (18 rows) into 3"
-    assert lines[-1].startswith("tiny: 18 runs")
-    assert len(list(results.rglob("*.parquet"))) == 3
-    pd.testing.assert_frame_equal(rows(results, "tiny"), before, check_exact=True)
-    again = run_mc("run", study, "--results", results, "--quiet")
-    assert again.returncode == 0 and "compacted" not in again.stdout
+    return study, folder / "results", rows(folder / "results", "tiny")
 
 
 def test_compact_rewrites_the_files_and_keeps_the_rows(stored, tmp_path):
