@@ -25,7 +25,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -40,7 +40,15 @@ from resnet_mc.pipeline.progress import Reporter
 from resnet_mc.pipeline.randomness import Plant, initial_weights
 from resnet_mc.pipeline.storage import ResultsDir, RunKey
 from resnet_mc.pipeline.storage.batches import check_writable
-from resnet_mc.pipeline.study import Architecture, Cost, Simulation, Study
+from resnet_mc.pipeline.study import (
+    Architecture,
+    Cost,
+    ScenarioSpec,
+    Simulation,
+    Study,
+    scenario_columns,
+)
+from resnet_mc.pipeline.study.inputs import kernel_inputs
 
 #: Largest batch the automatic batch size picks: four times the batched kernel's lanes, so
 #: its work queue keeps the lanes busy while runs finish or escape at different times (about
@@ -54,7 +62,7 @@ class BatchTask:
     """One batch of runs that share every setting but the Monte Carlo seed.
 
     The settings are those of grid point ``point`` (an index into ``study.grid_points()``;
-    0 for a study without a sweep).
+    0 for a study without a sweep), its reference and disturbance in ``scenario``.
     """
 
     architecture: Architecture
@@ -65,6 +73,7 @@ class BatchTask:
     cost: Cost
     weight_init: float
     point: int = 0
+    scenario: ScenarioSpec = field(default_factory=ScenarioSpec)
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,13 +113,14 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
     theta0 = initial_weights(task.seeds, layout.n_weights, task.weight_init)
     controller = arch.controller
     start = time.perf_counter()
+    A, x0, omega, scenario = kernel_inputs(plant, task.scenario, task.simulation, task.seeds)
     metrics = kernels.simulate(
-        layout, plant.A, plant.x0, plant.omega, theta0,
+        layout, A, x0, omega, theta0,
         dt=task.simulation.dt, n_steps=task.simulation.n_steps,
         sigma_e=controller.sigma_e, sigma_s=controller.sigma_s, gamma=controller.gamma,
         adaptation=controller.adaptation, sigma_theta=controller.sigma_theta,
         gradient_layout=controller.gradient_layout,
-        q=task.cost.q, r=task.cost.r, method="batched",
+        q=task.cost.q, r=task.cost.r, method="batched", scenario=scenario,
     )
     wall_s = time.perf_counter() - start
     return BatchResult(task, {k: np.asarray(v) for k, v in metrics._asdict().items()}, wall_s)
@@ -155,18 +165,22 @@ def plan(study: Study, *, seeds: range, architectures: Sequence[str], done: set[
                for cell in cells}
     largest = max((len(m) for m in missing.values()), default=0)
     size = batch_size or auto_batch_size(largest, jobs)
-    plants = {plant_seed: study.plant.plant(plant_seed) for plant_seed in study.plant.plant_seeds()}
+    plants: dict[tuple[Any, int | None], Plant] = {}  # a grid point may sweep a plant setting
     tasks = []
     for start in range(0, largest, size):
         for cell in cells:
             point, arch, plant_seed = cell
             chunk = tuple(missing[cell][start:start + size])
             if chunk:
+                spec = point.study.plant
+                if (spec, plant_seed) not in plants:
+                    plants[spec, plant_seed] = spec.plant(plant_seed)
                 tasks.append(BatchTask(
                     architecture=arch, plant_seed=plant_seed,
-                    plant=plants[plant_seed], seeds=chunk, simulation=point.study.simulation,
-                    cost=point.study.cost, weight_init=point.study.monte_carlo.weight_init,
-                    point=point.index,
+                    plant=plants[spec, plant_seed], seeds=chunk,
+                    simulation=point.study.simulation, cost=point.study.cost,
+                    weight_init=point.study.monte_carlo.weight_init, point=point.index,
+                    scenario=point.study.scenario,
                 ))
     return tasks
 
@@ -206,6 +220,9 @@ def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
         "study_hash": repeat(study.grid_points()[task.point].hash),
         "version": repeat(storage.package_version()),
         "created_at": repeat(storage.now_utc()),
+        **{key: np.full(size, value, dtype=np.float64)  # a swept scenario setting
+           for key, value in study.grid_points()[task.point].values
+           if key in scenario_columns(study.grid_columns)},
     }
 
 

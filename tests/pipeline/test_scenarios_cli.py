@@ -1,0 +1,122 @@
+"""Scenario studies through the real ``mc``: run, status, trace and report, then a changed
+module refused by the results folder's guard; the example studies themselves.
+
+Every run here compiles the kernels of a user's plant in its own process (they are never
+cached on disk), so the studies are kept to one small network and a short horizon.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from resnet_mc.pipeline import trace
+from resnet_mc.pipeline.study import load_study
+
+from .conftest import rows, run_mc
+
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+
+#: The Lorenz plant under white noise and measurement noise: 4 seeds of a small ResNet and of
+#: no network, 0.2 s at dt = 1e-3.
+NOISY_LORENZ = """\
+name = "noisy-lorenz"
+
+[plant]
+kind = "python"
+module = "plants/lorenz.py"
+params = { sigma = 10.0, rho = 28.0, beta = 2.6666666666666665 }
+x0 = [0.0, 1.0, 0.0]
+
+[reference]
+offset = [0.0, 0.0, 25.0]
+amplitude = 5.0
+omega = [1.0, 1.0, 2.0]
+
+[disturbance]
+kind = "white"
+intensity = 0.1
+measurement_noise = 0.01
+
+[simulation]
+t_final = 0.2
+dt = 1e-3
+
+[controller]
+sigma_e = 10.0
+sigma_s = 2.0
+gamma = 1.0
+
+[monte_carlo]
+seeds = 4
+weight_init = 0.05
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 2
+width = 3
+activation = "sigmoid"
+
+[[architecture]]
+name = "none"
+kind = "none"
+"""
+
+
+@pytest.fixture
+def noisy(tmp_path: Path) -> Path:
+    (tmp_path / "plants").mkdir()
+    (tmp_path / "plants" / "lorenz.py").write_text((STUDIES / "plants" / "lorenz.py").read_text())
+    path = tmp_path / "noisy-lorenz.toml"
+    path.write_text(NOISY_LORENZ)
+    return path
+
+
+def test_a_noisy_python_plant_study_end_to_end(noisy, tmp_path):
+    results = tmp_path / "results"
+    done = run_mc("run", noisy, "--results", results, "--jobs", "1", "--quiet")
+    assert done.returncode == 0, done.stderr
+    frame = rows(results, "noisy-lorenz")
+    assert len(frame) == 8 and (frame["status"] == "ok").all()
+    assert frame["plant_seed"].isna().all()
+    assert frame[frame.architecture == "resnet"]["cost"].nunique() == 4  # each its own noise
+
+    # mc trace re-simulates a stored run exactly
+    out = tmp_path / "trace.parquet"
+    traced = run_mc("trace", noisy, "--arch", "resnet", "--seed", "2", "--results", results,
+                    "--output", out)
+    assert traced.returncode == 0, traced.stderr
+    meta = json.loads(pq.read_schema(out).metadata[b"resnet_mc.trace"])
+    stored = frame[(frame.architecture == "resnet") & (frame.seed == 2)]["cost"].item()
+    assert meta["metrics"]["cost"] == stored
+    assert trace.resimulate(load_study(noisy), "resnet", 2, None).metrics.cost[0] == stored
+
+    # mc report writes its report, the scenario in its settings section
+    report = run_mc("report", noisy, "--results", results, timeout=600)
+    assert report.returncode == 0, report.stderr
+    index = (results / "noisy-lorenz" / "report" / "index.md").read_text()
+    assert 'kind = "white"' in index and "plants/lorenz.py" in index
+
+    # a changed module is another study: refused, the stored rows untouched
+    module = noisy.parent / "plants" / "lorenz.py"
+    module.write_text(module.read_text().replace("params.beta * x[2]", "params.beta * x[2] + 0.0"))
+    refused = run_mc("run", noisy, "--results", results, "--quiet")
+    assert refused.returncode == 2 and "plant.sha256" in refused.stderr, refused.stderr
+    pd.testing.assert_frame_equal(rows(results, "noisy-lorenz"), frame, check_exact=True)
+
+
+@pytest.mark.parametrize("name", ["lorenz", "van-der-pol"])
+def test_the_example_studies_run(name, tmp_path):
+    """Two seeds of the cheapest architecture of each example, over its full horizon."""
+    results = tmp_path / "results"
+    done = run_mc("run", STUDIES / f"{name}.toml", "--results", results, "--seeds", "0:2",
+                  "--arch", "none", "--quiet", timeout=600)
+    assert done.returncode == 0, done.stderr
+    frame = rows(results, name)
+    assert len(frame) == 2 and (frame["status"] == "ok").all()
+    assert (frame["steps"] == 10_000).all()
