@@ -9,10 +9,11 @@ diverged and missing runs per grid point and architecture from the results folde
 from __future__ import annotations
 
 import time
-from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numpy as np
+import pyarrow as pa
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -131,15 +132,34 @@ def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
     """
     columns = [*study.grid_columns, "architecture", "status"]
     table = storage.read_runs(results, columns)
-    cells = list(zip(*(table.column(c).to_pylist() for c in columns[:-1]), strict=True))
-    done = Counter(cells)
-    diverged = Counter(cell for cell, status in zip(cells, table.column("status").to_pylist(),
-                                                    strict=True) if status == "diverged")
+    *keys, (status, statuses) = (_encoded(table.column(c)) for c in columns)
+    sizes = [len(values) for _, values in keys]
+    # One number per (grid point, architecture) cell, and each cell's runs.
+    numbers = np.ravel_multi_index([codes for codes, _ in keys], sizes)
+    cells, cell_of_run, done = np.unique(numbers, return_inverse=True, return_counts=True)
+    is_diverged = status == (statuses.index("diverged") if "diverged" in statuses else -1)
+    diverged = np.bincount(cell_of_run, weights=is_diverged, minlength=len(cells))
+    counts: dict[tuple[Any, ...], tuple[int, int]] = {}
+    for codes, n, d in zip(np.transpose(np.unravel_index(cells, sizes)), done, diverged,
+                           strict=True):
+        cell = tuple(values[i] for (_, values), i in zip(keys, codes, strict=True))
+        counts[cell] = (int(n), int(d))
     total = len(study.plant.plant_seeds()) * len(study.monte_carlo.seed_range())
     rows = []
     for point in study.grid_points():
         for arch in study.architectures:
-            cell = (*dict(point.values).values(), arch.name)
-            rows.append(ArchitectureStatus(arch.name, done[cell], diverged[cell],
-                                           total - done[cell], total, point.values))
+            n, d = counts.get((*dict(point.values).values(), arch.name), (0, 0))
+            rows.append(ArchitectureStatus(arch.name, n, d, total - n, total, point.values))
     return rows
+
+
+def _encoded(column: pa.ChunkedArray) -> tuple[np.ndarray, list[Any]]:
+    """``column`` as codes into its distinct values, and those values.
+
+    Runs are counted by code in numpy, not as Python objects, so that ``mc status`` of a study
+    of 10⁶ runs stays quick; and through DLPack, as Arrow's ``to_numpy`` imports pandas.
+    """
+    if pa.types.is_dictionary(column.type):  # each batch file has its own dictionary
+        column = column.cast(column.type.value_type)
+    encoded = column.dictionary_encode(null_encoding="encode").combine_chunks()
+    return np.from_dlpack(encoded.indices), encoded.dictionary.to_pylist()
