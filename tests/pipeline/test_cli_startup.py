@@ -1,5 +1,6 @@
 """The command line answers at once: ``mc --help``, completion and ``import cli`` load no
-heavy package (Numba, pandas, matplotlib, ...), each checked in a fresh interpreter.
+heavy package (Numba, pandas, matplotlib, ...), nor does ``mc status`` load Numba or the
+plotting packages, each checked in a fresh interpreter.
 
 Wall-clock bounds would be flaky on a shared machine; what makes ``mc`` slow to start is
 importing those packages, so the tests check which modules a start-up loaded.
@@ -18,16 +19,25 @@ from typer.testing import CliRunner
 from resnet_mc.pipeline import cli
 from resnet_mc.pipeline import trace as tracing
 
+from .test_progress import store_swept_tiny
+
 #: What ``mc --help`` once loaded, ~2 s of start-up between them; only the commands that use
 #: them import them now.
 HEAVY = ("numba", "pandas", "matplotlib", "scipy", "pyarrow", "joblib", "resnet_mc.kernels")
 
-#: Runs ``mc ARGV`` (or only imports the CLI) in this fresh interpreter, then prints which
-#: of HEAVY it loaded, as JSON, on the last line.
+#: What ``mc status`` needs none of: it reads the stored runs with pyarrow and counts them.
+#: (pandas is not here: pyarrow imports it where the storage checks turn arrays into numpy.)
+NOT_FOR_STATUS = ("numba", "matplotlib", "scipy", "joblib", "resnet_mc.kernels.simulate",
+                  "resnet_mc.pipeline.report", "resnet_mc.pipeline.trace")
+
+#: Imports the CLI and the modules named in argv[3], runs ``mc ARGV`` (unless it is null) in
+#: this fresh interpreter, then prints which of argv[2] it loaded, as JSON, on the last line.
 PROBE = """\
-import json, sys
+import importlib, json, sys
 argv = json.loads(sys.argv[1])
 from resnet_mc.pipeline.cli import app
+for name in json.loads(sys.argv[3]):
+    importlib.import_module(name)
 if argv is not None:
     try:
         app(argv, prog_name="mc")
@@ -37,11 +47,12 @@ print(json.dumps(sorted(m for m in json.loads(sys.argv[2]) if m in sys.modules))
 """
 
 
-def start(argv: list[str] | None, modules: tuple[str, ...] = HEAVY,
+def start(argv: list[str] | None, modules: tuple[str, ...] = HEAVY, imports: tuple[str, ...] = (),
           **env: str) -> tuple[list[str], list[str]]:
-    """What ``mc ARGV`` printed (its lines) and which of ``modules`` it loaded."""
-    done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(argv), json.dumps(modules)],
-                          capture_output=True, text=True, timeout=60,
+    """What ``mc ARGV`` printed (its lines) and which of ``modules`` it (with ``imports``)
+    loaded."""
+    done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(argv), json.dumps(modules),
+                           json.dumps(imports)], capture_output=True, text=True, timeout=60,
                           env={**os.environ, "COLUMNS": "200", **env})
     assert done.returncode == 0, done.stderr
     *printed, loaded = done.stdout.strip().splitlines()
@@ -60,6 +71,23 @@ def test_status_loads_no_report_or_plotting_module(tiny, tmp_path):
                              ("matplotlib", "resnet_mc.pipeline.report",
                               "resnet_mc.pipeline.trace", "joblib"))
     assert any("tiny" in line for line in printed)
+    assert modules == []
+
+
+@pytest.mark.parametrize("module", ["resnet_mc.kernels.vocabulary",
+                                    "resnet_mc.pipeline.commands.status"])
+def test_what_status_imports_loads_no_numba_pandas_or_matplotlib(module):
+    # The status command's chain (progress, storage, study) validates a study with the
+    # kernels' vocabulary: the kernels package must not load its Numba modules for that.
+    modules = ("pandas", *NOT_FOR_STATUS, "resnet_mc.kernels.vocabulary")
+    assert start(None, modules, imports=(module,))[1] == ["resnet_mc.kernels.vocabulary"]
+
+
+def test_status_of_a_stored_study_loads_no_numba_or_plotting(tmp_path):
+    study, results = store_swept_tiny(tmp_path)
+    printed, modules = start(["status", str(study), "--results", str(results)], NOT_FOR_STATUS)
+    rows = [" ".join(line.replace("│", " ").split()) for line in printed]
+    assert "2 resnet 6 1 0 6" in rows and "4 shallow-4 0 0 6 6" in rows
     assert modules == []
 
 
