@@ -29,6 +29,14 @@ def _pct(value: float) -> str:
     return f"{abs(value):.2f} % {'lower' if value >= 0 else 'higher'}"
 
 
+def _change(value: float, low: float, high: float) -> str:
+    """``39.73 % lower (95 % CI 39.51 to 39.95 %)``: a decrease and its interval, or an
+    increase and the interval of the increase (the decrease's, negated)."""
+    if value >= 0:
+        return f"{_pct(value)}{_interval(low, high)}"
+    return f"{_pct(value)}{_interval(-high, -low)}"
+
+
 def _interval(low: float, high: float, digits: int = 2, over: str = "") -> str:
     """`` (95 % CI 39.51 to 39.95 %)``, or nothing where the interval is undefined."""
     if math.isnan(low) or math.isnan(high):
@@ -103,8 +111,9 @@ def _versus_lines(res: BestRun, other: BestRun, improvement: pd.DataFrame) -> li
                 f"Median runs, ResNet vs {name} (the typical run of {res.runs} and "
                 f"{other.runs}; in brackets the 95 % interval over the seeds): "
                 + "; ".join(f"{METRIC_NAMES[m]} {_with_interval(rec, 'resnet')} vs "
-                            f"{_with_interval(rec, 'other')}, {_pct(rec['improvement_pct'])}"
-                            f"{_interval(rec['improvement_lo'], rec['improvement_hi'])}"
+                            f"{_with_interval(rec, 'other')}, "
+                            + _change(rec["improvement_pct"], rec["improvement_lo"],
+                                      rec["improvement_hi"])
                             for m, rec in (("e_rms", e50), ("f_tilde_rms", f50))) + ".")
         else:
             which = [r.label for r, m in ((res, "resnet"), (other, "other"))

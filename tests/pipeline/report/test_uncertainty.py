@@ -255,3 +255,13 @@ def test_the_robustness_intervals_are_over_plant_draws(plants):
         np.testing.assert_array_equal(
             archs.loc[arch, ["best_e_rms_median_lo", "best_e_rms_median_hi"]].to_numpy(float),
             _scipy_interval((values.to_numpy(),), np.median))
+
+
+def test_an_increase_is_given_with_the_interval_of_the_increase():
+    """A median that got worse reads "higher", with the interval of that increase (not the
+    negative interval of the decrease, which read "1.92 % higher (95 % CI -1.95 to -1.89 %)")."""
+    from resnet_mc.pipeline.report.sentences import _change
+
+    assert _change(39.73, 39.51, 39.95) == "39.73 % lower (95 % CI 39.51 to 39.95 %)"
+    assert _change(-1.92, -1.95, -1.89) == "1.92 % higher (95 % CI 1.89 to 1.95 %)"
+    assert _change(-1.92, float("nan"), float("nan")) == "1.92 % higher"
