@@ -1,9 +1,10 @@
-"""The machine the numbers come from: its CPU, the f64 peak assumed, a DGEMM rate, the commit.
+"""The machine the numbers come from: its CPU, the f64 peak, DGEMM and L2 rates, the commit.
 
 :func:`peak_assumption` derives the peak of one core from the CPU flags and clock (the rule
 is documented in ``benchmarks/bench.py``, "Peak assumption"); :func:`measure_dgemm` measures
-the rate a one-thread numpy DGEMM reaches beside it; :func:`machine_info` is the header of
-the report (date, commit, CPU, load average, versions).
+the rate a one-thread numpy DGEMM reaches beside it and :func:`measure_l2_bandwidth` the rate
+one core streams a cache-resident buffer (the ceiling of the batched kernel's θ̂ traffic);
+:func:`machine_info` is the header of the report (date, commit, CPU, load average, versions).
 """
 
 from __future__ import annotations
@@ -92,15 +93,50 @@ def measure_dgemm(size: int, repeats: int) -> float:
     return 2.0 * size**3 / median(times) / 1e9
 
 
-def git_revision() -> str:
-    """The short commit of the code measured, marked if the working tree differs from it."""
+@numba.njit(cache=True)
+def _stream(buffer: np.ndarray, passes: int) -> float:
+    """Read and write every element of ``buffer`` ``passes`` times (an update pass's traffic)."""
+    for _ in range(passes):
+        for i in range(buffer.size):
+            buffer[i] = buffer[i] * 0.5 + 1.0  # a fixed point at 2: stays finite, no denormals
+    return buffer[0]
+
+
+@dataclass(frozen=True)
+class Bandwidth:
+    """The streaming rate of one core over a buffer that stays in its cache."""
+
+    buffer_bytes: int
+    gbytes_per_s: float  # read + write bytes per second
+
+
+def measure_l2_bandwidth(buffer_bytes: int, passes: int, repeats: int) -> Bandwidth:
+    """GB/s (read + write) of ``passes`` read-modify-write sweeps over ``buffer_bytes`` bytes.
+
+    The buffer is sized like the batched kernel's θ̂ (L lanes × P weights × 8 B, 512 KB for
+    the ResNet at L = 32): it fits the core's L2 but not its L1, so the rate is L2's. Median
+    of ``repeats`` (at least 3), after a call that compiles and warms the buffer.
+    """
+    buffer = np.ones(buffer_bytes // 8)
+    _stream(buffer, 1)
+    times = []
+    for _ in range(max(repeats, 3)):
+        start = time.perf_counter()
+        _stream(buffer, passes)
+        times.append(time.perf_counter() - start)
+    return Bandwidth(buffer.nbytes, 2.0 * buffer.nbytes * passes / median(times) / 1e9)
+
+
+def git_revision(checkout: Path = ROOT) -> str:
+    """The short commit of the code measured (``checkout``: this one, or a baseline), marked
+    if the working tree differs from it."""
     try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=checkout, text=True,
                              capture_output=True, check=True).stdout.strip()
         # the bench's own output (benchmarks/results) does not make the code dirty
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
                                 ".", ":(exclude)benchmarks/results"],
-                               cwd=ROOT, text=True, capture_output=True).stdout.strip()
+                               cwd=checkout, text=True, capture_output=True).stdout.strip()
         return rev + (" (+ uncommitted changes)" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
