@@ -1,16 +1,48 @@
 """Kernel and pipeline benchmarks of resnet-mc (``make bench``; issue 5).
 
-Run ``make bench`` (or ``.venv/bin/python benchmarks/bench.py``; about 15 minutes on two
-cores); ``--quick`` (``make bench BENCH_ARGS=--quick``) is a smoke pass of about 20 s whose
-numbers mean nothing. It prints a report of markdown tables and writes it to
+Run ``make bench`` (or ``.venv/bin/python benchmarks/bench.py``; about 17 minutes on two
+cores); ``--quick`` (``make bench BENCH_ARGS=--quick``) is a smoke pass of about a minute
+whose numbers mean nothing. It prints a report of markdown tables and writes it to
 ``benchmarks/results/latest.md`` and ``latest.json`` (``--out`` for another folder).
-``--only kernels|compile|mc|table1`` and ``--arch NAME`` narrow it down while tuning a
-kernel.
+``--only kernels|compile|mc|first-batch|scenarios|table1|reads`` and ``--arch NAME`` narrow
+it down while tuning a kernel.
+
+To compare with an earlier commit, give a checkout of it::
+
+    git worktree add ../old <commit>
+    make bench BENCH_ARGS="--baseline ../old"      # or --only scenarios --baseline ../old
+
+The scenarios section then times the paper's kernels of both trees in interleaved processes
+and prints after / before; without ``--baseline`` that table says how to get it, and the
+targets that need it read "n/a: needs --baseline".
 Everything is measured in one run, interleaved repeat by repeat, and medians are reported,
 so that the ratios hold on a noisy shared machine (the load average is printed with them).
 This file is the documentation and the command line; the sections live in
 ``benchmarks/suite/``, one module each, whose ``__init__.py`` sets the BLAS thread counts
 before numpy loads.
+
+Targets
+-------
+The report opens with a table of every figure issues 16 and 18 set a target for, its
+measured value, the target and the verdict (met, not met, stated, or n/a and what it needs:
+a section that did not run, or ``--baseline``); :mod:`suite.targets` holds the bounds:
+
+- the batched kernel's ms per 10 s run (best L) of resnet, fully-connected and shallow-100
+  ≤ 7.0, the ResNet's % of the f64 peak ≥ 25 %; shallow-10 and ``none`` no slower than the
+  baseline (after / before ≤ 1.00) and every paper kernel within 5 % of it (issue 16);
+- the ceiling of the scheme: θ̂ streamed twice per step (the forward pass, the reverse and
+  update pass), 2 × L × P × 8 B (1.02 MB for the ResNet at L = 32), against the rate one
+  core streams a buffer of θ̂'s size, L × P × 8 B (512 KB: in L2, not in L1), with a
+  read-modify-write sweep (:func:`suite.machine.measure_l2_bandwidth`, read + write bytes per
+  second): the ms per run floor and the kernel's multiple of it. It is a lower bound: the
+  update pass also writes θ̂ back;
+- the cold compile of each batched specialisation ≤ 5 s (the compile section); a user
+  plant's kernel's first call ≤ 5 s, with its warm call, and the Lorenz / random-basis cost
+  at n = 3 ≤ 1.5× (the scenarios section);
+- ``mc run studies/smoke.toml --jobs 2``: its first batch file on disk ≤ 1.0 s after the
+  command starts (the first-batch section); ``--jobs 2`` / ``--jobs 1`` throughput on 1,024
+  ResNet runs ≥ 1.8× and the peak PSS of the ``--jobs 2`` tree ≤ 500 MB at 1,024 and 4,096
+  runs, within 10 % of each other (independent of the seeds; the mc section).
 
 What is measured
 ----------------
@@ -33,11 +65,22 @@ step, and the per-step cost counts only steps actually taken either way.
 ``NUMBA_CACHE_DIR`` (cold: compiles) and again with that cache populated (warm: loads).
 
 *Pipeline*: the real ``mc run STUDY --jobs N --results TMP --quiet`` in a subprocess on a
-fixed study (the paper's settings, ResNet only), for each N: wall time, runs/s (from the
-process wall time and from mc's own summary line, which excludes the interpreter start) and
-peak memory of the process tree (:class:`suite.memory.TreeMemory`: sums of RSS and of PSS
-over mc and its workers, sampled every 0.1 s from /proc, and the sum of each process's own
-peak RSS).
+fixed study (the paper's settings, ResNet only, 1,024 seeds), for each N: wall time, runs/s
+(from the process wall time and from mc's own summary line, which excludes the interpreter
+start) and peak memory of the process tree (:class:`suite.memory.TreeMemory`: sums of RSS
+and of PSS over mc and its workers, sampled every 0.1 s from /proc, and the sum of each
+process's own peak RSS); then once more with ``--jobs 2`` at 4,096 seeds, for the peak
+memory against the number of seeds.
+
+*First batch*: ``mc run studies/smoke.toml --jobs 2 --results TMP``, the time from the
+command's start to its first batch file under ``runs/`` (polled every 10 ms), after an
+untimed run that warms the Numba cache; median of 5.
+
+*Scenarios* (:mod:`suite.scenarios`): with ``--baseline``, the paper's kernels (batched at
+the default L and per-run) of this checkout and of the baseline's, one process per tree and
+repeat, interleaved, 2,000 steps, medians of 5; and a user's plant (Lorenz, n = 3) against
+the random basis with the same networks, with the user kernel's first (compiling) and warm
+calls.
 
 *Table I end to end*: ``mc run`` of ``studies/paper-table1.toml`` itself (every architecture,
 all 10,000 seeds, T = 10 s) into fresh results, at dt = 1e-3 with ``--jobs 2`` and with
@@ -90,16 +133,25 @@ from typing import Any
 
 from suite.compilation import CompileBench, CompileResult, compile_targets
 from suite.config import FULL, PAPER_ARCHITECTURES, QUICK, Config, Controller, log
+from suite.first_batch import measure_first_batch
 from suite.kernels import measure_kernels
-from suite.machine import load_average, machine_info, measure_dgemm, peak_assumption
-from suite.mc import measure_mc
+from suite.machine import (
+    load_average,
+    machine_info,
+    measure_dgemm,
+    measure_l2_bandwidth,
+    peak_assumption,
+)
+from suite.mc import measure_mc, measure_mc_memory
 from suite.reads import markdown as reads_markdown
 from suite.reads import measure_reads
 from suite.report import Report
+from suite.scenarios import measure_scenarios
 from suite.table1 import measure_table1, paper_study_dt
+from suite.targets import theta_bytes, theta_lanes
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
-SECTIONS = ("kernels", "compile", "mc", "table1", "reads")
+SECTIONS = ("kernels", "compile", "mc", "first-batch", "scenarios", "table1", "reads")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -121,7 +173,20 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--fma-units", type=int, default=2, help="FMA units per core (default 2)")
     p.add_argument("--ghz", type=float, help="core clock for the peak (default: /proc/cpuinfo)")
     p.add_argument("--peak-gflops", type=float, help="f64 peak per core, overrides the rest")
-    return p.parse_args(argv)
+    p.add_argument("--baseline", type=Path, metavar="CHECKOUT",
+                   help="a checkout of an earlier commit (git worktree add ../old COMMIT): "
+                        "the scenarios section times its kernels beside these")
+    args = p.parse_args(argv)
+    if args.baseline is not None:
+        args.baseline = args.baseline.resolve()
+        if args.only and "scenarios" not in args.only:
+            p.error("--baseline is used by the scenarios section: add --only scenarios")
+        missing = [part for part in ("kernels", "pipeline")
+                   if not (args.baseline / part).is_dir()]
+        if missing:
+            p.error(f"--baseline {args.baseline}: not a checkout of resnet-mc "
+                    f"(no {' or '.join(missing)} folder)")
+    return args
 
 
 def build_config(args: argparse.Namespace) -> Config:
@@ -162,7 +227,13 @@ def run(argv: Sequence[str] | None = None,
     compiled: list[CompileResult] = []
     if compile_bench is not None and not config.overlap_compile:
         compiled = compile_bench.finish()  # alone, so that the timings stay clean
+    l2 = measure_l2_bandwidth(theta_bytes(theta_lanes(kernels)), config.l2_passes,
+                              config.repeats)
     mc = measure_mc(config) if "mc" in sections else []
+    mc_memory = [measure_mc_memory(config)] if "mc" in sections else []
+    first_batch = measure_first_batch(config) if "first-batch" in sections else None
+    scenarios = (measure_scenarios(config, args.baseline) if "scenarios" in sections
+                 else None)
     if compile_bench is not None and config.overlap_compile:
         compiled = compile_bench.finish()
     study_dt = paper_study_dt()
@@ -171,7 +242,8 @@ def run(argv: Sequence[str] | None = None,
     machine["load_after"] = load_average()
 
     report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc, study_dt,
-                    table1)
+                    table1, l2=l2, mc_memory=mc_memory, first_batch=first_batch,
+                    scenarios=scenarios)
     text = report.markdown()
     as_json = report.to_json()
     if reads is not None:

@@ -81,10 +81,17 @@ class Config:
     repeats: int               # repeats of every kernel timing (median)
     compile_repeats: int       # cold and warm compile probes each
     compile_all: bool          # probe every distinct batched kernel, not only the ResNet's
-    mc_seeds: int              # seeds of the mc run study (enough batches that start-up is small)
+    mc_seeds: int              # seeds of the mc run study (issue 18's --jobs 2 / --jobs 1 ratio)
     mc_t_final: float
     mc_jobs: tuple[int, ...]
     mc_repeats: int
+    memory_seeds: int          # a --jobs 2 run at more seeds: peak memory against the seeds
+    first_batch_repeats: int   # mc run studies/smoke.toml: start to its first batch file
+    first_batch_warmup: bool   # … after an untimed run that warms the Numba cache
+    scenario_steps: int        # horizon of the scenario timings (before/after, user plant)
+    scenario_repeats: int      # interleaved processes of each
+    user_networks: tuple[str, ...]  # networks of the user-plant timings (suite.scenarios)
+    l2_passes: int             # sweeps of the L2 streaming measurement
     dgemm_size: int
     overlap_compile: bool      # run the first cold probe beside the kernel timings (quick)
     table1_seeds: int | None   # Table I end to end: seeds per architecture (None: all)
@@ -94,12 +101,17 @@ class Config:
 
 FULL = Config(mode="full", kernel_steps=2000, per_run_runs=8, batched_runs=128,
               lanes=(8, 16, 32, 64), naive_steps=40, repeats=3, compile_repeats=3,
-              compile_all=True, mc_seeds=2048, mc_t_final=PAPER_T_FINAL, mc_jobs=(1, 2),
-              mc_repeats=3, dgemm_size=1024, overlap_compile=False, table1_seeds=None,
-              table1_t_final=None, table1_study_dt=True)
+              compile_all=True, mc_seeds=1024, mc_t_final=PAPER_T_FINAL, mc_jobs=(1, 2),
+              mc_repeats=3, memory_seeds=4096, first_batch_repeats=5, first_batch_warmup=True,
+              scenario_steps=2000, scenario_repeats=5, user_networks=("resnet", "shallow-100"),
+              l2_passes=20_000,
+              dgemm_size=1024, overlap_compile=False, table1_seeds=None, table1_t_final=None,
+              table1_study_dt=True)
 QUICK = Config(mode="quick", kernel_steps=20, per_run_runs=2, batched_runs=DEFAULT_LANES,
                lanes=(DEFAULT_LANES,), naive_steps=2, repeats=1, compile_repeats=1,
                compile_all=False, mc_seeds=8, mc_t_final=0.02, mc_jobs=(1, 2), mc_repeats=1,
+               memory_seeds=32, first_batch_repeats=1, first_batch_warmup=False,
+               scenario_steps=20, scenario_repeats=1, user_networks=("resnet",), l2_passes=200,
                dgemm_size=128, overlap_compile=True, table1_seeds=4, table1_t_final=0.02,
                table1_study_dt=False)
 

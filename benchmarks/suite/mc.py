@@ -2,7 +2,9 @@
 
 :func:`run_mc` runs ``mc run`` as a measured subprocess tree and checks its summary line (the
 Table I section uses it too); :func:`measure_mc` runs the benchmark study :data:`MC_STUDY`
-(the paper's settings, ResNet only) into fresh results, every ``--jobs`` in each repeat.
+(the paper's settings, ResNet only) into fresh results, every ``--jobs`` in each repeat, and
+:func:`measure_mc_memory` runs it once more with ``--jobs 2`` at more seeds, so that the peak
+memory can be compared across seed counts.
 """
 
 from __future__ import annotations
@@ -97,27 +99,45 @@ def run_mc(args: list[str], expected_runs: int) -> tuple[ProcessStats, re.Match[
     return stats, match
 
 
+def _run_into(res: McResult, study: Path, out_dir: Path) -> None:
+    """One ``mc run`` of ``study`` with ``res.jobs`` into fresh results, recorded in ``res``."""
+    stats, match = run_mc([str(study), "--jobs", str(res.jobs), "--results", str(out_dir),
+                           "--quiet"], res.seeds)
+    res.wall_s.append(stats.wall_s)
+    if stats.cpu_s is not None:
+        res.cpu_s.append(stats.cpu_s)
+    res.cli_runs_per_s.append(float(match[4]))
+    res.diverged = int(match[2])
+    for name in MEMORY_FIELDS:
+        value = getattr(stats, name)
+        if value is not None:
+            getattr(res, name).append(value)
+    shutil.rmtree(out_dir, ignore_errors=True)
+
+
+def _write_study(folder: Path, seeds: int, t_final: float) -> Path:
+    study = folder / f"bench-{seeds}.toml"
+    study.write_text(MC_STUDY.format(t_final=t_final, dt=DT, seeds=seeds))
+    return study
+
+
 def measure_mc(config: Config) -> list[McResult]:
     """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results."""
     results = [McResult(jobs, config.mc_seeds, config.mc_t_final) for jobs in config.mc_jobs]
     with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-mc-") as tmp:
-        study = Path(tmp) / "bench.toml"
-        study.write_text(MC_STUDY.format(t_final=config.mc_t_final, dt=DT,
-                                         seeds=config.mc_seeds))
+        study = _write_study(Path(tmp), config.mc_seeds, config.mc_t_final)
         for rep in range(config.mc_repeats):
             for res in results:
                 log(f"mc run: --jobs {res.jobs}, repeat {rep + 1}/{config.mc_repeats}")
-                out_dir = Path(tmp) / f"results-{res.jobs}-{rep}"
-                stats, match = run_mc([str(study), "--jobs", str(res.jobs), "--results",
-                                       str(out_dir), "--quiet"], config.mc_seeds)
-                res.wall_s.append(stats.wall_s)
-                if stats.cpu_s is not None:
-                    res.cpu_s.append(stats.cpu_s)
-                res.cli_runs_per_s.append(float(match[4]))
-                res.diverged = int(match[2])
-                for name in MEMORY_FIELDS:
-                    value = getattr(stats, name)
-                    if value is not None:
-                        getattr(res, name).append(value)
-                shutil.rmtree(out_dir, ignore_errors=True)
+                _run_into(res, study, Path(tmp) / f"results-{res.jobs}-{rep}")
     return results
+
+
+def measure_mc_memory(config: Config, jobs: int = 2) -> McResult:
+    """One ``mc run --jobs JOBS`` of the benchmark study at ``config.memory_seeds`` seeds."""
+    res = McResult(jobs, config.memory_seeds, config.mc_t_final)
+    with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-mc-") as tmp:
+        log(f"mc run: --jobs {jobs}, {config.memory_seeds:,} seeds (peak memory)")
+        _run_into(res, _write_study(Path(tmp), config.memory_seeds, config.mc_t_final),
+                  Path(tmp) / "results")
+    return res

@@ -1,9 +1,10 @@
 """The report of a pass: everything measured, as markdown (printed, ``latest.md``) and JSON.
 
 :class:`Report` holds the results of every section that ran, with the configuration, the
-machine and the peak behind them; :meth:`Report.markdown` lays out the header, the notes and
-the tables of :mod:`suite.tables`, and :meth:`Report.to_json` the same data for
-``latest.json``.
+machine, the peak and the L2 rate behind them; :meth:`Report.markdown` lays out the header,
+the notes, the Targets table (:mod:`suite.targets`) and each section's tables
+(:mod:`suite.tables`, and the scenarios and first-batch sections' own), and
+:meth:`Report.to_json` the same data for ``latest.json``.
 """
 
 from __future__ import annotations
@@ -11,22 +12,29 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from . import first_batch as first_batch_section
+from . import scenarios as scenarios_section
+from . import targets as targets_section
 from .compilation import CompileResult
 from .config import DT, N_STATE, PAPER_STEPS, PAPER_T_FINAL, ROOT, Config, Controller
+from .first_batch import FirstBatchResult
 from .kernels import KernelResult
-from .machine import Peak
+from .machine import Bandwidth, Peak
 from .mc import McResult
+from .scenarios import ScenariosResult
 from .table1 import PAPER_STUDY, TABLE1_TARGET_S, TABLE1_TARGET_SPEEDUP, Table1Result
 from .tables import (
     COMPILE_COLUMNS,
     KERNEL_COLUMNS,
     MC_COLUMNS,
+    MEMORY_COLUMNS,
     TABLE1_COLUMNS,
     compile_rows,
     kernel_rows,
     lane_rows,
     mc_rows,
     md_table,
+    memory_rows,
     table1_rows,
     table1_speedup,
 )
@@ -46,10 +54,22 @@ class Report:
     mc: list[McResult]
     paper_study_dt: float | None = None
     table1: list[Table1Result] = field(default_factory=list)
+    l2: Bandwidth | None = None
+    mc_memory: list[McResult] = field(default_factory=list)
+    first_batch: FirstBatchResult | None = None
+    scenarios: ScenariosResult | None = None
+
+    def targets(self) -> list[targets_section.Target]:
+        """The Targets table's rows, from the sections that ran."""
+        return targets_section.target_rows(targets_section.Figures.collect(
+            kernels=self.kernels, peak=self.peak, compiled=self.compile,
+            scenarios=self.scenarios, first_batch=self.first_batch, mc=self.mc,
+            mc_memory=self.mc_memory, l2=self.l2,
+            lanes=targets_section.theta_lanes(self.kernels)))
 
     def markdown(self) -> str:
         c, m = self.config, self.machine
-        parts = [
+        notes = [
             f"# resnet-mc benchmark ({c.mode})",
             "",
             f"{m['date']} · commit {m['git']} · {m['cpu']}, {m['cores']} cores · "
@@ -57,11 +77,15 @@ class Report:
             f"Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}",
             "",
             f"- f64 peak assumed: {self.peak.description}; measured one-thread numpy DGEMM "
-            f"({c.dgemm_size}²): {self.dgemm_gflops:.1f} GFLOP/s.",
+            f"({c.dgemm_size}²): {self.dgemm_gflops:.1f} GFLOP/s"
+            + ("." if self.l2 is None else
+               f"; one core streams a {self.l2.buffer_bytes // 1000:,} KB buffer (read + "
+               f"write, L2) at {self.l2.gbytes_per_s:.1f} GB/s."),
         ]
+        parts: list[str] = []  # the sections' tables, after the notes and the Targets
         if self.kernels:
             ct = self.controller
-            parts += [
+            notes += [
                 f"- Kernels: paper plant (seed {ct.plant_seed}, n = {N_STATE}), dt = {ct.dt:g},"
                 f" σ_e = {ct.sigma_e:g}, σ_s = {ct.sigma_s:g}, γ = {ct.gamma:g}, weights "
                 f"U(±{ct.weight_init:g}); {c.kernel_steps} steps of {c.per_run_runs} runs "
@@ -76,7 +100,7 @@ class Report:
             diverged = [f"{r.arch} ({r.per_run.diverged + r.best_batched.diverged})"
                         for r in self.kernels if r.per_run.diverged or r.best_batched.diverged]
             if diverged:
-                parts.append(f"- Runs that escaped (counted by steps taken): "
+                notes.append(f"- Runs that escaped (counted by steps taken): "
                              f"{', '.join(diverged)}.")
             parts += ["", "## Kernels", "", md_table(KERNEL_COLUMNS,
                                                      kernel_rows(self.kernels, self.peak))]
@@ -98,6 +122,14 @@ class Report:
                 parts.append(f"- {PAPER_STUDY.relative_to(ROOT)} runs at its default dt = "
                              f"{self.paper_study_dt:g}: {ratio:g}× the steps of dt = {DT:g}, "
                              f"so about {ratio:g}× these times.")
+        if self.mc_memory:
+            parts += ["", "## Peak memory against the number of seeds (mc run --jobs 2, "
+                          "the study above)", "",
+                      md_table(MEMORY_COLUMNS, memory_rows([*self.mc, *self.mc_memory]))]
+        if self.first_batch is not None:
+            parts += ["", first_batch_section.markdown(self.first_batch).rstrip("\n")]
+        if self.scenarios is not None:
+            parts += ["", scenarios_section.markdown(self.scenarios).rstrip("\n")]
         if self.table1:
             first = self.table1[0]
             parts += ["", f"## Table I end to end (mc run {PAPER_STUDY.relative_to(ROOT)}, "
@@ -119,7 +151,8 @@ class Report:
                     line += (f"; {speedup:.2f}× the throughput of --jobs 1, {verdict} the "
                              f"≥ {TABLE1_TARGET_SPEEDUP:g}× target")
                 parts.append(line + scope + ".")
-        return "\n".join(parts) + "\n"
+        targets = ["", targets_section.markdown(self.targets()).rstrip("\n")]
+        return "\n".join([*notes, *targets, *parts]) + "\n"
 
     def to_json(self) -> dict[str, Any]:
         def kernel(r: KernelResult) -> dict[str, Any]:
@@ -137,4 +170,9 @@ class Report:
                 "kernels": [kernel(r) for r in self.kernels],
                 "compile": [asdict(r) for r in self.compile],
                 "mc": [asdict(r) for r in self.mc], "paper_study_dt": self.paper_study_dt,
+                "l2": None if self.l2 is None else asdict(self.l2),
+                "mc_memory": [asdict(r) for r in self.mc_memory],
+                "first_batch": None if self.first_batch is None else asdict(self.first_batch),
+                "scenarios": None if self.scenarios is None else asdict(self.scenarios),
+                "targets": [asdict(r) for r in self.targets()],
                 "table1": [asdict(r) for r in self.table1]}

@@ -1,14 +1,14 @@
-"""Scenarios' cost: the paper's kernels before and after, and a user's plant against the basis.
+"""The scenarios section: the paper's kernels before and after, and a user's plant's cost.
 
 Two measurements, each in fresh processes whose timings are interleaved repeat by repeat and
 reported as medians (the load average beside them):
 
-- *The paper's scenario, before and after* (``--baseline CHECKOUT``): the batched kernel
-  (L = 32, 128 runs) and the per-run kernel (8 runs) of every paper architecture on the
-  benchmark plant (seed 0, n = 10, dt = 1e-3, σ_e = 5, as in the kernel timings), 2,000
-  steps, once with this checkout's ``resnet_mc`` and once with the baseline's (a checkout of
-  an earlier commit: its ``kernels/`` and ``pipeline/`` folders), one process per tree and
-  repeat. The ratio after / before is the change in µs per simulated step.
+- *The paper's scenario, before and after* (only with ``--baseline CHECKOUT``): the batched
+  kernel (L = ``DEFAULT_LANES``, 128 runs) and the per-run kernel (8 runs) of every paper
+  architecture on the benchmark plant (seed 0, n = 10, dt = 1e-3, σ_e = 5, as in the kernel
+  timings), once with this checkout's ``resnet_mc`` and once with the baseline's (a checkout
+  of an earlier commit: its ``kernels/`` and ``pipeline/`` folders), one process per tree
+  and repeat. The ratio after / before is the change in µs per simulated step.
 - *A user's plant* (Lorenz, ``studies/plants/lorenz.py``, n = 3) against the built-in random
   basis at the same n: the batched kernel of the same network (the paper's ResNet, 10
   blocks of width 10, and the shallow-100 net) in the same process, interleaved; and, in a
@@ -16,14 +16,12 @@ reported as medians (the load average beside them):
   user's function is compiled once per process and never cached on disk) and the next call
   (warm: the same process reuses it for every later batch).
 
-Run from ``benchmarks/``: ``../.venv/bin/python -m suite.scenarios --baseline ../old`` (a
-``git worktree add ../old <commit>``); it prints markdown and writes ``results/scenarios.md``
-and ``.json``. ``--quick`` is a smoke pass of tiny sizes.
+``bench.py --only scenarios [--baseline CHECKOUT]`` runs it; the measuring processes run
+this module as ``python -m suite.scenarios --probe paper|user JSON-ARGS``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -32,18 +30,28 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .config import PAPER_ARCHITECTURES, ROOT, log
-from .environment import CALLER_ENV
-from .machine import load_average
+from resnet_mc.kernels import DEFAULT_LANES
 
-OUT = ROOT / "benchmarks" / "results"
+from .config import PAPER_ARCHITECTURES, ROOT, Config, log
+from .environment import CALLER_ENV
+from .machine import git_revision, load_average
+from .tables import fmt, md_table
+
 LORENZ = ROOT / "studies" / "plants" / "lorenz.py"
 USER_NETWORKS = {"resnet": ("resnet", {"blocks": 10, "hidden_layers": 1, "width": 10}),
                  "shallow-100": ("shallow", {"width": 100})}
 GAINS = {"dt": 1e-3, "sigma_e": 5.0, "sigma_s": 2.0, "gamma": 1.0}
+PAPER_BATCHED_RUNS, PAPER_PER_RUN_RUNS = 128, 8
+USER_RUNS = 128
+
+#: What the before/after table says when no baseline was given.
+NO_BASELINE = ("Not measured: it needs a checkout of an earlier commit, e.g. "
+               "`git worktree add ../old <commit>` then "
+               "`make bench BENCH_ARGS=\"--baseline ../old\"`.")
 
 
 # ---- in the measuring process --------------------------------------------------------------
@@ -69,7 +77,8 @@ def _paper_timings(steps: int, batched_runs: int, per_run_runs: int) -> dict[str
     return out
 
 
-def _user_timings(steps: int, runs: int, repeats: int) -> dict[str, Any]:
+def _user_timings(steps: int, runs: int, repeats: int,
+                  networks: Sequence[str]) -> dict[str, Any]:
     """The user's kernel's first and second call, then µs per step of user and basis."""
     import numpy as np
 
@@ -83,7 +92,8 @@ def _user_timings(steps: int, runs: int, repeats: int) -> dict[str, Any]:
     x0, omega = np.array([0.0, 1.0, 0.0]), np.array([1.0, 1.0, 2.0])
     cases = {"user": (None, Scenario(drift=drift, params=params)), "basis": (basis.A, None)}
     out: dict[str, Any] = {"first_call_s": {}, "warm_call_s": {}, "us_per_step": {}}
-    layouts = {name: network_layout(kind, 3, **kw) for name, (kind, kw) in USER_NETWORKS.items()}
+    layouts = {name: network_layout(USER_NETWORKS[name][0], 3, **USER_NETWORKS[name][1])
+               for name in networks}
     theta0 = {name: initial_weights(range(runs), lay.n_weights, 0.05)
               for name, lay in layouts.items()}
 
@@ -117,6 +127,35 @@ def probe(argv: Sequence[str]) -> None:
 
 # ---- the orchestrating process ----------------------------------------------------------
 
+@dataclass
+class ScenariosResult:
+    """The section's measurements: µs per simulated step keyed ``arch/method`` (paper) and
+    ``network/case`` (user plant, case ``user`` or ``basis``), medians of the repeats."""
+
+    steps: int
+    repeats: int
+    load_before: str
+    load_after: str = ""
+    baseline: str | None = None          # the baseline's commit, if one was given
+    before: dict[str, float] = field(default_factory=dict)
+    after: dict[str, float] = field(default_factory=dict)
+    samples: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+    user: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def ratios(self) -> dict[str, float]:
+        """After / before of each paper kernel ({} without a baseline)."""
+        return {key: self.after[key] / self.before[key] for key in self.before}
+
+    def user_ratio(self, network: str) -> float:
+        """The user plant's cost over the built-in basis's, for ``network``."""
+        speed = self.user["us_per_step"]
+        return speed[f"{network}/user"] / speed[f"{network}/basis"]
+
+    def networks(self) -> list[str]:
+        return [key.partition("/")[0] for key in self.user["us_per_step"]
+                if key.endswith("/user")]
+
+
 def _package_of(checkout: Path, folder: Path) -> Path:
     """A folder whose ``resnet_mc`` package is ``checkout``'s kernels/ and pipeline/."""
     package = folder / "resnet_mc"
@@ -139,73 +178,62 @@ def _run_probe(kind: str, args: dict[str, Any], package: Path | None) -> dict[st
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def measure(baseline: Path | None, *, steps: int, repeats: int) -> dict[str, Any]:
+def measure_scenarios(config: Config, baseline: Path | None) -> ScenariosResult:
     """Both measurements (the first only with a baseline), interleaved repeat by repeat."""
-    result: dict[str, Any] = {"load_before": load_average()}
-    paper_args = {"steps": steps, "batched_runs": 128, "per_run_runs": 8}
+    steps, repeats = config.scenario_steps, config.scenario_repeats
+    result = ScenariosResult(steps, repeats, load_average())
     if baseline is not None:
+        result.baseline = git_revision(baseline)
+        paper_args = {"steps": steps, "batched_runs": PAPER_BATCHED_RUNS,
+                      "per_run_runs": PAPER_PER_RUN_RUNS}
         with tempfile.TemporaryDirectory(prefix="bench-baseline-") as tmp:
             package = _package_of(baseline, Path(tmp))
             samples: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
             for rep in range(repeats):
-                log(f"scenarios: paper scenario, repeat {rep + 1}/{repeats}")
+                log(f"scenarios: paper scenario, repeat {rep + 1}/{repeats} (before, after)")
                 for label, pkg in (("before", package), ("after", None)):
                     for key, value in _run_probe("paper", paper_args, pkg).items():
                         samples[label].setdefault(key, []).append(value)
-        result["paper"] = {label: {k: statistics.median(v) for k, v in by_key.items()}
-                           for label, by_key in samples.items()}
-        result["paper_samples"] = samples
+        medians = {label: {k: statistics.median(v) for k, v in by_key.items()}
+                   for label, by_key in samples.items()}
+        result.before, result.after, result.samples = medians["before"], medians["after"], samples
     log("scenarios: a user's plant (the first call compiles its kernel)")
-    result["user"] = _run_probe("user", {"steps": steps, "runs": 128, "repeats": repeats}, None)
-    result["load_after"] = load_average()
+    result.user = _run_probe("user", {"steps": steps, "runs": USER_RUNS, "repeats": repeats,
+                                      "networks": list(config.user_networks)}, None)
+    result.load_after = load_average()
     return result
 
 
-def markdown(result: dict[str, Any]) -> str:
-    """The two tables."""
-    lines = ["## Scenarios", "", f"Load average before {result['load_before']}, after "
-             f"{result['load_after']}; medians of interleaved repeats, µs per simulated step.",
-             ""]
-    if "paper" in result:
-        before, after = result["paper"]["before"], result["paper"]["after"]
-        lines += ["### The paper's scenario, before and after", "",
-                  "| kernel | before | after | after / before |", "|---|---|---|---|"]
-        lines += [f"| {key} | {before[key]:.3f} | {after[key]:.3f} | "
-                  f"{after[key] / before[key]:.3f} |" for key in before]
-        lines.append("")
-    user = result["user"]
-    lines += ["### A user's plant (Lorenz) against the random basis, n = 3", "",
-              "| network | basis µs/step | Lorenz µs/step | Lorenz / basis | first call, s "
-              "(user / basis) | warm call, s (user / basis) |", "|---|---|---|---|---|---|"]
-    for name in USER_NETWORKS:
-        speed, first, warm = user["us_per_step"], user["first_call_s"], user["warm_call_s"]
-        lines.append(f"| {name} | {speed[f'{name}/basis']:.3f} | {speed[f'{name}/user']:.3f} | "
-                     f"{speed[f'{name}/user'] / speed[f'{name}/basis']:.3f} | "
-                     f"{first[f'{name}/user']:.1f} / {first[f'{name}/basis']:.1f} | "
-                     f"{warm[f'{name}/user']:.4f} / {warm[f'{name}/basis']:.4f} |")
+def markdown(result: ScenariosResult) -> str:
+    """The section's two tables."""
+    lines = ["## Scenarios: the paper's kernels, before and after", "",
+             f"µs per simulated step, {result.steps} steps, medians of {result.repeats} "
+             f"interleaved processes; load average {result.load_before} before the section, "
+             f"{result.load_after} after.", ""]
+    if result.baseline is None:
+        lines.append(NO_BASELINE)
+    else:
+        lines += [f"Before: the baseline checkout (commit {result.baseline}); after: this "
+                  f"one. Batched: L = {DEFAULT_LANES}, {PAPER_BATCHED_RUNS} runs; per-run: "
+                  f"{PAPER_PER_RUN_RUNS} runs.", ""]
+        ratios = result.ratios()
+        lines.append(md_table(("kernel", "before", "after", "after / before"),
+                              [[key, fmt(result.before[key], 3), fmt(result.after[key], 3),
+                                f"{ratios[key]:.3f}"] for key in result.before]))
+    speed, first = result.user["us_per_step"], result.user["first_call_s"]
+    warm = result.user["warm_call_s"]
+    lines += ["", "## Scenarios: a user's plant (Lorenz) against the random basis, n = 3", "",
+              f"Batched kernel, {USER_RUNS} runs; the first call compiles the user's kernel "
+              "(never cached on disk), the warm call is the next one in the same process.", "",
+              md_table(("network", "basis µs/step", "Lorenz µs/step", "Lorenz / basis",
+                        "first call s (user / basis)", "warm call s (user / basis)"),
+                       [[name, fmt(speed[f"{name}/basis"], 3), fmt(speed[f"{name}/user"], 3),
+                         f"{result.user_ratio(name):.3f}",
+                         f"{first[f'{name}/user']:.1f} / {first[f'{name}/basis']:.1f}",
+                         f"{warm[f'{name}/user']:.4f} / {warm[f'{name}/basis']:.4f}"]
+                        for name in result.networks()])]
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] == "--probe":
-        probe(argv[1:])
-        return
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--baseline", type=Path, help="a checkout of the code to compare with")
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--quick", action="store_true", help="20 steps, one repeat: a smoke pass")
-    p.add_argument("--out", type=Path, default=OUT)
-    args = p.parse_args(argv)
-    steps, repeats = (20, 1) if args.quick else (args.steps, args.repeats)
-    result = measure(args.baseline, steps=steps, repeats=repeats)
-    text = markdown(result)
-    print(text)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "scenarios.md").write_text(text)
-    (args.out / "scenarios.json").write_text(json.dumps(result, indent=1))
-
-
-if __name__ == "__main__":
-    main()
+if __name__ == "__main__":  # python -m suite.scenarios --probe KIND JSON-ARGS
+    probe(sys.argv[2:])

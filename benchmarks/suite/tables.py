@@ -1,8 +1,8 @@
 """The report's tables: number formatting, markdown tables, and each section's rows.
 
 :func:`fmt` and :func:`md_table` are the formatting every table shares; ``*_COLUMNS`` are
-the headers and ``*_rows`` the cells of the kernel, lane-sweep, compile, mc run and Table I
-tables, derived (medians, ratios, GFLOP/s, % of peak) from the measured results.
+the headers and ``*_rows`` the cells of the kernel, lane-sweep, compile, mc run, peak memory
+and Table I tables, derived (medians, ratios, GFLOP/s, % of peak) from the measured results.
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ COMPILE_COLUMNS = ("first call", "cold s (empty cache)", "warm s (cached)")
 MC_COLUMNS = ("mc run", "seeds × T", "wall s", "CPU s", "runs/s (wall)", "runs/s (mc)",
               "vs --jobs 1", "10,000 runs", "peak RSS MB (tree)", "peak PSS MB (tree)",
               "Σ process peak RSS MB")
+MEMORY_COLUMNS = ("runs", "repeats", "peak PSS MB (tree)", "peak RSS MB (tree)",
+                  "Σ process peak RSS MB")
 TABLE1_COLUMNS = ("dt", "mc run", "steps per run", "runs", "diverged", "wall s", "CPU s",
                   "runs/s (mc)", "vs --jobs 1", "peak RSS MB (tree)", "peak PSS MB (tree)",
                   "Σ process peak RSS MB")
@@ -42,16 +44,17 @@ def fmt(value: float | None, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
-def md_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A markdown table, padded so that it also reads as plain text."""
+def md_table(headers: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
+    """A markdown table, padded so that it also reads as plain text: the first ``left``
+    columns (labels) aligned left, the others (numbers) right."""
     widths = [max(len(h), *(len(r[c]) for r in rows)) for c, h in enumerate(headers)]
 
     def line(cells: Sequence[str]) -> str:
         return "| " + " | ".join(
-            cell.ljust(w) if c == 0 else cell.rjust(w)
+            cell.ljust(w) if c < left else cell.rjust(w)
             for c, (cell, w) in enumerate(zip(cells, widths, strict=True))) + " |"
 
-    sep = "|" + "|".join(("-" * (w + 1) + ":") if c else (":" + "-" * (w + 1))
+    sep = "|" + "|".join((":" + "-" * (w + 1)) if c < left else ("-" * (w + 1) + ":")
                          for c, w in enumerate(widths)) + "|"
     return "\n".join([line(headers), sep, *(line(r) for r in rows)])
 
@@ -112,6 +115,15 @@ def mc_rows(results: Sequence[McResult]) -> list[list[str]]:
             _max_or_na(r.peak_tree_rss_mb), _max_or_na(r.peak_tree_pss_mb),
             _max_or_na(r.sum_process_peak_rss_mb),
         ])
+    return rows
+
+
+def memory_rows(results: Sequence[McResult], jobs: int = 2) -> list[list[str]]:
+    """The largest peak of the ``--jobs JOBS`` runs at each seed count, fewest seeds first."""
+    rows = []
+    for r in sorted((r for r in results if r.jobs == jobs), key=lambda r: r.seeds):
+        rows.append([f"{r.seeds:,}", str(len(r.wall_s)), _max_or_na(r.peak_tree_pss_mb),
+                     _max_or_na(r.peak_tree_rss_mb), _max_or_na(r.sum_process_peak_rss_mb)])
     return rows
 
 

@@ -1,8 +1,9 @@
 """`make bench` in its --quick smoke mode: every table, row and column is there.
 
 The numbers of a quick pass mean nothing; this only checks that the benchmark runs end to
-end (kernels, numpy reference, compile probes, the real ``mc run``) and reports all of it.
-About 20 s on a warm Numba cache.
+end (kernels, numpy reference, compile probes, the real ``mc run``, its first batch, the
+scenarios' user plant) and reports all of it, the Targets table first. About 45 s on a warm
+Numba cache (the user plant's kernel compiles in every process).
 """
 
 from __future__ import annotations
@@ -177,7 +178,64 @@ def test_runs_as_a_script_from_any_folder(tmp_path):
     proc = subprocess.run([sys.executable, str(BENCH), "--help"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert "--only {kernels,compile,mc,table1,reads}" in proc.stdout
+    assert "--only {kernels,compile,mc,first-batch,scenarios,table1,reads}" in proc.stdout
+    assert "--baseline CHECKOUT" in proc.stdout
+
+
+def test_baseline_must_be_a_checkout_and_needs_the_scenarios_section(bench_import, tmp_path,
+                                                                     capsys):
+    bench = bench_import("bench")
+    assert 'make bench BENCH_ARGS="--baseline ../old"' in bench.__doc__
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--baseline", str(tmp_path)])
+    assert "not a checkout of resnet-mc (no kernels or pipeline folder)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--only", "mc", "--baseline", str(ROOT)])
+    assert "add --only scenarios" in capsys.readouterr().err
+    args = bench.parse_args(["--only", "scenarios", "--baseline", str(ROOT / "benchmarks" / "..")])
+    assert args.baseline == ROOT
+
+
+def test_quick_report_opens_with_the_targets(quick_run):
+    """Issues 16 and 18: one row per figure with its target and verdict, before any section;
+    no baseline in a quick pass, so the before/after rows say what they need."""
+    _, markdown, report = quick_run
+    found = tables(markdown)
+    assert list(found)[0] == "Targets (issues 16 and 18)"
+    rows = found["Targets (issues 16 and 18)"]
+    assert rows[0] == ["issue", "figure", "target", "verdict", "measured"]
+    verdicts = {row[1]: row[3] for row in rows[1:]}
+    assert len(verdicts) == len(report["targets"]) == len(rows) - 1
+    for figure, verdict in verdicts.items():
+        assert verdict in ("met", "not met", "stated") or verdict.startswith("n/a: needs "), \
+            (figure, verdict)
+    for arch in ("shallow-10", "none"):
+        assert verdicts[f"batched kernel, {arch}: after / before"] == "n/a: needs --baseline"
+    measured = [v for v in verdicts.values() if not v.startswith("n/a")]
+    assert len(measured) == len(verdicts) - 3  # every section ran: only --baseline is missing
+    figures = " ".join(verdicts)
+    for expected in ("resnet: ms per 10 s run", "% of the f64 peak", "L2 floor", "cold compile",
+                     "first call (compile)", "Lorenz / random basis", "first batch file",
+                     "--jobs 2 / --jobs 1 throughput", "peak PSS, 32 runs / 8 runs"):
+        assert expected in figures, expected
+
+
+def test_quick_report_has_the_scenarios_first_batch_and_memory(quick_run):
+    _, markdown, report = quick_run
+    found = tables(markdown)
+    before_after = markdown.split("## Scenarios: the paper's kernels, before and after")[1]
+    assert before_after.split("##")[0].count("needs a checkout of an earlier commit") == 1
+    user = section(found, "Scenarios: a user's plant")
+    assert user[0][:4] == ["network", "basis µs/step", "Lorenz µs/step", "Lorenz / basis"]
+    assert [row[0] for row in user[1:]] == ["resnet"]  # quick: the ResNet only
+    assert report["scenarios"]["baseline"] is None and report["scenarios"]["before"] == {}
+    first = report["first_batch"]
+    assert first["study"] == "studies/smoke.toml" and first["jobs"] == 2
+    assert len(first["seconds"]) == 1 and first["seconds"][0] > 0
+    assert "## First batch on disk (mc run studies/smoke.toml --jobs 2" in markdown
+    memory = section(found, "Peak memory against the number of seeds")
+    assert [row[0] for row in memory[1:]] == ["8", "32"]
+    assert report["l2"]["buffer_bytes"] == 512_000 and report["l2"]["gbytes_per_s"] > 0
 
 
 def test_quick_reads_section_times_every_reader_before_and_after_compaction(quick_run):

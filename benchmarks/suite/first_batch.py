@@ -1,0 +1,109 @@
+"""The first-batch section: how soon ``mc run`` puts its first result on disk.
+
+Issue 18's start-up figure: ``mc run studies/smoke.toml --jobs 2 --results TMP`` from the
+moment the command starts to the moment its first batch file exists, i.e. imports, study
+load, worker start and the first batch's simulation and write. :func:`first_batch_s` starts
+the command and polls the study's ``runs/`` folder (``storage.batch_files``: finished files
+only, not the hidden temporary ones) every :data:`POLL_S`, then lets the command finish and
+checks that it succeeded. :func:`measure_first_batch` runs it once untimed (the Numba cache
+is then warm for every kernel the study needs; a quick pass skips it) and then
+``first_batch_repeats`` times, each into fresh results.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.study import load_study
+
+from .config import ROOT, Config, log, median
+from .environment import CALLER_ENV
+from .mc import mc_command
+
+SMOKE_STUDY = ROOT / "studies" / "smoke.toml"
+JOBS = 2
+#: The polling interval: the figure's resolution.
+POLL_S = 0.01
+#: Issue 18: the first batch file on disk within 1.0 s of the command's start.
+FIRST_BATCH_TARGET_S = 1.0
+
+
+def first_batch_s(study: Path, results: Path, jobs: int, timeout_s: float = 300.0) -> float:
+    """Seconds from the start of ``mc run STUDY --jobs JOBS --results RESULTS`` to its first
+    finished batch file; the command then runs to its end.
+
+    Raises
+    ------
+    RuntimeError
+        The command failed, or ended (or ran ``timeout_s``) without writing a batch file.
+    """
+    runs = storage.ResultsDir.of(results, load_study(study).name)
+    cmd = mc_command() + ["run", str(study), "--jobs", str(jobs), "--results", str(results)]
+    with tempfile.TemporaryFile("w+") as out:
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, env=CALLER_ENV, cwd=ROOT, stdout=out,
+                                stderr=subprocess.STDOUT, text=True)
+        seen = None
+        try:
+            while seen is None:
+                finished = proc.poll() is not None  # before the look: a last look after exit
+                if storage.batch_files(runs):
+                    seen = time.perf_counter() - start
+                elif finished or time.perf_counter() - start > timeout_s:
+                    break
+                else:
+                    time.sleep(POLL_S)
+        finally:
+            if seen is None and proc.poll() is None:
+                proc.kill()
+            proc.wait()
+        out.seek(0)
+        output = out.read()
+    if proc.returncode != 0 or seen is None:
+        what = "wrote no batch file" if seen is None else f"failed ({proc.returncode})"
+        raise RuntimeError(f"{' '.join(cmd)} {what}:\n{output}")
+    return seen
+
+
+@dataclass
+class FirstBatchResult:
+    """Repeated first-batch times of ``mc run`` of one study with one ``--jobs``."""
+
+    study: str
+    jobs: int
+    warmup_s: float | None = None
+    seconds: list[float] = field(default_factory=list)
+
+    @property
+    def median_s(self) -> float:
+        return median(self.seconds)
+
+
+def measure_first_batch(config: Config) -> FirstBatchResult:
+    """An untimed run that warms the Numba cache, then the timed ones, into fresh results."""
+    result = FirstBatchResult(str(SMOKE_STUDY.relative_to(ROOT)), JOBS)
+    with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-first-") as tmp:
+        if config.first_batch_warmup:
+            log(f"first batch: mc run {result.study} --jobs {JOBS}, warm-up")
+            result.warmup_s = first_batch_s(SMOKE_STUDY, Path(tmp) / "warm-up", JOBS)
+        for rep in range(config.first_batch_repeats):
+            log(f"first batch: repeat {rep + 1}/{config.first_batch_repeats}")
+            result.seconds.append(first_batch_s(SMOKE_STUDY, Path(tmp) / f"r{rep}", JOBS))
+    return result
+
+
+def markdown(result: FirstBatchResult) -> str:
+    """The section: the median and every repeat."""
+    repeats = ", ".join(f"{s:.2f}" for s in result.seconds)
+    warm = ("no warm-up run before them" if result.warmup_s is None else
+            f"after an untimed run that warmed the Numba cache, its own {result.warmup_s:.2f} s")
+    return (f"## First batch on disk (mc run {result.study} --jobs {result.jobs} --results "
+            f"TMP)\n\nFrom the command's start to its first batch file (polled every "
+            f"{POLL_S * 1e3:.0f} ms): median {result.median_s:.2f} s of "
+            f"{len(result.seconds)} ({repeats} s; {warm}). Target ≤ "
+            f"{FIRST_BATCH_TARGET_S:.1f} s.\n")

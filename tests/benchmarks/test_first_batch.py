@@ -1,0 +1,61 @@
+"""The first-batch poller of ``make bench`` (benchmarks/suite/first_batch.py), on a real mc run.
+
+The time it gives runs from the command's start to a finished batch file in the study's
+``runs/`` folder, which is there when it returns; a command that fails, or ends without a
+batch, is an error with mc's output, never a time. A few seconds: two tiny studies.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+TINY = """\
+name = "tiny"
+
+[plant]
+seed = 0
+n = 2
+
+[simulation]
+t_final = 0.01
+dt = 1e-3
+
+[controller]
+sigma_e = 2.0
+sigma_s = 2.0
+gamma = 1.0
+
+[monte_carlo]
+seeds = 2
+weight_init = 0.05
+
+[[architecture]]
+name = "none"
+kind = "none"
+"""
+
+
+@pytest.fixture(scope="module")
+def first_batch(bench_import):
+    return bench_import("suite.first_batch")
+
+
+def test_time_to_the_first_batch_file_of_a_real_mc_run(first_batch, tmp_path):
+    from resnet_mc.pipeline import storage
+
+    study = tmp_path / "tiny.toml"
+    study.write_text(TINY)
+    results = tmp_path / "results"
+    seconds = first_batch.first_batch_s(study, results, jobs=1)
+    files = storage.batch_files(storage.ResultsDir.of(results, "tiny"))
+    assert files and files[0].parent.name == "architecture=none"
+    assert 0 < seconds < 120
+
+
+def test_a_failing_mc_run_is_an_error_not_a_time(first_batch, tmp_path):
+    study = tmp_path / "tiny.toml"
+    study.write_text(TINY)
+    results = tmp_path / "results"
+    results.write_text("a file, not a folder: mc run refuses it at start (exit 2)")
+    with pytest.raises(RuntimeError, match="wrote no batch file"):
+        first_batch.first_batch_s(study, results, jobs=1)

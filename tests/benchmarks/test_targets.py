@@ -1,0 +1,140 @@
+"""The Targets table of ``make bench`` (benchmarks/suite/targets.py) on made-up figures.
+
+Each figure meets its target, misses it, or is not measured (its section did not run, or no
+``--baseline``), and the table says which; the θ̂ streaming floor is the documented
+arithmetic; the figures are collected from the sections' results as they come.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture(scope="module")
+def targets(bench_import):
+    return bench_import("suite.targets")
+
+
+@pytest.fixture(scope="module")
+def machine(bench_import):
+    return bench_import("suite.machine")
+
+
+def verdicts(targets, figures) -> dict[str, str]:
+    return {row.figure: row.verdict for row in targets.target_rows(figures)}
+
+
+def good_figures(targets, machine, **changes):
+    """Figures that meet every target (each test changes some)."""
+    values = dict(
+        batched_ms_per_run={"resnet": 6.5, "fully-connected": 7.0, "shallow-100": 6.9,
+                            "shallow-10": 1.0, "none": 0.5},
+        resnet_percent_peak=26.0,
+        baseline_ratios={"resnet/batched": 0.7, "resnet/per-run": 1.01,
+                         "shallow-10/batched": 0.99, "none/batched": 1.0},
+        l2=machine.Bandwidth(512_000, 100.0),
+        cold_compile_s={"batched kernel n=10 w=10": 4.0, "batched kernel n=10 w=100": 5.0},
+        user_first_call_s={"resnet": 3.0}, user_warm_call_s={"resnet": 0.0004},
+        user_ratios={"resnet": 1.2}, first_batch_s=0.9, jobs_speedup=1.85, speedup_runs=1024,
+        peak_pss_mb={1024: 420.0, 4096: 450.0})
+    values.update(changes)
+    return targets.Figures(**values)
+
+
+def test_every_target_met(targets, machine):
+    rows = targets.target_rows(good_figures(targets, machine))
+    assert {row.verdict for row in rows} == {"met", "stated"}
+    assert [row.verdict for row in rows].count("stated") == 1  # the L2 floor
+    figures = [row.figure for row in rows]
+    assert "cold compile: batched kernel n=10 w=100" in figures
+    assert "peak PSS of the mc run --jobs 2 tree, 4,096 runs" in figures
+    assert "mc run --jobs 2 / --jobs 1 throughput, 1,024 ResNet runs" in figures
+    assert {row.issue for row in rows} == {16, 18}
+
+
+def test_each_target_missed(targets, machine):
+    found = verdicts(targets, good_figures(
+        targets, machine,
+        batched_ms_per_run={"resnet": 7.01, "fully-connected": 9.0, "shallow-100": 9.5},
+        resnet_percent_peak=24.9,
+        baseline_ratios={"resnet/batched": 1.06, "shallow-10/batched": 1.001,
+                         "none/batched": 1.2},
+        cold_compile_s={"batched kernel n=10 w=10": 5.01}, user_first_call_s={"resnet": 8.0},
+        user_ratios={"resnet": 1.51}, first_batch_s=1.2, jobs_speedup=1.79,
+        peak_pss_mb={1024: 400.0, 4096: 501.0}))
+    met = [figure for figure, verdict in found.items() if verdict not in ("not met", "stated")]
+    assert met == ["peak PSS of the mc run --jobs 2 tree, 1,024 runs"]
+    assert found["peak PSS, 4,096 runs / 1,024 runs"] == "not met"  # 1.25×: grows with seeds
+
+
+def test_figures_not_measured_are_not_invented(targets):
+    rows = targets.target_rows(targets.Figures())  # no section ran
+    assert all(row.measured == "n/a" and row.verdict.startswith("n/a: needs ") for row in rows)
+    by_figure = {row.figure: row.verdict for row in rows}
+    assert by_figure["batched kernel, resnet: ms per 10 s run, one core"] == \
+        "n/a: needs the kernels section"
+    assert by_figure["batched kernel, none: after / before"] == "n/a: needs the scenarios section"
+    assert by_figure["mc run studies/smoke.toml --jobs 2: first batch file on disk"] == \
+        "n/a: needs the first-batch section"
+    # the scenarios section ran without a baseline: the before/after rows ask for one
+    found = verdicts(targets, targets.Figures(baseline_ratios=None, user_ratios={"r": 1.0},
+                                              user_first_call_s={"r": 1.0},
+                                              user_warm_call_s={"r": 0.1}))
+    for arch in ("shallow-10", "none"):
+        assert found[f"batched kernel, {arch}: after / before"] == "n/a: needs --baseline"
+    assert found["the paper's kernels, batched and per-run: worst after / before"] == \
+        "n/a: needs --baseline"
+    assert found["Lorenz / random basis cost, n = 3, r"] == "met"
+
+
+def test_streaming_floor_is_two_passes_of_theta_at_the_l2_rate(targets, machine):
+    """2 passes × 32 lanes × 2,000 weights × 8 B = 1.024 MB per step; at 100 GB/s that is
+    10.24 µs per step of 32 runs, 0.32 µs per run-step, 3.2 ms per 10,000-step run."""
+    figures = good_figures(targets, machine, batched_ms_per_run={"resnet": 6.4})
+    row = targets.ceiling_row(figures)
+    assert row.verdict == "stated"
+    assert "= 1.02 MB per step at 100 GB/s" in row.measured
+    assert "→ 3.20 ms/run" in row.measured
+    assert row.measured.endswith("the kernel 6.40 ms/run = 2.0× the floor")
+    assert targets.theta_bytes(32) == 512_000
+    without_kernel = targets.ceiling_row(good_figures(targets, machine, batched_ms_per_run={}))
+    assert without_kernel.measured.endswith("→ 3.20 ms/run")
+    assert targets.ceiling_row(targets.Figures()).verdict == "n/a: needs the L2 measurement"
+
+
+def test_worst_baseline_ratio_names_its_kernel(targets, machine):
+    row = next(r for r in targets.target_rows(good_figures(targets, machine))
+               if r.figure.startswith("the paper's kernels"))
+    assert row.measured == "1.010× (resnet/per-run, of 4)" and row.verdict == "met"
+
+
+def test_collect_reads_the_sections_results(targets, machine, bench_import):
+    mc, scenarios = bench_import("suite.mc"), bench_import("suite.scenarios")
+    one = mc.McResult(1, 1024, 10.0, cli_runs_per_s=[100.0, 110.0, 90.0],
+                      peak_tree_pss_mb=[250.0])
+    two = mc.McResult(2, 1024, 10.0, cli_runs_per_s=[190.0, 180.0, 200.0],
+                      peak_tree_pss_mb=[410.0, 430.0, 420.0])
+    more = mc.McResult(2, 4096, 10.0, cli_runs_per_s=[200.0], peak_tree_pss_mb=[440.0])
+    scen = scenarios.ScenariosResult(
+        20, 1, "1 1 1", baseline="abc1234", before={"none/batched": 2.0},
+        after={"none/batched": 1.0},
+        user={"first_call_s": {"resnet/user": 3.0, "resnet/basis": 0.1},
+              "warm_call_s": {"resnet/user": 0.001, "resnet/basis": 0.001},
+              "us_per_step": {"resnet/user": 0.6, "resnet/basis": 0.5}})
+    figures = targets.Figures.collect(
+        kernels=[], peak=machine.Peak("", None, ""), compiled=[], scenarios=scen,
+        first_batch=None, mc=[one, two], mc_memory=[more], l2=None, lanes=32)
+    assert figures.jobs_speedup == pytest.approx(1.9) and figures.speedup_runs == 1024
+    assert figures.peak_pss_mb == {1024: 430.0, 4096: 440.0}
+    assert figures.baseline_ratios == {"none/batched": 0.5}
+    assert figures.user_ratios == {"resnet": pytest.approx(1.2)}
+    assert figures.user_first_call_s == {"resnet": 3.0}
+    assert figures.batched_ms_per_run == {} and figures.first_batch_s is None
+
+
+def test_markdown_counts_the_verdicts(targets, machine):
+    text = targets.markdown(targets.target_rows(good_figures(
+        targets, machine, first_batch_s=None, jobs_speedup=0.5)))
+    assert text.startswith("## Targets (issues 16 and 18)")
+    assert "| issue | figure" in text
+    assert "- 14 met, 1 not met, 1 not measured in this pass." in text  # and 1 stated
