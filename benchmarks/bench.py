@@ -1,4 +1,4 @@
-"""Kernel and pipeline benchmarks of resnet-mc (``make bench``; issue 5).
+"""Kernel and pipeline benchmarks of resnet-mc and the targets of issues 16 and 18 (``make bench``).
 
 Run ``make bench`` (or ``.venv/bin/python benchmarks/bench.py``; about 17 minutes on two
 cores); ``--quick`` (``make bench BENCH_ARGS=--quick``) is a smoke pass of about a minute

@@ -2,8 +2,9 @@
 
 The numbers of a quick pass mean nothing; this only checks that the benchmark runs end to
 end (kernels, numpy reference, compile probes, the real ``mc run``, its first batch, the
-scenarios' user plant) and reports all of it, the Targets table first. About 45 s on a warm
-Numba cache (the user plant's kernel compiles in every process).
+scenarios' user plant) and reports all of it, the Targets table first. About a minute on a
+warm Numba cache (95 s at load 5 on two cores; the user plant's kernel compiles in every
+process).
 """
 
 from __future__ import annotations
