@@ -63,6 +63,10 @@ def run(
                                          "(unreadable, foreign, a run stored twice) to "
                                          "RESULTS/<study>/quarantine/ and run the seeds they "
                                          "leave missing.")] = False,
+    compact: Annotated[bool, typer.Option("--compact/--no-compact", help="Once every run of "
+                                          "an architecture is stored, rewrite its batch files "
+                                          "into a few large ones (as mc compact does).")]
+    = True,
     backend: Annotated[str, typer.Option("--backend", metavar="|".join(BACKENDS),
                                          help="Where the batches run: local processes (loky), "
                                               "a Dask or a Ray cluster.")] = "loky",
@@ -78,7 +82,7 @@ def run(
 
     command(study_file, jobs=jobs, seeds=seeds, arch=arch, results=results,
             batch_size=batch_size, quiet=quiet, force_new=force_new, repair=repair,
-            backend=backend, scheduler=scheduler, ray_address=ray_address)
+            compact=compact, backend=backend, scheduler=scheduler, ray_address=ray_address)
 
 
 @app.command()

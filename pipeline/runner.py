@@ -1,16 +1,17 @@
-"""Running a study: plan the missing runs, cut them into batches, run them with joblib.
+"""Running a study: the batches :mod:`.planning` plans, run with joblib, written as they end.
 
 Three layers, as elsewhere in the project:
 
 - :func:`run_batch` is one unit of work, done by a worker: draw the batch's initial weights
-  and call :func:`resnet_mc.kernels.simulate` once with ``theta0`` of shape (B, P). A
-  :class:`BatchTask` carries plain values only (no paths), so any joblib backend can ship it;
-  the kernels are imported (and their cached machine code loaded) once per worker process.
+  and call :func:`resnet_mc.kernels.simulate` once with ``theta0`` of shape (B, P) for a
+  :class:`~.planning.BatchTask`; the kernels are imported (and their cached machine code
+  loaded) once per worker process.
 - :func:`execute` hands the tasks to ``joblib.Parallel``. The backend is whatever the
   surrounding ``joblib.parallel_config`` says (loky processes by default).
 - :func:`run_study` is the orchestrator in the parent: guard the results folder, skip what
   is stored, write each finished batch as one Parquet file, report progress to a
-  :class:`~resnet_mc.pipeline.progress.Reporter` (the display lives in that module).
+  :class:`~resnet_mc.pipeline.progress.Reporter` (the display lives in that module), and
+  compact the folders of the architectures it leaves complete.
 
 A folder it cannot write is refused before anything runs (:class:`NotWritable`); a batch it
 cannot write (a full disk) stops the run, keeping every batch written before
@@ -19,13 +20,12 @@ cannot write (a full disk) stops the run, keeping every batch written before
 
 from __future__ import annotations
 
-import math
 import os
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -36,44 +36,13 @@ import numpy as np
 from resnet_mc import kernels
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.backends import exit_with_parent
+from resnet_mc.pipeline.planning import BatchTask, completed_by, plan
 from resnet_mc.pipeline.progress import Reporter
-from resnet_mc.pipeline.randomness import Plant, initial_weights
-from resnet_mc.pipeline.storage import ResultsDir, RunKey
+from resnet_mc.pipeline.randomness import initial_weights
+from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.storage.batches import check_writable
-from resnet_mc.pipeline.study import (
-    Architecture,
-    Cost,
-    ScenarioSpec,
-    Simulation,
-    Study,
-    scenario_columns,
-)
+from resnet_mc.pipeline.study import Architecture, Study, scenario_columns
 from resnet_mc.pipeline.study.inputs import kernel_inputs
-
-#: Largest batch the automatic batch size picks: four times the batched kernel's lanes, so
-#: its work queue keeps the lanes busy while runs finish or escape at different times (about
-#: 2.5 s for 128 paper-ResNet runs of 10 s at dt = 1e-3): big enough to amortise a task's
-#: overhead, small enough that progress moves often and an interrupted run loses little.
-MAX_AUTO_BATCH = 4 * kernels.DEFAULT_LANES
-
-
-@dataclass(frozen=True, eq=False)
-class BatchTask:
-    """One batch of runs that share every setting but the Monte Carlo seed.
-
-    The settings are those of grid point ``point`` (an index into ``study.grid_points()``;
-    0 for a study without a sweep), its reference and disturbance in ``scenario``.
-    """
-
-    architecture: Architecture
-    plant_seed: int | None
-    plant: Plant
-    seeds: tuple[int, ...]
-    simulation: Simulation
-    cost: Cost
-    weight_init: float
-    point: int = 0
-    scenario: ScenarioSpec = field(default_factory=ScenarioSpec)
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,52 +106,6 @@ def execute(tasks: Iterable[BatchTask], jobs: int) -> Iterator[BatchResult]:
                                pre_dispatch="2*n_jobs")
     driver = os.getpid()
     yield from parallel(joblib.delayed(run_batch)(task, driver_pid=driver) for task in tasks)
-
-
-# ------------------------------------------------------------------------------------------
-# planning
-# ------------------------------------------------------------------------------------------
-
-
-def auto_batch_size(n_missing_per_cell: int, jobs: int) -> int:
-    """Seeds per batch: at most :data:`MAX_AUTO_BATCH`, fewer so that every worker has work."""
-    return max(1, min(MAX_AUTO_BATCH, math.ceil(n_missing_per_cell / jobs)))
-
-
-def plan(study: Study, *, seeds: range, architectures: Sequence[str], done: set[RunKey],
-         batch_size: int | None, jobs: int) -> list[BatchTask]:
-    """The batches that run every missing (grid point, architecture, plant seed, seed) of the
-    selection; ``done`` holds the stored runs' :func:`storage.key_columns` values.
-
-    Batches are ordered seed-chunk first (chunk 0 of every grid point and architecture, then
-    chunk 1, …), so that a partial run covers all grid points and architectures alike.
-    """
-    cells = [(point, point.study.architecture(name), plant_seed)
-             for point in study.grid_points()
-             for plant_seed in study.plant.plant_seeds() for name in architectures]
-    missing = {cell: [s for s in seeds
-                      if (*dict(cell[0].values).values(), cell[1].name, cell[2], s) not in done]
-               for cell in cells}
-    largest = max((len(m) for m in missing.values()), default=0)
-    size = batch_size or auto_batch_size(largest, jobs)
-    plants: dict[tuple[Any, int | None], Plant] = {}  # a grid point may sweep a plant setting
-    tasks = []
-    for start in range(0, largest, size):
-        for cell in cells:
-            point, arch, plant_seed = cell
-            chunk = tuple(missing[cell][start:start + size])
-            if chunk:
-                spec = point.study.plant
-                if (spec, plant_seed) not in plants:
-                    plants[spec, plant_seed] = spec.plant(plant_seed)
-                tasks.append(BatchTask(
-                    architecture=arch, plant_seed=plant_seed,
-                    plant=plants[spec, plant_seed], seeds=chunk,
-                    simulation=point.study.simulation, cost=point.study.cost,
-                    weight_init=point.study.monte_carlo.weight_init, point=point.index,
-                    scenario=point.study.scenario,
-                ))
-    return tasks
 
 
 def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
@@ -253,11 +176,15 @@ class RunSummary:
     new_grid_points: int = 0
     quarantined: storage.Quarantined | None = None
     write_error: OSError | None = None
+    #: The compaction of the architectures whose runs this run left all stored, or why it
+    #: could not be written (the batch files then stay as they are).
+    compacted: storage.CompactionSummary | None = None
+    compact_error: OSError | None = None
 
 
 def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | None = None,
               architectures: Sequence[str] | None = None, batch_size: int | None = None,
-              force_new: bool = False, repair: bool = False,
+              force_new: bool = False, repair: bool = False, compact: bool = True,
               reporter: Reporter | None = None,
               note: Callable[[str], None] | None = None) -> RunSummary:
     """Run every missing run of ``study`` (or of the selected seeds and architectures).
@@ -274,12 +201,16 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
     architectures : sequence of str, optional
         Names of the architectures to run (default: all).
     batch_size : int, optional
-        Seeds per batch (default: :func:`auto_batch_size`).
+        Seeds per batch (default: :func:`.planning.auto_batch_size`).
     force_new : bool
         Move stored runs of a different version of the study aside instead of refusing.
     repair : bool
         Move damaged batch files to quarantine (:func:`storage.quarantine_damaged`) instead
         of refusing them; their missing seeds are run with the others.
+    compact : bool
+        At the end of a run that was neither interrupted nor stopped by a write error,
+        compact (:func:`storage.compact`) the folders of the architectures whose every run
+        is then stored: a complete study ends as a few large files.
     reporter : Reporter, optional
     note : callable, optional
         Told, before the runs start, in a sentence for the user, what this run found of an
@@ -307,13 +238,13 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
     summary = RunSummary()
     seeds = study.monte_carlo.seed_range() if seeds is None else seeds
     names = [a.name for a in study.architectures] if architectures is None else architectures
-    stale = _stale_writer(results)
+    stale = storage.stale_writer(results)
     with ExitStack() as held:
         try:
             held.enter_context(storage.lock(results))
-            tasks, leftovers = _prepare(study, results, summary, seeds=seeds, names=names,
-                                        batch_size=batch_size, jobs=jobs, force_new=force_new,
-                                        repair=repair)
+            tasks, leftovers, complete = _prepare(
+                study, results, summary, seeds=seeds, names=names, batch_size=batch_size,
+                jobs=jobs, force_new=force_new, repair=repair)
         except OSError as exc:
             why = _describe_os_error(exc, results.root)
             raise NotWritable(f"cannot write to {results.root} ({why}); nothing was run. Make "
@@ -322,14 +253,20 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         if note and (stale is not None or leftovers):
             note(_stale_note(stale, leftovers))
         _run_tasks(study, results, tasks, summary, jobs=jobs, reporter=reporter)
+        if compact and complete and not summary.interrupted and summary.write_error is None:
+            try:
+                summary.compacted = storage.compact(results, study, complete)
+            except OSError as exc:  # crash-safe: the batch files stay as they were
+                summary.compact_error = exc
     return summary
 
 
 def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: range,
              names: Sequence[str], batch_size: int | None, jobs: int, force_new: bool,
-             repair: bool) -> tuple[list[BatchTask], int]:
-    """Guard and tidy the folder (under its lock), then plan: the tasks and the number of
-    unfinished temporary files of an earlier, killed run that were removed."""
+             repair: bool) -> tuple[list[BatchTask], int, list[str]]:
+    """Guard and tidy the folder (under its lock), then plan: the tasks, the number of
+    unfinished temporary files of an earlier, killed run that were removed, and the
+    architectures that are complete once the tasks are done."""
     if force_new:  # for a changed study, not for damaged batch files (that is --repair)
         try:
             storage.check_study(results, study, batches=False)
@@ -349,7 +286,7 @@ def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: r
     summary.selected = (study.sweep.n_points * len(names) * len(study.plant.plant_seeds())
                         * len(seeds))
     summary.stored_before = summary.selected - sum(len(task.seeds) for task in tasks)
-    return tasks, leftovers
+    return tasks, leftovers, completed_by(study, tasks, done)
 
 
 def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summary: RunSummary,
@@ -382,21 +319,6 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
         summary.wall_s = time.perf_counter() - start
         if reporter:
             reporter.stop()
-
-
-def _stale_writer(results: ResultsDir) -> int | None:
-    """The process id of an earlier ``mc run`` that died holding the folder's lock.
-
-    :func:`storage.lock` empties the lock file before it lets go, so a free lock whose file
-    still holds a process id was held by a process that was killed.
-    """
-    if storage.running_writer(results) is not None:
-        return None  # a live writer: storage.lock refuses this run
-    try:
-        text = results.lock_file.read_text().strip()
-    except (OSError, UnicodeDecodeError):
-        return None
-    return int(text) if text.isdecimal() else None
 
 
 def _stale_note(pid: int | None, leftovers: int) -> str:

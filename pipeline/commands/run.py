@@ -3,7 +3,8 @@
 Checks the options, enters the backend, calls :func:`~resnet_mc.pipeline.runner.run_study`
 and says in one line how it ended: done (exit 0), interrupted (130), a worker process lost
 or a batch file that could not be written (1; every batch written before is kept, the same
-command runs the rest), or refused at start (2, nothing run).
+command runs the rest), or refused at start (2, nothing run). The architectures it leaves
+complete are compacted first (``--no-compact``: not).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from resnet_mc.pipeline.study import Study
 
 def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str] | None,
         results: Path, batch_size: int | None, quiet: bool, force_new: bool, repair: bool,
-        backend: str, scheduler: str | None, ray_address: str | None) -> None:
+        compact: bool, backend: str, scheduler: str | None, ray_address: str | None) -> None:
     """The body of ``mc run``; the options are those of :func:`resnet_mc.pipeline.cli.run`."""
     study = load(study_file)
     seed_range = study.monte_carlo.seed_range() if seeds is None else _seeds(seeds, study)
@@ -56,7 +57,7 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
                 summary = runner.run_study(study, folder, jobs=workers.count, seeds=seed_range,
                                            architectures=selected, batch_size=batch_size,
                                            force_new=force_new, repair=repair,
-                                           reporter=reporter, note=note)
+                                           compact=compact, reporter=reporter, note=note)
             except workers.lost as exc:
                 _worker_lost(exc)
     except (backends.BackendError, storage.StorageError) as exc:
@@ -93,6 +94,13 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
     if summary.interrupted:
         say(f"interrupted — {line}. Run the same command again to resume.", error=True)
         raise typer.Exit(EXIT_INTERRUPTED)
+    if summary.compacted is not None and (summary.compacted.files_before
+                                          or summary.compacted.superseded):
+        say(f"{study.name}: {summary.compacted}")
+    if summary.compact_error is not None:
+        exc = summary.compact_error
+        say(f"note: the batch files were not compacted ({exc.strerror or exc}); every run is "
+            "kept as it was; mc compact does it later", error=True)
     say(line)
 
 

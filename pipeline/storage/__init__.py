@@ -48,6 +48,7 @@ from resnet_mc.pipeline.storage.manifest import (
     read_manifest,
     recorded_points,
     running_writer,
+    stale_writer,
     stored_points,
     write_manifest,
 )
@@ -124,6 +125,7 @@ __all__ = [
     "remove_temporary_files",
     "row_table",
     "running_writer",
+    "stale_writer",
     "stored_keys",
     "stored_points",
     "write_batch",

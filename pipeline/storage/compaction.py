@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import os
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -140,11 +140,13 @@ class Compaction:
         return steps
 
 
-def compact(results: ResultsDir, study: Study) -> CompactionSummary:
+def compact(results: ResultsDir, study: Study,
+            architectures: Iterable[str] | None = None) -> CompactionSummary:
     """Rewrite the small batch files of every architecture's folder into few large ones.
 
     Call under :func:`.manifest.lock` (as ``mc run`` and ``mc compact`` do). Compacting a
-    compacted folder changes nothing.
+    compacted folder changes nothing. ``architectures`` (names) limits it to their folders;
+    what a killed compaction left is finished in every folder.
 
     Raises
     ------
@@ -153,13 +155,14 @@ def compact(results: ResultsDir, study: Study) -> CompactionSummary:
     SchemaChanged, DamagedBatches
         A batch file is damaged (see :mod:`.integrity`); nothing was changed.
     """
-    compaction = plan_compaction(results, study)
+    compaction = plan_compaction(results, study, architectures)
     for step in compaction.steps():
         step.run()
     return compaction.summary
 
 
-def plan_compaction(results: ResultsDir, study: Study) -> Compaction:
+def plan_compaction(results: ResultsDir, study: Study,
+                    architectures: Iterable[str] | None = None) -> Compaction:
     """What :func:`compact` would do now; reads the folder, changes nothing.
 
     Raises as :func:`compact` does.
@@ -172,15 +175,18 @@ def plan_compaction(results: ResultsDir, study: Study) -> Compaction:
     points = None if manifest is None else stored_points(manifest)
     inspection = inspect_batches(results, points, ["seed"])
     inspection.intact()
-    return Compaction(results, tuple(inspection.superseded), _merges(inspection), metadata)
+    folders = None if architectures is None else {results.partition(a) for a in architectures}
+    return Compaction(results, tuple(inspection.superseded), _merges(inspection, folders),
+                      metadata)
 
 
-def _merges(inspection: Inspection) -> tuple[Merge, ...]:
-    """Each architecture folder's files below :data:`FILE_ROWS` rows, packed in file order
-    into merges of at most :data:`FILE_ROWS` rows; a merge of one file would change nothing."""
+def _merges(inspection: Inspection, only: set[Path] | None) -> tuple[Merge, ...]:
+    """Each architecture folder's (of ``only``, if given) files below :data:`FILE_ROWS`
+    rows, packed in file order into merges of at most :data:`FILE_ROWS` rows; a merge of one
+    file would change nothing."""
     folders: dict[Path, list[tuple[Path, pa.Table]]] = {}
     for path, table in zip(inspection.paths, inspection.tables, strict=True):
-        if table.num_rows < FILE_ROWS:
+        if table.num_rows < FILE_ROWS and (only is None or path.parent in only):
             folders.setdefault(path.parent, []).append((path, table))
     merges = []
     for folder, files in folders.items():

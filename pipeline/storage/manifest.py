@@ -251,6 +251,21 @@ def running_writer(results: ResultsDir) -> Writer | None:
     return None
 
 
+def stale_writer(results: ResultsDir) -> int | None:
+    """The process id of an earlier ``mc run`` that died holding the folder's lock.
+
+    :func:`lock` empties the lock file before it lets go, so a free lock whose file
+    still holds a process id was held by a process that was killed.
+    """
+    if running_writer(results) is not None:
+        return None  # a live writer: storage.lock refuses this run
+    try:
+        text = results.lock_file.read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    return int(text) if text.isdecimal() else None
+
+
 def _try_lock(handle: IO[str], mode: int) -> bool:
     try:
         fcntl.flock(handle, mode | fcntl.LOCK_NB)

@@ -31,7 +31,8 @@ def stored(tmp_path_factory) -> tuple[Path, Path]:
     folder = tmp_path_factory.mktemp("compaction")
     study = folder / "tiny.toml"
     study.write_text(TINY_STUDY)
-    done = run_mc("run", study, "--results", folder / "results", "--quiet", "--batch-size", "2")
+    done = run_mc("run", study, "--results", folder / "results", "--quiet", "--batch-size", "2",
+                  "--no-compact")
     assert done.returncode == 0, done.stderr
     return study, folder / "results"
 

@@ -32,7 +32,8 @@ def stored(tmp_path_factory) -> tuple[Path, Path, pd.DataFrame]:
     study = folder / "tiny.toml"
     study.write_text(TINY_STUDY)
     results = folder / "results"
-    done = run_mc("run", study, "--results", results, "--quiet", "--batch-size", "2")
+    done = run_mc("run", study, "--results", results, "--quiet", "--batch-size", "2",
+                  "--no-compact")
     assert done.returncode == 0, done.stderr
     return study, results, rows(results, "tiny")
 

@@ -81,7 +81,8 @@ def swept(tmp_path_factory) -> tuple[ResultsDir, Study]:
     folder = tmp_path_factory.mktemp("query")
     path = folder / "sweep.toml"
     path.write_text(SWEEP)
-    done = run_mc("run", path, "--results", folder / "results", "--quiet", "--batch-size", "2")
+    done = run_mc("run", path, "--results", folder / "results", "--quiet", "--batch-size", "2",
+                  "--no-compact")
     assert done.returncode == 0, done.stderr
     study = load_study(path)
     return ResultsDir.of(folder / "results", study.name), study

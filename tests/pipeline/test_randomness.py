@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from resnet_mc import kernels
+from resnet_mc.pipeline.planning import plan
 from resnet_mc.pipeline.randomness import draw_plant, initial_weights
-from resnet_mc.pipeline.runner import plan, run_batch
+from resnet_mc.pipeline.runner import run_batch
 from resnet_mc.pipeline.study import load_study
 
 

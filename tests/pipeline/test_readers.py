@@ -35,7 +35,8 @@ def folders(tmp_path_factory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("readers")
     study = folder / "tiny.toml"
     study.write_text(TINY_STUDY)
-    done = run_mc("run", study, "--results", folder / "results", "--quiet", "--batch-size", "2")
+    done = run_mc("run", study, "--results", folder / "results", "--quiet", "--batch-size", "2",
+                  "--no-compact")
     assert done.returncode == 0, done.stderr
     shutil.copytree(folder / "results", folder / "compacted")
     compacted = ResultsDir.of(folder / "compacted", "tiny")

@@ -37,7 +37,7 @@ def test_batch_sizes_give_identical_rows(tiny, tmp_path, batch_size):
     """Lanes, refills and batch boundaries never change a run: bit for bit."""
     default = run_mc("run", tiny, "--results", tmp_path / "default", "--quiet")
     sized = run_mc("run", tiny, "--results", tmp_path / "sized", "--batch-size", batch_size,
-                   "--quiet")
+                   "--quiet", "--no-compact")
     assert default.returncode == 0 and sized.returncode == 0, sized.stderr
     files = list((tmp_path / "sized").rglob("*.parquet"))
     assert len(files) == 3 * -(-6 // int(batch_size))  # the batch size was used

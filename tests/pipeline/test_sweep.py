@@ -357,7 +357,7 @@ def test_guard_per_grid_point(tmp_path):
     swept_text = TINY_STUDY.replace("sigma_e = 2.0\n", "").replace(
         "[monte_carlo]", "[sweep]\nsigma_e = [2.0, 4.0]\n\n[monte_carlo]")
     swept = _write(tmp_path, swept_text, "tiny.toml")
-    more = run_mc("run", swept, "--results", results, "--quiet")
+    more = run_mc("run", swept, "--results", results, "--quiet", "--no-compact")
     assert more.returncode == 0, more.stderr
     assert "has 1 grid point(s) more" in more.stdout
     assert "tiny: 18 runs" in more.stdout and "18 of 36 were already stored" in more.stdout

@@ -124,3 +124,24 @@ def test_a_folder_without_write_permission_is_refused_at_start(reference, tmp_pa
     again = run_mc("run", study, "--results", results, *RUN)
     assert again.returncode == 0, again.stderr
     pd.testing.assert_frame_equal(stored(results), expected, check_exact=True)
+
+
+def test_a_full_disk_while_mc_run_compacts_keeps_the_batch_files(reference, tmp_path):
+    """The compaction at the end of mc run cannot publish its file (the 10th rename: after
+    the 9 batch files): every run stays, in its batch file, the run still succeeds with a
+    note, and the next mc run compacts."""
+    study, expected = reference
+    results = tmp_path / "results"
+    done = faulty_mc("enospc@rename#10", "run", study, "--results", results, *RUN)
+    assert done.returncode == 0, done.stderr
+    assert ("note: the batch files were not compacted (No space left on device); every run "
+            "is kept as it was; mc compact does it later") in " ".join(done.stderr.split())
+    assert done.stdout.strip().splitlines()[-1].startswith("tiny: 18 runs")
+    assert len(list(results.rglob("*.parquet"))) == 9
+    pd.testing.assert_frame_equal(stored(results), expected, check_exact=True)
+    again = run_mc("run", study, "--results", results, "--quiet")
+    assert again.returncode == 0, again.stderr
+    assert "tiny: compacted 9 batch files (18 rows) into 3" in again.stdout
+    assert len(list(results.rglob("*.parquet"))) == 3
+    assert not [p for p in results.rglob("*") if p.name.startswith(".") and p.suffix == ".tmp"]
+    pd.testing.assert_frame_equal(stored(results), expected, check_exact=True)
