@@ -30,11 +30,12 @@ import pyarrow.csv as pcsv
 import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage import (
-    SCHEMA,
     ResultsDir,
     check_study,
     inspect_batches,
     recorded_points,
+    recorded_scenario,
+    row_schema,
 )
 from resnet_mc.pipeline.study import Study
 
@@ -69,11 +70,12 @@ def query(results: ResultsDir, study: Study, sql: str) -> pa.Table:
         (:mod:`resnet_mc.pipeline.storage`); nothing was read.
     """
     check_study(results, study, batches=False)
-    inspection = inspect_batches(results, recorded_points(results))
+    scenario = recorded_scenario(results)
+    inspection = inspect_batches(results, recorded_points(results), scenario=scenario)
     inspection.intact()
     with duckdb.connect() as con:
         con.execute("SET TimeZone = 'UTC'")
-        _create_runs(con, inspection.paths)
+        _create_runs(con, inspection.paths, row_schema(scenario))
         con.register("study", _study_table(study))
         try:
             relation = con.sql(sql)
@@ -106,15 +108,16 @@ def save(table: pa.Table, path: Path) -> None:
         raise QueryError(f"-o {path}: {_one_line(exc)}") from None
 
 
-def _create_runs(con: duckdb.DuckDBPyConnection, paths: list[Path]) -> None:
-    """The view ``runs`` over ``paths``, in :data:`SCHEMA`'s column order."""
+def _create_runs(con: duckdb.DuckDBPyConnection, paths: list[Path], schema: pa.Schema) -> None:
+    """The view ``runs`` over ``paths``, in the column order of ``schema`` (the study's
+    :func:`~resnet_mc.pipeline.storage.row_schema`)."""
     if not paths:
         empty = pa.schema([f.with_type(pa.string()) if f.name == "architecture" else f
-                           for f in SCHEMA]).empty_table()
+                           for f in schema]).empty_table()
         con.register("runs", empty)
         return
     files = ", ".join(_literal(str(p)) for p in paths)
-    columns = ", ".join(f'"{name}"' for name in SCHEMA.names)
+    columns = ", ".join(f'"{name}"' for name in schema.names)
     # The folder names are text: an architecture called "100" stays "100".
     con.execute(f"CREATE VIEW runs AS SELECT {columns} FROM read_parquet([{files}], "
                 "hive_partitioning = true, hive_types = {'architecture': VARCHAR})")

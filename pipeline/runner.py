@@ -277,7 +277,8 @@ def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: r
     check_writable(results, names)
     if repair:
         summary.quarantined = storage.quarantine_damaged(results,
-                                                         storage.recorded_points(results))
+                                                         storage.recorded_points(results),
+                                                         storage.recorded_scenario(results))
     storage.write_manifest(results, study)
     leftovers = storage.remove_temporary_files(results)
     done = storage.stored_keys(results, storage.key_columns(study))
@@ -299,7 +300,8 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
     try:
         for result in batches:
             point = study.grid_points()[result.task.point].study
-            table = storage.make_table(batch_columns(study, result), point)
+            table = storage.make_table(batch_columns(study, result), point,
+                                       scenario_columns(study.grid_columns))
             try:
                 storage.write_batch(results, result.task.architecture.name, table)
             except OSError as exc:  # write_batch leaves no partial file

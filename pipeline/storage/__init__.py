@@ -47,9 +47,11 @@ from resnet_mc.pipeline.storage.manifest import (
     move_aside,
     read_manifest,
     recorded_points,
+    recorded_scenario,
     running_writer,
     stale_writer,
     stored_points,
+    stored_scenario,
     write_manifest,
 )
 from resnet_mc.pipeline.storage.provenance import now_utc, package_version
@@ -75,8 +77,10 @@ from resnet_mc.pipeline.storage.schema import (
     SchemaChanged,
     StorageError,
     StudyChanged,
+    file_schema,
     file_table,
     key_columns,
+    row_schema,
     row_table,
 )
 
@@ -109,6 +113,7 @@ __all__ = [
     "batch_files",
     "check_study",
     "compact",
+    "file_schema",
     "file_table",
     "inspect_batches",
     "key_columns",
@@ -122,12 +127,15 @@ __all__ = [
     "read_manifest",
     "read_runs",
     "recorded_points",
+    "recorded_scenario",
     "remove_temporary_files",
+    "row_schema",
     "row_table",
     "running_writer",
     "stale_writer",
     "stored_keys",
     "stored_points",
+    "stored_scenario",
     "write_batch",
     "write_manifest",
 ]

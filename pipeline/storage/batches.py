@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,41 +22,46 @@ from resnet_mc.pipeline.storage.schema import (
     META_SCHEMA_VERSION,
     META_STUDY_HASH,
     META_STUDY_TOML,
-    SCHEMA,
     SCHEMA_VERSION,
     ResultsDir,
     file_table,
+    row_schema,
 )
 from resnet_mc.pipeline.study import Study
 
 
-def make_table(columns: Mapping[str, Any], study: Study) -> pa.Table:
+def make_table(columns: Mapping[str, Any], study: Study,
+               scenario: Sequence[str] = ()) -> pa.Table:
     """A batch table in :data:`SCHEMA` with the study's TOML and hash in its metadata.
 
     Parameters
     ----------
     columns : mapping
-        One array-like per column of :data:`SCHEMA` (all the same length).
+        One array-like per column of :data:`SCHEMA` (all the same length), and of each
+        swept scenario setting.
     study : Study
         The study of the batch's grid point (``point.study``; the study itself without a
         sweep): its hash goes into the metadata, with the file's TOML and
         :data:`SCHEMA_VERSION`.
+    scenario : sequence of str
+        The scenario settings the whole study sweeps (:func:`.schema.row_schema`).
 
     Raises
     ------
     ValueError
         A column is missing or extra (a programming error, not a user's).
     """
-    names = set(SCHEMA.names)
+    schema = row_schema(scenario)
+    names = set(schema.names)
     if set(columns) != names:
         raise ValueError(f"batch columns differ from SCHEMA: missing {names - set(columns)}, "
                          f"extra {set(columns) - names}")
     arrays = [pa.array(columns[f.name], type=f.type) if not pa.types.is_dictionary(f.type)
               else pa.array(columns[f.name], type=pa.string()).dictionary_encode()
-              for f in SCHEMA]
+              for f in schema]
     metadata = {META_STUDY_TOML: study.text.encode(), META_STUDY_HASH: study.hash.encode(),
                 META_SCHEMA_VERSION: str(SCHEMA_VERSION).encode()}
-    return pa.Table.from_arrays(arrays, schema=SCHEMA.with_metadata(metadata))
+    return pa.Table.from_arrays(arrays, schema=schema.with_metadata(metadata))
 
 
 def write_batch(results: ResultsDir, architecture: str, table: pa.Table) -> Path:

@@ -33,9 +33,13 @@ import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage.batches import fsync_dir, remove_temporary_files
 from resnet_mc.pipeline.storage.integrity import Inspection, inspect_batches
-from resnet_mc.pipeline.storage.manifest import check_study, read_manifest, stored_points
+from resnet_mc.pipeline.storage.manifest import (
+    check_study,
+    read_manifest,
+    stored_points,
+    stored_scenario,
+)
 from resnet_mc.pipeline.storage.schema import (
-    FILE_SCHEMA,
     META_ARCHITECTURE,
     META_COVERS,
     META_SCHEMA_VERSION,
@@ -43,6 +47,7 @@ from resnet_mc.pipeline.storage.schema import (
     META_STUDY_TOML,
     SCHEMA_VERSION,
     ResultsDir,
+    file_schema,
 )
 from resnet_mc.pipeline.study import Study
 
@@ -115,6 +120,8 @@ class Compaction:
     merges: tuple[Merge, ...]
     #: The file metadata of every compacted file, but for its covers.
     metadata: dict[bytes, bytes]
+    #: The columns of the folder's files (with the study's swept scenario columns).
+    schema: pa.Schema
 
     @property
     def summary(self) -> CompactionSummary:
@@ -132,7 +139,7 @@ class Compaction:
                   for folder in sorted({path.parent for path in self.leftovers})]
         for merge in self.merges:
             steps.append(Step(f"write {merge.temporary}",
-                              lambda m=merge: _write(m, self.metadata)))
+                              lambda m=merge: _write(m, self.schema, self.metadata)))
             steps.append(Step(f"publish {merge.final}", lambda m=merge: _publish(m)))
             steps += [Step(f"remove {path}", lambda p=path: p.unlink(missing_ok=True))
                       for path in merge.sources]
@@ -173,11 +180,12 @@ def plan_compaction(results: ResultsDir, study: Study,
         META_STUDY_TOML: manifest["toml"].encode(), META_STUDY_HASH: manifest["hash"].encode(),
         META_SCHEMA_VERSION: str(SCHEMA_VERSION).encode()}
     points = None if manifest is None else stored_points(manifest)
-    inspection = inspect_batches(results, points, ["seed"])
+    scenario = stored_scenario(manifest)
+    inspection = inspect_batches(results, points, ["seed"], scenario)
     inspection.intact()
     folders = None if architectures is None else {results.partition(a) for a in architectures}
     return Compaction(results, tuple(inspection.superseded), _merges(inspection, folders),
-                      metadata)
+                      metadata, file_schema(scenario))
 
 
 def _merges(inspection: Inspection, only: set[Path] | None) -> tuple[Merge, ...]:
@@ -206,10 +214,10 @@ def _merge(folder: Path, files: list[tuple[Path, pa.Table]]) -> Merge:
     return Merge(folder, tuple(p for p, _ in files), sum(t.num_rows for _, t in files), name)
 
 
-def _write(merge: Merge, metadata: dict[bytes, bytes]) -> None:
+def _write(merge: Merge, columns: pa.Schema, metadata: dict[bytes, bytes]) -> None:
     """Write the rows of ``merge.sources`` to its temporary file, flushed to disk."""
     architecture = merge.folder.name.removeprefix("architecture=")
-    schema = FILE_SCHEMA.with_metadata({
+    schema = columns.with_metadata({
         **metadata, META_ARCHITECTURE: architecture.encode(),
         META_COVERS: json.dumps([p.name for p in merge.sources]).encode()})
     try:

@@ -4,7 +4,8 @@
 columns a caller asks for; all columns of the rare files that share a run) and returns an
 :class:`Inspection`: the tables it read and one :class:`Damage` per file that cannot be
 used as it is. A file is damaged when it is not readable Parquet (empty, truncated); when
-its schema is not exactly :data:`FILE_SCHEMA` with the four ``resnet_mc`` metadata keys (and
+its schema is not exactly :data:`FILE_SCHEMA` (with the study's swept scenario columns:
+:func:`.schema.file_schema`) with the four ``resnet_mc`` metadata keys (and
 :data:`META_COVERS` in a compacted file), or of another :data:`SCHEMA_VERSION`; when its
 rows belong to a grid point the manifest does not record or to another architecture than
 its folder's; or when it holds a run (:data:`RUN_COLUMNS`) that another file holds too. Of
@@ -33,7 +34,6 @@ import pyarrow.parquet as pq
 from resnet_mc.pipeline.storage.batches import batch_files
 from resnet_mc.pipeline.storage.provenance import package_version
 from resnet_mc.pipeline.storage.schema import (
-    FILE_SCHEMA,
     KEY_COLUMNS,
     META_ARCHITECTURE,
     META_COVERS,
@@ -46,6 +46,7 @@ from resnet_mc.pipeline.storage.schema import (
     ResultsDir,
     RunKey,
     SchemaChanged,
+    file_schema,
     row_table,
 )
 
@@ -111,7 +112,7 @@ class Inspection:
 
 
 def inspect_batches(results: ResultsDir, points: Collection[str] | None,
-                    columns: Sequence[str] = ()) -> Inspection:
+                    columns: Sequence[str] = (), scenario: Sequence[str] = ()) -> Inspection:
     """Read and check every batch file of ``results`` once.
 
     Parameters
@@ -123,13 +124,17 @@ def inspect_batches(results: ResultsDir, points: Collection[str] | None,
     columns : sequence of str
         Columns of :data:`SCHEMA` to return for each file (none: check only); the
         ``architecture`` column is the file's folder's.
+    scenario : sequence of str
+        The scenario settings the study sweeps, columns of every file
+        (:func:`.manifest.recorded_scenario`).
     """
+    expected = file_schema(scenario)
     read = list(dict.fromkeys([*RUN_COLUMNS, *columns]))
     paths: list[Path] = []
     tables: list[pa.Table] = []
     damage: list[Damage] = []
     for path in batch_files(results):
-        table, problem = _inspect_file(results, path, read, points)
+        table, problem = _inspect_file(results, path, read, points, expected)
         if problem is not None:
             damage.append(problem)
         else:
@@ -167,7 +172,8 @@ def describe(results: ResultsDir, damage: Sequence[Damage]) -> str:
 
 
 def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
-                  points: Collection[str] | None) -> tuple[pa.Table | None, Damage | None]:
+                  points: Collection[str] | None,
+                  expected: pa.Schema) -> tuple[pa.Table | None, Damage | None]:
     """``columns`` of one batch file, or why it is damaged (its own damage, not duplicates)."""
     size = 0
     try:
@@ -176,7 +182,7 @@ def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
             return None, Damage(path, "unreadable", "empty (0 bytes)")
         with pq.ParquetFile(path) as file:
             schema = file.schema_arrow
-            problem = _schema_problem(schema)
+            problem = _schema_problem(schema, expected)
             if problem is not None:
                 return None, Damage(path, *problem)
             stored = [c for c in columns if c not in PARTITION_COLUMNS]
@@ -192,8 +198,10 @@ def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
     return (None, problem) if problem else (row_table(table, architecture), None)
 
 
-def _schema_problem(schema: pa.Schema) -> tuple[DamageKind, str] | None:
-    """Why a file's Arrow schema is not a batch file's of this version, if it is not."""
+def _schema_problem(schema: pa.Schema,
+                    expected: pa.Schema) -> tuple[DamageKind, str] | None:
+    """Why a file's Arrow schema is not a batch file's (``expected``, without metadata) of
+    this version, if it is not."""
     metadata = schema.metadata or {}
     if not BATCH_METADATA & metadata.keys():
         return "schema", "not a batch file of mc run (no resnet_mc metadata)"
@@ -209,16 +217,16 @@ def _schema_problem(schema: pa.Schema) -> tuple[DamageKind, str] | None:
     if META_COVERS in metadata and not _names(metadata[META_COVERS]):
         return "schema", f"its {META_COVERS.decode()} is not a JSON list of file names"
     fields = schema.remove_metadata()
-    if fields.equals(FILE_SCHEMA):
+    if fields.equals(expected):
         return None
-    names = set(FILE_SCHEMA.names)
+    names = set(expected.names)
     missing, extra = names - set(fields.names), set(fields.names) - names
     if missing or extra:
         return "schema", (f"not the results schema: columns missing {sorted(missing)}, "
                           f"extra {sorted(extra)}")
-    if fields.names != FILE_SCHEMA.names:
+    if fields.names != expected.names:
         return "schema", "not the results schema: its columns are in another order"
-    got, want = next((g, w) for g, w in zip(fields, FILE_SCHEMA, strict=True)
+    got, want = next((g, w) for g, w in zip(fields, expected, strict=True)
                      if not g.equals(w))
     return "schema", (f"not the results schema: column {got.name} is {_field_type(got)}, "
                       f"expected {_field_type(want)}")

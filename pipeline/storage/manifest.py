@@ -35,7 +35,7 @@ from resnet_mc.pipeline.storage.schema import (
     StorageError,
     StudyChanged,
 )
-from resnet_mc.pipeline.study import Study, describe_changes
+from resnet_mc.pipeline.study import Study, describe_changes, scenario_columns
 
 
 def read_manifest(results: ResultsDir) -> dict[str, Any] | None:
@@ -76,6 +76,17 @@ def recorded_points(results: ResultsDir) -> set[str] | None:
     """The grid-point hashes the folder's manifest records; ``None`` if it has none yet."""
     manifest = read_manifest(results)
     return None if manifest is None else stored_points(manifest)
+
+
+def stored_scenario(manifest: Mapping[str, Any] | None) -> tuple[str, ...]:
+    """The swept scenario settings whose columns a manifest's rows have (none if it records
+    none: every study without them, and every manifest written before they existed)."""
+    return () if manifest is None else tuple(manifest.get("scenario_columns", ()))
+
+
+def recorded_scenario(results: ResultsDir) -> tuple[str, ...]:
+    """:func:`stored_scenario` of the folder's manifest."""
+    return stored_scenario(read_manifest(results))
 
 
 def check_study(results: ResultsDir, study: Study, *, batches: bool = True) -> int:
@@ -125,9 +136,20 @@ def check_study(results: ResultsDir, study: Study, *, batches: bool = True) -> i
             "Runs of different settings are never mixed: rename the study (name = ...), "
             "use another --results folder, or pass --force-new to move the old runs aside."
         )
+    swept, stored = scenario_columns(study.grid_columns), stored_scenario(manifest)
+    if swept != stored and batch_files(results):
+        raise StudyChanged(
+            f"{study.path} sweeps {_settings(swept)}; the runs stored in {results.root} "
+            f"were run sweeping {_settings(stored)}. The rows of a study have a column for "
+            "each scenario setting it sweeps, so the two are never mixed: use another "
+            "--results folder, or pass --force-new to move the old runs aside.")
     if batches:
-        inspect_batches(results, stored_points(manifest)).intact()
+        inspect_batches(results, stored_points(manifest), scenario=stored).intact()
     return 0 if manifest.get("hash") == study.hash else len(points - stored_points(manifest))
+
+
+def _settings(names: tuple[str, ...]) -> str:
+    return "no scenario setting" if not names else "the scenario setting(s) " + ", ".join(names)
 
 
 def write_manifest(results: ResultsDir, study: Study) -> None:
@@ -139,7 +161,8 @@ def write_manifest(results: ResultsDir, study: Study) -> None:
     :data:`SCHEMA_VERSION` of the rows.
     """
     old = read_manifest(results)
-    if old is not None and old.get("hash") == study.hash:
+    if (old is not None and old.get("hash") == study.hash
+            and stored_scenario(old) == scenario_columns(study.grid_columns)):
         return
     results.root.mkdir(parents=True, exist_ok=True)
     manifest = {
@@ -149,6 +172,7 @@ def write_manifest(results: ResultsDir, study: Study) -> None:
         "canonical": study.canonical(),
         "points": [{"hash": point.hash, "values": point.as_dict()}
                    for point in study.grid_points()],
+        "scenario_columns": list(scenario_columns(study.grid_columns)),
         "toml": study.text,
         "source": study.path,
         "version": package_version(),

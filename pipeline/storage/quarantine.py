@@ -29,8 +29,8 @@ class Quarantined:
     damage: tuple[Damage, ...]
 
 
-def quarantine_damaged(results: ResultsDir, points: Collection[str] | None
-                       ) -> Quarantined | None:
+def quarantine_damaged(results: ResultsDir, points: Collection[str] | None,
+                       scenario: Sequence[str] = ()) -> Quarantined | None:
     """Move the damaged batch files of ``results`` to a new quarantine folder.
 
     Parameters
@@ -38,13 +38,15 @@ def quarantine_damaged(results: ResultsDir, points: Collection[str] | None
     results : ResultsDir
     points : collection of str, optional
         The grid-point hashes the manifest records (see :func:`.integrity.inspect_batches`).
+    scenario : sequence of str
+        The scenario settings the study sweeps (columns of every file).
 
     Returns
     -------
     Quarantined or None
         ``None`` when no file is damaged (nothing is created).
     """
-    damage = inspect_batches(results, points).damage
+    damage = inspect_batches(results, points, scenario=scenario).damage
     if not damage:
         return None
     folder = _new_folder(results)

@@ -12,12 +12,13 @@ from __future__ import annotations
 import pyarrow as pa
 
 from resnet_mc.pipeline.storage.integrity import inspect_batches
-from resnet_mc.pipeline.storage.manifest import recorded_points
-from resnet_mc.pipeline.storage.schema import KEY_COLUMNS, SCHEMA, ResultsDir, RunKey
+from resnet_mc.pipeline.storage.manifest import recorded_points, recorded_scenario
+from resnet_mc.pipeline.storage.schema import KEY_COLUMNS, ResultsDir, RunKey, row_schema
 
 
 def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table:
-    """All stored rows (or ``columns`` of them) as one table in :data:`SCHEMA` order.
+    """All stored rows (or ``columns`` of them) as one table in :data:`SCHEMA` order (with
+    the study's swept scenario columns, :func:`.schema.row_schema`).
 
     Raises
     ------
@@ -29,9 +30,11 @@ def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table
     DamagedManifest
         ``study.json`` cannot be read.
     """
-    columns = list(SCHEMA.names) if columns is None else columns
-    schema = pa.schema([SCHEMA.field(c) for c in columns])
-    tables = inspect_batches(results, recorded_points(results), columns).intact()
+    scenario = recorded_scenario(results)
+    full = row_schema(scenario)
+    columns = list(full.names) if columns is None else columns
+    schema = pa.schema([full.field(c) for c in columns])
+    tables = inspect_batches(results, recorded_points(results), columns, scenario).intact()
     if not tables:
         return schema.empty_table()
     return pa.concat_tables(tables).cast(schema)

@@ -9,6 +9,7 @@ errors a results folder can raise, and :class:`ResultsDir`, the paths of one stu
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,28 @@ PARTITION_COLUMNS: tuple[str, ...] = ("architecture",)
 
 #: The columns a batch file stores: :data:`SCHEMA` without :data:`PARTITION_COLUMNS`.
 FILE_SCHEMA = pa.schema([f for f in SCHEMA if f.name not in PARTITION_COLUMNS])
+
+#: Where a study's swept scenario settings go in its rows: after the setting columns.
+_SCENARIO_AFTER = "r"
+
+
+def row_schema(scenario: Sequence[str] = ()) -> pa.Schema:
+    """:data:`SCHEMA` of a study that sweeps the scenario settings ``scenario``
+    (:func:`resnet_mc.pipeline.study.scenario_columns`): one float64 column each, in that
+    order, after the other settings. ``SCHEMA`` itself for every other study."""
+    if not scenario:
+        return SCHEMA
+    at = SCHEMA.get_field_index(_SCENARIO_AFTER) + 1
+    fields = list(SCHEMA)
+    swept = [pa.field(name, pa.float64(), nullable=False) for name in scenario]
+    return pa.schema(fields[:at] + swept + fields[at:])
+
+
+def file_schema(scenario: Sequence[str] = ()) -> pa.Schema:
+    """What a batch file of such a study stores: :func:`row_schema` without the partition
+    columns (:data:`FILE_SCHEMA` for every other study)."""
+    return pa.schema([f for f in row_schema(scenario) if f.name not in PARTITION_COLUMNS])
+
 
 #: File-metadata keys of every batch file; the architecture is its folder's, recorded so that
 #: a file moved to another architecture's folder is found out.

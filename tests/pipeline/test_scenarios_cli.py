@@ -17,7 +17,7 @@ import pytest
 from resnet_mc.pipeline import trace
 from resnet_mc.pipeline.study import load_study
 
-from .conftest import rows, run_mc
+from .conftest import TINY_STUDY, rows, run_mc
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
@@ -120,3 +120,72 @@ def test_the_example_studies_run(name, tmp_path):
     frame = rows(results, name)
     assert len(frame) == 2 and (frame["status"] == "ok").all()
     assert (frame["steps"] == 10_000).all()
+
+
+def _noisy_tiny(sweep: str) -> str:
+    """The tiny study of the pipeline tests (random-basis plant, n = 3) under white noise and
+    measurement noise, with ``sweep`` ("" for none) before its Monte Carlo table."""
+    text = TINY_STUDY.replace("[simulation]", "[disturbance]\nkind = \"white\"\n"
+                              "intensity = 0.5\nmeasurement_noise = 0.01\n\n[simulation]")
+    if not sweep:
+        return text
+    for key in ("intensity = 0.5\n", "measurement_noise = 0.01\n"):
+        text = text.replace(key, "")
+    return text.replace("[monte_carlo]", f"[sweep]\n{sweep}\n[monte_carlo]")
+
+
+SWEPT = ("disturbance_intensity = [0.0, 0.5]\nmeasurement_noise = [0.0, 0.01]\n")
+SCENARIO_KEYS = ["disturbance_intensity", "measurement_noise"]
+
+
+def test_a_swept_scenario_setting_is_a_column_of_its_study(tmp_path):
+    """Sweeping scenario settings: each is a float64 column of the rows (read back by every
+    reader, through compaction, status and query), a grid point's rows are the rows of the
+    study written at its values, and a folder of the unswept study refuses the sweep."""
+    results = tmp_path / "results"
+    swept = tmp_path / "swept.toml"
+    swept.write_text(_noisy_tiny(SWEPT).replace('name = "tiny"', 'name = "swept"'))
+    done = run_mc("run", swept, "--results", results, "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert "swept: compacted" in done.stdout  # the compacted files keep the columns
+    frame = rows(results, "swept")
+    assert len(frame) == 4 * 3 * 6
+    assert (frame[SCENARIO_KEYS].dtypes == "float64").all()
+    assert sorted(frame.groupby(SCENARIO_KEYS).size().items()) == [
+        ((i, v), 18) for i in (0.0, 0.5) for v in (0.0, 0.01)]
+    by_reader = pd.read_parquet(results / "swept" / "runs")
+    assert set(SCENARIO_KEYS) <= set(by_reader.columns) and len(by_reader) == len(frame)
+
+    # one grid point is the study written at its values, bit for bit
+    single = tmp_path / "single.toml"
+    single.write_text(_noisy_tiny("").replace('name = "tiny"', 'name = "swept"'))
+    alone = run_mc("run", single, "--results", tmp_path / "alone", "--quiet")
+    assert alone.returncode == 0, alone.stderr
+    point = frame[(frame.disturbance_intensity == 0.5) & (frame.measurement_noise == 0.01)]
+    metrics = ["architecture", "seed", "cost", "e_rms", "f_tilde_rms", "u_rms", "steps"]
+    expected = rows(tmp_path / "alone", "swept")
+    pd.testing.assert_frame_equal(point[metrics].reset_index(drop=True),
+                                  expected[metrics].reset_index(drop=True), check_exact=True)
+    assert (point["study_hash"].to_numpy() == expected["study_hash"].to_numpy()).all()
+
+    status = run_mc("status", swept, "--results", results)
+    assert status.returncode == 0 and "measurement_noise" in status.stdout, status.stderr
+    counts = tmp_path / "counts.csv"
+    query = run_mc("query", swept, "SELECT measurement_noise, count(*) AS n FROM runs "
+                   "GROUP BY ALL ORDER BY 1", "--results", results, "-o", counts)
+    assert query.returncode == 0, query.stderr
+    assert pd.read_csv(counts).to_dict("list") == {"measurement_noise": [0.0, 0.01],
+                                                   "n": [36, 36]}
+
+    report = run_mc("report", swept, "--results", results, timeout=600)
+    assert report.returncode == 0, report.stderr
+    assert "measurement_noise" in (results / "swept" / "report" / "sensitivity.md").read_text()
+
+    # the unswept study's folder does not take a study that sweeps its scenario settings
+    refused = run_mc("run", swept, "--results", tmp_path / "alone", "--quiet")
+    assert refused.returncode == 2
+    message = " ".join(refused.stderr.split())
+    assert ("sweeps the scenario setting(s) disturbance_intensity, measurement_noise; the "
+            "runs stored in") in message and "--force-new" in message
+    pd.testing.assert_frame_equal(rows(tmp_path / "alone", "swept"), expected,
+                                  check_exact=True)
