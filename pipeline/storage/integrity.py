@@ -310,16 +310,16 @@ def _shared_runs(tables: list[pa.Table]) -> tuple[dict[int, set[int]], set[int]]
                 column = column.dictionary_encode()
             mapping = np.array([ids.setdefault(v, len(ids)) for v in
                                 column.dictionary.to_pylist()], dtype=np.int64)
-            parts.append(mapping[column.indices.to_numpy(zero_copy_only=False)])
+            parts.append(mapping[np.from_dlpack(column.indices)])
         return np.concatenate(parts)
 
     plant = [t.column("plant_seed") for t in tables]
     codes = [
         numbered("study_hash"),
         numbered("architecture"),
-        np.concatenate([p.is_null().to_numpy() for p in plant]),
-        np.concatenate([p.fill_null(0).to_numpy() for p in plant]),
-        np.concatenate([t.column("seed").to_numpy() for t in tables]),
+        np.concatenate([_nulls(p) for p in plant]),
+        np.concatenate([_filled(p) for p in plant]),
+        np.concatenate([np.from_dlpack(t.column("seed").combine_chunks()) for t in tables]),
     ]
     order = np.lexsort(codes[::-1])
     keys = np.stack([c[order].astype(np.int64) for c in codes])
@@ -334,6 +334,16 @@ def _shared_runs(tables: list[pa.Table]) -> tuple[dict[int, set[int]], set[int]]
         for i in unique:
             shared[i] |= unique - {i}
     return {i: others for i, others in shared.items() if others}, twice
+
+
+def _nulls(column: pa.ChunkedArray) -> np.ndarray:
+    return np.from_dlpack(pc.cast(column.is_null().combine_chunks(), pa.uint8())).astype(bool)
+
+
+def _filled(column: pa.ChunkedArray) -> np.ndarray:
+    array = column.combine_chunks()
+    values = np.frombuffer(array.buffers()[1], np.int64, len(array), array.offset * 8)
+    return np.where(_nulls(column), 0, values)
 
 
 def _full_rows(path: Path) -> dict[RunKey, tuple[str, ...]]:

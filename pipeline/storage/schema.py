@@ -156,8 +156,12 @@ def row_table(table: pa.Table, architecture: str) -> pa.Table:
     """Columns read from a batch file of ``architecture``, with its ``architecture`` column
     (as in :data:`SCHEMA`) added last: the inverse of :func:`file_table`."""
     field = SCHEMA.field("architecture")
-    indices = pa.array(np.zeros(table.num_rows, dtype=np.int32))
-    column = pa.DictionaryArray.from_arrays(indices, pa.array([architecture]))
+    name = architecture.encode()
+    indices = pa.Array.from_buffers(pa.int32(), table.num_rows,
+                                    [None, pa.py_buffer(np.zeros(table.num_rows, np.int32))])
+    names = pa.Array.from_buffers(pa.string(), 1, [None, pa.py_buffer(
+        np.array([0, len(name)], np.int32)), pa.py_buffer(name)])
+    column = pa.DictionaryArray.from_arrays(indices, names)
     return table.append_column(field, column)
 
 

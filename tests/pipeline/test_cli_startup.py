@@ -25,10 +25,12 @@ from .test_progress import store_swept_tiny
 #: them import them now.
 HEAVY = ("numba", "pandas", "matplotlib", "scipy", "pyarrow", "joblib", "resnet_mc.kernels")
 
-#: What ``mc status`` needs none of: it reads the stored runs with pyarrow and counts them.
-#: (pandas is not here: pyarrow imports it where the storage checks turn arrays into numpy.)
-NOT_FOR_STATUS = ("numba", "matplotlib", "scipy", "joblib", "resnet_mc.kernels.simulate",
-                  "resnet_mc.pipeline.report", "resnet_mc.pipeline.trace")
+#: What ``mc status`` needs none of: it reads the stored runs with pyarrow and counts them
+#: (the storage checks move arrays to numpy by DLPack and buffers: pyarrow's conversions
+#: through Python objects would import pandas).
+NOT_FOR_STATUS = ("numba", "pandas", "matplotlib", "scipy", "joblib",
+                  "resnet_mc.kernels.simulate", "resnet_mc.pipeline.report",
+                  "resnet_mc.pipeline.trace")
 
 #: Imports the CLI and the modules named in argv[3], runs ``mc ARGV`` (unless it is null) in
 #: this fresh interpreter, then prints which of argv[2] it loaded, as JSON, on the last line.
@@ -79,11 +81,11 @@ def test_status_loads_no_report_or_plotting_module(tiny, tmp_path):
 def test_what_status_imports_loads_no_numba_pandas_or_matplotlib(module):
     # The status command's chain (progress, storage, study) validates a study with the
     # kernels' vocabulary: the kernels package must not load its Numba modules for that.
-    modules = ("pandas", *NOT_FOR_STATUS, "resnet_mc.kernels.vocabulary")
+    modules = (*NOT_FOR_STATUS, "resnet_mc.kernels.vocabulary")
     assert start(None, modules, imports=(module,))[1] == ["resnet_mc.kernels.vocabulary"]
 
 
-def test_status_of_a_stored_study_loads_no_numba_or_plotting(tmp_path):
+def test_status_of_a_stored_study_loads_no_numba_pandas_or_plotting(tmp_path):
     study, results = store_swept_tiny(tmp_path)
     printed, modules = start(["status", str(study), "--results", str(results)], NOT_FOR_STATUS)
     rows = [" ".join(line.replace("│", " ").split()) for line in printed]
