@@ -27,9 +27,10 @@ test: $(STAMP)
 
 # The paper's studies in full (10,000 seeds per architecture), the sigma_e sweep (sensitivity:
 # 7 gains x 10 plant draws x 200 seeds), the robustness study (20 plant draws x 1,000 seeds),
-# the ablation (the sensitivity grid with identity and frozen networks) and the initial-weight
-# scale study, then their reports (a sweep's: sensitivity.md), Table I last. A second call
-# reuses every stored run (mc run only runs what is missing) and only re-reports.
+# the ablation (the sensitivity grid with identity and frozen networks), the initial-weight
+# scale study and the two scenario examples (Lorenz, van der Pol: user plants), then their
+# reports (a sweep's: sensitivity.md), Table I last. A second call reuses every stored run
+# (mc run only runs what is missing) and only re-reports.
 reproduce: $(STAMP)
 	$(BIN)/mc run studies/paper-table1.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/sensitivity.toml --jobs $(JOBS)
@@ -37,10 +38,14 @@ reproduce: $(STAMP)
 	$(BIN)/mc run studies/robustness.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/ablation.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/init-scale.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/lorenz.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/van-der-pol.toml --jobs $(JOBS)
 	$(MAKE) --no-print-directory report
 
 # The reports of the stored runs (results/<study>/report/), ending with Table I.
 report: $(STAMP)
+	$(BIN)/mc report studies/van-der-pol.toml
+	$(BIN)/mc report studies/lorenz.toml
 	$(BIN)/mc report studies/init-scale.toml
 	$(BIN)/mc report studies/ablation.toml
 	$(BIN)/mc report studies/robustness.toml
@@ -49,7 +54,8 @@ report: $(STAMP)
 	$(BIN)/mc report studies/paper-table1.toml
 
 # Kernel and pipeline benchmarks (a few minutes; not part of `make test`): prints the tables
-# and writes benchmarks/results/latest.md and latest.json. BENCH_ARGS=--quick: a smoke pass.
+# and writes benchmarks/results/latest.md and latest.json. BENCH_ARGS=--quick: a smoke pass;
+# BENCH_ARGS="--baseline ../old" (a git worktree of an earlier commit): before / after.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench.py $(BENCH_ARGS)
 
