@@ -132,11 +132,13 @@ def best_of_n_lines(study: Study, curve: pd.DataFrame, paper_n: int) -> list[str
             f"N = {n}{_papers(n, paper_n)}: J {c.at[n, 'expected_best_cost']:.3f}, "
             f"‖e_rms‖ {c.at[n, 'expected_e_rms_of_best']:.3f}" for n in at)
         drop = c.at[1, "expected_e_rms_of_best"] - c.at[m, "expected_e_rms_of_best"]
+        drop_pct = 100 * drop / c.at[1, "expected_e_rms_of_best"]
         diverged = c.at[1, "p_best_diverged"]
+        # The least J need not have the least error: its ‖e_rms‖ may be above a single run's.
         lines.append(
             f"Best of N, {names[name]} (its {m} stored runs; the expected best-J run of N "
             f"drawn from them, given that one finished): {values}. The best of all {m} has "
-            f"an ‖e_rms‖ {100 * drop / c.at[1, 'expected_e_rms_of_best']:.1f} % below a "
+            f"an ‖e_rms‖ {abs(drop_pct):.1f} % {'below' if drop_pct >= 0 else 'above'} a "
             "single run's expected"
             + (f"; {100 * diverged:.1f} % of single runs diverged" if diverged > 0 else "")
             + ".")

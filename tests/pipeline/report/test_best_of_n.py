@@ -188,3 +188,29 @@ def test_the_sentences_say_from_which_n_the_resnet_leads():
     assert "12.5 % of single runs diverged" in none  # 5 of its 40
     none_curve = mine[mine["architecture"] == "none"]
     assert none_curve.iloc[1]["p_best_diverged"] == pytest.approx(5 * 4 / (40 * 39))
+
+
+def test_a_best_j_run_of_higher_error_reads_above():
+    """The least J need not have the least error: when the best-J run's ‖e_rms‖ is above a
+    single run's expected, the sentence says "above" (it said "-0.4 % below")."""
+    import tomllib
+
+    from resnet_mc.pipeline.report.best_of_n import best_of_n_lines, best_of_n_table
+    from resnet_mc.pipeline.study import parse_study
+
+    from .test_tables import STUDY
+
+    study = parse_study(tomllib.loads(STUDY), file="hand-made.toml", text=STUDY)
+    records = [{"architecture": arch, "plant_seed": plant, "seed": seed, "status": "ok",
+                "cost": 10 - seed * 1e-2 if arch == "fully-connected" else 10 + seed * 1e-2,
+                "e_rms": 0.5 + seed * 1e-2}
+               for plant in (0, 1) for seed in range(20)
+               for arch in ("resnet", "fully-connected", "none")]
+    frame = pd.DataFrame.from_records(records)
+    frame["plant_seed"] = frame["plant_seed"].astype("Int64")
+    lines = best_of_n_lines(study, best_of_n_table(study, frame), paper_runs())
+    [fc] = [line for line in lines if line.startswith("Best of N, Fully-connected")]
+    [res] = [line for line in lines if line.startswith("Best of N, ResNet (")]
+    mean = 0.5 + 9.5e-2  # a single run's expected ‖e_rms‖; the best-J runs: 0.69 and 0.5
+    assert f"{100 * (0.69 - mean) / mean:.1f} % above a single run's expected" in fc
+    assert f"{100 * (mean - 0.5) / mean:.1f} % below a single run's expected" in res
