@@ -30,7 +30,7 @@ from rich.text import Text
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.storage import ResultsDir
-from resnet_mc.pipeline.study import Study
+from resnet_mc.pipeline.study import Study, scenario_columns
 
 
 class Reporter(Protocol):
@@ -131,7 +131,7 @@ def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
         another schema version; the message names the file.
     """
     columns = [*study.grid_columns, "architecture", "status"]
-    table = storage.read_runs(results, columns)
+    table = storage.read_runs(results, columns, scenario_columns(study.grid_columns))
     *keys, (status, statuses) = (_encoded(table.column(c)) for c in columns)
     sizes = [len(values) for _, values in keys]
     # One number per (grid point, architecture) cell, and each cell's runs.

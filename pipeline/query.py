@@ -4,7 +4,8 @@
 on them:
 
 - ``runs``, a view over the study's Parquet files (``read_parquet`` with hive partitioning),
-  one row per run in the columns of :data:`~resnet_mc.pipeline.storage.SCHEMA`, of exactly
+  one row per run in the columns of :data:`~resnet_mc.pipeline.storage.SCHEMA` (and the
+  study's swept scenario settings, :func:`~resnet_mc.pipeline.storage.row_schema`), of exactly
   the files the integrity pass accepts (:func:`~resnet_mc.pipeline.storage.inspect_batches`):
   a damaged folder is refused as every reader refuses it, and a file a compacted one covers
   is left out, so no run counts twice;
@@ -34,10 +35,9 @@ from resnet_mc.pipeline.storage import (
     check_study,
     inspect_batches,
     recorded_points,
-    recorded_scenario,
     row_schema,
 )
-from resnet_mc.pipeline.study import Study
+from resnet_mc.pipeline.study import Study, scenario_columns
 
 #: The suffixes :func:`save` writes.
 FORMATS = (".csv", ".parquet")
@@ -70,7 +70,7 @@ def query(results: ResultsDir, study: Study, sql: str) -> pa.Table:
         (:mod:`resnet_mc.pipeline.storage`); nothing was read.
     """
     check_study(results, study, batches=False)
-    scenario = recorded_scenario(results)
+    scenario = scenario_columns(study.grid_columns)  # check_study: the folder's, if it has runs
     inspection = inspect_batches(results, recorded_points(results), scenario=scenario)
     inspection.intact()
     with duckdb.connect() as con:

@@ -180,13 +180,17 @@ class RunSummary:
     #: could not be written (the batch files then stay as they are).
     compacted: storage.CompactionSummary | None = None
     compact_error: OSError | None = None
+    #: A Ctrl-C stopped the compaction (every run is stored; the next one finishes it).
+    compact_interrupted: bool = False
 
 
 def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | None = None,
               architectures: Sequence[str] | None = None, batch_size: int | None = None,
               force_new: bool = False, repair: bool = False, compact: bool = True,
               reporter: Reporter | None = None,
-              note: Callable[[str], None] | None = None) -> RunSummary:
+              note: Callable[[str], None] | None = None,
+              compacting: Callable[[storage.CompactionSummary], None] | None = None
+              ) -> RunSummary:
     """Run every missing run of ``study`` (or of the selected seeds and architectures).
 
     Parameters
@@ -215,6 +219,8 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
     note : callable, optional
         Told, before the runs start, in a sentence for the user, what this run found of an
         earlier one that was killed (its lock, its unfinished temporary files).
+    compacting : callable, optional
+        Told what the compaction will do before it starts (:func:`storage.compact`).
 
     Returns
     -------
@@ -255,9 +261,11 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         _run_tasks(study, results, tasks, summary, jobs=jobs, reporter=reporter)
         if compact and complete and not summary.interrupted and summary.write_error is None:
             try:
-                summary.compacted = storage.compact(results, study, complete)
+                summary.compacted = storage.compact(results, study, complete, compacting)
             except OSError as exc:  # crash-safe: the batch files stay as they were
                 summary.compact_error = exc
+            except KeyboardInterrupt:  # as safe: each step leaves every run stored once
+                summary.interrupted = summary.compact_interrupted = True
     return summary
 
 
@@ -281,7 +289,8 @@ def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: r
                                                          storage.recorded_scenario(results))
     storage.write_manifest(results, study)
     leftovers = storage.remove_temporary_files(results)
-    done = storage.stored_keys(results, storage.key_columns(study))
+    done = storage.stored_keys(results, storage.key_columns(study),
+                               scenario_columns(study.grid_columns))
     tasks = plan(study, seeds=seeds, architectures=names, done=done,
                  batch_size=batch_size, jobs=jobs)
     summary.selected = (study.sweep.n_points * len(names) * len(study.plant.plant_seeds())

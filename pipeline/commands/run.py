@@ -48,6 +48,11 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
     def note(line: str) -> None:
         say(f"note: {line}", error=True)
 
+    def compacting(plan: storage.CompactionSummary) -> None:
+        if not quiet:
+            say(f"{study.name}: compacting {plan.files_before} batch files ({plan.rows} rows) "
+                f"into {plan.files_after}…", error=True)
+
     try:
         with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
                                   ray_address=ray_address, note=note) as workers:
@@ -57,7 +62,8 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
                 summary = runner.run_study(study, folder, jobs=workers.count, seeds=seed_range,
                                            architectures=selected, batch_size=batch_size,
                                            force_new=force_new, repair=repair,
-                                           compact=compact, reporter=reporter, note=note)
+                                           compact=compact, reporter=reporter, note=note,
+                                           compacting=compacting)
             except workers.lost as exc:
                 _worker_lost(exc)
     except (backends.BackendError, storage.StorageError) as exc:
@@ -91,6 +97,10 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
               f"batch written before is kept ({summary.runs} runs this time) and none is left "
               "half-written: make room on the disk (or make the folder writable) and run the "
               "same command again to run the rest", EXIT_WRITE_FAILED)
+    if summary.compact_interrupted:
+        say(f"interrupted while compacting — {line}. Every run is stored; run the same "
+            "command again (or mc compact) to finish the compaction.", error=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
     if summary.interrupted:
         say(f"interrupted — {line}. Run the same command again to resume.", error=True)
         raise typer.Exit(EXIT_INTERRUPTED)

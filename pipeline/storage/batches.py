@@ -54,7 +54,8 @@ def make_table(columns: Mapping[str, Any], study: Study,
     schema = row_schema(scenario)
     names = set(schema.names)
     if set(columns) != names:
-        raise ValueError(f"batch columns differ from SCHEMA: missing {names - set(columns)}, "
+        raise ValueError(f"batch columns differ from the study's schema: missing "
+                         f"{names - set(columns)}, "
                          f"extra {set(columns) - names}")
     arrays = [pa.array(columns[f.name], type=f.type) if not pa.types.is_dictionary(f.type)
               else pa.array(columns[f.name], type=pa.string()).dictionary_encode()

@@ -147,13 +147,14 @@ class Compaction:
         return steps
 
 
-def compact(results: ResultsDir, study: Study,
-            architectures: Iterable[str] | None = None) -> CompactionSummary:
+def compact(results: ResultsDir, study: Study, architectures: Iterable[str] | None = None,
+            starting: Callable[[CompactionSummary], None] | None = None) -> CompactionSummary:
     """Rewrite the small batch files of every architecture's folder into few large ones.
 
     Call under :func:`.manifest.lock` (as ``mc run`` and ``mc compact`` do). Compacting a
     compacted folder changes nothing. ``architectures`` (names) limits it to their folders;
-    what a killed compaction left is finished in every folder.
+    what a killed compaction left is finished in every folder. ``starting`` is told what it
+    will do before it rewrites any file (a compaction of 10⁶ rows takes seconds).
 
     Raises
     ------
@@ -163,6 +164,8 @@ def compact(results: ResultsDir, study: Study,
         A batch file is damaged (see :mod:`.integrity`); nothing was changed.
     """
     compaction = plan_compaction(results, study, architectures)
+    if starting is not None and compaction.merges:
+        starting(compaction.summary)
     for step in compaction.steps():
         step.run()
     return compaction.summary

@@ -62,6 +62,9 @@ BATCH_METADATA = frozenset({META_STUDY_TOML, META_STUDY_HASH, META_SCHEMA_VERSIO
 #: A message lists at most this many damaged files, then how many more.
 LISTED = 10
 
+#: How often :func:`inspect_batches` lists the folder again when a listed file went.
+_RELISTS = 3
+
 DamageKind = Literal["unreadable", "schema", "version", "foreign", "copy", "conflict"]
 
 
@@ -78,6 +81,8 @@ class Damage:
     path: Path
     kind: DamageKind
     what: str
+    #: The file was listed but is no longer there (not damage if a relisting misses it).
+    gone: bool = False
 
 
 @dataclass(frozen=True)
@@ -127,19 +132,26 @@ def inspect_batches(results: ResultsDir, points: Collection[str] | None,
     scenario : sequence of str
         The scenario settings the study sweeps, columns of every file
         (:func:`.manifest.recorded_scenario`).
+
+    A file that goes between listing and reading (a compaction of ``mc run`` deleted it,
+    its rows now in a compacted file) makes the pass start again, a few times, before it
+    counts as damage: a reader meanwhile sees every run once.
     """
     expected = file_schema(scenario)
     read = list(dict.fromkeys([*RUN_COLUMNS, *columns]))
-    paths: list[Path] = []
-    tables: list[pa.Table] = []
-    damage: list[Damage] = []
-    for path in batch_files(results):
-        table, problem = _inspect_file(results, path, read, points, expected)
-        if problem is not None:
-            damage.append(problem)
-        else:
-            paths.append(path)
-            tables.append(table)
+    for attempt in range(_RELISTS + 1):
+        paths: list[Path] = []
+        tables: list[pa.Table] = []
+        damage: list[Damage] = []
+        for path in batch_files(results):
+            table, problem = _inspect_file(results, path, read, points, expected)
+            if problem is not None:
+                damage.append(problem)
+            else:
+                paths.append(path)
+                tables.append(table)
+        if attempt == _RELISTS or not any(d.gone for d in damage):
+            break
     covered = {path.parent / name for path, table in zip(paths, tables, strict=True)
                for name in covers(table.schema)}
     superseded = [path for path in batch_files(results) if path in covered]
@@ -192,7 +204,8 @@ def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
     except (pa.ArrowException, OSError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return None, Damage(path, "unreadable", f"not readable as Parquet ({size} bytes; "
-                                                f"truncated or overwritten?): {reason}")
+                                                f"truncated or overwritten?): {reason}",
+                            gone=not path.exists())
     architecture = schema.metadata[META_ARCHITECTURE].decode(errors="replace")
     problem = _rows_problem(results, path, table, architecture, points)
     return (None, problem) if problem else (row_table(table, architecture), None)

@@ -81,7 +81,7 @@ def recorded_points(results: ResultsDir) -> set[str] | None:
 def stored_scenario(manifest: Mapping[str, Any] | None) -> tuple[str, ...]:
     """The swept scenario settings whose columns a manifest's rows have (none if it records
     none: every study without them, and every manifest written before they existed)."""
-    return () if manifest is None else tuple(manifest.get("scenario_columns", ()))
+    return () if manifest is None else tuple(sorted(manifest.get("scenario_columns", ())))
 
 
 def recorded_scenario(results: ResultsDir) -> tuple[str, ...]:
@@ -94,8 +94,8 @@ def check_study(results: ResultsDir, study: Study, *, batches: bool = True) -> i
 
     The guard works per grid point: a study whose grid points include every grid point the
     folder records (a sweep given more values; a key newly swept over values that include
-    its old setting) may run into it: its new grid points are run, the recorded ones
-    resumed. Any other change is refused. With ``batches``, every batch file is checked
+    its old setting, unless it is a scenario setting, whose column the stored rows lack) may
+    run into it: its new grid points are run, the recorded ones resumed. Any other change is refused. With ``batches``, every batch file is checked
     too (:func:`.integrity.inspect_batches`: footer and run columns).
 
     Returns

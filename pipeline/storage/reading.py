@@ -9,6 +9,8 @@ a batch being written is a hidden temporary file.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import pyarrow as pa
 
 from resnet_mc.pipeline.storage.integrity import inspect_batches
@@ -16,9 +18,14 @@ from resnet_mc.pipeline.storage.manifest import recorded_points, recorded_scenar
 from resnet_mc.pipeline.storage.schema import KEY_COLUMNS, ResultsDir, RunKey, row_schema
 
 
-def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table:
+def read_runs(results: ResultsDir, columns: list[str] | None = None,
+              scenario: Sequence[str] | None = None) -> pa.Table:
     """All stored rows (or ``columns`` of them) as one table in :data:`SCHEMA` order (with
     the study's swept scenario columns, :func:`.schema.row_schema`).
+
+    ``scenario`` names those columns: pass the study's
+    (:func:`resnet_mc.pipeline.study.scenario_columns`) where the folder may hold no run
+    yet; by default they are the manifest's.
 
     Raises
     ------
@@ -30,7 +37,7 @@ def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table
     DamagedManifest
         ``study.json`` cannot be read.
     """
-    scenario = recorded_scenario(results)
+    scenario = recorded_scenario(results) if scenario is None else tuple(scenario)
     full = row_schema(scenario)
     columns = list(full.names) if columns is None else columns
     schema = pa.schema([full.field(c) for c in columns])
@@ -40,11 +47,13 @@ def read_runs(results: ResultsDir, columns: list[str] | None = None) -> pa.Table
     return pa.concat_tables(tables).cast(schema)
 
 
-def stored_keys(results: ResultsDir, columns: tuple[str, ...] = KEY_COLUMNS) -> set[RunKey]:
+def stored_keys(results: ResultsDir, columns: tuple[str, ...] = KEY_COLUMNS,
+                scenario: Sequence[str] | None = None) -> set[RunKey]:
     """The values of ``columns`` (default: architecture, plant_seed, seed) of every stored row.
 
-    Pass :func:`key_columns` of a swept study to tell its grid points apart.
+    Pass :func:`key_columns` of a swept study to tell its grid points apart (and its
+    scenario columns, as to :func:`read_runs`).
     """
-    table = read_runs(results, list(columns))
+    table = read_runs(results, list(columns), scenario)
     values = [table.column(c).to_pylist() for c in columns]
     return set(zip(*values, strict=True))

@@ -208,8 +208,8 @@ class Study:
                         del entry["controller"][name]
                 elif name.startswith(PARAMS_PREFIX):
                     del canonical["plant"]["params"][name[len(PARAMS_PREFIX):]]
-                else:
-                    del canonical[table][name]
+                else:  # a setting left at its default (plant.bound) is not written
+                    canonical[table].pop(name, None)
             canonical["sweep"] = {key: list(values) for key, values in self.sweep.axes}
         return canonical
 

@@ -75,8 +75,9 @@ def sweep_home(key: str) -> tuple[str, str]:
 
 
 def scenario_columns(keys: tuple[str, ...]) -> tuple[str, ...]:
-    """The swept ``keys`` that are not columns of every row: scenario settings, float64 each."""
-    return tuple(k for k in keys if k not in SWEEPABLE)
+    """The swept ``keys`` that are not columns of every row: scenario settings, float64 each,
+    sorted by name (the order of a study's columns, whatever the order of its [sweep])."""
+    return tuple(sorted(k for k in keys if k not in SWEEPABLE))
 
 
 @dataclass(frozen=True)
@@ -216,6 +217,14 @@ def _sweep(top: _Table) -> tuple[list[tuple[str, list[Any]]],
             raise StudyError(file, where, f"is an empty list, which sweeps nothing; give one or "
                                           f"more values (e.g. {key} = [{example}]) or remove "
                                           "the key")
+        if key not in SWEEPABLE:  # a scenario setting: a float64 column of the rows
+            for index, item in enumerate(value):
+                if isinstance(item, bool) or not isinstance(item, (int, float)):
+                    raise StudyError(file, f"{where}[{index}]",
+                                     f"must be a number (a swept scenario setting is one "
+                                     f"number per grid point, the same for every state); got "
+                                     f"{_describe(item)}. For one vector per state, write one "
+                                     "study per vector")
         values = [_as_float(v) if key not in _STRING_KEYS else v for v in value]
         for index, item in enumerate(values):
             for earlier in range(index):

@@ -7,8 +7,8 @@
 - ``renamed``: just renamed into place (the folder not yet flushed).
 
 ACTION is ``kill-parent`` (SIGKILL to this process alone), ``kill-group`` (SIGKILL to its
-process group: the workers and loky's helpers too) or ``enospc`` (the ``OSError`` a full
-disk raises). ``MC_FAULT="erofs@start"`` makes every file or folder this process would
+process group: the workers and loky's helpers too), ``enospc`` (the ``OSError`` a full
+disk raises) or ``interrupt`` (the ``KeyboardInterrupt`` of a Ctrl-C). ``MC_FAULT="erofs@start"`` makes every file or folder this process would
 create under ``MC_FAULT_ROOT`` fail as on a read-only file system, from the start.
 
 The product is not changed: the patches live in this process only (workers write nothing).
@@ -35,6 +35,8 @@ def strike(action: str, path: str) -> None:
         os.killpg(os.getpgrp(), signal.SIGKILL)
     elif action == "enospc":
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path)
+    elif action == "interrupt":  # what Ctrl-C raises in the main thread
+        raise KeyboardInterrupt
     else:
         raise ValueError(f"MC_FAULT: unknown action {action!r}")
 

@@ -171,3 +171,25 @@ def test_repair_of_a_damaged_compacted_file_runs_exactly_its_seeds(copy):
     assert "moved 1 damaged batch file(s)" in done.stdout and "4 runs (0 diverged)" in done.stdout
     pd.testing.assert_frame_equal(rows(folder.root.parent, "tiny").drop(columns="version"),
                                   reference.drop(columns="version"), check_exact=True)
+
+
+def test_a_reader_during_a_compaction_sees_every_run_once(copy, monkeypatch):
+    """A compaction (mc run's, at its end) deletes files between a reader's listing and its
+    reading of them: the reader lists the folder again, the gone files are no damage, and it
+    reads every run once (before, it refused the folder as damaged)."""
+    from resnet_mc.pipeline.storage import integrity
+
+    study, folder, expected = copy
+    listing = integrity.batch_files
+    listings: list[int] = []
+
+    def compacted_meanwhile(results, *args):
+        files = listing(results, *args)
+        listings.append(len(files))
+        if len(listings) == 1:  # the reader's first listing; then the compaction runs
+            _compact(study, folder)
+        return files
+
+    monkeypatch.setattr(integrity, "batch_files", compacted_meanwhile)
+    pd.testing.assert_frame_equal(_read(folder), expected, check_exact=True)
+    assert listings[0] == 9 and 6 in listings[1:]  # listed again: 6 files once compacted

@@ -149,6 +149,20 @@ def test_a_swept_scenario_setting_is_a_grid_column(tmp_path):
     assert study.canonical()["sweep"]["params.rho"] == [28.0, 35.0]
 
 
+def test_the_plant_bound_is_swept_like_any_setting(tmp_path):
+    """plant_bound's default is not in the canonical form, so a sweep over it must not remove
+    it from there (it raised KeyError: 'bound'); each grid point is the study written at it."""
+    swept = load_study(_write(tmp_path, _edit(TINY_STUDY, ("[simulation]", "[sweep]\n"
+                                                           "plant_bound = [0.1, 0.2]\n\n"
+                                                           "[simulation]"))))
+    assert swept.grid_columns == ("plant_bound",) and swept.sweep.n_points == 2
+    default, wider = (point.study for point in swept.grid_points())
+    assert default.hash == load_study(_write(tmp_path, TINY_STUDY, "default.toml")).hash
+    alone = _edit(TINY_STUDY, ("n = 3", "n = 3\nbound = 0.2"))
+    assert wider.hash == load_study(_write(tmp_path, alone, "alone.toml")).hash
+    assert wider.plant.plant(3).A.max() > 0.1 >= default.plant.plant(3).A.max()
+
+
 # ---------------------------------------------------------------------------------------
 # refusals: exit 2, one line naming the key, nothing written
 # ---------------------------------------------------------------------------------------
@@ -223,6 +237,10 @@ REFUSED = {
                                                                       'activation = "swish"')),
                                   None, "architecture[2] (none).activation",
                                   "has no hidden layer"),
+    "a vector swept": (_edit(TINY_STUDY, ("[simulation]", "[sweep]\nreference_offset = "
+                                                          "[[0.5, 0.6, 0.7], [1.0, 1.0, 1.0]]"
+                                                          "\n\n[simulation]")),
+                       None, "sweep.reference_offset[0]", "must be a number"),
     "params swept without a python plant": (_edit(TINY_STUDY, ("[simulation]", "[sweep.params]\n"
                                                                                "rho = [1.0]\n\n"
                                                                                "[simulation]")),

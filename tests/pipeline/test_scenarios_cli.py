@@ -145,6 +145,12 @@ def test_a_swept_scenario_setting_is_a_column_of_its_study(tmp_path):
     results = tmp_path / "results"
     swept = tmp_path / "swept.toml"
     swept.write_text(_noisy_tiny(SWEPT).replace('name = "tiny"', 'name = "swept"'))
+    # the first look, before any run: every count missing, the columns there
+    first = run_mc("status", swept, "--results", results)
+    assert first.returncode == 0 and "measurement_noise" in first.stdout, first.stderr
+    none_yet = run_mc("query", swept, "SELECT count(measurement_noise) AS n FROM runs",
+                      "--results", results)
+    assert none_yet.returncode == 0, none_yet.stderr
     done = run_mc("run", swept, "--results", results, "--quiet")
     assert done.returncode == 0, done.stderr
     assert "swept: compacted" in done.stdout  # the compacted files keep the columns
@@ -167,6 +173,14 @@ def test_a_swept_scenario_setting_is_a_column_of_its_study(tmp_path):
     pd.testing.assert_frame_equal(point[metrics].reset_index(drop=True),
                                   expected[metrics].reset_index(drop=True), check_exact=True)
     assert (point["study_hash"].to_numpy() == expected["study_hash"].to_numpy()).all()
+
+    # the same study with its [sweep] keys in another order: the same runs, nothing to do
+    reordered = tmp_path / "reordered.toml"
+    reordered.write_text(swept.read_text().replace(SWEPT, "".join(reversed(
+        SWEPT.splitlines(keepends=True)))))
+    assert reordered.read_text() != swept.read_text()
+    again = run_mc("run", reordered, "--results", results, "--quiet")
+    assert again.returncode == 0 and "72 of 72 were already stored" in again.stdout, again.stderr
 
     status = run_mc("status", swept, "--results", results)
     assert status.returncode == 0 and "measurement_noise" in status.stdout, status.stderr

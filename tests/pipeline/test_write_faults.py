@@ -145,3 +145,21 @@ def test_a_full_disk_while_mc_run_compacts_keeps_the_batch_files(reference, tmp_
     assert len(list(results.rglob("*.parquet"))) == 3
     assert not [p for p in results.rglob("*") if p.name.startswith(".") and p.suffix == ".tmp"]
     pd.testing.assert_frame_equal(stored(results), expected, check_exact=True)
+
+
+def test_a_ctrl_c_while_mc_run_compacts_keeps_every_run(reference, tmp_path):
+    """Ctrl-C at the compaction's publish step: exit 130, a line saying every run is stored
+    and how to finish, the batch files as they were; the next mc run compacts."""
+    study, expected = reference
+    results = tmp_path / "results"
+    done = faulty_mc("interrupt@rename#10", "run", study, "--results", results,
+                     *RUN[:-1])  # not --quiet: the compaction says it starts
+    assert done.returncode == 130, done.stderr
+    err = " ".join(done.stderr.split())
+    assert "tiny: compacting 9 batch files (18 rows) into 3…" in err
+    assert "interrupted while compacting" in err and "Every run is stored" in err
+    assert len(list(results.rglob("*.parquet"))) == 9
+    pd.testing.assert_frame_equal(stored(results), expected, check_exact=True)
+    again = run_mc("run", study, "--results", results, "--quiet")
+    assert again.returncode == 0 and "tiny: compacted 9 batch files" in again.stdout
+    pd.testing.assert_frame_equal(stored(results), expected, check_exact=True)
