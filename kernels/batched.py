@@ -25,8 +25,9 @@ How it is made fast
   (checked with its remarks).
 - The backward signal g_φ = V g_z and the weight update are one pass over θ (a few rows at
   a time, few enough for LLVM's runtime alias checks), after the forward pass's read: θ is
-  streamed twice per step, the minimum for a forward then a reverse pass. With the plain
-  gradient law the exact product 1·θ̂ is skipped.
+  streamed twice per step, the minimum for a forward then a reverse pass. Every law runs
+  the same pass (the plain gradient law's decay is 1, and 1·θ̂ = θ̂ exactly), so the
+  kernel holds one copy of it.
 - ‖θ̂‖ (the divergence test) is not summed every step: each lane carries a rigorous upper
   bound, |decay|·bound + ‖Δθ̂‖ with ‖Δθ̂‖² = Σ over matrices of ‖hs‖²‖g_z‖² (each update is
   the outer product hs ⊗ g_z), widened for rounding. Only a bound near the threshold costs
@@ -274,15 +275,9 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                 e_control = e_seen
             else:
                 e_control = e
-            if adaptation == 0:  # two call sites, so that unit_decay is a constant
-                if dt_gamma != 0.0:  # γ = 0: a frozen network keeps θ̂(0) exactly
-                    reverse_pass(theta, e_control, work, slopes, layout_arrays, shortcut,
-                                 activation, dt_gamma, gradient_layout, True, n, w,
-                                 signal_rows, lanes)
-            else:
+            if adaptation != 0 or dt_gamma != 0.0:  # γ = 0: a frozen network keeps θ̂(0)
                 reverse_pass(theta, e_control, work, slopes, layout_arrays, shortcut,
-                             activation, dt_gamma, gradient_layout, False, n, w, signal_rows,
-                             lanes)
+                             activation, dt_gamma, gradient_layout, n, w, signal_rows, lanes)
             # ---- Euler step of the plant ----
             for s in range(lanes):
                 x_sq[s] = 0.0

@@ -165,13 +165,15 @@ def forward_pass(theta, x, phi, work, layer_slopes, layout_arrays, shortcut, act
 
 @jit_inline
 def _fused_rows(theta, offset, fan_out, row0, n_rows, col0, n_cols, backprop_in, signal_rows,
-                backprop_out, first, unit_decay, lanes):
+                backprop_out, first, lanes):
     """For rows row0 … row0+n_rows-1 and columns col0 … col0+n_cols-1 of the matrix:
 
     g_φ[a] (+)= Σ_b V[a, b] g_z[b] with the current V, then V[a, b] ← decay·V + hs[a]·g_z[b]
-    with hs = dt·γ·φ (``unit_decay``: decay = 1, whose product 1·V = V is exact and
-    skipped). g_z, hs and decay are read from ``backprop_in``, g_φ is kept in
-    ``backprop_out`` (rows as in the module docstring).
+    with hs = dt·γ·φ. g_z, hs and decay are read from ``backprop_in``, g_φ is kept in
+    ``backprop_out`` (rows as in the module docstring). The plain gradient law's decay is 1,
+    whose product 1·V = V is exact: one code for every law (a second copy without the
+    product ran within 1 % of this one, the reverse pass being bound by θ̂'s traffic, and
+    cost a third of a cold compile).
     """
     for s in range(lanes):
         decay = backprop_in[u64(2 * signal_rows * lanes + s)]
@@ -183,10 +185,7 @@ def _fused_rows(theta, offset, fan_out, row0, n_rows, col0, n_cols, backprop_in,
                 v = theta[i]
                 g_z = backprop_in[u64((col0 + b) * lanes + s)]
                 g_phi += v * g_z
-                if unit_decay:
-                    theta[i] = v + hs * g_z
-                else:
-                    theta[i] = decay * v + hs * g_z
+                theta[i] = decay * v + hs * g_z
             backprop_out[u64((row0 + a) * lanes + s)] = g_phi
 
 
@@ -224,7 +223,7 @@ def _update_norm_squared(fan_in, fan_out, backprop_in, signal_rows, backprop_out
 
 @jit
 def backprop_update_matrix(theta, offset, fan_in, fan_out, backprop_in, backprop_out,
-                           signal_rows, gradient_layout, unit_decay, lanes):
+                           signal_rows, gradient_layout, lanes):
     """Backward signal g_φ = V g_z of the current V, fused with V ← decay·V + hs ⊗ g_z.
 
     ``hs[a, s]`` = dt·γ·(input a of this matrix). The sums over b run in order from 0.0,
@@ -242,21 +241,17 @@ def backprop_update_matrix(theta, offset, fan_in, fan_out, backprop_in, backprop
             if rp < n_row_passes:  # two copies, so that the row count is a constant
                 for c in range(n_chunks):
                     _fused_rows(theta, offset, fan_out, row0, _ROWS_PER_PASS, c * chunk, chunk,
-                                backprop_in, signal_rows, backprop_out, c == 0, unit_decay,
-                                lanes)
+                                backprop_in, signal_rows, backprop_out, c == 0, lanes)
                 if rest > 0:
                     _fused_rows(theta, offset, fan_out, row0, _ROWS_PER_PASS, n_chunks * chunk,
-                                rest, backprop_in, signal_rows, backprop_out, False,
-                                unit_decay, lanes)
+                                rest, backprop_in, signal_rows, backprop_out, False, lanes)
             else:
                 for c in range(n_chunks):
                     _fused_rows(theta, offset, fan_out, row0, row_rest, c * chunk, chunk,
-                                backprop_in, signal_rows, backprop_out, c == 0, unit_decay,
-                                lanes)
+                                backprop_in, signal_rows, backprop_out, c == 0, lanes)
                 if rest > 0:
                     _fused_rows(theta, offset, fan_out, row0, row_rest, n_chunks * chunk, rest,
-                                backprop_in, signal_rows, backprop_out, False, unit_decay,
-                                lanes)
+                                backprop_in, signal_rows, backprop_out, False, lanes)
         return
     for a in range(fan_in):
         for c in range(n_chunks):
@@ -277,15 +272,13 @@ def backprop_update_matrix(theta, offset, fan_in, fan_out, backprop_in, backprop
 
 @jit
 def reverse_pass(theta, e, work, layer_slopes, layout_arrays, shortcut, activation, dt_gamma,
-                 gradient_layout, unit_decay, n, w, signal_rows, lanes):
+                 gradient_layout, n, w, signal_rows, lanes):
     """θ̂ ← decay·θ̂ + dt·γ·Φ′ᵀe for every lane, as one reverse pass over the network.
 
     The decay of each lane is row ``2 signal_rows`` of ``backprop_in``; leaves ‖Δθ̂‖² in row
     ``signal_rows`` of ``backprop_out`` (zeroed by the caller). ``layer_inputs`` must hold
     the inputs (and ``layer_slopes`` the φ′) stored by :func:`forward_pass` at the same x and
-    θ̂. ``unit_decay`` (a
-    constant at each call site) drops the exact product 1·θ̂ of the plain gradient law;
-    ``activation``, ``n``, ``w``, ``signal_rows`` (= max(n, w)) and ``lanes`` are
+    θ̂. ``activation``, ``n``, ``w``, ``signal_rows`` (= max(n, w)) and ``lanes`` are
     compile-time constants.
     """
     fan_in, _, offset, block_start, act_offset = layout_arrays
@@ -306,13 +299,13 @@ def reverse_pass(theta, e, work, layer_slopes, layout_arrays, shortcut, activati
                     dt_gamma * layer_inputs[u64(input_start + i)]
             if m == first:  # n x w
                 backprop_update_matrix(theta, offset[m], n, w, backprop_in, backprop_out,
-                                       signal_rows, gradient_layout, unit_decay, lanes)
+                                       signal_rows, gradient_layout, lanes)
             elif m < last:  # w x w
                 backprop_update_matrix(theta, offset[m], w, w, backprop_in, backprop_out,
-                                       signal_rows, gradient_layout, unit_decay, lanes)
+                                       signal_rows, gradient_layout, lanes)
             else:  # w x n
                 backprop_update_matrix(theta, offset[m], w, n, backprop_in, backprop_out,
-                                       signal_rows, gradient_layout, unit_decay, lanes)
+                                       signal_rows, gradient_layout, lanes)
             if m > first:  # through the φ that made this matrix's input: tanh′ = 1 − φ²
                 if activation == TANH:
                     for i in range(fi * lanes):
