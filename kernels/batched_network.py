@@ -88,23 +88,38 @@ def _forward_columns(theta, offset, fan_in, fan_out, col0, n_cols, layer_inputs,
                       n_chunks * chunk, rest, matrix_output, False, lanes)
 
 
+@jit_inline
+def _tanh_columns(matrix_output, col0, n_cols, layer_inputs, tanh_row, lanes):
+    """φ = tanh of outputs col0 … col0+n_cols-1 into ``layer_inputs`` from row ``tanh_row``."""
+    for i in range(col0 * lanes, (col0 + n_cols) * lanes):
+        layer_inputs[u64(tanh_row * lanes + i)] = elementary.tanh(matrix_output[u64(i)])
+
+
 @jit
 def forward_matrix(theta, offset, fan_in, fan_out, layer_inputs, input_row, matrix_output,
-                   lanes):
+                   tanh_row, lanes):
     """matrix_output[b, s] = Σ_a V[a, b] φ[a, s] (a in order from 0.0) for b < fan_out.
 
     V is the fan_in × fan_out matrix at ``theta[offset …]`` (C order, one value per lane),
-    φ the rows of ``layer_inputs`` from ``input_row``. Called with compile-time constant
-    sizes, so the chunk loops are unrolled.
+    φ the rows of ``layer_inputs`` from ``input_row``. With ``tanh_row`` ≥ 0 (a hidden
+    layer of tanh) the outputs' tanh go to ``layer_inputs`` from that row, each pass of
+    columns right after its products, so that the tanh overlap the next columns' loads of
+    θ̂. Called with compile-time constant sizes, so the chunk loops are unrolled.
     """
     n_col_passes = fan_out // _COLS_PER_PASS
     for cp in range(n_col_passes):
         _forward_columns(theta, offset, fan_in, fan_out, cp * _COLS_PER_PASS, _COLS_PER_PASS,
                          layer_inputs, input_row, matrix_output, lanes)
+        if tanh_row >= 0:
+            _tanh_columns(matrix_output, cp * _COLS_PER_PASS, _COLS_PER_PASS, layer_inputs,
+                          tanh_row, lanes)
     if fan_out % _COLS_PER_PASS > 0:
         _forward_columns(theta, offset, fan_in, fan_out, n_col_passes * _COLS_PER_PASS,
                          fan_out % _COLS_PER_PASS, layer_inputs, input_row, matrix_output,
                          lanes)
+        if tanh_row >= 0:
+            _tanh_columns(matrix_output, n_col_passes * _COLS_PER_PASS,
+                          fan_out % _COLS_PER_PASS, layer_inputs, tanh_row, lanes)
 
 
 @jit_inline
@@ -133,25 +148,24 @@ def forward_pass(theta, x, phi, work, layer_slopes, layout_arrays, shortcut, act
         for i in range(n * lanes):
             layer_inputs[u64(eta_start + i)] = phi[i]
         for m in range(first, last + 1):
+            # a hidden layer's tanh is taken in forward_matrix; another activation (and φ′)
+            # after it
+            tanh_row = act_offset[m + 1] if m < last and activation == TANH else -1
             if m == first:  # n x w
                 forward_matrix(theta, offset[m], n, w, layer_inputs, act_offset[m],
-                               matrix_output, lanes)
+                               matrix_output, tanh_row, lanes)
             elif m < last:  # w x w
                 forward_matrix(theta, offset[m], w, w, layer_inputs, act_offset[m],
-                               matrix_output, lanes)
+                               matrix_output, tanh_row, lanes)
             else:  # w x n
                 forward_matrix(theta, offset[m], w, n, layer_inputs, act_offset[m],
-                               matrix_output, lanes)
-            if m < last:  # hidden layer: φ = tanh(Vᵀ φ), or another activation and φ′
+                               matrix_output, tanh_row, lanes)
+            if m < last and activation != TANH:  # φ and φ′ of another activation
                 next_start = act_offset[m + 1] * lanes
-                if activation == TANH:
-                    for i in range(w * lanes):
-                        layer_inputs[u64(next_start + i)] = elementary.tanh(matrix_output[i])
-                else:
-                    for i in range(w * lanes):
-                        h, slope = activate(matrix_output[i], activation)
-                        layer_inputs[u64(next_start + i)] = h
-                        layer_slopes[u64(next_start + i)] = slope
+                for i in range(w * lanes):
+                    h, slope = activate(matrix_output[i], activation)
+                    layer_inputs[u64(next_start + i)] = h
+                    layer_slopes[u64(next_start + i)] = slope
         if shortcut:
             for i in range(n * lanes):
                 phi[i] += matrix_output[i]
