@@ -339,13 +339,11 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                 if done:
                     if lane_run[s] >= 0:
                         live -= 1
-                    if next_run < n_runs:
-                        _start_lane(s, next_run, theta0, x0, theta, x, sums, lane_step,
-                                    lane_run, theta_bound, lanes)
+                    run = next_run if next_run < n_runs else -1  # one call: one compile
+                    _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run,
+                                theta_bound, lanes)
+                    if run >= 0:
                         next_run += 1
                         live += 1
-                    else:
-                        _start_lane(s, -1, theta0, x0, theta, x, sums, lane_step, lane_run,
-                                    theta_bound, lanes)
 
     return batch_kernel
