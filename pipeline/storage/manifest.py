@@ -95,8 +95,9 @@ def check_study(results: ResultsDir, study: Study, *, batches: bool = True) -> i
     The guard works per grid point: a study whose grid points include every grid point the
     folder records (a sweep given more values; a key newly swept over values that include
     its old setting, unless it is a scenario setting, whose column the stored rows lack) may
-    run into it: its new grid points are run, the recorded ones resumed. Any other change is refused. With ``batches``, every batch file is checked
-    too (:func:`.integrity.inspect_batches`: footer and run columns).
+    run into it: its new grid points are run, the recorded ones resumed. Any other change is
+    refused. With ``batches``, every batch file is checked too
+    (:func:`.integrity.inspect_batches`: footer and run columns).
 
     Returns
     -------

@@ -8,8 +8,9 @@
 
 ACTION is ``kill-parent`` (SIGKILL to this process alone), ``kill-group`` (SIGKILL to its
 process group: the workers and loky's helpers too), ``enospc`` (the ``OSError`` a full
-disk raises) or ``interrupt`` (the ``KeyboardInterrupt`` of a Ctrl-C). ``MC_FAULT="erofs@start"`` makes every file or folder this process would
-create under ``MC_FAULT_ROOT`` fail as on a read-only file system, from the start.
+disk raises) or ``interrupt`` (the ``KeyboardInterrupt`` of a Ctrl-C).
+``MC_FAULT="erofs@start"`` makes every file or folder this process would create under
+``MC_FAULT_ROOT`` fail as on a read-only file system, from the start.
 
 The product is not changed: the patches live in this process only (workers write nothing).
 """
