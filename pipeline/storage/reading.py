@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import pyarrow as pa
 
 from resnet_mc.pipeline.storage.integrity import inspect_batches
-from resnet_mc.pipeline.storage.manifest import recorded_points, recorded_scenario
+from resnet_mc.pipeline.storage.manifest import read_manifest, stored_points, stored_scenario
 from resnet_mc.pipeline.storage.schema import KEY_COLUMNS, ResultsDir, RunKey, row_schema
 
 
@@ -37,11 +37,13 @@ def read_runs(results: ResultsDir, columns: list[str] | None = None,
     DamagedManifest
         ``study.json`` cannot be read.
     """
-    scenario = recorded_scenario(results) if scenario is None else tuple(scenario)
+    manifest = read_manifest(results)  # once: its grid points and scenario columns
+    points = None if manifest is None else stored_points(manifest)
+    scenario = stored_scenario(manifest) if scenario is None else tuple(scenario)
     full = row_schema(scenario)
     columns = list(full.names) if columns is None else columns
     schema = pa.schema([full.field(c) for c in columns])
-    tables = inspect_batches(results, recorded_points(results), columns, scenario).intact()
+    tables = inspect_batches(results, points, columns, scenario).intact()
     if not tables:
         return schema.empty_table()
     return pa.concat_tables(tables).cast(schema)
