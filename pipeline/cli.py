@@ -1,4 +1,5 @@
-"""The ``mc`` command line: ``mc run``, ``status``, ``report``, ``trace``, ``compact``, ``query``.
+"""The ``mc`` command line: ``mc run``, ``status``, ``report``, ``trace``, ``compact``, ``query``,
+``warm``.
 
 This module declares the commands and their options only; each command's body lives in
 :mod:`resnet_mc.pipeline.commands` and is imported when that command runs, so that
@@ -165,3 +166,24 @@ def query(
     from resnet_mc.pipeline.commands.query import query as command
 
     command(study_file, sql, output=output, results=results)
+
+
+@app.command()
+def warm(
+    study_files: Annotated[list[Path] | None, typer.Argument(
+        metavar="STUDY", show_default=False,
+        help="Study files (TOML); default: the paper's studies (studies/paper-table1.toml, "
+             "sensitivity, paper-emod, robustness, ablation, init-scale, authors-code).")]
+    = None,
+    jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, max=4096,
+                                             show_default="all cores",
+                                             help="Processes compiling distinct kernels.")]
+    = None,
+) -> None:
+    """Compile the kernels the studies' mc run, report and trace call, into Numba's cache.
+
+    Kernels already in the cache are loaded, not compiled; make venv runs it.
+    """
+    from resnet_mc.pipeline.commands.warm import warm as command
+
+    command(study_files, jobs=jobs)
