@@ -42,10 +42,17 @@ def jit(func: F) -> F:
 
 
 def jit_per_process(func: F) -> F:
-    """Like :func:`jit`, but never written to Numba's cache: for a kernel that closes over a
-    user's function (a plant of a study), whose cache key would differ in every process and
-    whose source may change between runs. Compiled once per process that calls it."""
+    """Like :func:`jit`, but never written to Numba's cache: for the small adapters around a
+    user's function (:mod:`~resnet_mc.kernels.user_plant`), which close over it and are
+    built anew in every process. Compiled once per process that calls it."""
     return numba.njit(**{**JIT_OPTIONS, "cache": False})(func)
+
+
+def callback(signature: Any) -> Callable[[F], Any]:
+    """Compile a C callback of ``signature`` (``numba.cfunc``) with :data:`JIT_OPTIONS`,
+    never cached (as :func:`jit_per_process`): a user's plant as the kernels take it, a
+    first-class function argument whose type is ``signature`` in every process."""
+    return numba.cfunc(signature, **{**JIT_OPTIONS, "cache": False})
 
 
 def jit_inline(func: F) -> F:

@@ -43,8 +43,10 @@ How it is made fast
 
 Scenarios (:mod:`~resnet_mc.kernels.scenario`) are compile-time choices too: the factory
 builds one kernel per (n, w, lanes, :class:`~resnet_mc.kernels.scenario.Variant`), and the
-paper's variant compiles to the code it was before they existed. A user's plant function is
-called once per lane and step (it is scalar code); a given reference replaces the table
+paper's variant compiles to the code it was before they existed. A user's plant is called
+once per lane and step (it is scalar code), through the C callback the scenario's arrays end
+with (:mod:`~resnet_mc.kernels.user_plant`): a function argument, not a closure, so the
+kernel is cached like the others; a given reference replaces the table
 computed here; a disturbance is added in the Euler step; under measurement noise the
 network and the control law see x̂ = x + v, gathered per lane like the reference.
 
@@ -58,7 +60,7 @@ import math
 
 import numpy as np
 
-from resnet_mc.kernels._jit import jit, jit_per_process
+from resnet_mc.kernels._jit import jit
 from resnet_mc.kernels._lanes import u64, zeros_aligned
 from resnet_mc.kernels.activation import TANH
 from resnet_mc.kernels.batched_network import forward_pass, reverse_pass, work_arrays
@@ -110,32 +112,29 @@ def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, theta_b
 _KERNELS: dict[tuple, object] = {}
 
 
-def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES, variant: Variant = PAPER,
-                     drift=None):
+def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES, variant: Variant = PAPER):
     """The batched closed-loop kernel for state width n, hidden width w and ``lanes`` lanes.
 
     Every matrix of a layout built by :func:`~resnet_mc.kernels.layout.network_layout`
     is n×w (a block's first), w×w (middle) or w×n (last); the returned kernel has these
-    sizes, and the choices of ``variant`` (``drift``: the user's plant function of a
-    :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant), as compile-time constants.
-    Built once per (n, w, lanes, variant, drift) and process; without a user's function its
-    machine code is loaded from Numba's cache after the first process, with one it is
-    compiled once in each process (:func:`~resnet_mc.kernels._jit.jit_per_process`).
+    sizes, and the choices of ``variant``, as compile-time constants. Built once per
+    (n, w, lanes, variant) and process; its machine code is loaded from Numba's cache after
+    the first process, a :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too (the
+    user's plant is an argument, :mod:`~resnet_mc.kernels.user_plant`).
     """
-    key = (int(n), int(width), int(lanes), *(int(v) for v in variant), drift)
+    key = (int(n), int(width), int(lanes), *(int(v) for v in variant))
     if key not in _KERNELS:
         _KERNELS[key] = _make_batch_kernel(*key)
     return _KERNELS[key]
 
 
 def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C901 - one loop
-                       plant: int, reference: int, disturbance: int, noise: int, drift):
+                       plant: int, reference: int, disturbance: int, noise: int):
     signal_rows = max(n, w)  # the packing of the reverse pass's signals (batched_network)
     decay_row = 2 * signal_rows  # of backprop_in
     norm_row = signal_rows  # of backprop_out: ‖Δθ̂‖²
-    compile_ = jit if drift is None else jit_per_process
 
-    @compile_
+    @jit
     def batch_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
                      act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation,
                      sigma_theta, gradient_layout, q, r, metrics, scenario):
@@ -173,6 +172,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
             d = zeros_aligned(n * lanes)  # each lane's d(t_i)
         if plant == USER_PLANT:
             x_lane = np.zeros(n)
+            f_lane = np.zeros(n)
         work = work_arrays(act_offset[act_offset.shape[0] - 1], n, signal_rows, lanes)
         if activation == TANH:
             slopes = work[0]  # never read: tanh's φ′ comes from φ
@@ -232,7 +232,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                 forward_pass(theta, x, phi, work, slopes, layout_arrays, shortcut, activation,
                              n, w, lanes)
             if plant == USER_PLANT:
-                user_drift(drift, scenario[0], x, x_lane, f, n, lanes)
+                user_drift(scenario[6], scenario[0], x, x_lane, f_lane, f, n, lanes)
             else:
                 basis_drift(A, x, y, f, n, lanes)
             # ---- control law and running sums ----

@@ -3,7 +3,8 @@
 The paper's drift f = A·y(x) for every lane of :mod:`~resnet_mc.kernels.batched` (lane
 arrays: :mod:`~resnet_mc.kernels._lanes`), with the regressor y(x) of
 :mod:`~resnet_mc.kernels.plant` and the per-run kernel's order of operations, so that both
-kernels agree bit for bit; a user's plant function called one lane at a time; and the
+kernels agree bit for bit; a user's plant called one lane at a time through its C
+callback; and the
 reference x_d(t_i), ẋ_d(t_i) tabulated once per call, as the per-run kernel computes it.
 """
 
@@ -50,14 +51,17 @@ def basis_drift(A, x, y, f, n, lanes):
 
 
 @jit
-def user_drift(drift, params, x, x_lane, f, n, lanes):
-    """f = drift(x, params) for every lane: the user's plant function, one lane at a time."""
+def user_drift(plant, params, x, x_lane, f_lane, f, n, lanes):
+    """f = drift(x, params) for every lane: the user's plant, one lane at a time, through its
+    C callback (:mod:`~resnet_mc.kernels.user_plant`); ``x_lane`` and ``f_lane`` (n,) are
+    scratch. Raises ValueError where the user's function raised."""
     for s in range(lanes):
         for j in range(n):
             x_lane[j] = x[j * lanes + s]
-        fx = drift(x_lane, params)
+        if plant(x_lane.ctypes, n, params.ctypes, params.shape[0], f_lane.ctypes) != 0:
+            raise ValueError("the plant's drift(x, params) raised an exception")
         for j in range(n):
-            f[j * lanes + s] = fx[j]
+            f[j * lanes + s] = f_lane[j]
 
 
 @jit

@@ -20,7 +20,9 @@ and every other metric +inf. Kernels never raise on it.
 A :class:`~resnet_mc.kernels.scenario.Scenario` may replace the plant, the reference, add a
 disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module); the
 kernel is then built for its :class:`~resnet_mc.kernels.scenario.Variant`
-(:func:`per_run_kernel_for`), the choices made at compile time as in the batched kernel.
+(:func:`per_run_kernel_for`), the choices made at compile time as in the batched kernel. A
+user's plant arrives as an argument, its C callback (:mod:`~resnet_mc.kernels.user_plant`),
+so that this kernel too is cached by Numba across processes.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import math
 
 import numpy as np
 
-from resnet_mc.kernels._jit import jit, jit_per_process
+from resnet_mc.kernels._jit import jit
 from resnet_mc.kernels.network import forward_kernel, max_width, reverse_kernel
 from resnet_mc.kernels.plant import drift_kernel
 from resnet_mc.kernels.scenario import (
@@ -89,24 +91,21 @@ def write_finished(metrics, row, n_steps, dt, q_ee_r_uu, ee, ff, uu, e_final, ta
 _KERNELS: dict[tuple, object] = {}
 
 
-def per_run_kernel_for(variant: Variant = PAPER, drift=None):
-    """The per-run closed-loop kernel of ``variant`` (``drift``: the user's plant function).
+def per_run_kernel_for(variant: Variant = PAPER):
+    """The per-run closed-loop kernel of ``variant``.
 
-    Built once per (variant, drift) and process. Without a user's function its machine code
-    is cached by Numba across processes; a kernel that closes over one is compiled in each
-    process that uses it (:func:`~resnet_mc.kernels._jit.jit_per_process`).
+    Built once per variant and process; its machine code is cached by Numba across
+    processes, a :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too.
     """
-    key = (tuple(int(v) for v in variant), drift)
+    key = tuple(int(v) for v in variant)
     if key not in _KERNELS:
-        _KERNELS[key] = _make_per_run_kernel(*key[0], drift)
+        _KERNELS[key] = _make_per_run_kernel(*key)
     return _KERNELS[key]
 
 
 def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbance: int,  # noqa: C901
-                         noise: int, drift):
-    compile_ = jit if drift is None else jit_per_process
-
-    @compile_
+                         noise: int):
+    @jit
     def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
                    act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
                    gradient_layout, q, r, record_every, weight_indices, rec_t, rec_norms, rec_e,
@@ -119,9 +118,11 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         ``rec_xd`` (n each) and ``rec_w = θ̂[weight_indices]`` (meant for B = 1). Returns the
         number of samples recorded of the last run. ``adaptation``: 0 gradient, 1 e-mod,
         2 σ-mod; ``gradient_layout``: 0 consistent, 1 authors-code; ``scenario``: the arrays
-        of :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says.
+        of :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says,
+        and for a user's plant its C callback after them.
         """
-        params, xd_given, xd_dot_given, d_shared, d_runs, noise_runs = scenario
+        params, xd_given, xd_dot_given = scenario[0], scenario[1], scenario[2]
+        d_shared, d_runs, noise_runs = scenario[3], scenario[4], scenario[5]
         n = x0.shape[0]
         n_weights = theta0.shape[1]
         width = max_width(fan_in, fan_out, n)
@@ -180,10 +181,9 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                 else:
                     forward_kernel(x, theta, layout_arrays, shortcut, activation,
                                    layer_inputs, layer_slopes, block_out, phi)
-                if plant == USER_PLANT:
-                    fx = drift(x, params)
-                    for j in range(n):
-                        f[j] = fx[j]
+                if plant == USER_PLANT:  # f = drift(x, params)
+                    if scenario[6](x.ctypes, n, params.ctypes, params.shape[0], f.ctypes) != 0:
+                        raise ValueError("the plant's drift(x, params) raised an exception")
                 else:
                     drift_kernel(A, x, y, f)
                 uu = 0.0

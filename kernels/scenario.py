@@ -94,13 +94,16 @@ def scenario_arrays(scenario: Scenario | None) -> tuple[np.ndarray, ...]:
     """``(params, x_d, ẋ_d, shared d, per-run d, v)``, an empty array for each part not given.
 
     One tuple type for every variant: the kernels read only the parts their variant uses.
+    ``params`` is a float64 vector (a tuple's values in order), as the kernels pass it to a
+    user's plant (:mod:`~resnet_mc.kernels.user_plant` rebuilds the tuple for ``drift``).
     """
     scenario = scenario or Scenario()
     empty2, empty3 = np.zeros((0, 0)), np.zeros((0, 0, 0))
     xd, xd_dot = scenario.reference if scenario.reference is not None else (empty2, empty2)
     d = scenario.disturbance
+    params = scenario.params
     return (
-        np.zeros(0) if scenario.params is None else scenario.params,
+        np.zeros(0) if params is None else np.ascontiguousarray(params, dtype=np.float64),
         xd, xd_dot,
         d if d is not None and d.ndim == 2 else empty2,
         d if d is not None and d.ndim == 3 else empty3,

@@ -5,7 +5,8 @@ plant and returns their metrics; :func:`simulate_trace` re-runs one of them with
 series recorded. Both only check and convert their arguments before calling down to the
 kernel of their :class:`~resnet_mc.kernels.scenario.Variant`
 (:func:`~resnet_mc.kernels.batched.batch_kernel_for`,
-:func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`).
+:func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`); a user's plant goes to them as
+its C callback (:func:`~resnet_mc.kernels.user_plant.plant_callback`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from resnet_mc.kernels.scenario import (
     scenario_arrays,
     variant_of,
 )
+from resnet_mc.kernels.user_plant import plant_callback
 from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
@@ -250,18 +252,25 @@ def simulate(
     if theta0.shape[0] == 0:
         return RunMetrics.from_array(metrics)
     variant = variant_of(layout.activation_code, scenario)
-    drift = None if scenario is None else scenario.drift
-    arrays = scenario_arrays(scenario)
+    arrays = _kernel_scenario(scenario)
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
-        kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes), variant, drift)
+        kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes), variant)
         kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics, arrays)
     else:
-        per_run_kernel_for(variant, drift)(
+        per_run_kernel_for(variant)(
             A, x0, omega, theta0, *_layout_args(layout), *ctl, 0, np.zeros(0, dtype=np.int64),
             *_recording(0, layout.n, 0), metrics, arrays)
     return RunMetrics.from_array(metrics)
+
+
+def _kernel_scenario(scenario: Scenario | None) -> tuple:
+    """The kernels' last argument: the scenario's arrays, then a user's plant's C callback."""
+    arrays = scenario_arrays(scenario)
+    if scenario is None or scenario.drift is None:
+        return arrays
+    return (*arrays, plant_callback(scenario.drift, scenario.params))
 
 
 def _recording(samples: int, n: int, weights: int) -> tuple[np.ndarray, ...]:
@@ -322,10 +331,9 @@ def simulate_trace(
     recording = _recording((ctl.n_steps + k - 1) // k, layout.n, weight_indices.shape[0])
     rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w = recording
     metrics = np.zeros((1, N_METRICS))
-    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario),
-                                None if scenario is None else scenario.drift)
+    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario))
     got = kernel(A, x0, omega, theta0[None, :], *_layout_args(layout), *ctl, k, weight_indices,
-                 *recording, metrics, scenario_arrays(scenario))
+                 *recording, metrics, _kernel_scenario(scenario))
     return Trace(
         t=rec_t[:got],
         e_norm=rec_norms[:got, 0].copy(),

@@ -1,0 +1,151 @@
+"""A user's plant as the kernels take it: a C callback per process, the kernels from the cache.
+
+The kernels of a :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant take the plant as a
+function argument (:mod:`resnet_mc.kernels.user_plant`), so a second process loads them from
+Numba's cache instead of compiling them again, and a changed plant function is a new
+callback whose numbers are its own, never a stale kernel's.
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+from numba import njit
+
+from resnet_mc.kernels import network_layout
+from resnet_mc.kernels.user_plant import plant_callback
+
+from . import naive
+from .test_closed_loop import NAIVE_RTOL
+
+#: One process: both kernels of a user's plant read from the module at argv[1], then the
+#: cache hits and misses of every kernel built, the costs of the runs and what the kernels
+#: say of a plant function that raises, as JSON.
+SCRIPT = """
+import json, sys
+from pathlib import Path
+import numba
+import numpy as np
+from resnet_mc.kernels import Scenario, network_layout, simulate
+from resnet_mc.kernels import batched, closed_loop
+module = {}
+exec(Path(sys.argv[1]).read_text(), module)
+layout = network_layout("shallow", 2, width=2)
+theta0 = np.linspace(-0.2, 0.2, 3 * layout.n_weights).reshape(3, layout.n_weights)
+def run(drift, method):
+    scenario = Scenario(drift=numba.njit(drift), params=np.array([0.5]))
+    return simulate(layout, None, np.array([0.2, -0.1]), np.ones(2), theta0, dt=1e-3,
+                    n_steps=20, sigma_e=3.0, sigma_s=1.0, gamma=2.0, lanes=4, method=method,
+                    scenario=scenario).cost.tolist()
+def raises(x, params):
+    if x[0] > 0.0:
+        raise ZeroDivisionError("x[0] > 0")
+    return x
+methods = ("batched", "per-run")
+cost = {m: run(module["drift"], m) for m in methods}
+kernels = [*batched._KERNELS.values(), *closed_loop._KERNELS.values()]
+said = {}
+for m in methods:
+    try:
+        run(raises, m)
+    except ValueError as exc:
+        said[m] = str(exc)
+print(json.dumps({"hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
+                  "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels),
+                  "cost": cost, "raised": said}))
+"""
+
+SOURCES = {"linear": "def drift(x, params):\n    return -params[0] * x\n",
+           "cubic": "def drift(x, params):\n    return -params[0] * x * x * x\n"}
+NAIVE_DRIFTS = {"linear": lambda x: -0.5 * x, "cubic": lambda x: -0.5 * x * x * x}
+
+
+def _run(script_env: dict[str, str], module) -> dict:
+    done = subprocess.run([sys.executable, "-c", SCRIPT, str(module)], env=script_env,
+                          capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _naive_costs(name: str) -> list[float]:
+    layout = network_layout("shallow", 2, width=2)
+    net = naive.describe("shallow", 2, width=2)
+    theta0 = np.linspace(-0.2, 0.2, 3 * layout.n_weights).reshape(3, layout.n_weights)
+    return [naive.simulate(net, None, np.array([0.2, -0.1]), np.ones(2), th, dt=1e-3,
+                           n_steps=20, sigma_e=3.0, sigma_s=1.0, gamma=2.0,
+                           drift=NAIVE_DRIFTS[name]).cost for th in theta0]
+
+
+def test_a_new_process_loads_the_user_plant_kernels_from_numbas_cache(tmp_path):
+    """Compiled in the first process, loaded in the next ones, even with the plant's module
+    changed between them: the kernels no longer hold the user's function, the callback does,
+    and the numbers are the changed function's (the naive loop's), never the old one's. A
+    function that raises stops both kernels with a ValueError (never stale numbers)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    module = tmp_path / "plant.py"
+    runs = []
+    for name in ("linear", "cubic", "linear"):
+        module.write_text(SOURCES[name])
+        runs.append((name, _run(env, module)))
+    assert (runs[0][1]["hits"], runs[0][1]["misses"]) == (0, 2)  # compiled and saved
+    for _, run in runs[1:]:
+        assert (run["hits"], run["misses"]) == (2, 0)  # both kernels loaded
+    for name, run in runs:
+        assert run["cost"]["batched"] == run["cost"]["per-run"]  # bit for bit
+        np.testing.assert_allclose(run["cost"]["batched"], _naive_costs(name), rtol=NAIVE_RTOL)
+        assert run["raised"] == dict.fromkeys(("batched", "per-run"),
+                                              "the plant's drift(x, params) raised an exception")
+    assert runs[0][1]["cost"] == runs[2][1]["cost"]
+    assert runs[0][1]["cost"] != runs[1][1]["cost"]
+
+
+Params = collections.namedtuple("Params", ("a", "b"))
+
+
+@njit
+def _scaled(x, params):
+    return np.array([params[0] * x[0], params[1] * x[1]])
+
+
+@njit
+def _named(x, params):
+    return np.array([params.a * x[0], params.b * x[1]])
+
+
+@njit
+def _other(x, params):
+    return np.array([params[0] + x[0], params[1] + x[1]])
+
+
+def _call(callback, x, params) -> np.ndarray:
+    """f = callback(x, params) through its C pointer, as the kernels call it."""
+    pointer = ctypes.POINTER(ctypes.c_double)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    p = np.ascontiguousarray(params, dtype=np.float64)
+    f = np.zeros_like(x)
+    status = callback.ctypes(x.ctypes.data_as(pointer), x.size, p.ctypes.data_as(pointer),
+                             p.size, f.ctypes.data_as(pointer))
+    assert status == 0
+    return f
+
+
+def test_the_callback_is_built_once_per_function_and_kind_of_params():
+    """The same function and kind of params: the same callback; another function, or params
+    of another kind (vector, tuple, named tuple): another, each giving its own f(x)."""
+    x = np.array([2.0, 3.0])
+    vector, plain, named = np.array([0.5, 4.0]), (0.5, 4.0), Params(0.5, 4.0)
+    first = plant_callback(_scaled, vector)
+    assert plant_callback(_scaled, np.array([7.0, 8.0])) is first
+    assert plant_callback(_scaled, plain) is not first
+    assert plant_callback(_other, vector) is not first
+    assert plant_callback(_named, named) is plant_callback(_named, Params(1.0, 2.0))
+    for drift, params in ((_scaled, vector), (_scaled, plain), (_named, named),
+                          (_other, vector)):
+        expected = drift(x, params)
+        assert np.array_equal(_call(plant_callback(drift, params), x, params), expected)
+    assert not np.array_equal(_scaled(x, vector), _other(x, vector))
