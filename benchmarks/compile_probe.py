@@ -4,7 +4,9 @@
 ``{"label", "kind", "layout": {network_layout keywords}, "method", "lanes"}``. Prints one JSON
 object: ``{"import_s": …, "first_call_s": {label: seconds}}``. Each first call simulates two
 steps of two runs of the paper plant, so it measures compilation (with an empty
-``NUMBA_CACHE_DIR``) or loading from Numba's cache (with a populated one), not the work.
+``NUMBA_CACHE_DIR``) or loading from Numba's cache (with a populated one), not the work. Its
+calls have the argument types of ``mc run``'s, so on the cache ``mc warm`` filled they load
+what ``mc warm`` compiled; one that compiles there instead shows it as a compile time.
 
 Kept apart from ``bench.py`` so that nothing of ``resnet_mc`` is imported before the import
 is timed.

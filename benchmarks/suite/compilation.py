@@ -1,15 +1,19 @@
-"""Compile time: the first call of each kernel in a fresh process, cold and warm cache.
+"""Compile time: the first call of each kernel in a fresh process, cold, cached and installed.
 
 :func:`compile_targets` picks one probe target per distinct compiled kernel;
 :class:`CompileProbe` runs ``benchmarks/compile_probe.py`` in a subprocess with its own
 ``NUMBA_CACHE_DIR``; :class:`CompileBench` runs the cold probes (each on an empty cache: they
-compile) and the warm ones (on a populated cache: they load), the first cold one possibly
-beside other work.
+compile), the warm ones (on a populated cache: they load), the first cold one possibly beside
+other work, and then the install: ``mc warm --jobs 2`` on an empty cache, as ``make venv``
+runs it (:func:`install_command`; its wall time is the cost an install pays once), again on
+that cache, and the probes on the cache it filled (``installed_s``: what a first ``mc run``
+after ``make venv`` pays).
 """
 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -23,8 +27,14 @@ from resnet_mc.kernels import DEFAULT_LANES
 
 from .config import N_STATE, ROOT, Arch, log
 from .environment import CALLER_ENV
+from .mc import MC_STUDY, mc_command
 
 PROBE_PATH = Path(__file__).resolve().parents[1] / "compile_probe.py"
+
+#: ``make venv``'s ``mc warm --jobs $(JOBS)`` on a two-core machine.
+INSTALL_JOBS = 2
+#: ``mc warm``'s summary line: how many kernels, of how many studies.
+WARM_SUMMARY = re.compile(r"mc warm: (\d+) kernels of (\d+) stud")
 
 
 @dataclass
@@ -34,6 +44,8 @@ class CompileResult:
     label: str
     cold_s: list[float] = field(default_factory=list)
     warm_s: list[float] = field(default_factory=list)
+    #: In a fresh process on the cache that ``mc warm`` filled (a kernel's rows only).
+    installed_s: list[float] = field(default_factory=list)
 
 
 def compile_targets(archs: Sequence[Arch], every_kernel: bool) -> list[dict[str, Any]]:
@@ -59,6 +71,34 @@ def compile_targets(archs: Sequence[Arch], every_kernel: bool) -> list[dict[str,
     targets.append({"label": "per-run kernel (every layout)", "kind": first.kind,
                     "layout": first.layout, "method": "per-run", "lanes": DEFAULT_LANES})
     return targets
+
+
+def install_command(targets: Sequence[dict[str, Any]], folder: Path) -> tuple[list[str], str]:
+    """``mc warm --jobs 2`` as ``make venv`` runs it (the paper's studies, its default), and
+    what it warms.
+
+    A quick pass (its targets hold no per-run kernel: the ResNet's batched kernel only)
+    warms a study of the ResNet alone, written to ``folder``: its batched and per-run
+    kernels, the first of which is the probe's.
+    """
+    command = [*mc_command(), "warm", "--jobs", str(INSTALL_JOBS)]
+    if any(t["method"] == "per-run" for t in targets):
+        return command, "as make venv runs it"
+    study = folder / "resnet.toml"
+    study.write_text(MC_STUDY.format(t_final=1.0, dt=1e-3, seeds=1))
+    return [*command, str(study)], "of the ResNet alone (quick: make venv warms the paper's)"
+
+
+def run_install(command: list[str], cache_dir: Path) -> tuple[float, str]:
+    """Run ``command`` (``mc warm``) with ``cache_dir`` as Numba's cache: its wall time and
+    its summary line."""
+    start = time.perf_counter()
+    done = subprocess.run(command, env=dict(CALLER_ENV, NUMBA_CACHE_DIR=str(cache_dir)),
+                          cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"mc warm failed ({done.returncode}):\n{done.stderr}")
+    return wall, done.stdout.strip().splitlines()[-1]
 
 
 class CompileProbe:
@@ -113,6 +153,10 @@ class CompileBench:
             for rep in range(self.repeats):
                 log(f"compile: warm probe {rep + 1}/{self.repeats}")
                 runs.append(("warm", CompileProbe(self.targets, self._dirs[-1]).result()))
+            install, installed = self._install()
+            for rep in range(self.repeats):
+                log(f"compile: probe {rep + 1}/{self.repeats} on the cache mc warm filled")
+                runs.append(("installed", CompileProbe(self.targets, installed).result()))
         finally:
             self._tmp.cleanup()
         labels = ["import resnet_mc.kernels (numba included)",
@@ -123,5 +167,22 @@ class CompileBench:
             values = [data["import_s"], *(data["first_call_s"][t["label"]]
                                           for t in self.targets), data["process_s"]]
             for label, value in zip(labels, values, strict=True):
-                getattr(results[label], f"{kind}_s").append(value)
-        return list(results.values())
+                if kind != "installed" or label in data["first_call_s"]:
+                    getattr(results[label], f"{kind}_s").append(value)
+        *probed, whole = results.values()
+        return [*probed, install, whole]
+
+    def _install(self) -> tuple[CompileResult, Path]:
+        """``mc warm`` on an empty cache (the install's cost), then again on it (it loads):
+        its row, and the cache it filled."""
+        installed = Path(self._tmp.name) / "installed"
+        installed.mkdir()
+        command, what = install_command(self.targets, Path(self._tmp.name))
+        log(f"compile: mc {' '.join(command[1:])} on an empty cache (as make venv runs it)")
+        cold, summary = run_install(command, installed)
+        warm, _ = run_install(command, installed)
+        found = WARM_SUMMARY.search(summary)
+        count = f"{found[1]} kernels of {found[2]} stud{'y' if found[2] == '1' else 'ies'}" \
+            if found else summary
+        return CompileResult(f"mc warm --jobs {INSTALL_JOBS} {what} ({count})",
+                             cold_s=[cold], warm_s=[warm]), installed

@@ -16,7 +16,7 @@ from . import first_batch as first_batch_section
 from . import scenarios as scenarios_section
 from . import targets as targets_section
 from .compilation import CompileResult
-from .config import DT, N_STATE, PAPER_STEPS, PAPER_T_FINAL, ROOT, Config, Controller
+from .config import DT, N_STATE, PAPER_STEPS, PAPER_T_FINAL, ROOT, Config, Controller, median
 from .first_batch import FirstBatchResult
 from .kernels import KernelResult
 from .machine import Bandwidth, Peak
@@ -111,6 +111,7 @@ class Report:
             parts += ["", f"## First call in a fresh process (median of {c.compile_repeats}; "
                           "a call is 2 steps of 2 runs)", "",
                       md_table(COMPILE_COLUMNS, compile_rows(self.compile))]
+            parts += _install_notes(self.compile)
         if self.mc:
             parts += ["", f"## mc run (paper settings, ResNet only, dt = {DT:g}; median of "
                           f"{c.mc_repeats})", "", md_table(MC_COLUMNS, mc_rows(self.mc)), "",
@@ -176,3 +177,15 @@ class Report:
                 "scenarios": None if self.scenarios is None else asdict(self.scenarios),
                 "targets": [asdict(r) for r in self.targets()],
                 "table1": [asdict(r) for r in self.table1]}
+
+
+def _install_notes(compiled: list[CompileResult]) -> list[str]:
+    """What the ``mc warm`` row of the compile table means, and the first calls after it."""
+    install = next((r for r in compiled if r.label.startswith("mc warm")), None)
+    if install is None:
+        return []
+    after = "; ".join(f"{r.label} {median(r.installed_s):.3f} s" for r in compiled
+                      if r.installed_s)
+    return ["", f"- {install.label}: cold s is its wall time on an empty cache, what an install "
+            "pays once; warm s, again on the cache it filled (every kernel loads). First call "
+            f"in a fresh process on that cache (what mc run pays after make venv): {after}."]

@@ -33,7 +33,8 @@ NO_SLOWER_ARCHS = ("shallow-10", "none")
 NO_SLOWER_RATIO = 1.0
 #: Issue 16: the paper's kernels within 5 % of the baseline.
 PAPER_SCENARIO_RATIO = 1.05
-#: Issue 18: a cold batched specialisation, and a user plant's kernel, compile in ≤ 5 s.
+#: Issue 18: a cold batched specialisation, and a user plant's kernel, compile in ≤ 5 s, or
+#: compile once per install into the cache: judged by the first call after ``mc warm``.
 COMPILE_TARGET_S = 5.0
 #: Issue 16: a user's plant within 1.5× the cost of the built-in plant of the same n.
 USER_PLANT_RATIO = 1.5
@@ -91,6 +92,9 @@ class Figures:
 
     ``baseline_ratios`` is None without ``--baseline`` (and {} if the scenarios section did
     not run); ``lanes`` is the L of the ResNet's θ̂ buffer (its best L, or the default).
+    ``cold_compile_s`` and ``installed_call_s`` are a batched kernel's first call on an empty
+    cache and on the one ``mc warm`` filled, ``install`` that ``mc warm``'s label and wall
+    time on an empty cache (what an install pays once).
     """
 
     batched_ms_per_run: Mapping[str, float] = field(default_factory=dict)
@@ -100,6 +104,8 @@ class Figures:
     resnet_weights: int = RESNET_WEIGHTS
     l2: Bandwidth | None = None
     cold_compile_s: Mapping[str, float] = field(default_factory=dict)
+    installed_call_s: Mapping[str, float] = field(default_factory=dict)
+    install: tuple[str, float] | None = None
     user_first_call_s: Mapping[str, float] = field(default_factory=dict)
     user_warm_call_s: Mapping[str, float] = field(default_factory=dict)
     user_ratios: Mapping[str, float] = field(default_factory=dict)
@@ -135,11 +141,16 @@ class Figures:
         speedup = rates[2] / rates[1] if {1, 2} <= rates.keys() else None
         pss = {r.seeds: max(r.peak_tree_pss_mb) for r in (*mc, *mc_memory)
                if r.jobs == 2 and r.peak_tree_pss_mb}
+        batched = [r for r in compiled if r.label.startswith("batched kernel")]
+        install = next(((r.label, median(r.cold_s)) for r in compiled
+                        if r.label.startswith("mc warm") and r.cold_s), None)
         return cls(
             batched_ms_per_run=ms, resnet_percent_peak=percent, baseline_ratios=ratios,
             lanes=lanes, resnet_weights=resnet.n_weights if resnet else RESNET_WEIGHTS, l2=l2,
-            cold_compile_s={r.label: median(r.cold_s) for r in compiled
-                            if r.label.startswith("batched kernel") and r.cold_s},
+            cold_compile_s={r.label: median(r.cold_s) for r in batched if r.cold_s},
+            installed_call_s={r.label: median(r.installed_s) for r in batched
+                              if r.installed_s},
+            install=install,
             user_first_call_s=user_first, user_warm_call_s=user_warm, user_ratios=user_ratios,
             first_batch_s=None if first_batch is None else first_batch.median_s,
             jobs_speedup=speedup, speedup_runs=mc[0].seeds if mc else 0, peak_pss_mb=pss)
@@ -199,12 +210,25 @@ def ceiling_row(f: Figures) -> Target:
 
 
 def _compile_rows(f: Figures) -> list[Target]:
+    """Per batched specialisation: its first call after ``mc warm`` (the install's cache),
+    judged, with its cold compile and the install's cost beside it."""
+    target = f"≤ {COMPILE_TARGET_S:.0f} s (or once per install)"
     if not f.cold_compile_s:
-        return [Target("cold compile of a batched specialisation", 18, "n/a",
-                       f"≤ {COMPILE_TARGET_S:.0f} s", needs("the compile section"))]
-    return [Target(f"cold compile: {label}", 18, f"{seconds:.2f} s",
-                   f"≤ {COMPILE_TARGET_S:.0f} s", at_most(seconds, COMPILE_TARGET_S))
-            for label, seconds in f.cold_compile_s.items()]
+        return [Target("cold compile of a batched specialisation; first call after mc warm",
+                       18, "n/a", target, needs("the compile section"))]
+    rows = []
+    for label, cold in f.cold_compile_s.items():
+        installed = f.installed_call_s.get(label)
+        if installed is None or f.install is None:
+            rows.append(Target(f"cold compile: {label}", 18, f"{cold:.2f} s", target,
+                               at_most(cold, COMPILE_TARGET_S)))
+            continue
+        what, seconds = f.install
+        rows.append(Target(f"{label}: first call after mc warm (cold compile beside)", 18,
+                           f"{installed:.2f} s (cold compile {cold:.2f} s; {what}: "
+                           f"{seconds:.1f} s once per install)", target,
+                           at_most(installed, COMPILE_TARGET_S)))
+    return rows
 
 
 def _user_rows(f: Figures) -> list[Target]:

@@ -138,3 +138,44 @@ def test_markdown_counts_the_verdicts(targets, machine):
     assert text.startswith("## Targets (issues 16 and 18)")
     assert "| issue | figure" in text
     assert "- 14 met, 1 not met, 1 not measured in this pass." in text  # and 1 stated
+
+
+def test_compile_is_judged_by_the_first_call_after_mc_warm(targets, machine):
+    """Issue 18's "or compiled once per install": the cold compile over 5 s is stated beside
+    the first call on the install's cache, which the verdict reads."""
+    install = ("mc warm --jobs 2 as make venv runs it (3 kernels of 7 studies)", 31.6)
+    rows = {row.figure: row for row in targets.target_rows(good_figures(
+        targets, machine, cold_compile_s={"batched kernel n=10 w=10": 9.0,
+                                          "batched kernel n=10 w=100": 18.6},
+        installed_call_s={"batched kernel n=10 w=10": 0.31,
+                          "batched kernel n=10 w=100": 5.2}, install=install))}
+    loaded = rows["batched kernel n=10 w=10: first call after mc warm (cold compile beside)"]
+    assert loaded.verdict == "met" and loaded.target == "≤ 5 s (or once per install)"
+    assert loaded.measured == ("0.31 s (cold compile 9.00 s; mc warm --jobs 2 as make venv "
+                               "runs it (3 kernels of 7 studies): 31.6 s once per install)")
+    slow = rows["batched kernel n=10 w=100: first call after mc warm (cold compile beside)"]
+    assert slow.verdict == "not met"
+    assert not any(figure.startswith("cold compile:") for figure in rows)
+    # without the install's figures, the cold compile is what is judged
+    cold = verdicts(targets, good_figures(targets, machine,
+                                          cold_compile_s={"batched kernel n=10 w=10": 9.0}))
+    assert cold["cold compile: batched kernel n=10 w=10"] == "not met"
+
+
+def test_collect_reads_the_compile_section(targets, machine, bench_import):
+    compilation = bench_import("suite.compilation")
+    result = compilation.CompileResult
+    compiled = [result("import resnet_mc.kernels (numba included)", [1.0], [1.0]),
+                result("batched kernel n=10 w=10 L=32 (resnet)", [9.0, 8.0, 8.5], [0.4],
+                       installed_s=[0.3, 0.5, 0.2]),
+                result("per-run kernel (every layout)", [3.0], [0.1], installed_s=[0.1]),
+                result("mc warm --jobs 2 as make venv runs it (3 kernels of 7 studies)",
+                       [31.6], [1.9]),
+                result("whole probe process (interpreter start to exit)", [40.0], [2.0])]
+    figures = targets.Figures.collect(
+        kernels=[], peak=machine.Peak("", None, ""), compiled=compiled, scenarios=None,
+        first_batch=None, mc=[], mc_memory=[], l2=None, lanes=32)
+    assert figures.cold_compile_s == {"batched kernel n=10 w=10 L=32 (resnet)": 8.5}
+    assert figures.installed_call_s == {"batched kernel n=10 w=10 L=32 (resnet)": 0.3}
+    assert figures.install == ("mc warm --jobs 2 as make venv runs it (3 kernels of 7 studies)",
+                               31.6)
