@@ -29,7 +29,7 @@ prefer_wide_vectors()
 
 #: The module of each public name, imported when the name is first looked up.
 _HOMES: dict[str, str] = {
-    "DEFAULT_LANES": "batched",
+    "DEFAULT_LANES": "vocabulary",
     "ESCAPE_NORM": "closed_loop",
     "METRIC_FIELDS": "closed_loop",
     "GRADIENT_LAYOUTS": "layout",
@@ -79,7 +79,6 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time __getattr__ loads them
-    from resnet_mc.kernels.batched import DEFAULT_LANES
     from resnet_mc.kernels.closed_loop import ESCAPE_NORM, METRIC_FIELDS
     from resnet_mc.kernels.layout import (
         GRADIENT_LAYOUTS,
@@ -98,7 +97,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time __getattr__ lo
         simulate,
         simulate_trace,
     )
-    from resnet_mc.kernels.vocabulary import ACTIVATIONS, ADAPTATION_LAWS
+    from resnet_mc.kernels.vocabulary import ACTIVATIONS, ADAPTATION_LAWS, DEFAULT_LANES
 
 
 def __getattr__(name: str) -> Any:

@@ -1,5 +1,5 @@
 """The kernels' vocabulary: the names of the network kinds, adaptation laws, gradient layouts
-and activations.
+and activations, and the batched kernel's default lane count.
 
 These tuples are what a study file is checked against and what the public functions accept;
 a name's index is the integer code the jitted kernels receive (``ADAPTATION_LAWS.index``,
@@ -20,3 +20,6 @@ GRADIENT_LAYOUTS: tuple[str, ...] = ("consistent", "authors-code")
 ADAPTATION_LAWS: tuple[str, ...] = ("gradient", "e-mod", "sigma-mod")
 #: The hidden layers' activation φ (see :mod:`.activation`); tanh is the paper's.
 ACTIVATIONS: tuple[str, ...] = ("tanh", "sigmoid", "swish", "softplus")
+#: Runs the batched kernel advances together by default (see ``make bench`` for the choice);
+#: here so that the pipeline plans batches of a multiple of it without loading Numba.
+DEFAULT_LANES = 32

@@ -21,6 +21,8 @@ driver, whatever the backend.
 
 Every worker process is a long-lived Python process that loads the compiled kernels (from
 Numba's cache) the first time it runs a batch and reuses them for every later batch. The
+loky workers start when :func:`use_backend` is entered, in the background: they spawn and
+load Numba (:func:`start_worker`) while ``mc run`` checks the results folder and plans. The
 worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
 so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
 they are started (see docs/clusters.md). A loky worker exits when ``mc run`` dies
@@ -33,6 +35,7 @@ without loading it.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import logging
 import os
@@ -156,6 +159,64 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
 _TRACKER_RELAUNCHED = "resource_tracker: process died unexpectedly"
 
 
+def _start_in_background(count: int) -> None:
+    """Make loky spawn the ``count`` workers of the pool now, without waiting for them.
+
+    A thread asks the pool for one trivial task, which makes loky start every worker; they
+    spawn and load Numba (:func:`start_worker`) while ``mc run`` checks the results folder
+    and plans, and the runner's own ``joblib.Parallel`` then reuses the pool (joblib reuses
+    a pool started with equal settings).
+    """
+    threading.Thread(target=_start_pool, args=(count,), name="start-workers",
+                     daemon=True).start()
+
+
+def _start_pool(count: int) -> None:
+    import joblib
+
+    # joblib's configuration is per thread: this thread enters the one _loky entered.
+    with contextlib.suppress(Exception), joblib.parallel_config(**_loky_config()):
+        joblib.Parallel(n_jobs=count)([joblib.delayed(os.getpid)()])
+
+
+def _stop_pool() -> None:
+    """End the pool's workers at once, idle or still starting: after a refusal the
+    interpreter's exit would otherwise wait for a starting worker to load Numba (≈ 1 s)."""
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor(reuse=True).shutdown(wait=False, kill_workers=True)
+
+
+def _loky_count(jobs: int | None) -> int:
+    if jobs is not None:
+        return jobs
+    import joblib
+
+    return joblib.cpu_count()
+
+
+def _loky_config() -> dict[str, Any]:
+    """The ``joblib.parallel_config`` of the local workers, equal in every thread (joblib
+    reuses a pool whose settings compare equal)."""
+    return {"backend": "loky", "inner_max_num_threads": 1, "initializer": start_worker,
+            "initargs": (os.getpid(),)}
+
+
+def start_worker(parent: int) -> None:
+    """What each local worker process runs when it starts (loky's initializer).
+
+    Starts the watchdog of :func:`exit_with_parent`, imports what a batch needs
+    (:mod:`.work`) and loads Numba's CPU target (a worker's first kernel call would
+    otherwise do it: ≈ 0.4 s, with the SciPy BLAS check of Numba's linear algebra), so that
+    a worker started by :func:`use_backend` is ready when the first batch comes.
+    """
+    exit_with_parent(parent)
+    importlib.import_module("resnet_mc.pipeline.work")
+    from resnet_mc.kernels import elementary
+
+    elementary.tanh(0.0)  # any cached kernel: loads the target, then its machine code
+
+
 @contextmanager
 def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Workers]:
     import joblib
@@ -164,7 +225,7 @@ def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Work
     from resnet_mc.pipeline import loky_tracker
 
     loky_tracker.install()
-    count = jobs or joblib.cpu_count()
+    count = _loky_count(jobs)
     shown = warnings.showwarning
 
     def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
@@ -177,10 +238,15 @@ def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Work
 
     warnings.showwarning = show
     try:
-        with joblib.parallel_config(backend="loky", inner_max_num_threads=1,
-                                    initializer=exit_with_parent, initargs=(os.getpid(),)):
+        with joblib.parallel_config(**_loky_config()):
+            if count > 1:
+                _start_in_background(count)
             yield Workers(count, f"{count} local worker processes (loky)",
                           (TerminatedWorkerError,))
+    except BaseException:
+        if count > 1:  # a refusal (or a lost worker): nothing runs on the pool any more
+            _stop_pool()
+        raise
     finally:
         warnings.showwarning = shown
 

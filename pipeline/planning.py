@@ -12,11 +12,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from resnet_mc import kernels
+from resnet_mc.kernels.vocabulary import DEFAULT_LANES
 from resnet_mc.pipeline.randomness import Plant
-from resnet_mc.pipeline.storage import RunKey
 from resnet_mc.pipeline.study import (
     Architecture,
     Cost,
@@ -25,11 +24,14 @@ from resnet_mc.pipeline.study import (
     Study,
 )
 
+if TYPE_CHECKING:  # storage imports pyarrow, which a worker unpickling a BatchTask never needs
+    from resnet_mc.pipeline.storage import RunKey
+
 #: Largest batch the automatic batch size picks: four times the batched kernel's lanes, so
 #: its work queue keeps the lanes busy while runs finish or escape at different times (about
 #: 2.5 s for 128 paper-ResNet runs of 10 s at dt = 1e-3): big enough to amortise a task's
 #: overhead, small enough that progress moves often and an interrupted run loses little.
-MAX_AUTO_BATCH = 4 * kernels.DEFAULT_LANES
+MAX_AUTO_BATCH = 4 * DEFAULT_LANES
 
 
 @dataclass(frozen=True, eq=False)

@@ -2,10 +2,11 @@
 
 Three layers, as elsewhere in the project:
 
-- :func:`run_batch` is one unit of work, done by a worker: draw the batch's initial weights
-  and call :func:`resnet_mc.kernels.simulate` once with ``theta0`` of shape (B, P) for a
-  :class:`~.planning.BatchTask`; the kernels are imported (and their cached machine code
-  loaded) once per worker process.
+- :func:`.work.run_batch` is one unit of work, done by a worker: draw the batch's initial
+  weights and call :func:`resnet_mc.kernels.simulate` once with ``theta0`` of shape (B, P)
+  for a :class:`~.planning.BatchTask`; the kernels are imported (and their cached machine
+  code loaded) once per worker process. It lives in :mod:`.work`, which imports nothing of
+  this module's (Parquet, the progress display), so that workers start sooner.
 - :func:`execute` hands the tasks to ``joblib.Parallel``. The backend is whatever the
   surrounding ``joblib.parallel_config`` says (loky processes by default).
 - :func:`run_study` is the orchestrator in the parent: guard the results folder, skip what
@@ -23,89 +24,37 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterable, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import joblib
 import numpy as np
 
-from resnet_mc import kernels
 from resnet_mc.pipeline import storage
-from resnet_mc.pipeline.backends import exit_with_parent
 from resnet_mc.pipeline.planning import BatchTask, completed_by, plan
 from resnet_mc.pipeline.progress import Reporter
-from resnet_mc.pipeline.randomness import initial_weights
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.storage.batches import check_writable
-from resnet_mc.pipeline.study import Architecture, Study, scenario_columns
-from resnet_mc.pipeline.study.inputs import kernel_inputs
+from resnet_mc.pipeline.study import Study, scenario_columns
+from resnet_mc.pipeline.work import BatchResult, run_batch
 
 
-@dataclass(frozen=True, eq=False)
-class BatchResult:
-    """A finished batch: the kernels' metrics (arrays of shape (B,)) and its wall time."""
-
-    task: BatchTask
-    metrics: dict[str, np.ndarray]
-    wall_s: float
-
-
-@lru_cache(maxsize=64)
-def _layout(arch: Architecture, n: int) -> kernels.NetworkLayout:
-    return kernels.network_layout(arch.kind, n, **arch.layout_args())
-
-
-def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
-    """Simulate the runs of ``task`` in one batched kernel call (runs in a worker).
-
-    Parameters
-    ----------
-    task : BatchTask
-    driver_pid : int, optional
-        Process id of the ``mc run`` that sent the task. In any other process (a worker),
-        a watchdog is started once that ends the worker when its parent dies
-        (:func:`.backends.exit_with_parent`), so that a killed ``mc run`` leaves no workers
-        behind.
-
-    Returns
-    -------
-    BatchResult
-    """
-    if driver_pid is not None and driver_pid != os.getpid():
-        exit_with_parent()
-    arch, plant = task.architecture, task.plant
-    layout = _layout(arch, plant.n)
-    theta0 = initial_weights(task.seeds, layout.n_weights, task.weight_init)
-    controller = arch.controller
-    start = time.perf_counter()
-    A, x0, omega, scenario = kernel_inputs(plant, task.scenario, task.simulation, task.seeds)
-    metrics = kernels.simulate(
-        layout, A, x0, omega, theta0,
-        dt=task.simulation.dt, n_steps=task.simulation.n_steps,
-        sigma_e=controller.sigma_e, sigma_s=controller.sigma_s, gamma=controller.gamma,
-        adaptation=controller.adaptation, sigma_theta=controller.sigma_theta,
-        gradient_layout=controller.gradient_layout,
-        q=task.cost.q, r=task.cost.r, method="batched", scenario=scenario,
-    )
-    wall_s = time.perf_counter() - start
-    return BatchResult(task, {k: np.asarray(v) for k, v in metrics._asdict().items()}, wall_s)
-
-
-def execute(tasks: Iterable[BatchTask], jobs: int) -> Iterator[BatchResult]:
+def execute(tasks: Iterable[BatchTask], jobs: int) -> Generator[BatchResult, None, None]:
     """Run ``tasks`` on ``jobs`` workers, yielding each batch as soon as it is done.
 
     The joblib backend comes from the context (``joblib.parallel_config``); by default, loky
     processes, which are reused from batch to batch, so each compiles (loads) the kernels
-    once. With ``jobs = 1`` the batches run in this process.
+    once. The first ``2 * jobs`` tasks are sent to the workers when this is called, not when
+    the first result is asked for. With ``jobs = 1`` the batches run in this process, one
+    per result asked for.
     """
     parallel = joblib.Parallel(n_jobs=jobs, return_as="generator_unordered", batch_size=1,
                                pre_dispatch="2*n_jobs")
     driver = os.getpid()
-    yield from parallel(joblib.delayed(run_batch)(task, driver_pid=driver) for task in tasks)
+    return parallel(joblib.delayed(run_batch)(task, driver_pid=driver) for task in tasks)
 
 
 def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
@@ -305,8 +254,9 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
     if reporter:
         reporter.start(summary.selected, summary.stored_before)
     start = time.perf_counter()
-    batches = execute(tasks, jobs)
+    batches: Generator[BatchResult, None, None] | None = None
     try:
+        batches = execute(tasks, jobs)
         for result in batches:
             point = study.grid_points()[result.task.point].study
             table = storage.make_table(batch_columns(study, result), point,
@@ -324,9 +274,10 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
     except KeyboardInterrupt:
         summary.interrupted = True
     finally:
-        with warnings.catch_warnings():  # joblib warns about the batches we abandon
-            warnings.simplefilter("ignore")
-            batches.close()
+        if batches is not None:
+            with warnings.catch_warnings():  # joblib warns about the batches we abandon
+                warnings.simplefilter("ignore")
+                batches.close()
         summary.wall_s = time.perf_counter() - start
         if reporter:
             reporter.stop()

@@ -12,6 +12,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -111,3 +112,14 @@ def test_completion_can_be_shown_and_installed():
 
 def test_trace_weights_default_is_the_trace_modules():
     assert cli.TRACE_WEIGHTS == str(tracing.DEFAULT_WEIGHTS)
+
+
+def test_run_loads_no_numba_in_the_parent(tmp_path):
+    # The workers simulate; the parent plans and writes (planning takes the lane count from
+    # the kernels' vocabulary), so its start-up, before it sends the first batch, is shorter.
+    study = Path(__file__).resolve().parents[2] / "studies" / "smoke.toml"
+    printed, modules = start(["run", str(study), "--jobs", "2", "--quiet", "--results",
+                              str(tmp_path / "results")],
+                             ("numba", "matplotlib", "resnet_mc.kernels.simulate"))
+    assert any("32 runs (0 diverged)" in line for line in printed)
+    assert modules == []
