@@ -152,6 +152,8 @@ from suite.targets import theta_bytes, theta_lanes
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
 SECTIONS = ("kernels", "compile", "mc", "first-batch", "scenarios", "table1", "reads")
+#: The sections that time a ``--baseline`` checkout beside this one.
+BASELINE_SECTIONS = ("scenarios", "first-batch", "mc")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -175,12 +177,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--peak-gflops", type=float, help="f64 peak per core, overrides the rest")
     p.add_argument("--baseline", type=Path, metavar="CHECKOUT",
                    help="a checkout of an earlier commit (git worktree add ../old COMMIT): "
-                        "the scenarios section times its kernels beside these")
+                        "the scenarios, first-batch and mc sections time it beside this one")
     args = p.parse_args(argv)
     if args.baseline is not None:
         args.baseline = args.baseline.resolve()
-        if args.only and "scenarios" not in args.only:
-            p.error("--baseline is used by the scenarios section: add --only scenarios")
+        if args.only and not set(args.only) & set(BASELINE_SECTIONS):
+            p.error("--baseline is used by the " + ", ".join(BASELINE_SECTIONS) + " sections: "
+                    "add one of them to --only")
         missing = [part for part in ("kernels", "pipeline")
                    if not (args.baseline / part).is_dir()]
         if missing:
@@ -229,9 +232,10 @@ def run(argv: Sequence[str] | None = None,
         compiled = compile_bench.finish()  # alone, so that the timings stay clean
     l2 = measure_l2_bandwidth(theta_bytes(theta_lanes(kernels)), config.l2_passes,
                               config.repeats)
-    mc = measure_mc(config) if "mc" in sections else []
+    mc = measure_mc(config, args.baseline) if "mc" in sections else []
     mc_memory = [measure_mc_memory(config)] if "mc" in sections else []
-    first_batch = measure_first_batch(config) if "first-batch" in sections else None
+    first_batch = (measure_first_batch(config, args.baseline) if "first-batch" in sections
+                   else None)
     scenarios = (measure_scenarios(config, args.baseline) if "scenarios" in sections
                  else None)
     if compile_bench is not None and config.overlap_compile:

@@ -7,7 +7,8 @@ the command and polls the study's ``runs/`` folder (``storage.batch_files``: fin
 only, not the hidden temporary ones) every :data:`POLL_S`, then lets the command finish and
 checks that it succeeded. :func:`measure_first_batch` runs it once untimed (the Numba cache
 is then warm for every kernel the study needs; a quick pass skips it) and then
-``first_batch_repeats`` times, each into fresh results.
+``first_batch_repeats`` times, each into fresh results; with ``--baseline CHECKOUT``, the
+baseline's ``mc`` too, repeat by repeat.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.study import load_study
 
 from .config import ROOT, Config, log, median
-from .environment import CALLER_ENV
-from .mc import mc_command
+from .environment import mc_invocation, package_of
+from .machine import git_revision
 
 SMOKE_STUDY = ROOT / "studies" / "smoke.toml"
 JOBS = 2
@@ -33,9 +34,11 @@ POLL_S = 0.01
 FIRST_BATCH_TARGET_S = 1.0
 
 
-def first_batch_s(study: Path, results: Path, jobs: int, timeout_s: float = 300.0) -> float:
+def first_batch_s(study: Path, results: Path, jobs: int, timeout_s: float = 300.0,
+                  package: Path | None = None) -> float:
     """Seconds from the start of ``mc run STUDY --jobs JOBS --results RESULTS`` to its first
-    finished batch file; the command then runs to its end.
+    finished batch file; the command then runs to its end. ``package``: the baseline's
+    ``mc`` (:func:`.environment.mc_invocation`).
 
     Raises
     ------
@@ -43,10 +46,11 @@ def first_batch_s(study: Path, results: Path, jobs: int, timeout_s: float = 300.
         The command failed, or ended (or ran ``timeout_s``) without writing a batch file.
     """
     runs = storage.ResultsDir.of(results, load_study(study).name)
-    cmd = mc_command() + ["run", str(study), "--jobs", str(jobs), "--results", str(results)]
+    command, env = mc_invocation(package)
+    cmd = [*command, "run", str(study), "--jobs", str(jobs), "--results", str(results)]
     with tempfile.TemporaryFile("w+") as out:
         start = time.perf_counter()
-        proc = subprocess.Popen(cmd, env=CALLER_ENV, cwd=ROOT, stdout=out,
+        proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=out,
                                 stderr=subprocess.STDOUT, text=True)
         seen = None
         try:
@@ -78,22 +82,35 @@ class FirstBatchResult:
     jobs: int
     warmup_s: float | None = None
     seconds: list[float] = field(default_factory=list)
+    #: With ``--baseline``: its commit and its repeats, taken beside these.
+    baseline: str | None = None
+    baseline_seconds: list[float] = field(default_factory=list)
 
     @property
     def median_s(self) -> float:
         return median(self.seconds)
 
 
-def measure_first_batch(config: Config) -> FirstBatchResult:
-    """An untimed run that warms the Numba cache, then the timed ones, into fresh results."""
+def measure_first_batch(config: Config, baseline: Path | None = None) -> FirstBatchResult:
+    """An untimed run that warms the Numba cache, then the timed ones, into fresh results;
+    with ``baseline`` (a checkout), its ``mc`` too, warmed up and timed in the same rounds."""
     result = FirstBatchResult(str(SMOKE_STUDY.relative_to(ROOT)), JOBS)
     with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-first-") as tmp:
+        package = None
+        if baseline is not None:
+            package = package_of(baseline, Path(tmp) / "baseline")
+            result.baseline = git_revision(baseline)
+            log(f"first batch: the baseline's warm-up ({result.baseline})")
+            first_batch_s(SMOKE_STUDY, Path(tmp) / "baseline-warm-up", JOBS, package=package)
         if config.first_batch_warmup:
             log(f"first batch: mc run {result.study} --jobs {JOBS}, warm-up")
             result.warmup_s = first_batch_s(SMOKE_STUDY, Path(tmp) / "warm-up", JOBS)
         for rep in range(config.first_batch_repeats):
             log(f"first batch: repeat {rep + 1}/{config.first_batch_repeats}")
             result.seconds.append(first_batch_s(SMOKE_STUDY, Path(tmp) / f"r{rep}", JOBS))
+            if package is not None:
+                result.baseline_seconds.append(
+                    first_batch_s(SMOKE_STUDY, Path(tmp) / f"b{rep}", JOBS, package=package))
     return result
 
 
@@ -106,4 +123,13 @@ def markdown(result: FirstBatchResult) -> str:
             f"TMP)\n\nFrom the command's start to its first batch file (polled every "
             f"{POLL_S * 1e3:.0f} ms): median {result.median_s:.2f} s of "
             f"{len(result.seconds)} ({repeats} s; {warm}). Target ≤ "
-            f"{FIRST_BATCH_TARGET_S:.1f} s.\n")
+            f"{FIRST_BATCH_TARGET_S:.1f} s.\n{_baseline_line(result)}")
+
+
+def _baseline_line(result: FirstBatchResult) -> str:
+    if not result.baseline_seconds:
+        return ""
+    before = median(result.baseline_seconds)
+    repeats = ", ".join(f"{s:.2f}" for s in result.baseline_seconds)
+    return (f"\nThe baseline (commit {result.baseline}), in the same rounds: median "
+            f"{before:.2f} s ({repeats} s); after / before {result.median_s / before:.2f}.\n")

@@ -2,9 +2,10 @@
 
 :func:`run_mc` runs ``mc run`` as a measured subprocess tree and checks its summary line (the
 Table I section uses it too); :func:`measure_mc` runs the benchmark study :data:`MC_STUDY`
-(the paper's settings, ResNet only) into fresh results, every ``--jobs`` in each repeat, and
-:func:`measure_mc_memory` runs it once more with ``--jobs 2`` at more seeds, so that the peak
-memory can be compared across seed counts.
+(the paper's settings, ResNet only) into fresh results, every ``--jobs`` in each repeat (with
+``--baseline CHECKOUT``, the baseline's ``mc`` too, interleaved, its results marked
+``tree = "baseline"``), and :func:`measure_mc_memory` runs it once more with ``--jobs 2`` at
+more seeds, so that the peak memory can be compared across seed counts.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .config import DT, ROOT, Config, log
-from .environment import CALLER_ENV
+from .environment import mc_invocation, package_of
+from .machine import git_revision
 from .memory import MEMORY_FIELDS, ProcessStats, run_tree
 
 MC_STUDY = """\
@@ -71,6 +73,10 @@ class McResult:
     peak_tree_pss_mb: list[float] = field(default_factory=list)
     sum_process_peak_rss_mb: list[float] = field(default_factory=list)
     diverged: int = 0
+    #: Whose ``mc``: "this" checkout's, or the "baseline" of ``--baseline`` (its commit in
+    #: ``commit``).
+    tree: str = "this"
+    commit: str | None = None
 
 
 def mc_command() -> list[str]:
@@ -84,11 +90,14 @@ def mc_command() -> list[str]:
     return [found]
 
 
-def run_mc(args: list[str], expected_runs: int) -> tuple[ProcessStats, re.Match[str]]:
+def run_mc(args: list[str], expected_runs: int,
+           package: Path | None = None) -> tuple[ProcessStats, re.Match[str]]:
     """``mc run ARGS`` as a measured subprocess tree: its stats and its summary line, checked
-    to report ``expected_runs`` runs."""
-    cmd = mc_command() + ["run", *args]
-    stats = run_tree(cmd, CALLER_ENV, ROOT)
+    to report ``expected_runs`` runs (``package``: the baseline's ``mc``, see
+    :func:`.environment.mc_invocation`)."""
+    command, env = mc_invocation(package)
+    cmd = [*command, "run", *args]
+    stats = run_tree(cmd, env, ROOT)
     if stats.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed ({stats.returncode}):\n"
                            f"{stats.stdout}\n{stats.stderr}")
@@ -99,10 +108,10 @@ def run_mc(args: list[str], expected_runs: int) -> tuple[ProcessStats, re.Match[
     return stats, match
 
 
-def _run_into(res: McResult, study: Path, out_dir: Path) -> None:
+def _run_into(res: McResult, study: Path, out_dir: Path, package: Path | None = None) -> None:
     """One ``mc run`` of ``study`` with ``res.jobs`` into fresh results, recorded in ``res``."""
     stats, match = run_mc([str(study), "--jobs", str(res.jobs), "--results", str(out_dir),
-                           "--quiet"], res.seeds)
+                           "--quiet"], res.seeds, package)
     res.wall_s.append(stats.wall_s)
     if stats.cpu_s is not None:
         res.cpu_s.append(stats.cpu_s)
@@ -121,15 +130,30 @@ def _write_study(folder: Path, seeds: int, t_final: float) -> Path:
     return study
 
 
-def measure_mc(config: Config) -> list[McResult]:
-    """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results."""
+def measure_mc(config: Config, baseline: Path | None = None) -> list[McResult]:
+    """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results;
+    with ``baseline`` (a checkout), its ``mc`` too, in the same rounds, after an untimed run
+    of each that fills its Numba cache."""
+    trees: list[tuple[str, Path | None]] = [("this", None)]
     results = [McResult(jobs, config.mc_seeds, config.mc_t_final) for jobs in config.mc_jobs]
     with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-mc-") as tmp:
         study = _write_study(Path(tmp), config.mc_seeds, config.mc_t_final)
+        if baseline is not None:
+            trees.append(("baseline", package_of(baseline, Path(tmp) / "baseline")))
+            commit = git_revision(baseline)
+            results += [McResult(jobs, config.mc_seeds, config.mc_t_final, tree="baseline",
+                                 commit=commit) for jobs in config.mc_jobs]
+            warm_up = _write_study(Path(tmp), 4, 0.02)
+            for tree, package in trees:
+                log(f"mc run: {tree}'s warm-up")
+                _run_into(McResult(1, 4, 0.02), warm_up, Path(tmp) / "warm-up", package)
+        packages = dict(trees)
         for rep in range(config.mc_repeats):
             for res in results:
-                log(f"mc run: --jobs {res.jobs}, repeat {rep + 1}/{config.mc_repeats}")
-                _run_into(res, study, Path(tmp) / f"results-{res.jobs}-{rep}")
+                log(f"mc run: {res.tree}, --jobs {res.jobs}, repeat {rep + 1}/"
+                    f"{config.mc_repeats}")
+                _run_into(res, study, Path(tmp) / f"results-{res.tree}-{res.jobs}-{rep}",
+                          packages[res.tree])
     return results
 
 

@@ -183,18 +183,21 @@ def test_runs_as_a_script_from_any_folder(tmp_path):
     assert "--baseline CHECKOUT" in proc.stdout
 
 
-def test_baseline_must_be_a_checkout_and_needs_the_scenarios_section(bench_import, tmp_path,
-                                                                     capsys):
+def test_baseline_must_be_a_checkout_and_needs_a_section_that_uses_it(bench_import, tmp_path,
+                                                                      capsys):
     bench = bench_import("bench")
     assert 'make bench BENCH_ARGS="--baseline ../old"' in bench.__doc__
     with pytest.raises(SystemExit):
         bench.parse_args(["--baseline", str(tmp_path)])
     assert "not a checkout of resnet-mc (no kernels or pipeline folder)" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        bench.parse_args(["--only", "mc", "--baseline", str(ROOT)])
-    assert "add --only scenarios" in capsys.readouterr().err
+        bench.parse_args(["--only", "kernels", "--baseline", str(ROOT)])
+    assert ("used by the scenarios, first-batch, mc sections: add one of them to --only"
+            in capsys.readouterr().err)
     args = bench.parse_args(["--only", "scenarios", "--baseline", str(ROOT / "benchmarks" / "..")])
     assert args.baseline == ROOT
+    for section in ("first-batch", "mc"):
+        assert bench.parse_args(["--only", section, "--baseline", str(ROOT)]).baseline == ROOT
 
 
 def test_quick_report_opens_with_the_targets(quick_run):

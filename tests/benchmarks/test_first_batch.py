@@ -2,10 +2,15 @@
 
 The time it gives runs from the command's start to a finished batch file in the study's
 ``runs/`` folder, which is there when it returns; a command that fails, or ends without a
-batch, is an error with mc's output, never a time. A few seconds: two tiny studies.
+batch, is an error with mc's output, never a time; with ``--baseline`` the poller runs the
+baseline checkout's ``mc``. A few seconds: tiny studies.
 """
 
 from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -59,3 +64,30 @@ def test_a_failing_mc_run_is_an_error_not_a_time(first_batch, tmp_path):
     results.write_text("a file, not a folder: mc run refuses it at start (exit 2)")
     with pytest.raises(RuntimeError, match="wrote no batch file"):
         first_batch.first_batch_s(study, results, jobs=1)
+
+
+def test_a_baselines_mc_runs_the_baselines_code(bench_import, first_batch, tmp_path):
+    # --baseline CHECKOUT: the first-batch and mc sections run that checkout's mc.
+    environment = bench_import("suite.environment")
+    root = Path(__file__).resolve().parents[2]
+    checkout = tmp_path / "old"
+    checkout.mkdir()
+    (checkout / "kernels").symlink_to(root / "kernels", target_is_directory=True)
+    shutil.copytree(root / "pipeline", checkout / "pipeline",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    cli = checkout / "pipeline" / "cli.py"
+    cli.write_text(cli.read_text().replace('help="Monte Carlo', 'help="THE BASELINE. Monte Carlo'))
+    package = environment.package_of(checkout, tmp_path / "package")
+
+    def helped(package):
+        command, env = environment.mc_invocation(package)
+        done = subprocess.run([*command, "--help"], env={**env, "COLUMNS": "200"},
+                              capture_output=True, text=True, timeout=60, check=True)
+        return done.stdout
+
+    assert "THE BASELINE" in helped(package)
+    assert "THE BASELINE" not in helped(None)
+    study = tmp_path / "tiny.toml"
+    study.write_text(TINY)
+    assert 0 < first_batch.first_batch_s(study, tmp_path / "results", jobs=1,
+                                         package=package) < 120
