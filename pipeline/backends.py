@@ -22,7 +22,8 @@ driver, whatever the backend.
 Every worker process is a long-lived Python process that loads the compiled kernels (from
 Numba's cache) the first time it runs a batch and reuses them for every later batch. The
 loky workers start when :func:`use_backend` is entered, in the background: they spawn and
-load Numba (:func:`start_worker`) while ``mc run`` checks the results folder and plans. The
+load Numba (:func:`start_worker`) while ``mc run`` checks the results folder and plans; they
+are ended when it is left. The
 worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
 so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
 they are started (see docs/clusters.md). A loky worker exits when ``mc run`` dies
@@ -180,8 +181,9 @@ def _start_pool(count: int) -> None:
 
 
 def _stop_pool() -> None:
-    """End the pool's workers at once, idle or still starting: after a refusal the
-    interpreter's exit would otherwise wait for a starting worker to load Numba (≈ 1 s)."""
+    """End the pool's workers at once, idle or still starting: the interpreter's exit would
+    otherwise wait for a worker that is still loading Numba (≈ 1 s after a refusal, or a run
+    of a study whose runs are all stored)."""
     from joblib.externals.loky import get_reusable_executor
 
     get_reusable_executor(reuse=True).shutdown(wait=False, kill_workers=True)
@@ -243,12 +245,10 @@ def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Work
                 _start_in_background(count)
             yield Workers(count, f"{count} local worker processes (loky)",
                           (TerminatedWorkerError,))
-    except BaseException:
-        if count > 1:  # a refusal (or a lost worker): nothing runs on the pool any more
-            _stop_pool()
-        raise
     finally:
         warnings.showwarning = shown
+        if count > 1:  # nothing runs on the pool any more (the run ended, or was refused)
+            _stop_pool()
 
 
 @cache

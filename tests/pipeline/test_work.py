@@ -108,14 +108,14 @@ def test_loky_workers_start_on_entry_ready_and_are_the_runners():
         assert workers.count == 2
         started = wait_for(lambda: len(loky_workers()) == 2 and loky_workers())  # nothing sent
         states = joblib.Parallel(n_jobs=2)(joblib.delayed(worker_state)() for _ in range(6))
+        # The control: a pool with other settings is another pool, with other processes.
+        with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
+            other = joblib.Parallel(n_jobs=2)(joblib.delayed(worker_state)() for _ in range(2))
     assert {pid for pid, _, _ in states} <= started  # the runner's Parallel reused them
     assert all(ready and target for _, ready, target in states)
-    # The control: a pool with other settings is another pool, with other processes.
-    with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
-        other = joblib.Parallel(n_jobs=2)(joblib.delayed(worker_state)() for _ in range(2))
     assert not {pid for pid, _, _ in other} & started
     assert not any(target for _, _, target in other)  # (this module imports .work itself)
-    _stop_any_pool()
+    wait_for(lambda: not loky_workers(), timeout_s=10.0)  # ended with the backend
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
