@@ -34,7 +34,7 @@ PROBE_PATH = Path(__file__).resolve().parents[1] / "compile_probe.py"
 #: ``make venv``'s ``mc warm --jobs $(JOBS)`` on a two-core machine.
 INSTALL_JOBS = 2
 #: ``mc warm``'s summary line: how many kernels, of how many studies.
-WARM_SUMMARY = re.compile(r"mc warm: (\d+) kernels of (\d+) stud")
+WARM_SUMMARY = re.compile(r"mc warm: (\d+) kernels? of (\d+) stud")
 
 
 @dataclass
@@ -182,7 +182,7 @@ class CompileBench:
         cold, summary = run_install(command, installed)
         warm, _ = run_install(command, installed)
         found = WARM_SUMMARY.search(summary)
-        count = f"{found[1]} kernels of {found[2]} stud{'y' if found[2] == '1' else 'ies'}" \
+        count = found[0].removeprefix("mc warm: ") + ("y" if found[2] == "1" else "ies") \
             if found else summary
         return CompileResult(f"mc warm --jobs {INSTALL_JOBS} {what} ({count})",
                              cold_s=[cold], warm_s=[warm]), installed

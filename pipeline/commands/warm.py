@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import joblib
+import typer
 
 from resnet_mc import kernels
 from resnet_mc.kernels.precompile import (
@@ -35,7 +36,7 @@ from resnet_mc.kernels.precompile import (
 )
 from resnet_mc.pipeline import runner
 from resnet_mc.pipeline import trace as tracing
-from resnet_mc.pipeline.commands.common import fail, load, say
+from resnet_mc.pipeline.commands.common import EXIT_INTERRUPTED, fail, load, say
 from resnet_mc.pipeline.planning import BatchTask, plan
 from resnet_mc.pipeline.study import Simulation, Study
 from resnet_mc.pipeline.study.inputs import kernel_inputs
@@ -111,10 +112,14 @@ def warm(study_files: Sequence[Path] | None, *, jobs: int | None) -> None:
     except UserCodeError as exc:
         fail(str(exc))
     workers = min(jobs or os.cpu_count() or 1, len(needed))
-    results = _warm_all(needed, workers)
+    try:
+        results = _warm_all(needed, workers)
+    except KeyboardInterrupt:  # what was compiled before is in the cache
+        say("interrupted; the kernels compiled so far are in the cache", error=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
     compiled = sum(r.compiled for r in results)
-    say(f"mc warm: {len(needed)} kernels of {len(studies)} stud"
-        f"{'y' if len(studies) == 1 else 'ies'} in {time.perf_counter() - start:.1f} s "
+    say(f"mc warm: {len(needed)} kernel{'' if len(needed) == 1 else 's'} of {len(studies)} "
+        f"stud{'y' if len(studies) == 1 else 'ies'} in {time.perf_counter() - start:.1f} s "
         f"({compiled} compiled, {len(needed) - compiled} in the cache; --jobs {workers})")
 
 
