@@ -11,10 +11,12 @@ reported as medians (the load average beside them):
   and repeat. The ratio after / before is the change in µs per simulated step.
 - *A user's plant* (Lorenz, ``studies/plants/lorenz.py``, n = 3) against the built-in random
   basis at the same n: the batched kernel of the same network (the paper's ResNet, 10
-  blocks of width 10, and the shallow-100 net) in the same process, interleaved; and, in a
-  fresh process, the first call of the user's kernel (it compiles: a kernel that calls a
-  user's function is compiled once per process and never cached on disk) and the next call
-  (warm: the same process reuses it for every later batch).
+  blocks of width 10, and the shallow-100 net) in the same process, interleaved; and the
+  first call of the user's kernel in two fresh processes sharing a private Numba cache
+  folder: the first with the folder empty (*cold cache*: the kernel compiles, once per
+  install), the second with the folder as the first left it (*warm cache*: the kernel is
+  loaded, only the small C callback of the user's function compiles; what every later
+  process pays), and the next call in the same process (it reuses both).
 
 ``bench.py --only scenarios [--baseline CHECKOUT]`` runs it; the measuring processes run
 this module as ``python -m suite.scenarios --probe paper|user JSON-ARGS``.
@@ -47,6 +49,8 @@ USER_NETWORKS = {"resnet": ("resnet", {"blocks": 10, "hidden_layers": 1, "width"
 GAINS = {"dt": 1e-3, "sigma_e": 5.0, "sigma_s": 2.0, "gamma": 1.0}
 PAPER_BATCHED_RUNS, PAPER_PER_RUN_RUNS = 128, 8
 USER_RUNS = 128
+#: The user plant's cases: the user's plant, and the built-in random basis at the same n.
+CASES = ("user", "basis")
 
 #: What the before/after table says when no baseline was given.
 NO_BASELINE = ("Not measured: it needs a checkout of an earlier commit, e.g. "
@@ -77,9 +81,10 @@ def _paper_timings(steps: int, batched_runs: int, per_run_runs: int) -> dict[str
     return out
 
 
-def _user_timings(steps: int, runs: int, repeats: int,
-                  networks: Sequence[str]) -> dict[str, Any]:
-    """The user's kernel's first and second call, then µs per step of user and basis."""
+def _user_timings(steps: int, runs: int, repeats: int, networks: Sequence[str],
+                  cases: Sequence[str]) -> dict[str, Any]:
+    """The first and second call of each case's kernel, then µs per step of each case
+    (``repeats`` timings, none for 0); ``cases`` among ``user`` and ``basis``."""
     import numpy as np
 
     from resnet_mc.kernels import Scenario, network_layout, simulate
@@ -90,7 +95,9 @@ def _user_timings(steps: int, runs: int, repeats: int,
     params = parameters((("sigma", 10.0), ("rho", 28.0), ("beta", 8.0 / 3.0)))
     basis = draw_plant(0, 3)
     x0, omega = np.array([0.0, 1.0, 0.0]), np.array([1.0, 1.0, 2.0])
-    cases = {"user": (None, Scenario(drift=drift, params=params)), "basis": (basis.A, None)}
+    every_case = {"user": (None, Scenario(drift=drift, params=params)),
+                  "basis": (basis.A, None)}
+    cases = {case: every_case[case] for case in cases}
     out: dict[str, Any] = {"first_call_s": {}, "warm_call_s": {}, "us_per_step": {}}
     layouts = {name: network_layout(USER_NETWORKS[name][0], 3, **USER_NETWORKS[name][1])
                for name in networks}
@@ -130,7 +137,13 @@ def probe(argv: Sequence[str]) -> None:
 @dataclass
 class ScenariosResult:
     """The section's measurements: µs per simulated step keyed ``arch/method`` (paper) and
-    ``network/case`` (user plant, case ``user`` or ``basis``), medians of the repeats."""
+    ``network/case`` (user plant, case ``user`` or ``basis``), medians of the repeats.
+
+    ``user`` holds ``us_per_step``; ``first_call_s``, the first call in a process with an
+    empty Numba cache (cold cache: it compiles); ``cached_first_call_s``,
+    the first call in a process with that cache populated (warm cache: what every later
+    process pays); ``warm_call_s``, the next call in that process; each keyed
+    ``network/case``."""
 
     steps: int
     repeats: int
@@ -166,8 +179,11 @@ def _package_of(checkout: Path, folder: Path) -> Path:
     return folder
 
 
-def _run_probe(kind: str, args: dict[str, Any], package: Path | None) -> dict[str, Any]:
+def _run_probe(kind: str, args: dict[str, Any], package: Path | None,
+               numba_cache: str | None = None) -> dict[str, Any]:
     env = dict(CALLER_ENV)
+    if numba_cache is not None:  # a private cache folder, its state the measurement's
+        env["NUMBA_CACHE_DIR"] = numba_cache
     if package is not None:  # this package before the installed (editable) one
         env["PYTHONPATH"] = os.pathsep.join([str(package), env.get("PYTHONPATH", "")])
     done = subprocess.run([sys.executable, "-m", "suite.scenarios", "--probe", kind,
@@ -197,9 +213,17 @@ def measure_scenarios(config: Config, baseline: Path | None) -> ScenariosResult:
         medians = {label: {k: statistics.median(v) for k, v in by_key.items()}
                    for label, by_key in samples.items()}
         result.before, result.after, result.samples = medians["before"], medians["after"], samples
-    log("scenarios: a user's plant (the first call compiles its kernel)")
-    result.user = _run_probe("user", {"steps": steps, "runs": USER_RUNS, "repeats": repeats,
-                                      "networks": list(config.user_networks)}, None)
+    log("scenarios: a user's plant, with an empty Numba cache (its kernel compiles), then "
+        "with that cache (it is loaded)")
+    user_args = {"steps": steps, "runs": USER_RUNS, "networks": list(config.user_networks)}
+    with tempfile.TemporaryDirectory(prefix="bench-numba-cache-") as cache:
+        cold = _run_probe("user", {**user_args, "repeats": 0, "cases": list(CASES)}, None,
+                          cache)
+        warm = _run_probe("user", {**user_args, "repeats": repeats, "cases": list(CASES)},
+                          None, cache)
+    result.user = {"us_per_step": warm["us_per_step"], "first_call_s": cold["first_call_s"],
+                   "cached_first_call_s": warm["first_call_s"],
+                   "warm_call_s": warm["warm_call_s"]}
     result.load_after = load_average()
     return result
 
@@ -220,16 +244,23 @@ def markdown(result: ScenariosResult) -> str:
         lines.append(md_table(("kernel", "before", "after", "after / before"),
                               [[key, fmt(result.before[key], 3), fmt(result.after[key], 3),
                                 f"{ratios[key]:.3f}"] for key in result.before]))
-    speed, first = result.user["us_per_step"], result.user["first_call_s"]
-    warm = result.user["warm_call_s"]
+    speed, cold = result.user["us_per_step"], result.user["first_call_s"]
+    cached, warm = result.user["cached_first_call_s"], result.user["warm_call_s"]
     lines += ["", "## Scenarios: a user's plant (Lorenz) against the random basis, n = 3", "",
-              f"Batched kernel, {USER_RUNS} runs; the first call compiles the user's kernel "
-              "(never cached on disk), the warm call is the next one in the same process.", "",
+              f"Batched kernel, {USER_RUNS} runs. First call in a fresh process: with an "
+              "empty Numba cache (cold: the kernels compile, once per install; the basis's "
+              "second, with the helpers it shares compiled by then), then with the cache "
+              "that left (warm: the kernels are loaded and only the C callback of the user's "
+              "function compiles, in every later process); the next call is the one after "
+              "in that process.", "",
               md_table(("network", "basis µs/step", "Lorenz µs/step", "Lorenz / basis",
-                        "first call s (user / basis)", "warm call s (user / basis)"),
+                        "first call s, cold cache (user / basis)",
+                        "first call s, warm cache (user / basis)",
+                        "next call s (user / basis)"),
                        [[name, fmt(speed[f"{name}/basis"], 3), fmt(speed[f"{name}/user"], 3),
                          f"{result.user_ratio(name):.3f}",
-                         f"{first[f'{name}/user']:.1f} / {first[f'{name}/basis']:.1f}",
+                         f"{cold[f'{name}/user']:.1f} / {cold[f'{name}/basis']:.1f}",
+                         f"{cached[f'{name}/user']:.2f} / {cached[f'{name}/basis']:.2f}",
                          f"{warm[f'{name}/user']:.4f} / {warm[f'{name}/basis']:.4f}"]
                         for name in result.networks()])]
     return "\n".join(lines) + "\n"
