@@ -39,9 +39,8 @@ class KernelKey:
     """One compiled closed-loop kernel: its method, compile-time sizes and variant.
 
     ``n``, ``width`` and ``lanes`` are the batched kernel's constants (None for the per-run
-    kernel, which takes any size); ``drift`` is the user's plant function of a
-    :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant, else None: a kernel may be
-    built around it.
+    kernel, which takes any size). A user's plant function is not part of it: the kernels
+    take it as an argument (:mod:`~resnet_mc.kernels.user_plant`).
     """
 
     method: str
@@ -49,14 +48,13 @@ class KernelKey:
     n: int | None = None
     width: int | None = None
     lanes: int | None = None
-    drift: Any = None
 
     def describe(self) -> str:
         """``batched kernel n=10 w=10 L=32, tanh`` and the variant's other choices."""
         v = self.variant
         parts = [ACTIVATIONS[v.activation]]
         if v.plant == USER_PLANT:
-            parts.append(f"user plant {getattr(self.drift, '__name__', 'drift')}")
+            parts.append("user plant")
         if v.reference == TABLE_REFERENCE:
             parts.append("given reference")
         if v.disturbance != NO_DISTURBANCE:
@@ -72,14 +70,12 @@ def batched_kernel_key(layout: NetworkLayout, scenario: Scenario | None,
                        lanes: int = DEFAULT_LANES) -> KernelKey:
     """The batched kernel that ``simulate(layout, ..., scenario=scenario, lanes=lanes)`` calls."""
     return KernelKey("batched", variant_of(layout.activation_code, scenario), n=layout.n,
-                     width=_hidden_width(layout), lanes=int(lanes),
-                     drift=None if scenario is None else scenario.drift)
+                     width=_hidden_width(layout), lanes=int(lanes))
 
 
 def per_run_kernel_key(layout: NetworkLayout, scenario: Scenario | None) -> KernelKey:
     """The per-run kernel that ``simulate_trace(layout, ..., scenario=scenario)`` calls."""
-    return KernelKey("per-run", variant_of(layout.activation_code, scenario),
-                     drift=None if scenario is None else scenario.drift)
+    return KernelKey("per-run", variant_of(layout.activation_code, scenario))
 
 
 @dataclass

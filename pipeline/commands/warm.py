@@ -44,8 +44,8 @@ from resnet_mc.pipeline.study.user_code import UserCodeError
 
 #: ``mc warm`` without a study: the paper's studies, whose runs (paper plant, n = 10) need
 #: three kernels: the batched one of w = 10 (ResNet, fully-connected, shallow-10, identity,
-#: none), that of w = 100 (shallow-100) and the per-run one. The scenario studies (a user's
-#: plant: lorenz, van-der-pol) are warmed when named.
+#: none), that of w = 100 (shallow-100) and the per-run one. The scenario studies (lorenz,
+#: van-der-pol: twelve kernels of their own, minutes of compiling) are warmed when named.
 DEFAULT_STUDIES: tuple[Path, ...] = tuple(Path("studies") / f"{name}.toml" for name in (
     "paper-table1", "sensitivity", "paper-emod", "robustness", "ablation", "init-scale",
     "authors-code"))
