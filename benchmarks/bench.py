@@ -13,8 +13,9 @@ To compare with an earlier commit, give a checkout of it::
     make bench BENCH_ARGS="--baseline ../old"      # or --only scenarios --baseline ../old
 
 The scenarios section then times the paper's kernels of both trees in interleaved processes
-and prints after / before; without ``--baseline`` that table says how to get it, and the
-targets that need it read "n/a: needs --baseline".
+and prints after / before, and the first-batch and mc sections run the baseline's ``mc`` in
+the same rounds as this one's; without ``--baseline`` the scenarios table says how to get
+it, and the targets that need it read "n/a: needs --baseline".
 Everything is measured in one run, interleaved repeat by repeat, and medians are reported,
 so that the ratios hold on a noisy shared machine (the load average is printed with them).
 This file is the documentation and the command line; the sections live in

@@ -23,7 +23,7 @@ Every worker process is a long-lived Python process that loads the compiled kern
 Numba's cache) the first time it runs a batch and reuses them for every later batch. The
 loky workers start when :func:`use_backend` is entered, in the background: they spawn and
 load Numba (:func:`start_worker`) while ``mc run`` checks the results folder and plans; they
-are ended when it is left. The
+are ended when it is left (one lost before the runner takes the pool is replaced). The
 worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
 so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
 they are started (see docs/clusters.md). A loky worker exits when ``mc run`` dies
@@ -36,7 +36,6 @@ without loading it.
 
 from __future__ import annotations
 
-import contextlib
 import importlib
 import logging
 import os
@@ -160,24 +159,23 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
 _TRACKER_RELAUNCHED = "resource_tracker: process died unexpectedly"
 
 
-def _start_in_background(count: int) -> None:
+def _start_pool(count: int) -> Any:
     """Make loky spawn the ``count`` workers of the pool now, without waiting for them.
 
-    A thread asks the pool for one trivial task, which makes loky start every worker; they
-    spawn and load Numba (:func:`start_worker`) while ``mc run`` checks the results folder
-    and plans, and the runner's own ``joblib.Parallel`` then reuses the pool (joblib reuses
-    a pool started with equal settings).
+    One trivial task is sent through a ``joblib.Parallel`` whose generator is returned
+    unread: loky spawns every worker for it, and they start (:func:`start_worker`) while
+    ``mc run`` checks the results folder and plans; the runner's own ``joblib.Parallel``
+    then reuses the pool (joblib reuses a pool started with equal settings). A worker lost
+    before the runner takes the pool only breaks this one: the runner's gets a new pool.
+    The caller closes the generator when it is done, in this thread.
     """
-    threading.Thread(target=_start_pool, args=(count,), name="start-workers",
-                     daemon=True).start()
-
-
-def _start_pool(count: int) -> None:
     import joblib
 
-    # joblib's configuration is per thread: this thread enters the one _loky entered.
-    with contextlib.suppress(Exception), joblib.parallel_config(**_loky_config()):
-        joblib.Parallel(n_jobs=count)([joblib.delayed(os.getpid)()])
+    # A configuration of its own: joblib's Parallel calls share the backend object of theirs,
+    # and the runner's would reset this one's under it.
+    with joblib.parallel_config(**_loky_config()):
+        return joblib.Parallel(n_jobs=count, return_as="generator_unordered")(
+            [joblib.delayed(os.getpid)()])
 
 
 def _stop_pool() -> None:
@@ -190,7 +188,7 @@ def _stop_pool() -> None:
 
 
 def _loky_count(jobs: int | None) -> int:
-    if jobs is not None:
+    if jobs:
         return jobs
     import joblib
 
@@ -207,16 +205,22 @@ def _loky_config() -> dict[str, Any]:
 def start_worker(parent: int) -> None:
     """What each local worker process runs when it starts (loky's initializer).
 
-    Starts the watchdog of :func:`exit_with_parent`, imports what a batch needs
-    (:mod:`.work`) and loads Numba's CPU target (a worker's first kernel call would
-    otherwise do it: ≈ 0.4 s, with the SciPy BLAS check of Numba's linear algebra), so that
-    a worker started by :func:`use_backend` is ready when the first batch comes.
+    Leaves Ctrl-C to ``mc run`` (which ends the pool; a worker interrupted while it starts
+    would print a traceback), starts the watchdog of :func:`exit_with_parent`, then imports
+    what a batch needs (:mod:`.work`) and loads Numba's CPU target (a worker's first kernel
+    call would otherwise do it: ≈ 0.4 s, with the SciPy BLAS check of Numba's linear
+    algebra), so that a worker started by :func:`use_backend` is ready when the first batch
+    comes.
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it ends the pool
     exit_with_parent(parent)
-    importlib.import_module("resnet_mc.pipeline.work")
-    from resnet_mc.kernels import elementary
+    try:  # a head start only: a batch that fails to import raises the real error itself
+        from resnet_mc.kernels import elementary
+        from resnet_mc.pipeline import work  # noqa: F401
 
-    elementary.tanh(0.0)  # any cached kernel: loads the target, then its machine code
+        elementary.tanh(0.0)  # any cached kernel: loads the target, then its machine code
+    except Exception:  # noqa: BLE001, S110
+        pass
 
 
 @contextmanager
@@ -239,15 +243,19 @@ def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Work
                  "replaced; no batch was affected")
 
     warnings.showwarning = show
+    started = None
     try:
         with joblib.parallel_config(**_loky_config()):
             if count > 1:
-                _start_in_background(count)
+                started = _start_pool(count)
             yield Workers(count, f"{count} local worker processes (loky)",
                           (TerminatedWorkerError,))
     finally:
         warnings.showwarning = shown
-        if count > 1:  # nothing runs on the pool any more (the run ended, or was refused)
+        if started is not None:  # nothing runs on the pool any more (the run ended, or
+            with warnings.catch_warnings():  # was refused); joblib warns of the unread task
+                warnings.simplefilter("ignore")
+                started.close()
             _stop_pool()
 
 
@@ -256,7 +264,7 @@ def exit_with_parent(parent: int | None = None) -> None:
     """Start (once per process) a thread that ends this process when its parent is gone.
 
     Each loky worker runs it when it starts, with the pid of ``mc run`` (which may be gone
-    already), and :func:`.runner.run_batch` in a worker of any backend, without (the parent
+    already), and :func:`.work.run_batch` in a worker of any backend, without (the parent
     it has now), so that a killed ``mc run`` leaves no worker behind, busy or idle.
     """
     parent = os.getppid() if parent is None else parent

@@ -1,11 +1,11 @@
 """What a worker process runs: one batch of a study, simulated in one kernel call.
 
-:func:`run_batch` is the unit of work that :mod:`.runner` hands to joblib, and
-:func:`start_worker` is what a local worker process runs when it starts. Both live apart
+:func:`run_batch` is the unit of work that :mod:`.runner` hands to joblib. It lives apart
 from the runner so that a worker imports what a batch needs (numpy, Numba, the kernels,
 the study's settings) and nothing of the parent's (Parquet writing, the progress display,
 the results folder's checks): a worker that starts sooner puts the first batch on disk
-sooner (issue 18's start-up figure, ``make bench``'s first-batch section).
+sooner (issue 18's start-up figure, ``make bench``'s first-batch section). What a local
+worker does when it starts is :func:`.backends.start_worker`.
 """
 
 from __future__ import annotations

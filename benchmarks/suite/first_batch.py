@@ -100,17 +100,21 @@ def measure_first_batch(config: Config, baseline: Path | None = None) -> FirstBa
         if baseline is not None:
             package = package_of(baseline, Path(tmp) / "baseline")
             result.baseline = git_revision(baseline)
-            log(f"first batch: the baseline's warm-up ({result.baseline})")
-            first_batch_s(SMOKE_STUDY, Path(tmp) / "baseline-warm-up", JOBS, package=package)
+            if config.first_batch_warmup:
+                log(f"first batch: the baseline's warm-up ({result.baseline})")
+                first_batch_s(SMOKE_STUDY, Path(tmp) / "baseline-warm-up", JOBS,
+                              package=package)
         if config.first_batch_warmup:
             log(f"first batch: mc run {result.study} --jobs {JOBS}, warm-up")
             result.warmup_s = first_batch_s(SMOKE_STUDY, Path(tmp) / "warm-up", JOBS)
         for rep in range(config.first_batch_repeats):
             log(f"first batch: repeat {rep + 1}/{config.first_batch_repeats}")
-            result.seconds.append(first_batch_s(SMOKE_STUDY, Path(tmp) / f"r{rep}", JOBS))
-            if package is not None:
-                result.baseline_seconds.append(
-                    first_batch_s(SMOKE_STUDY, Path(tmp) / f"b{rep}", JOBS, package=package))
+            rounds = [(result.seconds, None, "r")]
+            if package is not None:  # the trees' order alternates from round to round
+                rounds.insert(rep % 2, (result.baseline_seconds, package, "b"))
+            for seconds, tree, prefix in rounds:
+                seconds.append(first_batch_s(SMOKE_STUDY, Path(tmp) / f"{prefix}{rep}", JOBS,
+                                             package=tree))
     return result
 
 

@@ -132,8 +132,9 @@ def _write_study(folder: Path, seeds: int, t_final: float) -> Path:
 
 def measure_mc(config: Config, baseline: Path | None = None) -> list[McResult]:
     """``mc run`` of the benchmark study for every ``--jobs``, interleaved, fresh results;
-    with ``baseline`` (a checkout), its ``mc`` too, in the same rounds, after an untimed run
-    of each that fills its Numba cache."""
+    with ``baseline`` (a checkout), its ``mc`` too, in the same rounds (the trees' order
+    alternating from round to round), after an untimed run of each tree that fills its
+    Numba cache."""
     trees: list[tuple[str, Path | None]] = [("this", None)]
     results = [McResult(jobs, config.mc_seeds, config.mc_t_final) for jobs in config.mc_jobs]
     with tempfile.TemporaryDirectory(prefix="resnet-mc-bench-mc-") as tmp:
@@ -143,13 +144,14 @@ def measure_mc(config: Config, baseline: Path | None = None) -> list[McResult]:
             commit = git_revision(baseline)
             results += [McResult(jobs, config.mc_seeds, config.mc_t_final, tree="baseline",
                                  commit=commit) for jobs in config.mc_jobs]
-            warm_up = _write_study(Path(tmp), 4, 0.02)
-            for tree, package in trees:
-                log(f"mc run: {tree}'s warm-up")
-                _run_into(McResult(1, 4, 0.02), warm_up, Path(tmp) / "warm-up", package)
+        (Path(tmp) / "warm-up").mkdir()
+        warm_up = _write_study(Path(tmp) / "warm-up", 4, 0.02)
+        for tree, package in trees:
+            log(f"mc run: {tree}'s warm-up")
+            _run_into(McResult(1, 4, 0.02), warm_up, Path(tmp) / f"warm-up-{tree}", package)
         packages = dict(trees)
         for rep in range(config.mc_repeats):
-            for res in results:
+            for res in (results if rep % 2 == 0 else results[::-1]):
                 log(f"mc run: {res.tree}, --jobs {res.jobs}, repeat {rep + 1}/"
                     f"{config.mc_repeats}")
                 _run_into(res, study, Path(tmp) / f"results-{res.tree}-{res.jobs}-{rep}",

@@ -2,7 +2,8 @@
 
 Each attempt starts ``mc run`` (in a session of its own, so that its whole process group can
 be killed) and sends one SIGKILL at a moment drawn from the campaign's seed: to the whole
-process group, to the parent alone, to one loky worker, or to a helper process of the pool
+process group, to the parent alone, to one loky worker (one lost while the pool starts may
+be replaced: the run goes on, and is then killed whole), or to a helper process of the pool
 (a resource tracker; the run goes on, and is then killed whole); during start-up, while the
 workers compute, half-way through writing a batch file, or around its rename (those two from
 inside the process, by ``faulty_mc.py``). Then ``mc run`` again, until the kills are spent,
@@ -208,6 +209,17 @@ class Campaign:
             now = self.files()
             self.wait(process, lambda: self.files() >= now + draw["then"], attempt)
             self.kill(process, attempt, "then the process group", process.pid, group=True)
+        elif attempt.target == "worker" and attempt.moment == "start-up":
+            # A worker lost before mc run took the pool is replaced, and the run goes on;
+            # one lost after it ends the run (rc 1). Kill a run that went on, whole.
+            now = self.files()
+            deadline = time.monotonic() + 120
+            while process.poll() is None and self.files() < now + draw["then"]:
+                if time.monotonic() > deadline:
+                    self.fail("no batch and no end within 120 s of a worker lost at start-up")
+                time.sleep(0.005)
+            if process.poll() is None:
+                self.kill(process, attempt, "then the process group", process.pid, group=True)
 
     def wait(self, process: subprocess.Popen, ready, attempt: Attempt) -> None:
         deadline = time.monotonic() + 120

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import time
@@ -19,7 +20,7 @@ from pathlib import Path
 import joblib
 import pytest
 
-from resnet_mc.pipeline import backends, work
+from resnet_mc.pipeline import backends, runner, work
 from resnet_mc.pipeline.planning import plan
 from resnet_mc.pipeline.study import load_study
 
@@ -94,45 +95,63 @@ def wait_for(condition, timeout_s: float = 60.0):
     return value
 
 
-def worker_state() -> tuple[int, bool, bool]:
-    """A task: its worker's pid, and whether the worker had loaded the batch's module and
-    Numba's CPU target (its linear algebra registry) before any kernel call of its own."""
-    return os.getpid(), "resnet_mc.pipeline.work" in sys.modules, \
-        "numba.np.linalg" in sys.modules
+def worker_state() -> tuple[int, bool]:
+    """A task: its worker's pid, and whether the worker had loaded Numba's CPU target (its
+    linear algebra registry) before any kernel call of its own."""
+    return os.getpid(), "numba.np.linalg" in sys.modules
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
-def test_loky_workers_start_on_entry_ready_and_are_the_runners():
+def test_loky_workers_start_on_entry_ready_and_run_the_batches(task):
     _stop_any_pool()
+    first, _ = task
     with backends.use_backend("loky", jobs=2) as workers:
         assert workers.count == 2
         started = wait_for(lambda: len(loky_workers()) == 2 and loky_workers())  # nothing sent
         states = joblib.Parallel(n_jobs=2)(joblib.delayed(worker_state)() for _ in range(6))
+        results = list(runner.execute([first, first, first], jobs=2))
+        after = loky_workers()
         # The control: a pool with other settings is another pool, with other processes.
         with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
             other = joblib.Parallel(n_jobs=2)(joblib.delayed(worker_state)() for _ in range(2))
-    assert {pid for pid, _, _ in states} <= started  # the runner's Parallel reused them
-    assert all(ready and target for _, ready, target in states)
-    assert not {pid for pid, _, _ in other} & started
-    assert not any(target for _, _, target in other)  # (this module imports .work itself)
+    assert {pid for pid, _ in states} <= started and all(ready for _, ready in states)
+    assert after == started  # the runner's Parallel ran the batches on the started pool
+    assert [r.metrics["cost"].tolist() for r in results] == \
+        [work.run_batch(first).metrics["cost"].tolist()] * 3
+    assert not {pid for pid, _ in other} & started and not any(ready for _, ready in other)
     wait_for(lambda: not loky_workers(), timeout_s=10.0)  # ended with the backend
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
-def test_a_refusal_ends_the_started_workers_at_once():
+def test_leaving_the_backend_ends_the_workers_at_once():
+    # After a refusal (here an error of the block's), or a run that found everything stored,
+    # the workers may still be loading Numba: the interpreter's exit would wait for them.
     _stop_any_pool()
     with pytest.raises(RuntimeError, match="refused"):
         with backends.use_backend("loky", jobs=2):
-            wait_for(lambda: len(loky_workers()) == 2)
             raise RuntimeError("refused")  # e.g. the folder holds another study's runs
+    time.sleep(0.5)  # were they still to be spawned, they would be by now
+    wait_for(lambda: not loky_workers(), timeout_s=10.0)
+    with backends.use_backend("loky", jobs=2):
+        wait_for(lambda: len(loky_workers()) == 2)
     wait_for(lambda: not loky_workers(), timeout_s=10.0)
 
 
-def test_one_job_starts_no_worker():
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
+def test_a_worker_lost_while_the_pool_starts_is_replaced(task):
+    # Before mc run takes the pool (it has sent no batch): the runner gets a new pool and
+    # every batch runs. (One lost later ends the run: test_kill_campaign.)
     _stop_any_pool()
-    with backends.use_backend("loky", jobs=1):
-        time.sleep(0.5)
-        assert not loky_workers()
+    first, _ = task
+    with backends.use_backend("loky", jobs=2):
+        started = wait_for(lambda: len(loky_workers()) == 2 and loky_workers())
+        victim = min(started)
+        os.kill(victim, signal.SIGKILL)
+        wait_for(lambda: victim not in loky_workers())
+        time.sleep(0.5)  # loky sees its pool broken
+        results = list(runner.execute([first, first], jobs=2))
+    assert [r.metrics["cost"].tolist() for r in results] == \
+        [work.run_batch(first).metrics["cost"].tolist()] * 2
 
 
 def _stop_any_pool() -> None:
