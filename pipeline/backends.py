@@ -171,11 +171,19 @@ def _start_pool(count: int) -> Any:
     """
     import joblib
 
-    # A configuration of its own: joblib's Parallel calls share the backend object of theirs,
-    # and the runner's would reset this one's under it.
-    with joblib.parallel_config(**_loky_config()):
-        return joblib.Parallel(n_jobs=count, return_as="generator_unordered")(
-            [joblib.delayed(os.getpid)()])
+    # Spawned with Ctrl-C ignored, which they inherit: it is mc run's, and it ends the pool
+    # (a worker interrupted in its start-up would print a traceback).
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        # A configuration of its own: joblib's Parallel calls share the backend object of
+        # theirs, and the runner's would reset this one's under it.
+        with joblib.parallel_config(**_loky_config()):
+            return joblib.Parallel(n_jobs=count, return_as="generator_unordered")(
+                [joblib.delayed(os.getpid)()])
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _stop_pool() -> None:
@@ -205,14 +213,13 @@ def _loky_config() -> dict[str, Any]:
 def start_worker(parent: int) -> None:
     """What each local worker process runs when it starts (loky's initializer).
 
-    Leaves Ctrl-C to ``mc run`` (which ends the pool; a worker interrupted while it starts
-    would print a traceback), starts the watchdog of :func:`exit_with_parent`, then imports
-    what a batch needs (:mod:`.work`) and loads Numba's CPU target (a worker's first kernel
-    call would otherwise do it: ≈ 0.4 s, with the SciPy BLAS check of Numba's linear
-    algebra), so that a worker started by :func:`use_backend` is ready when the first batch
-    comes.
+    Leaves Ctrl-C to ``mc run`` (see :func:`_start_pool`), starts the watchdog of
+    :func:`exit_with_parent`, then imports what a batch needs (:mod:`.work`) and loads
+    Numba's CPU target (a worker's first kernel call would otherwise do it: ≈ 0.4 s, with
+    the SciPy BLAS check of Numba's linear algebra), so that a worker started by
+    :func:`use_backend` is ready when the first batch comes.
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it ends the pool
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # also in a worker loky starts again later
     exit_with_parent(parent)
     try:  # a head start only: a batch that fails to import raises the real error itself
         from resnet_mc.kernels import elementary

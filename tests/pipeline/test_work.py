@@ -71,8 +71,10 @@ def test_the_probe_sees_the_parents_modules(task):
     assert {"pyarrow", "rich"} <= set(probe(task[1], "resnet_mc.pipeline.runner")["loaded"])
 
 
-def loky_workers() -> set[int]:
-    """The pids of this process's loky worker processes (from /proc: no psutil here)."""
+def loky_workers(parent: int | None = None) -> set[int]:
+    """The pids of the loky worker processes of ``parent`` (default: this process), from
+    /proc (no psutil here)."""
+    parent = os.getpid() if parent is None else parent
     found = set()
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -82,7 +84,7 @@ def loky_workers() -> set[int]:
             cmdline = (entry / "cmdline").read_bytes()
         except (OSError, IndexError, ValueError):
             continue
-        if ppid == os.getpid() and b"LokyProcess" in cmdline:
+        if ppid == parent and b"LokyProcess" in cmdline:
             found.add(int(entry.name))
     return found
 
@@ -152,6 +154,24 @@ def test_a_worker_lost_while_the_pool_starts_is_replaced(task):
         results = list(runner.execute([first, first], jobs=2))
     assert [r.metrics["cost"].tolist() for r in results] == \
         [work.run_batch(first).metrics["cost"].tolist()] * 2
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
+@pytest.mark.parametrize("after_s", [0.0, 0.3])
+def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path, after_s):
+    # Ctrl-C reaches the whole process group; the workers, still importing, leave it to mc
+    # run (they are spawned with it ignored), which ends them and says so in one line.
+    process = subprocess.Popen([sys.executable, "-c", "from resnet_mc.pipeline.cli import app; "
+                                "app(prog_name='mc')", "run", str(SMOKE), "--jobs", "2",
+                                "--results", str(tmp_path)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    wait_for(lambda: len(loky_workers(process.pid)) == 2)
+    time.sleep(after_s)
+    os.killpg(process.pid, signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert err.strip().splitlines()[-1].startswith("interrupted")
 
 
 def _stop_any_pool() -> None:
