@@ -74,9 +74,7 @@ from resnet_mc.kernels.scenario import (
     USER_PLANT,
     Variant,
 )
-
-#: Runs advanced together by default (see ``make bench`` for the choice).
-DEFAULT_LANES = 32
+from resnet_mc.kernels.vocabulary import DEFAULT_LANES
 
 #: Rows of the per-lane running sums: Σ(q‖e‖² + r‖u‖²), Σ‖e‖², Σ‖f̃‖², Σ‖u‖² over the steps
 #: taken, and the largest ‖e‖ over the second half of the horizon (e_tail_max).

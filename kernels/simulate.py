@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from resnet_mc.kernels.batched import DEFAULT_LANES, batch_kernel_for
+from resnet_mc.kernels.batched import batch_kernel_for
 from resnet_mc.kernels.closed_loop import METRIC_FIELDS, N_METRICS, per_run_kernel_for
 from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
 from resnet_mc.kernels.scenario import (
@@ -27,7 +27,7 @@ from resnet_mc.kernels.scenario import (
     variant_of,
 )
 from resnet_mc.kernels.user_plant import plant_callback
-from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS
+from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS, DEFAULT_LANES
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
 
