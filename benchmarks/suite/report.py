@@ -115,8 +115,10 @@ class Report:
         if self.mc:
             parts += ["", f"## mc run (paper settings, ResNet only, dt = {DT:g}; median of "
                           f"{c.mc_repeats})", "", md_table(MC_COLUMNS, mc_rows(self.mc)), "",
-                      "- runs/s (mc) is mc's own summary line (without the interpreter start);"
-                      " 10,000 runs: the time for 10,000 ResNet runs at that rate; CPU s: mc "
+                      "- runs/s (mc) is mc's own summary line (without the interpreter start, "
+                      "the imports and the workers' start, which begins before its clock); "
+                      "vs --jobs 1 (wall): the whole command's, issue 18's figure; "
+                      "10,000 runs: the time for 10,000 ResNet runs at that rate; CPU s: mc "
                       "and its workers; memory: see TreeMemory in benchmarks/bench.py."]
             if self.paper_study_dt is not None and self.paper_study_dt != DT:
                 ratio = DT / self.paper_study_dt

@@ -26,8 +26,8 @@ KERNEL_COLUMNS = (
 )
 COMPILE_COLUMNS = ("first call", "cold s (empty cache)", "warm s (cached)")
 MC_COLUMNS = ("mc run", "seeds × T", "wall s", "CPU s", "runs/s (wall)", "runs/s (mc)",
-              "vs --jobs 1", "10,000 runs", "peak RSS MB (tree)", "peak PSS MB (tree)",
-              "Σ process peak RSS MB")
+              "vs --jobs 1 (wall)", "vs --jobs 1 (mc)", "10,000 runs", "peak RSS MB (tree)",
+              "peak PSS MB (tree)", "Σ process peak RSS MB")
 MEMORY_COLUMNS = ("runs", "repeats", "peak PSS MB (tree)", "peak RSS MB (tree)",
                   "Σ process peak RSS MB")
 TABLE1_COLUMNS = ("dt", "mc run", "steps per run", "runs", "diverged", "wall s", "CPU s",
@@ -102,15 +102,20 @@ def compile_rows(results: Sequence[CompileResult]) -> list[list[str]]:
 
 
 def mc_rows(results: Sequence[McResult]) -> list[list[str]]:
-    base = next((r for r in results if r.jobs == 1), None)
+    """One row per tree and ``--jobs``; the speedups are each tree's over its ``--jobs 1``
+    (a baseline's rows, from ``--baseline``, name its commit)."""
     rows = []
     for r in results:
+        base = next((b for b in results if b.jobs == 1 and b.tree == r.tree), None)
         rate_mc = median(r.cli_runs_per_s)
         speedup = rate_mc / median(base.cli_runs_per_s) if base else None
+        wall_speedup = median(base.wall_s) / median(r.wall_s) if base else None
+        who = f"--jobs {r.jobs}" if r.tree == "this" else f"baseline {r.commit}, --jobs {r.jobs}"
         rows.append([
-            f"--jobs {r.jobs}", f"{r.seeds} × {r.t_final:g} s", fmt(median(r.wall_s), 2),
+            who, f"{r.seeds} × {r.t_final:g} s", fmt(median(r.wall_s), 2),
             fmt(median(r.cpu_s), 2) if r.cpu_s else "n/a",
             fmt(r.seeds / median(r.wall_s), 1), fmt(rate_mc, 1),
+            f"{wall_speedup:.2f}×" if wall_speedup else "n/a",
             f"{speedup:.2f}×" if speedup else "n/a", f"{10_000 / rate_mc:.0f} s",
             _max_or_na(r.peak_tree_rss_mb), _max_or_na(r.peak_tree_pss_mb),
             _max_or_na(r.sum_process_peak_rss_mb),
@@ -121,7 +126,8 @@ def mc_rows(results: Sequence[McResult]) -> list[list[str]]:
 def memory_rows(results: Sequence[McResult], jobs: int = 2) -> list[list[str]]:
     """The largest peak of the ``--jobs JOBS`` runs at each seed count, fewest seeds first."""
     rows = []
-    for r in sorted((r for r in results if r.jobs == jobs), key=lambda r: r.seeds):
+    for r in sorted((r for r in results if r.jobs == jobs and r.tree == "this"),
+                    key=lambda r: r.seeds):
         rows.append([f"{r.seeds:,}", str(len(r.wall_s)), _max_or_na(r.peak_tree_pss_mb),
                      _max_or_na(r.peak_tree_rss_mb), _max_or_na(r.sum_process_peak_rss_mb)])
     return rows

@@ -29,7 +29,7 @@ KERNEL_COLUMNS = (
     "per-run/batched", "numpy/per-run", "numpy/batched", "per-run GFLOP/s",
     "per-run % peak", "batched GFLOP/s", "batched % peak",
 )
-MC_COLUMNS = ("mc run", "wall s", "runs/s (wall)", "runs/s (mc)", "vs --jobs 1",
+MC_COLUMNS = ("mc run", "wall s", "runs/s (wall)", "runs/s (mc)", "vs --jobs 1 (wall)",
               "peak RSS MB (tree)", "peak PSS MB (tree)", "Σ process peak RSS MB")
 TABLE1_COLUMNS = ("dt", "mc run", "steps per run", "runs", "diverged", "wall s", "CPU s",
                   "runs/s (mc)", "vs --jobs 1", "peak RSS MB (tree)", "peak PSS MB (tree)",

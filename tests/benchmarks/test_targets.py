@@ -48,7 +48,7 @@ def test_every_target_met(targets, machine):
     figures = [row.figure for row in rows]
     assert "cold compile: batched kernel n=10 w=100" in figures
     assert "peak PSS of the mc run --jobs 2 tree, 4,096 runs" in figures
-    assert "mc run --jobs 2 / --jobs 1 throughput, 1,024 ResNet runs" in figures
+    assert "mc run --jobs 2 / --jobs 1, whole command, 1,024 ResNet runs" in figures
     assert {row.issue for row in rows} == {16, 18}
 
 
@@ -110,26 +110,48 @@ def test_worst_baseline_ratio_names_its_kernel(targets, machine):
 
 def test_collect_reads_the_sections_results(targets, machine, bench_import):
     mc, scenarios = bench_import("suite.mc"), bench_import("suite.scenarios")
-    one = mc.McResult(1, 1024, 10.0, cli_runs_per_s=[100.0, 110.0, 90.0],
+    first_batch = bench_import("suite.first_batch")
+    # The speedup is the whole command's: --jobs 1 wall over --jobs 2 wall, medians.
+    one = mc.McResult(1, 1024, 10.0, wall_s=[10.0, 11.0, 9.0], cli_runs_per_s=[100.0],
                       peak_tree_pss_mb=[250.0])
-    two = mc.McResult(2, 1024, 10.0, cli_runs_per_s=[190.0, 180.0, 200.0],
+    two = mc.McResult(2, 1024, 10.0, wall_s=[5.2, 5.0, 5.4], cli_runs_per_s=[300.0],
                       peak_tree_pss_mb=[410.0, 430.0, 420.0])
     more = mc.McResult(2, 4096, 10.0, cli_runs_per_s=[200.0], peak_tree_pss_mb=[440.0])
+    # A baseline's runs count for its own speedup only, never for this tree's figures.
+    old_one = mc.McResult(1, 1024, 10.0, wall_s=[12.0], peak_tree_pss_mb=[999.0],
+                          tree="baseline", commit="abc1234")
+    old_two = mc.McResult(2, 1024, 10.0, wall_s=[8.0], peak_tree_pss_mb=[999.0],
+                          tree="baseline", commit="abc1234")
     scen = scenarios.ScenariosResult(
         20, 1, "1 1 1", baseline="abc1234", before={"none/batched": 2.0},
         after={"none/batched": 1.0},
-        user={"first_call_s": {"resnet/user": 3.0, "resnet/basis": 0.1},
+        user={"first_call_s": {"resnet/user": 13.0, "resnet/basis": 9.0},
+              "cached_first_call_s": {"resnet/user": 0.9, "resnet/basis": 0.05},
               "warm_call_s": {"resnet/user": 0.001, "resnet/basis": 0.001},
               "us_per_step": {"resnet/user": 0.6, "resnet/basis": 0.5}})
+    first = first_batch.FirstBatchResult("studies/smoke.toml", 2, seconds=[1.3, 1.2, 1.4],
+                                         baseline="abc1234", baseline_seconds=[1.9, 2.0])
     figures = targets.Figures.collect(
         kernels=[], peak=machine.Peak("", None, ""), compiled=[], scenarios=scen,
-        first_batch=None, mc=[one, two], mc_memory=[more], l2=None, lanes=32)
-    assert figures.jobs_speedup == pytest.approx(1.9) and figures.speedup_runs == 1024
+        first_batch=first, mc=[one, two, old_one, old_two], mc_memory=[more], l2=None,
+        lanes=32)
+    assert figures.jobs_speedup == pytest.approx(10.0 / 5.2) and figures.speedup_runs == 1024
+    assert figures.jobs_speedup_baseline == pytest.approx(1.5)
     assert figures.peak_pss_mb == {1024: 430.0, 4096: 440.0}
     assert figures.baseline_ratios == {"none/batched": 0.5}
     assert figures.user_ratios == {"resnet": pytest.approx(1.2)}
-    assert figures.user_first_call_s == {"resnet": 3.0}
-    assert figures.batched_ms_per_run == {} and figures.first_batch_s is None
+    assert figures.user_first_call_s == {"resnet": 13.0}
+    assert figures.user_cached_call_s == {"resnet": 0.9}
+    assert figures.first_batch_s == 1.3 and figures.first_batch_baseline_s == pytest.approx(1.95)
+    assert figures.batched_ms_per_run == {}
+    rows = {r.figure: r for r in targets.target_rows(figures)}
+    user = rows["a user plant's kernel (resnet, Lorenz): first call in a process after the "
+                "first (compile beside)"]
+    assert user.verdict == "met" and "13.00 s" in user.measured  # judged by the cached call
+    speedup = rows["mc run --jobs 2 / --jobs 1, whole command, 1,024 ResNet runs"]
+    assert speedup.measured == "1.92× (baseline 1.50×)" and speedup.verdict == "met"
+    first_row = rows["mc run studies/smoke.toml --jobs 2: first batch file on disk"]
+    assert first_row.measured == "1.30 s (baseline 1.95 s)" and first_row.verdict == "not met"
 
 
 def test_markdown_counts_the_verdicts(targets, machine):

@@ -63,7 +63,7 @@ def start(argv: list[str] | None, modules: tuple[str, ...] = HEAVY, imports: tup
 
 
 @pytest.mark.parametrize("argv", [None, ["--help"], *([command, "--help"] for command in (
-    "run", "status", "report", "trace", "compact", "query"))],
+    "run", "status", "report", "trace", "compact", "query", "warm"))],
     ids=lambda argv: "import" if argv is None else "mc " + " ".join(argv))
 def test_start_up_loads_no_heavy_package(argv):
     assert start(argv)[1] == []
