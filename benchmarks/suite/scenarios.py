@@ -39,7 +39,7 @@ from typing import Any
 from resnet_mc.kernels import DEFAULT_LANES
 
 from .config import PAPER_ARCHITECTURES, ROOT, Config, log
-from .environment import CALLER_ENV
+from .environment import CALLER_ENV, package_of
 from .machine import git_revision, load_average
 from .tables import fmt, md_table
 
@@ -169,16 +169,6 @@ class ScenariosResult:
                 if key.endswith("/user")]
 
 
-def _package_of(checkout: Path, folder: Path) -> Path:
-    """A folder whose ``resnet_mc`` package is ``checkout``'s kernels/ and pipeline/."""
-    package = folder / "resnet_mc"
-    package.mkdir(parents=True)
-    (package / "__init__.py").write_text("")
-    for part in ("kernels", "pipeline"):
-        (package / part).symlink_to((checkout / part).resolve(), target_is_directory=True)
-    return folder
-
-
 def _run_probe(kind: str, args: dict[str, Any], package: Path | None,
                numba_cache: str | None = None) -> dict[str, Any]:
     env = dict(CALLER_ENV)
@@ -203,7 +193,7 @@ def measure_scenarios(config: Config, baseline: Path | None) -> ScenariosResult:
         paper_args = {"steps": steps, "batched_runs": PAPER_BATCHED_RUNS,
                       "per_run_runs": PAPER_PER_RUN_RUNS}
         with tempfile.TemporaryDirectory(prefix="bench-baseline-") as tmp:
-            package = _package_of(baseline, Path(tmp))
+            package = package_of(baseline, Path(tmp))
             samples: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
             for rep in range(repeats):
                 log(f"scenarios: paper scenario, repeat {rep + 1}/{repeats} (before, after)")
