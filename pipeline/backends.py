@@ -172,9 +172,12 @@ def _start_pool(count: int) -> Any:
     import joblib
 
     # Spawned with Ctrl-C ignored, which they inherit: it is mc run's, and it ends the pool
-    # (a worker interrupted in its start-up would print a traceback).
+    # (a worker interrupted in its start-up would print a traceback). Only where the handler
+    # can be put back: in the main thread, a handler set from Python.
     main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    previous = signal.getsignal(signal.SIGINT) if main else None
+    if previous is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         # A configuration of its own: joblib's Parallel calls share the backend object of
         # theirs, and the runner's would reset this one's under it.
@@ -182,7 +185,7 @@ def _start_pool(count: int) -> Any:
             return joblib.Parallel(n_jobs=count, return_as="generator_unordered")(
                 [joblib.delayed(os.getpid)()])
     finally:
-        if main:
+        if previous is not None:
             signal.signal(signal.SIGINT, previous)
 
 
