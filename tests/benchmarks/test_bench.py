@@ -219,8 +219,9 @@ def test_quick_report_opens_with_the_targets(quick_run):
     assert len(measured) == len(verdicts) - 3  # every section ran: only --baseline is missing
     figures = " ".join(verdicts)
     for expected in ("resnet: ms per 10 s run", "% of the f64 peak", "L2 floor", "cold compile",
-                     "first call (compile)", "Lorenz / random basis", "first batch file",
-                     "--jobs 2 / --jobs 1 throughput", "peak PSS, 32 runs / 8 runs"):
+                     "first call in a process after the first", "Lorenz / random basis",
+                     "first batch file", "--jobs 2 / --jobs 1, whole command",
+                     "peak PSS, 32 runs / 8 runs"):
         assert expected in figures, expected
 
 
