@@ -38,8 +38,8 @@ PAPER_SCENARIO_RATIO = 1.05
 COMPILE_TARGET_S = 5.0
 #: Issue 16: a user's plant within 1.5× the cost of the built-in plant of the same n.
 USER_PLANT_RATIO = 1.5
-#: Issue 18: --jobs 2 throughput over --jobs 1, and the tree's peak PSS (MB), which is to be
-#: independent of the number of seeds: read as within 10 % from the fewest to the most.
+#: Issue 18: --jobs 2 over --jobs 1 (the whole command's wall time), and the tree's peak PSS
+#: (MB), to be independent of the number of seeds: read as within 10 % from fewest to most.
 JOBS_SPEEDUP_TARGET = 1.8
 PSS_TARGET_MB = 500.0
 PSS_GROWTH_RATIO = 1.10
