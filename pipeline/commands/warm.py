@@ -5,7 +5,7 @@ for shallow-100's); Numba then keeps its machine code in its cache, and every la
 loads it (a tenth of a second). ``mc warm`` pays that once, at install time (``make venv``
 runs it): for each distinct compiled kernel (:class:`~resnet_mc.kernels.precompile.KernelKey`)
 that the studies' ``mc run`` calls, it runs a batch of one run for two steps through
-:func:`resnet_mc.pipeline.runner.run_batch` itself, and for each per-run kernel that
+:func:`resnet_mc.pipeline.work.run_batch` itself, and for each per-run kernel that
 ``mc report``'s re-simulation and ``mc trace`` call, a two-step
 :func:`resnet_mc.pipeline.trace.resimulate`: the same calls on the study's own inputs, so the
 signatures it caches are the ones those commands load. It prints one line per kernel (compiled
@@ -34,8 +34,8 @@ from resnet_mc.kernels.precompile import (
     per_run_kernel_key,
     watch_compiles,
 )
-from resnet_mc.pipeline import runner
 from resnet_mc.pipeline import trace as tracing
+from resnet_mc.pipeline import work
 from resnet_mc.pipeline.commands.common import EXIT_INTERRUPTED, fail, load, say
 from resnet_mc.pipeline.planning import BatchTask, plan
 from resnet_mc.pipeline.study import Simulation, Study
@@ -159,7 +159,7 @@ def warm_one(job: Job) -> Warmed:
             tracing.resimulate(job.study, job.task.architecture.name, job.task.seeds[0],
                                job.task.plant_seed)
         else:
-            runner.run_batch(job.task)
+            work.run_batch(job.task)
     return Warmed(time.perf_counter() - start, bool(compiles.cached),
                   bool(compiles.per_process))
 

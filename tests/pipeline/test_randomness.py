@@ -7,8 +7,8 @@ import numpy as np
 from resnet_mc import kernels
 from resnet_mc.pipeline.planning import plan
 from resnet_mc.pipeline.randomness import draw_plant, initial_weights
-from resnet_mc.pipeline.runner import run_batch
 from resnet_mc.pipeline.study import load_study
+from resnet_mc.pipeline.work import run_batch
 
 
 def _stream(seed: int, key: int) -> np.random.Generator:
