@@ -16,12 +16,16 @@ a run whose stored J it does not reproduce writes the trace and exits with 1.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from resnet_mc.pipeline.backends import BACKENDS
+
+#: The variable ``mc run`` sets to 1 for itself (and what it starts) unless the user set it.
+PARENT_BLAS_THREADS = "OPENBLAS_NUM_THREADS"
 
 #: ``mc trace --weights`` by default: :data:`resnet_mc.pipeline.trace.DEFAULT_WEIGHTS` (a
 #: test checks they agree; that module loads the kernels, so it is not imported here).
@@ -79,6 +83,10 @@ def run(
         help="Running Ray cluster to use, e.g. host:6379 (--backend ray).")] = None,
 ) -> None:
     """Run every missing (architecture, seed) pair of a study; resumes where it stopped."""
+    # Before numpy's import: OpenBLAS starts a thread per core there, each spinning ≈ 0.1 CPU-s
+    # on the cores the starting workers need, and this process does no linear algebra. A
+    # count the user set is kept.
+    os.environ.setdefault(PARENT_BLAS_THREADS, "1")
     from resnet_mc.pipeline.commands.run import run as command
 
     command(study_file, jobs=jobs, seeds=seeds, arch=arch, results=results,

@@ -123,3 +123,47 @@ def test_run_loads_no_numba_in_the_parent(tmp_path):
                              ("numba", "matplotlib", "resnet_mc.kernels.simulate"))
     assert any("32 runs (0 diverged)" in line for line in printed)
     assert modules == []
+
+
+#: Runs ``mc ARGV`` in this fresh interpreter, then prints, as JSON, OPENBLAS_NUM_THREADS and
+#: the thread count of the OpenBLAS that numpy loaded (None where numpy has another BLAS).
+BLAS_PROBE = """\
+import ctypes, json, os, sys
+from resnet_mc.pipeline.cli import app
+try:
+    app(json.loads(sys.argv[1]), prog_name="mc")
+except SystemExit:
+    pass
+maps = open("/proc/self/maps").read().splitlines()
+lib = next((line.split()[-1] for line in maps if "openblas" in line.lower()), None)
+threads = None
+if lib is not None:
+    blas = ctypes.CDLL(lib)
+    for name in ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+                 "openblas_get_num_threads64_", "openblas_get_num_threads"):
+        if hasattr(blas, name):
+            threads = getattr(blas, name)()
+            break
+print(json.dumps({"variable": os.environ.get("OPENBLAS_NUM_THREADS"), "threads": threads}))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="reads /proc/self/maps")
+@pytest.mark.parametrize("users", [None, "2"], ids=["unset", "set by the user"])
+def test_run_starts_one_blas_thread_in_the_parent_unless_told(tmp_path, users):
+    # OpenBLAS starts a spinning thread per core when numpy loads; the parent of mc run does
+    # no linear algebra, and those threads took CPU from the workers starting beside it.
+    study = Path(__file__).resolve().parents[2] / "studies" / "smoke.toml"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if users is not None:
+        env["OPENBLAS_NUM_THREADS"] = users
+    argv = ["run", str(study), "--jobs", "1", "--quiet", "--arch", "none",
+            "--results", str(tmp_path / "results")]
+    done = subprocess.run([sys.executable, "-c", BLAS_PROBE, json.dumps(argv)],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    expected = users or "1"
+    assert seen["variable"] == expected
+    if seen["threads"] is not None:  # numpy's OpenBLAS: the count it started with
+        assert seen["threads"] == int(expected)
