@@ -2,17 +2,21 @@
 
 Issue 18's start-up figure: ``mc run studies/smoke.toml --jobs 2 --results TMP`` from the
 moment the command starts to the moment its first batch file exists, i.e. imports, study
-load, worker start and the first batch's simulation and write. :func:`first_batch_s` starts
-the command and polls the study's ``runs/`` folder (``storage.batch_files``: finished files
-only, not the hidden temporary ones) every :data:`POLL_S`, then lets the command finish and
-checks that it succeeded. :func:`measure_first_batch` runs it once untimed (the Numba cache
-is then warm for every kernel the study needs; a quick pass skips it) and then
-``first_batch_repeats`` times, each into fresh results; with ``--baseline CHECKOUT``, the
-baseline's ``mc`` too, repeat by repeat.
+load, worker start and the first batch's simulation and write. :func:`time_first_batch`
+starts the command and polls the study's ``runs/`` folder (``storage.batch_files``: finished
+files only, not the hidden temporary ones) every :data:`POLL_S`; when the file is there it
+reads the CPU the command's process tree has used so far (:func:`.memory.tree_cpu_s`), then
+lets the command finish and checks that it succeeded. That CPU over the machine's cores is
+a floor for the figure: no schedule of that much work on this many cores puts the batch on
+disk sooner. :func:`measure_first_batch` runs it once untimed (the Numba cache is then warm
+for every kernel the study needs; a quick pass skips it) and then ``first_batch_repeats``
+times, each into fresh results; with ``--baseline CHECKOUT``, the baseline's ``mc`` too,
+repeat by repeat.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import tempfile
 import time
@@ -25,6 +29,7 @@ from resnet_mc.pipeline.study import load_study
 from .config import ROOT, Config, log, median
 from .environment import mc_invocation, package_of
 from .machine import git_revision
+from .memory import CPU_ROLES, tree_cpu_s
 
 SMOKE_STUDY = ROOT / "studies" / "smoke.toml"
 JOBS = 2
@@ -34,11 +39,20 @@ POLL_S = 0.01
 FIRST_BATCH_TARGET_S = 1.0
 
 
-def first_batch_s(study: Path, results: Path, jobs: int, timeout_s: float = 300.0,
-                  package: Path | None = None) -> float:
+@dataclass
+class FirstBatch:
+    """One timed command: seconds to its first batch file, and the CPU seconds its process
+    tree had used by then, by role (:func:`.memory.tree_cpu_s`; None without /proc)."""
+
+    seconds: float
+    cpu_s: dict[str, float] | None
+
+
+def time_first_batch(study: Path, results: Path, jobs: int, timeout_s: float = 300.0,
+                     package: Path | None = None) -> FirstBatch:
     """Seconds from the start of ``mc run STUDY --jobs JOBS --results RESULTS`` to its first
-    finished batch file; the command then runs to its end. ``package``: the baseline's
-    ``mc`` (:func:`.environment.mc_invocation`).
+    finished batch file, and its tree's CPU then; the command then runs to its end.
+    ``package``: the baseline's ``mc`` (:func:`.environment.mc_invocation`).
 
     Raises
     ------
@@ -52,12 +66,13 @@ def first_batch_s(study: Path, results: Path, jobs: int, timeout_s: float = 300.
         start = time.perf_counter()
         proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=out,
                                 stderr=subprocess.STDOUT, text=True)
-        seen = None
+        seen = cpu = None
         try:
             while seen is None:
                 finished = proc.poll() is not None  # before the look: a last look after exit
                 if storage.batch_files(runs):
                     seen = time.perf_counter() - start
+                    cpu = None if finished else tree_cpu_s(proc.pid)
                 elif finished or time.perf_counter() - start > timeout_s:
                     break
                 else:
@@ -71,7 +86,7 @@ def first_batch_s(study: Path, results: Path, jobs: int, timeout_s: float = 300.
     if proc.returncode != 0 or seen is None:
         what = "wrote no batch file" if seen is None else f"failed ({proc.returncode})"
         raise RuntimeError(f"{' '.join(cmd)} {what}:\n{output}")
-    return seen
+    return FirstBatch(seen, cpu)
 
 
 @dataclass
@@ -85,10 +100,29 @@ class FirstBatchResult:
     #: With ``--baseline``: its commit and its repeats, taken beside these.
     baseline: str | None = None
     baseline_seconds: list[float] = field(default_factory=list)
+    #: Each repeat's tree CPU at its first batch, by role (where /proc could tell).
+    cpu_s: list[dict[str, float]] = field(default_factory=list)
+    baseline_cpu_s: list[dict[str, float]] = field(default_factory=list)
+    cores: int = field(default_factory=lambda: os.cpu_count() or 1)
 
     @property
     def median_s(self) -> float:
         return median(self.seconds)
+
+    def median_cpu_s(self, baseline: bool = False) -> dict[str, float] | None:
+        """Median CPU seconds per role and in all (``total``, the median of the repeats'
+        sums) at the first batch; None if none was measured."""
+        samples = self.baseline_cpu_s if baseline else self.cpu_s
+        if not samples:
+            return None
+        found = {role: median([c[role] for c in samples]) for role in CPU_ROLES}
+        return {**found, "total": median([sum(c.values()) for c in samples])}
+
+    def cpu_floor_s(self, baseline: bool = False) -> float | None:
+        """The median tree CPU at the first batch over the cores: the soonest that this much
+        work can be done here, however it is scheduled."""
+        cpu = self.median_cpu_s(baseline)
+        return None if cpu is None else cpu["total"] / self.cores
 
 
 def measure_first_batch(config: Config, baseline: Path | None = None) -> FirstBatchResult:
@@ -102,19 +136,24 @@ def measure_first_batch(config: Config, baseline: Path | None = None) -> FirstBa
             result.baseline = git_revision(baseline)
             if config.first_batch_warmup:
                 log(f"first batch: the baseline's warm-up ({result.baseline})")
-                first_batch_s(SMOKE_STUDY, Path(tmp) / "baseline-warm-up", JOBS,
-                              package=package)
+                time_first_batch(SMOKE_STUDY, Path(tmp) / "baseline-warm-up", JOBS,
+                                 package=package)
         if config.first_batch_warmup:
             log(f"first batch: mc run {result.study} --jobs {JOBS}, warm-up")
-            result.warmup_s = first_batch_s(SMOKE_STUDY, Path(tmp) / "warm-up", JOBS)
+            result.warmup_s = time_first_batch(SMOKE_STUDY, Path(tmp) / "warm-up",
+                                               JOBS).seconds
         for rep in range(config.first_batch_repeats):
             log(f"first batch: repeat {rep + 1}/{config.first_batch_repeats}")
-            rounds = [(result.seconds, None, "r")]
+            rounds = [((result.seconds, result.cpu_s), None, "r")]
             if package is not None:  # the trees' order alternates from round to round
-                rounds.insert(rep % 2, (result.baseline_seconds, package, "b"))
-            for seconds, tree, prefix in rounds:
-                seconds.append(first_batch_s(SMOKE_STUDY, Path(tmp) / f"{prefix}{rep}", JOBS,
-                                             package=tree))
+                rounds.insert(rep % 2, ((result.baseline_seconds, result.baseline_cpu_s),
+                                        package, "b"))
+            for (seconds, cpu), tree, prefix in rounds:
+                timed = time_first_batch(SMOKE_STUDY, Path(tmp) / f"{prefix}{rep}", JOBS,
+                                         package=tree)
+                seconds.append(timed.seconds)
+                if timed.cpu_s is not None:
+                    cpu.append(timed.cpu_s)
     return result
 
 
@@ -127,7 +166,18 @@ def markdown(result: FirstBatchResult) -> str:
             f"TMP)\n\nFrom the command's start to its first batch file (polled every "
             f"{POLL_S * 1e3:.0f} ms): median {result.median_s:.2f} s of "
             f"{len(result.seconds)} ({repeats} s; {warm}). Target ≤ "
-            f"{FIRST_BATCH_TARGET_S:.1f} s.\n{_baseline_line(result)}")
+            f"{FIRST_BATCH_TARGET_S:.1f} s.\n{_cpu_line(result)}{_baseline_line(result)}")
+
+
+def _cpu_line(result: FirstBatchResult) -> str:
+    cpu, floor = result.median_cpu_s(), result.cpu_floor_s()
+    if cpu is None or floor is None:
+        return ""
+    return (f"\nCPU that the command's process tree had used when the file appeared (user + "
+            f"system, /proc; medians): {cpu['total']:.2f} s, of which mc {cpu['mc']:.2f} s, "
+            f"its {result.jobs} workers {cpu['workers']:.2f} s and loky's helper processes "
+            f"{cpu['helpers']:.2f} s. On this machine's {result.cores} cores no schedule of "
+            f"that work puts the batch on disk before {floor:.2f} s.\n")
 
 
 def _baseline_line(result: FirstBatchResult) -> str:
@@ -135,5 +185,8 @@ def _baseline_line(result: FirstBatchResult) -> str:
         return ""
     before = median(result.baseline_seconds)
     repeats = ", ".join(f"{s:.2f}" for s in result.baseline_seconds)
+    cpu = result.median_cpu_s(baseline=True)
+    used = "" if cpu is None else f", its tree's CPU by then {cpu['total']:.2f} s"
     return (f"\nThe baseline (commit {result.baseline}), in the same rounds: median "
-            f"{before:.2f} s ({repeats} s); after / before {result.median_s / before:.2f}.\n")
+            f"{before:.2f} s ({repeats} s{used}); after / before "
+            f"{result.median_s / before:.2f}.\n")

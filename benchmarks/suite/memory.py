@@ -2,7 +2,8 @@
 
 :func:`run_tree` runs a command and samples the memory of its process tree from /proc
 (:class:`TreeMemory`) until it exits; the CPU time is that of the descendants it reaps.
-Outside Linux (no /proc) the memory figures are None.
+:func:`tree_cpu_s` reads what a live tree has used so far, by role. Outside Linux (no
+/proc) the memory and live CPU figures are None.
 """
 
 from __future__ import annotations
@@ -86,6 +87,43 @@ class TreeMemory:
             hwm = _proc_fields_kb(f"/proc/{pid}/status", ("VmHWM",)).get("VmHWM", 0)
             self.hwm[pid] = max(self.hwm.get(pid, 0), hwm)
         self.rss, self.pss = max(self.rss, rss), max(self.pss, pss)
+
+
+#: The roles :func:`tree_cpu_s` splits a tree's CPU into.
+CPU_ROLES = ("mc", "workers", "helpers")
+#: In the command line of a loky worker process (what ``mc run --jobs N`` starts).
+_LOKY_WORKER = "popen_loky_posix"
+
+
+def tree_cpu_s(root: int) -> dict[str, float] | None:
+    """CPU seconds (user + system) that the process tree of ``root`` has used so far, by role.
+
+    ``mc``: the root, with the children it has reaped (its git calls); ``workers``: loky's
+    worker processes; ``helpers``: every other process (loky's and multiprocessing's
+    resource trackers), each with what it reaped. Processes that have ended and were reaped
+    count in their parent's; a worker killed but not yet reaped is lost (none is before a
+    first batch). None without /proc. Read in a few ms, so that a poller can take it at
+    the moment it sees something happen.
+    """
+    if not Path("/proc/self/stat").exists():
+        return None
+    tick = os.sysconf("SC_CLK_TCK")
+    children = _proc_children()
+    used = dict.fromkeys(CPU_ROLES, 0.0)
+    stack = [root]
+    while stack:
+        pid = stack.pop()
+        stack.extend(children.get(pid, ()))
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+            command = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:  # it ended meanwhile: its parent's figures count it once reaped
+            continue
+        utime, stime, cutime, cstime = (int(v) for v in fields[11:15])
+        role = ("mc" if pid == root else
+                "workers" if _LOKY_WORKER.encode() in command else "helpers")
+        used[role] += (utime + stime + cutime + cstime) / tick
+    return used
 
 
 def _children_cpu_s() -> float | None:

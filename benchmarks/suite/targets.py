@@ -112,6 +112,9 @@ class Figures:
     user_ratios: Mapping[str, float] = field(default_factory=dict)
     first_batch_s: float | None = None
     first_batch_baseline_s: float | None = None
+    #: The tree's CPU seconds at the first batch (median) and the cores it ran on.
+    first_batch_cpu_s: float | None = None
+    cores: int = 1
     jobs_speedup: float | None = None
     jobs_speedup_baseline: float | None = None
     speedup_runs: int = 0
@@ -146,9 +149,11 @@ class Figures:
                 user_ratios[name] = scenarios.user_ratio(name)
         pss = {r.seeds: max(r.peak_tree_pss_mb) for r in (*mc, *mc_memory)
                if r.jobs == 2 and r.peak_tree_pss_mb and r.tree == "this"}
-        baseline_first = None
+        baseline_first = first_cpu = None
         if first_batch is not None and first_batch.baseline_seconds:
             baseline_first = median(first_batch.baseline_seconds)
+        if first_batch is not None and (cpu := first_batch.median_cpu_s()) is not None:
+            first_cpu = cpu["total"]
         batched = [r for r in compiled if r.label.startswith("batched kernel")]
         install = next(((r.label, median(r.cold_s)) for r in compiled
                         if r.label.startswith("mc warm") and r.cold_s), None)
@@ -162,7 +167,9 @@ class Figures:
             user_first_call_s=user_first, user_cached_call_s=user_cached,
             user_warm_call_s=user_warm, user_ratios=user_ratios,
             first_batch_s=None if first_batch is None else first_batch.median_s,
-            first_batch_baseline_s=baseline_first, jobs_speedup=jobs_speedup(mc, "this"),
+            first_batch_baseline_s=baseline_first, first_batch_cpu_s=first_cpu,
+            cores=first_batch.cores if first_batch is not None else 1,
+            jobs_speedup=jobs_speedup(mc, "this"),
             jobs_speedup_baseline=jobs_speedup(mc, "baseline"),
             speedup_runs=mc[0].seeds if mc else 0, peak_pss_mb=pss)
 
@@ -281,6 +288,9 @@ def _pipeline_rows(f: Figures) -> list[Target]:
     first = f.first_batch_s
     before = ("" if f.first_batch_baseline_s is None else
               f" (baseline {f.first_batch_baseline_s:.2f} s)")
+    if f.first_batch_cpu_s is not None:  # the floor that the work done by then sets
+        before += (f"; the tree's CPU by then {f.first_batch_cpu_s:.2f} s, "
+                   f"≥ {f.first_batch_cpu_s / f.cores:.2f} s on {f.cores} cores")
     rows = [Target("mc run studies/smoke.toml --jobs 2: first batch file on disk", 18,
                    "n/a" if first is None else f"{first:.2f} s{before}",
                    f"≤ {FIRST_BATCH_TARGET_S:.1f} s", needs("the first-batch section")

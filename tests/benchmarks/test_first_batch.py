@@ -1,13 +1,15 @@
 """The first-batch poller of ``make bench`` (benchmarks/suite/first_batch.py), on a real mc run.
 
 The time it gives runs from the command's start to a finished batch file in the study's
-``runs/`` folder, which is there when it returns; a command that fails, or ends without a
+``runs/`` folder, which is there when it returns, with the CPU the command's process tree had
+used by then (mc, its workers, loky's helpers); a command that fails, or ends without a
 batch, is an error with mc's output, never a time; with ``--baseline`` the poller runs the
 baseline checkout's ``mc``. A few seconds: tiny studies.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -51,10 +53,45 @@ def test_time_to_the_first_batch_file_of_a_real_mc_run(first_batch, tmp_path):
     study = tmp_path / "tiny.toml"
     study.write_text(TINY)
     results = tmp_path / "results"
-    seconds = first_batch.first_batch_s(study, results, jobs=1)
+    timed = first_batch.time_first_batch(study, results, jobs=1)
     files = storage.batch_files(storage.ResultsDir.of(results, "tiny"))
     assert files and files[0].parent.name == "architecture=none"
-    assert 0 < seconds < 120
+    assert 0 < timed.seconds < 120
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_the_cpu_of_the_tree_at_the_first_batch_counts_mc_and_its_workers(first_batch,
+                                                                            tmp_path):
+    study = tmp_path / "tiny.toml"
+    study.write_text(TINY.replace("seeds = 2", "seeds = 64"))
+    timed = first_batch.time_first_batch(study, tmp_path / "results", jobs=2)
+    cpu = timed.cpu_s
+    assert set(cpu) == {"mc", "workers", "helpers"}
+    # mc imports numpy and pyarrow before any batch (well over a tick), and a worker ran the
+    # batch, after importing Numba; loky's resource trackers are Python processes too
+    assert cpu["mc"] > 0.05 and cpu["workers"] > 0.05 and cpu["helpers"] > 0
+    # no more CPU than the cores could give in the time (a tick of rounding per process)
+    assert sum(cpu.values()) <= timed.seconds * (os.cpu_count() or 1) + 0.1
+    result = first_batch.FirstBatchResult("tiny.toml", 2, seconds=[timed.seconds],
+                                          cpu_s=[cpu], cores=2)
+    assert result.cpu_floor_s() == pytest.approx(sum(cpu.values()) / 2)
+    text = first_batch.markdown(result)
+    assert f"{sum(cpu.values()):.2f} s, of which mc {cpu['mc']:.2f} s" in text
+    assert f"before {sum(cpu.values()) / 2:.2f} s" in text
+
+
+def test_medians_and_floor_of_repeats(first_batch):
+    result = first_batch.FirstBatchResult(
+        "s.toml", 2, seconds=[1.0, 2.0, 3.0], cores=2,
+        cpu_s=[{"mc": 0.5, "workers": 1.0, "helpers": 0.1},
+               {"mc": 0.7, "workers": 1.2, "helpers": 0.1},
+               {"mc": 0.6, "workers": 0.9, "helpers": 0.3}])
+    assert result.median_cpu_s() == pytest.approx(
+        {"mc": 0.6, "workers": 1.0, "helpers": 0.1, "total": 1.8})
+    assert result.cpu_floor_s() == pytest.approx(0.9)
+    assert result.median_cpu_s(baseline=True) is None and result.cpu_floor_s(True) is None
+    assert "CPU that the command" not in first_batch.markdown(
+        first_batch.FirstBatchResult("s.toml", 2, seconds=[1.0]))  # nothing measured
 
 
 def test_a_failing_mc_run_is_an_error_not_a_time(first_batch, tmp_path):
@@ -63,7 +100,7 @@ def test_a_failing_mc_run_is_an_error_not_a_time(first_batch, tmp_path):
     results = tmp_path / "results"
     results.write_text("a file, not a folder: mc run refuses it at start (exit 2)")
     with pytest.raises(RuntimeError, match="wrote no batch file"):
-        first_batch.first_batch_s(study, results, jobs=1)
+        first_batch.time_first_batch(study, results, jobs=1)
 
 
 def test_a_baselines_mc_runs_the_baselines_code(bench_import, first_batch, tmp_path):
@@ -89,5 +126,5 @@ def test_a_baselines_mc_runs_the_baselines_code(bench_import, first_batch, tmp_p
     assert "THE BASELINE" not in helped(None)
     study = tmp_path / "tiny.toml"
     study.write_text(TINY)
-    assert 0 < first_batch.first_batch_s(study, tmp_path / "results", jobs=1,
-                                         package=package) < 120
+    assert 0 < first_batch.time_first_batch(study, tmp_path / "results", jobs=1,
+                                            package=package).seconds < 120

@@ -152,6 +152,17 @@ def test_collect_reads_the_sections_results(targets, machine, bench_import):
     assert speedup.measured == "1.92× (baseline 1.50×)" and speedup.verdict == "met"
     first_row = rows["mc run studies/smoke.toml --jobs 2: first batch file on disk"]
     assert first_row.measured == "1.30 s (baseline 1.95 s)" and first_row.verdict == "not met"
+    # with the tree's CPU at the first batch, the row gives the floor it sets on these cores
+    first.cpu_s = [{"mc": 0.6, "workers": 1.2, "helpers": 0.2}]
+    first.cores = 2
+    figures = targets.Figures.collect(
+        kernels=[], peak=machine.Peak("", None, ""), compiled=[], scenarios=scen,
+        first_batch=first, mc=[], mc_memory=[], l2=None, lanes=32)
+    assert figures.first_batch_cpu_s == pytest.approx(2.0) and figures.cores == 2
+    first_row = {r.figure: r for r in targets.target_rows(figures)}[
+        "mc run studies/smoke.toml --jobs 2: first batch file on disk"]
+    assert first_row.measured == ("1.30 s (baseline 1.95 s); the tree's CPU by then 2.00 s, "
+                                  "≥ 1.00 s on 2 cores")
 
 
 def test_markdown_counts_the_verdicts(targets, machine):
