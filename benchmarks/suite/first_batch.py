@@ -7,8 +7,8 @@ starts the command and polls the study's ``runs/`` folder (``storage.batch_files
 files only, not the hidden temporary ones) every :data:`POLL_S`; when the file is there it
 reads the CPU the command's process tree has used so far (:func:`.memory.tree_cpu_s`), then
 lets the command finish and checks that it succeeded. That CPU over the machine's cores is
-a floor for the figure: no schedule of that much work on this many cores puts the batch on
-disk sooner. :func:`measure_first_batch` runs it once untimed (the Numba cache is then warm
+how long the cores were busy with the command by then: a first batch within a bound needs
+the command to do less work than the bound times the cores before it. :func:`measure_first_batch` runs it once untimed (the Numba cache is then warm
 for every kernel the study needs; a quick pass skips it) and then ``first_batch_repeats``
 times, each into fresh results; with ``--baseline CHECKOUT``, the baseline's ``mc`` too,
 repeat by repeat.
@@ -119,8 +119,8 @@ class FirstBatchResult:
         return {**found, "total": median([sum(c.values()) for c in samples])}
 
     def cpu_floor_s(self, baseline: bool = False) -> float | None:
-        """The median tree CPU at the first batch over the cores: the soonest that this much
-        work can be done here, however it is scheduled."""
+        """The median tree CPU at the first batch over the cores: the soonest that the work
+        the command had done by then can be done here, however it is scheduled."""
         cpu = self.median_cpu_s(baseline)
         return None if cpu is None else cpu["total"] / self.cores
 
@@ -176,8 +176,9 @@ def _cpu_line(result: FirstBatchResult) -> str:
     return (f"\nCPU that the command's process tree had used when the file appeared (user + "
             f"system, /proc; medians): {cpu['total']:.2f} s, of which mc {cpu['mc']:.2f} s, "
             f"its {result.jobs} workers {cpu['workers']:.2f} s and loky's helper processes "
-            f"{cpu['helpers']:.2f} s. On this machine's {result.cores} cores no schedule of "
-            f"that work puts the batch on disk before {floor:.2f} s.\n")
+            f"{cpu['helpers']:.2f} s: {floor:.2f} s of this machine's {result.cores} cores, "
+            f"however scheduled. A first batch within {FIRST_BATCH_TARGET_S:.1f} s needs less "
+            f"than {FIRST_BATCH_TARGET_S * result.cores:.1f} CPU-s of work before it.\n")
 
 
 def _baseline_line(result: FirstBatchResult) -> str:

@@ -77,7 +77,8 @@ def test_the_cpu_of_the_tree_at_the_first_batch_counts_mc_and_its_workers(first_
     assert result.cpu_floor_s() == pytest.approx(sum(cpu.values()) / 2)
     text = first_batch.markdown(result)
     assert f"{sum(cpu.values()):.2f} s, of which mc {cpu['mc']:.2f} s" in text
-    assert f"before {sum(cpu.values()) / 2:.2f} s" in text
+    assert f"helper processes {cpu['helpers']:.2f} s: {sum(cpu.values()) / 2:.2f} s of this " \
+        "machine's 2 cores" in text and "needs less than 2.0 CPU-s of work before it" in text
 
 
 def test_medians_and_floor_of_repeats(first_batch):
