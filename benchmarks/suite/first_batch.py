@@ -8,10 +8,11 @@ files only, not the hidden temporary ones) every :data:`POLL_S`; when the file i
 reads the CPU the command's process tree has used so far (:func:`.memory.tree_cpu_s`), then
 lets the command finish and checks that it succeeded. That CPU over the machine's cores is
 how long the cores were busy with the command by then: a first batch within a bound needs
-the command to do less work than the bound times the cores before it. :func:`measure_first_batch` runs it once untimed (the Numba cache is then warm
-for every kernel the study needs; a quick pass skips it) and then ``first_batch_repeats``
-times, each into fresh results; with ``--baseline CHECKOUT``, the baseline's ``mc`` too,
-repeat by repeat.
+the command to do less work than the bound times the cores before it.
+:func:`measure_first_batch` runs it once untimed (the Numba cache is then warm for every
+kernel the study needs; a quick pass skips it) and then ``first_batch_repeats`` times, each
+into fresh results; with ``--baseline CHECKOUT``, the baseline's ``mc`` too, repeat by
+repeat.
 """
 
 from __future__ import annotations
