@@ -137,6 +137,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from suite.anatomy import measure_anatomy
 from suite.compilation import CompileBench, CompileResult, compile_targets
 from suite.config import FULL, PAPER_ARCHITECTURES, QUICK, Config, Controller, log
 from suite.first_batch import measure_first_batch
@@ -233,6 +234,7 @@ def run(argv: Sequence[str] | None = None,
             compile_bench.start()
     dgemm = measure_dgemm(config.dgemm_size, config.repeats)
     kernels = measure_kernels(archs, config, controller) if "kernels" in sections else []
+    anatomy = measure_anatomy(archs, config, controller) if "kernels" in sections else None
     compiled: list[CompileResult] = []
     if compile_bench is not None and not config.overlap_compile:
         compiled = compile_bench.finish()  # alone, so that the timings stay clean
@@ -253,7 +255,7 @@ def run(argv: Sequence[str] | None = None,
 
     report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc, study_dt,
                     table1, l2=l2, mc_memory=mc_memory, first_batch=first_batch,
-                    scenarios=scenarios)
+                    scenarios=scenarios, anatomy=anatomy)
     text = report.markdown()
     as_json = report.to_json()
     if reads is not None:

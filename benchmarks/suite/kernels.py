@@ -91,11 +91,16 @@ class KernelCase:
         self.theta0 = initial_weights(range(max_runs), self.layout.n_weights,
                                       controller.weight_init)
 
-    def simulate(self, method: str, lanes: int, runs: int, steps: int) -> tuple[float, int, int]:
-        """Wall seconds, Euler steps taken (all runs) and runs diverged of one call."""
+    def simulate(self, method: str, lanes: int, runs: int, steps: int,
+                 gamma: float | None = None) -> tuple[float, int, int]:
+        """Wall seconds, Euler steps taken (all runs) and runs diverged of one call; ``gamma``
+        replaces the controller's adaptation gain (0: a frozen network)."""
+        gains = self.controller.kwargs()
+        if gamma is not None:
+            gains["gamma"] = gamma
         start = time.perf_counter()
         metrics = simulate(self.layout, *self.plant, self.theta0[:runs], n_steps=steps,
-                           method=method, lanes=lanes, **self.controller.kwargs())
+                           method=method, lanes=lanes, **gains)
         seconds = time.perf_counter() - start
         return seconds, int(metrics.steps.sum()), int(metrics.diverged.sum())
 

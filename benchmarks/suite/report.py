@@ -12,9 +12,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from . import anatomy as anatomy_section
 from . import first_batch as first_batch_section
 from . import scenarios as scenarios_section
 from . import targets as targets_section
+from .anatomy import Anatomy
 from .compilation import CompileResult
 from .config import DT, N_STATE, PAPER_STEPS, PAPER_T_FINAL, ROOT, Config, Controller, median
 from .first_batch import FirstBatchResult
@@ -58,6 +60,7 @@ class Report:
     mc_memory: list[McResult] = field(default_factory=list)
     first_batch: FirstBatchResult | None = None
     scenarios: ScenariosResult | None = None
+    anatomy: Anatomy | None = None
 
     def targets(self) -> list[targets_section.Target]:
         """The Targets table's rows, from the sections that ran."""
@@ -65,7 +68,7 @@ class Report:
             kernels=self.kernels, peak=self.peak, compiled=self.compile,
             scenarios=self.scenarios, first_batch=self.first_batch, mc=self.mc,
             mc_memory=self.mc_memory, l2=self.l2,
-            lanes=targets_section.theta_lanes(self.kernels)))
+            lanes=targets_section.theta_lanes(self.kernels), anatomy=self.anatomy))
 
     def markdown(self) -> str:
         c, m = self.config, self.machine
@@ -107,6 +110,9 @@ class Report:
             parts += ["", "## Batched kernel: µs per step by lane count L", "",
                       md_table(["architecture", *(f"L={lanes}" for lanes in c.lanes), "best L"],
                                lane_rows(self.kernels, c.lanes))]
+        if self.anatomy is not None:
+            parts += ["", anatomy_section.markdown(
+                self.anatomy, targets_section.MS_PER_RUN_TARGET).rstrip("\n")]
         if self.compile:
             parts += ["", f"## First call in a fresh process (median of {c.compile_repeats}; "
                           "a call is 2 steps of 2 runs)", "",
@@ -176,6 +182,7 @@ class Report:
                 "l2": None if self.l2 is None else asdict(self.l2),
                 "mc_memory": [asdict(r) for r in self.mc_memory],
                 "first_batch": None if self.first_batch is None else asdict(self.first_batch),
+                "anatomy": None if self.anatomy is None else asdict(self.anatomy),
                 "scenarios": None if self.scenarios is None else asdict(self.scenarios),
                 "targets": [asdict(r) for r in self.targets()],
                 "table1": [asdict(r) for r in self.table1]}

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from resnet_mc.kernels import DEFAULT_LANES
 
+from .anatomy import Anatomy
 from .compilation import CompileResult
 from .config import PAPER_STEPS, median
 from .first_batch import FIRST_BATCH_TARGET_S, FirstBatchResult
@@ -119,13 +121,18 @@ class Figures:
     jobs_speedup_baseline: float | None = None
     speedup_runs: int = 0
     peak_pss_mb: Mapping[int, float] = field(default_factory=dict)
+    #: The batched ResNet's run split (:meth:`.anatomy.Anatomy.parts_ms`), its lanes and its
+    #: hidden tanh per step.
+    resnet_parts_ms: Mapping[str, float] = field(default_factory=dict)
+    anatomy_lanes: int = DEFAULT_LANES
+    resnet_tanh_per_step: int = 0
 
     @classmethod
     def collect(cls, *, kernels: Sequence[KernelResult], peak: Peak,
                 compiled: Sequence[CompileResult], scenarios: ScenariosResult | None,
                 first_batch: FirstBatchResult | None, mc: Sequence[McResult],
                 mc_memory: Sequence[McResult], l2: Bandwidth | None,
-                lanes: int) -> Figures:
+                lanes: int, anatomy: Anatomy | None = None) -> Figures:
         """The figures of the sections that ran."""
         ms = {r.arch: r.best_batched.us_per_step * PAPER_STEPS / 1e3 for r in kernels}
         resnet = next((r for r in kernels if r.arch == "resnet"), None)
@@ -171,7 +178,17 @@ class Figures:
             cores=first_batch.cores if first_batch is not None else 1,
             jobs_speedup=jobs_speedup(mc, "this"),
             jobs_speedup_baseline=jobs_speedup(mc, "baseline"),
-            speedup_runs=mc[0].seeds if mc else 0, peak_pss_mb=pss)
+            speedup_runs=mc[0].seeds if mc else 0, peak_pss_mb=pss,
+            **_resnet_anatomy(anatomy))
+
+
+def _resnet_anatomy(anatomy: Anatomy | None) -> dict[str, Any]:
+    found = None if anatomy is None else next(
+        (a for a in anatomy.archs if a.arch == "resnet"), None)
+    if anatomy is None or found is None:
+        return {}
+    return {"resnet_parts_ms": anatomy.parts_ms(found), "anatomy_lanes": anatomy.lanes,
+            "resnet_tanh_per_step": found.tanh_per_step}
 
 
 def jobs_speedup(mc: Sequence[McResult], tree: str) -> float | None:
@@ -233,6 +250,19 @@ def ceiling_row(f: Figures) -> Target:
     if kernel is not None:
         measured += f"; the kernel {kernel:.2f} ms/run = {kernel / floor_ms:.1f}× the floor"
     return Target(figure, 18, measured, target, STATED)
+
+
+def anatomy_row(f: Figures) -> Target:
+    """Where the batched ResNet's run goes: what a ≤ 7 ms kernel has to cut from."""
+    figure = "batched kernel, resnet: where a run's time goes"
+    target = "stated (what ≤ 7 ms has to cut)"
+    p = f.resnet_parts_ms
+    if not p:
+        return Target(figure, 18, "n/a", target, needs("the kernels section with none"))
+    tanh = "" if "tanh" not in p else f", of which {f.resnet_tanh_per_step} tanh {p['tanh']:.2f}"
+    return Target(figure, 18, f"plant and control law {p['base']:.2f}, forward pass "
+                              f"{p['forward']:.2f}{tanh}, reverse pass and update "
+                              f"{p['reverse']:.2f} ms (L = {f.anatomy_lanes})", target, STATED)
 
 
 def _compile_rows(f: Figures) -> list[Target]:
@@ -321,7 +351,8 @@ def _pipeline_rows(f: Figures) -> list[Target]:
 
 def target_rows(f: Figures) -> list[Target]:
     """Every target of issues 16 and 18, in the order of issue 18's list."""
-    return [*_kernel_rows(f), *_baseline_rows(f), ceiling_row(f), *_compile_rows(f),
+    return [*_kernel_rows(f), *_baseline_rows(f), ceiling_row(f), anatomy_row(f),
+            *_compile_rows(f),
             *_user_rows(f), *_pipeline_rows(f)]
 
 

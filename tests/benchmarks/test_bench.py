@@ -79,9 +79,16 @@ def test_quick_report_has_every_row_and_column(quick_run):
         for cell in row[1:]:
             assert NUMBER.match(cell), (row[0], cell)
 
-    lanes = section(found, "Batched kernel")
+    lanes = section(found, "Batched kernel: µs per step")
     assert lanes[0][0] == "architecture" and lanes[0][-1] == "best L"
     assert [row[0] for row in lanes[1:]] == list(ARCHITECTURES)
+
+    # where a run's time goes: every architecture with weights, none's kernel as the base
+    anatomy = section(found, "Batched kernel: where a run's time goes")
+    assert anatomy[0][0] == "architecture" and anatomy[0][-1] == "run (γ = 1)"
+    assert [row[0] for row in anatomy[1:]] == [a for a in ARCHITECTURES if a != "none"]
+    for row in anatomy[1:]:
+        assert row[1] in ("100", "10") and all(NUMBER.match(c.lstrip("-")) for c in row[2:]), row
 
     compiled = section(found, "First call")
     assert compiled[0] == ["first call", "cold s (empty cache)", "warm s (cached)"]
@@ -218,7 +225,8 @@ def test_quick_report_opens_with_the_targets(quick_run):
     measured = [v for v in verdicts.values() if not v.startswith("n/a")]
     assert len(measured) == len(verdicts) - 3  # every section ran: only --baseline is missing
     figures = " ".join(verdicts)
-    for expected in ("resnet: ms per 10 s run", "% of the f64 peak", "L2 floor", "cold compile",
+    for expected in ("resnet: ms per 10 s run", "% of the f64 peak", "L2 floor",
+                     "where a run's time goes", "cold compile",
                      "first call in a process after the first", "Lorenz / random basis",
                      "first batch file", "--jobs 2 / --jobs 1, whole command",
                      "peak PSS, 32 runs / 8 runs"):

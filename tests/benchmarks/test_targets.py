@@ -36,7 +36,9 @@ def good_figures(targets, machine, **changes):
         cold_compile_s={"batched kernel n=10 w=10": 4.0, "batched kernel n=10 w=100": 5.0},
         user_first_call_s={"resnet": 3.0}, user_warm_call_s={"resnet": 0.0004},
         user_ratios={"resnet": 1.2}, first_batch_s=0.9, jobs_speedup=1.85, speedup_runs=1024,
-        peak_pss_mb={1024: 420.0, 4096: 450.0})
+        peak_pss_mb={1024: 420.0, 4096: 450.0},
+        resnet_parts_ms={"base": 0.9, "forward": 2.6, "reverse": 3.0, "total": 6.5, "tanh": 1.6},
+        resnet_tanh_per_step=100)
     values.update(changes)
     return targets.Figures(**values)
 
@@ -44,7 +46,7 @@ def good_figures(targets, machine, **changes):
 def test_every_target_met(targets, machine):
     rows = targets.target_rows(good_figures(targets, machine))
     assert {row.verdict for row in rows} == {"met", "stated"}
-    assert [row.verdict for row in rows].count("stated") == 1  # the L2 floor
+    assert [row.verdict for row in rows].count("stated") == 2  # the L2 floor, the split
     figures = [row.figure for row in rows]
     assert "cold compile: batched kernel n=10 w=100" in figures
     assert "peak PSS of the mc run --jobs 2 tree, 4,096 runs" in figures
@@ -170,7 +172,7 @@ def test_markdown_counts_the_verdicts(targets, machine):
         targets, machine, first_batch_s=None, jobs_speedup=0.5)))
     assert text.startswith("## Targets (issues 16 and 18)")
     assert "| issue | figure" in text
-    assert "- 14 met, 1 not met, 1 not measured in this pass." in text  # and 1 stated
+    assert "- 14 met, 1 not met, 1 not measured in this pass." in text  # and 2 stated
 
 
 def test_compile_is_judged_by_the_first_call_after_mc_warm(targets, machine):
