@@ -37,13 +37,17 @@ a section that did not run, or ``--baseline``); :mod:`suite.targets` holds the b
   read-modify-write sweep (:func:`suite.machine.measure_l2_bandwidth`, read + write bytes per
   second): the ms per run floor and the kernel's multiple of it. It is a lower bound: the
   update pass also writes θ̂ back;
+- where a batched ResNet run's time goes, stated (:mod:`suite.anatomy`): ``none``'s kernel
+  (the plant and control law), the network at γ = 0 less it (the forward pass, its tanh
+  share from one ``elementary.tanh``'s ns), γ = 1 less γ = 0 (the reverse pass and update);
 - each batched specialisation's first call ≤ 5 s after ``mc warm`` (what ``make venv``
   compiles once per install), its cold compile and the install's cost beside it (the
   compile section); a user plant's kernel's first call in a process after the first (its
   kernel cached) ≤ 5 s, with the first process's compile beside it, and the Lorenz /
   random-basis cost at n = 3 ≤ 1.5× (the scenarios section);
 - ``mc run studies/smoke.toml --jobs 2``: its first batch file on disk ≤ 1.0 s after the
-  command starts (the first-batch section); ``--jobs 2`` / ``--jobs 1`` on 1,024 ResNet
+  command starts, with the CPU its process tree had used by then over the cores beside it
+  (the first-batch section); ``--jobs 2`` / ``--jobs 1`` on 1,024 ResNet
   runs, the whole command's wall time, ≥ 1.8× and the peak PSS of the ``--jobs 2`` tree
   ≤ 500 MB at 1,024 and 4,096 runs, within 10 % of each other (independent of the seeds;
   the mc section).
