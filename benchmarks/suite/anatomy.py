@@ -5,17 +5,20 @@ splits a run's time, through the public ``simulate`` only, at the default lane c
 
 - ``none``'s kernel: the plant (its tanh, sin and sech), the control law, the running sums
   and the lane bookkeeping, which every architecture pays;
-- the architecture with γ = 0 (a frozen network: the kernels skip the adaptation law's reverse
-  pass, and nothing else changes), minus ``none``: the forward pass Φ(x; θ̂), its hidden
-  layers' tanh included;
+- the architecture with γ = 0 (a frozen network: under the gradient law, the bench's, the
+  kernels then skip the reverse pass and change nothing else; under e- or σ-modification
+  they would still run it), minus ``none``: the forward pass Φ(x; θ̂), its hidden layers'
+  tanh included;
 - the architecture as the paper runs it (γ = 1) minus γ = 0: the reverse pass fused with the
   update of θ̂.
 
-The three are timed interleaved, repeat by repeat (CPU time, one core). The kernel is branch
+The three are timed interleaved, repeat by repeat, in an order that reverses from one repeat
+to the next (CPU time, one core), and each part is the median of its per-repeat differences,
+so that a machine that slows down during the section biases no part. The kernel is branch
 free, so each part costs the same whatever the values (a frozen network's runs stay bounded
 too); the split is still approximate, as the core overlaps neighbouring parts. Beside it,
-:func:`tanh_ns` times ``elementary.tanh`` (what the kernels call) on one step's worth of lane
-values, so that the forward pass's share of tanh is count × ns.
+:func:`tanh_ns` times ``elementary.tanh`` (what the kernels call) over an array of as many
+lane values as one step has, so that the forward pass's share of tanh is count × ns.
 """
 
 from __future__ import annotations
@@ -24,10 +27,10 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from resnet_mc.kernels import DEFAULT_LANES, NetworkLayout, elementary
+from resnet_mc.kernels._jit import jit_per_process
 
 from .config import PAPER_STEPS, Arch, Config, Controller, log, median
 from .kernels import KernelCase
@@ -35,7 +38,8 @@ from .tables import md_table
 
 #: The architecture whose kernel has no network: the plant, the control law and bookkeeping.
 BASE_ARCH = "none"
-#: The adaptation gain of a frozen network (the kernels then skip the reverse pass).
+#: The adaptation gain of a frozen network (the kernels then skip the gradient law's reverse
+#: pass).
 FROZEN_GAMMA = 0.0
 #: tanh calls per timing of :func:`tanh_ns` (over one array of lane values, repeated).
 _TANH_CALLS = 2_000_000
@@ -61,10 +65,14 @@ class Anatomy:
     tanh_ns: float | None = None
 
     def parts_ms(self, arch: ArchAnatomy) -> dict[str, float]:
-        """Medians: ``base`` (none), ``forward`` (γ = 0 − none), ``reverse`` (γ = 1 − γ = 0),
-        ``total`` (γ = 1) and, with :attr:`tanh_ns`, ``tanh`` (the forward pass's tanh)."""
-        base, frozen, full = median(self.base_ms), median(arch.frozen_ms), median(arch.full_ms)
-        parts = {"base": base, "forward": frozen - base, "reverse": full - frozen, "total": full}
+        """Medians: ``base`` (none), ``forward`` (γ = 0 − none, repeat by repeat),
+        ``reverse`` (γ = 1 − γ = 0, repeat by repeat), ``total`` (γ = 1) and, with
+        :attr:`tanh_ns`, ``tanh`` (the forward pass's tanh)."""
+        base, full, frozen = self.base_ms, arch.full_ms, arch.frozen_ms
+        parts = {"base": median(base),
+                 "forward": median([f - b for f, b in zip(frozen, base, strict=True)]),
+                 "reverse": median([u - f for u, f in zip(full, frozen, strict=True)]),
+                 "total": median(full)}
         if self.tanh_ns is not None:
             parts["tanh"] = arch.tanh_per_step * PAPER_STEPS * self.tanh_ns * 1e-6
         return parts
@@ -77,7 +85,7 @@ def tanh_per_step(layout: NetworkLayout) -> int:
                    if m not in last))
 
 
-@numba.njit(cache=False, fastmath=False, error_model="numpy")
+@jit_per_process
 def _tanh_loop(values, out, rounds):
     for _ in range(rounds):
         for i in range(values.shape[0]):
@@ -86,8 +94,8 @@ def _tanh_loop(values, out, rounds):
 
 
 def tanh_ns(values_per_round: int, repeats: int) -> float:
-    """Median ns per ``elementary.tanh`` on ``values_per_round`` lane values in U(−3, 3),
-    the loop vectorized as in the kernels (CPU time)."""
+    """Median ns per ``elementary.tanh`` over ``values_per_round`` values in U(−3, 3), in a
+    plain loop that LLVM vectorizes (CPU time)."""
     values = np.random.default_rng(0).uniform(-3.0, 3.0, values_per_round)
     out = np.empty_like(values)
     rounds = max(1, _TANH_CALLS // values_per_round)
@@ -123,11 +131,12 @@ def measure_anatomy(archs: Sequence[Arch], config: Config, controller: Controlle
     log(f"anatomy: none and {len(cases)} networks at γ = 1 and γ = {FROZEN_GAMMA:g}, L = {lanes}")
     for case in (base_case, *cases):  # γ is an argument: one kernel serves both gains
         case.simulate("batched", lanes, 1, 2)
-    for _ in range(config.repeats):
-        result.base_ms.append(_ms_per_run(base_case, config, None, lanes))
+    for rep in range(config.repeats):
+        timings = [(result.base_ms, base_case, None)]
         for case, found in zip(cases, result.archs, strict=True):
-            found.full_ms.append(_ms_per_run(case, config, None, lanes))
-            found.frozen_ms.append(_ms_per_run(case, config, FROZEN_GAMMA, lanes))
+            timings += [(found.full_ms, case, None), (found.frozen_ms, case, FROZEN_GAMMA)]
+        for into, case, gamma in (timings if rep % 2 == 0 else timings[::-1]):
+            into.append(_ms_per_run(case, config, gamma, lanes))
     widest = max(a.tanh_per_step for a in result.archs)
     result.tanh_ns = tanh_ns(max(widest, 1) * lanes, config.repeats)
     return result

@@ -104,7 +104,7 @@ class FirstBatchResult:
     #: Each repeat's tree CPU at its first batch, by role (where /proc could tell).
     cpu_s: list[dict[str, float]] = field(default_factory=list)
     baseline_cpu_s: list[dict[str, float]] = field(default_factory=list)
-    cores: int = field(default_factory=lambda: os.cpu_count() or 1)
+    cores: int = field(default_factory=lambda: usable_cores())
 
     @property
     def median_s(self) -> float:
@@ -119,11 +119,20 @@ class FirstBatchResult:
         found = {role: median([c[role] for c in samples]) for role in CPU_ROLES}
         return {**found, "total": median([sum(c.values()) for c in samples])}
 
-    def cpu_floor_s(self, baseline: bool = False) -> float | None:
-        """The median tree CPU at the first batch over the cores: the soonest that the work
-        the command had done by then can be done here, however it is scheduled."""
+    def cpu_over_cores_s(self, baseline: bool = False) -> float | None:
+        """The median tree CPU at the first batch over the cores: how long the work the
+        command had done by then keeps every core busy (not a floor of the figure: some of
+        that work, a second worker's start, the first batch does not wait for)."""
         cpu = self.median_cpu_s(baseline)
         return None if cpu is None else cpu["total"] / self.cores
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask), else the machine's."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def measure_first_batch(config: Config, baseline: Path | None = None) -> FirstBatchResult:
@@ -171,15 +180,16 @@ def markdown(result: FirstBatchResult) -> str:
 
 
 def _cpu_line(result: FirstBatchResult) -> str:
-    cpu, floor = result.median_cpu_s(), result.cpu_floor_s()
-    if cpu is None or floor is None:
+    cpu, busy = result.median_cpu_s(), result.cpu_over_cores_s()
+    if cpu is None or busy is None:
         return ""
     return (f"\nCPU that the command's process tree had used when the file appeared (user + "
-            f"system, /proc; medians): {cpu['total']:.2f} s, of which mc {cpu['mc']:.2f} s, "
-            f"its {result.jobs} workers {cpu['workers']:.2f} s and loky's helper processes "
-            f"{cpu['helpers']:.2f} s: {floor:.2f} s of this machine's {result.cores} cores, "
-            f"however scheduled. A first batch within {FIRST_BATCH_TARGET_S:.1f} s needs less "
-            f"than {FIRST_BATCH_TARGET_S * result.cores:.1f} CPU-s of work before it.\n")
+            f"system, /proc; medians of the {len(result.cpu_s)} repeats read while it ran): "
+            f"{cpu['total']:.2f} s, of which mc {cpu['mc']:.2f} s, its {result.jobs} workers "
+            f"{cpu['workers']:.2f} s and the pool's resource trackers {cpu['helpers']:.2f} s, "
+            f"i.e. {busy:.2f} s of this machine's {result.cores} cores. A first batch within "
+            f"{FIRST_BATCH_TARGET_S:.1f} s needs the work done before it to be less than "
+            f"{FIRST_BATCH_TARGET_S * result.cores:.1f} CPU-s.\n")
 
 
 def _baseline_line(result: FirstBatchResult) -> str:

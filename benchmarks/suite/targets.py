@@ -318,9 +318,9 @@ def _pipeline_rows(f: Figures) -> list[Target]:
     first = f.first_batch_s
     before = ("" if f.first_batch_baseline_s is None else
               f" (baseline {f.first_batch_baseline_s:.2f} s)")
-    if f.first_batch_cpu_s is not None:  # the floor that the work done by then sets
+    if f.first_batch_cpu_s is not None:  # the cores' time the work done by then took
         before += (f"; the tree's CPU by then {f.first_batch_cpu_s:.2f} s, "
-                   f"≥ {f.first_batch_cpu_s / f.cores:.2f} s on {f.cores} cores")
+                   f"{f.first_batch_cpu_s / f.cores:.2f} s of {f.cores} cores")
     rows = [Target("mc run studies/smoke.toml --jobs 2: first batch file on disk", 18,
                    "n/a" if first is None else f"{first:.2f} s{before}",
                    f"≤ {FIRST_BATCH_TARGET_S:.1f} s", needs("the first-batch section")

@@ -49,13 +49,16 @@ def test_the_frozen_run_is_the_same_call_with_gamma_zero(bench_import, monkeypat
         {k: v for k, v in seen[1].items() if k != "gamma"}
 
 
-def test_parts_are_differences_of_medians(anatomy):
-    arch = anatomy.ArchAnatomy("resnet", 100, full_ms=[9.0, 8.0, 10.0], frozen_ms=[5.0, 4.0])
-    result = anatomy.Anatomy(32, base_ms=[1.0, 2.0, 3.0], archs=[arch], tanh_ns=1.5)
+def test_parts_are_medians_of_the_differences_repeat_by_repeat(anatomy):
+    # a machine that slows down from repeat to repeat: the reverse pass's differences are
+    # 3, 5, 4 (median 4), while the difference of the medians would say 9.0 − 4.0 = 5
+    arch = anatomy.ArchAnatomy("resnet", 100, full_ms=[6.0, 9.0, 12.0], frozen_ms=[3.0, 4.0, 8.0])
+    result = anatomy.Anatomy(32, base_ms=[1.0, 2.0, 5.0], archs=[arch], tanh_ns=1.5)
     assert result.parts_ms(arch) == pytest.approx(
-        {"base": 2.0, "forward": 2.5, "reverse": 4.5, "total": 9.0,
+        {"base": 2.0, "forward": 2.0, "reverse": 4.0, "total": 9.0,
          "tanh": 100 * 10_000 * 1.5e-6})
-    assert "tanh" not in anatomy.Anatomy(32, base_ms=[1.0], archs=[arch]).parts_ms(arch)
+    assert "tanh" not in anatomy.Anatomy(32, base_ms=[1.0, 2.0, 5.0],
+                                         archs=[arch]).parts_ms(arch)
 
 
 def test_a_real_tiny_measurement_and_its_targets_row(anatomy, bench_import):
@@ -75,7 +78,7 @@ def test_a_real_tiny_measurement_and_its_targets_row(anatomy, bench_import):
     rows = {r.figure: r for r in targets.target_rows(targets.Figures())}
     assert rows["batched kernel, resnet: where a run's time goes"].verdict == \
         "n/a: needs the kernels section with none"
-    resnet = anatomy.ArchAnatomy("resnet", 100, full_ms=[8.0], frozen_ms=[4.0])
+    resnet = anatomy.ArchAnatomy("resnet", 100, full_ms=[8.0], frozen_ms=[4.0])  # one repeat
     figures = targets.Figures.collect(
         kernels=[], peak=machine.Peak("", None, ""), compiled=[], scenarios=None,
         first_batch=None, mc=[], mc_memory=[], l2=None, lanes=32,

@@ -9,7 +9,6 @@ baseline checkout's ``mc``. A few seconds: tiny studies.
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -71,14 +70,14 @@ def test_the_cpu_of_the_tree_at_the_first_batch_counts_mc_and_its_workers(first_
     # batch, after importing Numba; loky's resource trackers are Python processes too
     assert cpu["mc"] > 0.05 and cpu["workers"] > 0.05 and cpu["helpers"] > 0
     # no more CPU than the cores could give in the time (a tick of rounding per process)
-    assert sum(cpu.values()) <= timed.seconds * (os.cpu_count() or 1) + 0.1
+    assert sum(cpu.values()) <= timed.seconds * first_batch.usable_cores() + 0.1
     result = first_batch.FirstBatchResult("tiny.toml", 2, seconds=[timed.seconds],
                                           cpu_s=[cpu], cores=2)
-    assert result.cpu_floor_s() == pytest.approx(sum(cpu.values()) / 2)
+    assert result.cpu_over_cores_s() == pytest.approx(sum(cpu.values()) / 2)
     text = first_batch.markdown(result)
     assert f"{sum(cpu.values()):.2f} s, of which mc {cpu['mc']:.2f} s" in text
-    assert f"helper processes {cpu['helpers']:.2f} s: {sum(cpu.values()) / 2:.2f} s of this " \
-        "machine's 2 cores" in text and "needs less than 2.0 CPU-s of work before it" in text
+    assert f"resource trackers {cpu['helpers']:.2f} s, i.e. {sum(cpu.values()) / 2:.2f} s of " \
+        "this machine's 2 cores" in text and "less than 2.0 CPU-s" in text
 
 
 def test_medians_and_floor_of_repeats(first_batch):
@@ -89,8 +88,8 @@ def test_medians_and_floor_of_repeats(first_batch):
                {"mc": 0.6, "workers": 0.9, "helpers": 0.3}])
     assert result.median_cpu_s() == pytest.approx(
         {"mc": 0.6, "workers": 1.0, "helpers": 0.1, "total": 1.8})
-    assert result.cpu_floor_s() == pytest.approx(0.9)
-    assert result.median_cpu_s(baseline=True) is None and result.cpu_floor_s(True) is None
+    assert result.cpu_over_cores_s() == pytest.approx(0.9)
+    assert result.median_cpu_s(baseline=True) is None and result.cpu_over_cores_s(True) is None
     assert "CPU that the command" not in first_batch.markdown(
         first_batch.FirstBatchResult("s.toml", 2, seconds=[1.0]))  # nothing measured
 

@@ -164,7 +164,7 @@ def test_collect_reads_the_sections_results(targets, machine, bench_import):
     first_row = {r.figure: r for r in targets.target_rows(figures)}[
         "mc run studies/smoke.toml --jobs 2: first batch file on disk"]
     assert first_row.measured == ("1.30 s (baseline 1.95 s); the tree's CPU by then 2.00 s, "
-                                  "≥ 1.00 s on 2 cores")
+                                  "1.00 s of 2 cores")
 
 
 def test_markdown_counts_the_verdicts(targets, machine):

@@ -165,5 +165,5 @@ def test_run_starts_one_blas_thread_in_the_parent_unless_told(tmp_path, users):
     seen = json.loads(done.stdout.strip().splitlines()[-1])
     expected = users or "1"
     assert seen["variable"] == expected
-    if seen["threads"] is not None:  # numpy's OpenBLAS: the count it started with
-        assert seen["threads"] == int(expected)
+    if seen["threads"] is not None:  # numpy's OpenBLAS: the count it started with, at most
+        assert seen["threads"] == min(int(expected), len(os.sched_getaffinity(0)))  # the cores
