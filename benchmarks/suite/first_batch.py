@@ -90,6 +90,14 @@ def time_first_batch(study: Path, results: Path, jobs: int, timeout_s: float = 3
     return FirstBatch(seen, cpu)
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask), else the machine's."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 @dataclass
 class FirstBatchResult:
     """Repeated first-batch times of ``mc run`` of one study with one ``--jobs``."""
@@ -104,7 +112,7 @@ class FirstBatchResult:
     #: Each repeat's tree CPU at its first batch, by role (where /proc could tell).
     cpu_s: list[dict[str, float]] = field(default_factory=list)
     baseline_cpu_s: list[dict[str, float]] = field(default_factory=list)
-    cores: int = field(default_factory=lambda: usable_cores())
+    cores: int = field(default_factory=usable_cores)
 
     @property
     def median_s(self) -> float:
@@ -125,14 +133,6 @@ class FirstBatchResult:
         that work, a second worker's start, the first batch does not wait for)."""
         cpu = self.median_cpu_s(baseline)
         return None if cpu is None else cpu["total"] / self.cores
-
-
-def usable_cores() -> int:
-    """The cores this process may run on (its affinity mask), else the machine's."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def measure_first_batch(config: Config, baseline: Path | None = None) -> FirstBatchResult:
