@@ -5,11 +5,13 @@ A swept study has grid points (:meth:`Study.grid_points`), each a complete study
 sweep (:attr:`GridPoint.study`). The canonical form (:meth:`Study.canonical`) is the study
 with every default filled in and every architecture's controller resolved; two files that
 mean the same study have the same canonical form and therefore the same :attr:`Study.hash`.
-``description`` is documentation and is left out of both. The hash of a grid point is the
-hash of its study, so a grid point has the same hash as the same settings written without a
-sweep. A scenario setting (a plant kind, a reference, a disturbance, an activation) enters
-the canonical form only where it is not the paper's, so that every study written before
-scenarios keeps its hash; a Python module enters it by the SHA-256 of its text.
+``description`` is documentation and the ``[report]`` table (:attr:`Study.roles`) says how
+results are read, not what is run: both are left out of the canonical form and the hash.
+The hash of a grid point is the hash of its study, so a grid point has the same hash as the
+same settings written without a sweep. A scenario setting (a plant kind, a reference, a
+disturbance, an activation) enters the canonical form only where it is not the paper's, so
+that every study written before scenarios keeps its hash; a Python module enters it by the
+SHA-256 of its text.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
+from resnet_mc.pipeline.study.roles import Roles
 from resnet_mc.pipeline.study.settings import (
     Architecture,
     Cost,
@@ -58,6 +61,10 @@ class Study:
     reference, disturbance
         The scenario's reference x_d and input disturbance and measurement noise (the
         paper's: 0.5 + sin(ω t), none).
+    roles : Roles
+        Which architecture is the report's subject, comparator, baseline, … and which paper
+        numbers it may quote (the ``[report]`` table, :mod:`~resnet_mc.pipeline.study.roles`);
+        not part of the canonical form or the hash.
     """
 
     name: str
@@ -72,6 +79,7 @@ class Study:
     sweep: Sweep = field(default_factory=Sweep)
     reference: Reference = field(default_factory=Reference)
     disturbance: Disturbance = field(default_factory=Disturbance)
+    roles: Roles = field(default_factory=Roles)
 
     @property
     def scenario(self) -> ScenarioSpec:

@@ -35,6 +35,7 @@ from resnet_mc.pipeline.study.limits import (
 )
 from resnet_mc.pipeline.study.model import Study
 from resnet_mc.pipeline.study.plants import _plant, check_drift
+from resnet_mc.pipeline.study.roles import REPORT_KEYS, resolve_roles
 from resnet_mc.pipeline.study.scenario import (
     _activation,
     _disturbance,
@@ -112,6 +113,7 @@ def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
                                         f"{MAX_GRID_POINTS} per study: sweep fewer values, or "
                                         "split it into several studies")
     first: Study | None = None
+    first_values: Mapping[str, Any] = {}
     for values in sweep.combinations():
         try:
             point = _point(top, values, plant, name=name, description=description, path=file,
@@ -119,10 +121,21 @@ def parse_study(data: Mapping[str, Any], *, file: str, text: str = "",
         except StudyError as exc:
             raise _at_point(exc, values, sweep) from None
         if first is None:
-            first = point
+            first, first_values = point, values
             _not_too_many_runs(point, sweep.n_points)
+        elif point.roles != first.roles:  # a swept gamma makes a network frozen at one point
+            changed = next(f for f in REPORT_KEYS
+                           if getattr(point.roles, f) != getattr(first.roles, f))
+            raise StudyError(file, f"report.{changed}", "the default differs between grid "
+                                                        f"points ({_values(first_values)} vs "
+                                                        f"{_values(values)}); declare it: "
+                                                        f"[report] {changed} = \"...\"")
     assert first is not None
     return replace(first, sweep=sweep)
+
+
+def _values(values: Mapping[str, Any]) -> str:
+    return ", ".join(f"{key} = {value!r}" for key, value in values.items())
 
 
 def _not_too_many_runs(point: Study, n_points: int) -> None:
@@ -178,9 +191,10 @@ def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: st
         weight_init=mc.number("weight_init", minimum=0.0, example="0.05"),
     )
     architectures = _architectures(top, controller, plant.n)
+    roles = resolve_roles(top.table("report", REPORT_KEYS, required=False), architectures)
     return Study(name=name, description=description, plant=plant, simulation=simulation,
                  cost=cost, monte_carlo=monte_carlo, architectures=architectures, path=path,
-                 text=text, reference=reference, disturbance=disturbance)
+                 text=text, reference=reference, disturbance=disturbance, roles=roles)
 
 
 def _simulation(table: _Table) -> Simulation:

@@ -208,7 +208,7 @@ class ScenarioSpec:
 
 #: The keys a study file may hold: at its top level, in an [[architecture]], in each table.
 _TOP_KEYS = ("name", "description", "plant", "simulation", "controller", "cost",
-             "monte_carlo", "reference", "disturbance", "sweep", "architecture")
+             "monte_carlo", "reference", "disturbance", "sweep", "architecture", "report")
 _CONTROLLER_KEYS = tuple(f.name for f in fields(Controller))
 _ARCH_KEYS = ("name", "kind", "blocks", "hidden_layers", "width", "activation",
               *_CONTROLLER_KEYS)
