@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from resnet_mc.pipeline.report.selection import BestRun, labels, resnet_of, table1
+from resnet_mc.pipeline.report.selection import BestRun, labels, table1
 from resnet_mc.pipeline.report.statistics import distribution_summary
 from resnet_mc.pipeline.report.sweep import BAND, STATISTICS, point_rows
 from resnet_mc.pipeline.study import Study
@@ -69,19 +69,19 @@ class Roles:
 
 
 def roles(study: Study) -> Roles | None:
-    """The adaptive ResNet, a frozen ResNet (of its layout if there is one), ``identity``,
-    the adaptive fully-connected DNN and ``none``; None when a step's end is missing."""
-    resnet = resnet_of(study)
-    frozen = [a for a in study.architectures if a.kind == "resnet" and a.controller.gamma == 0]
-    identity = next((a.name for a in study.architectures if a.kind == "identity"), None)
-    dense = next((a.name for a in study.architectures
-                  if a.kind == "fully-connected" and a.controller.gamma > 0), None)
-    baseline = next((a.name for a in study.architectures if a.kind == "none"), None)
-    if (resnet is None or resnet.controller.gamma == 0 or not frozen or identity is None
-            or (dense is None and baseline is None)):
+    """The decomposition's architectures, from the study's roles (``study.roles``): the
+    subject (an adaptive ResNet), the frozen ResNet, identity, the comparator and the
+    baseline; None when a step's end is missing (or the subject is not an adaptive ResNet)."""
+    declared = study.roles
+    if declared.subject is None or declared.frozen is None or declared.identity is None:
         return None
-    same = [a for a in frozen if a.layout_args() == resnet.layout_args()]
-    return Roles(resnet.name, (same or frozen)[0].name, identity, dense, baseline)
+    if declared.comparator is None and declared.baseline is None:
+        return None
+    resnet = study.architecture(declared.subject)
+    if resnet.kind != "resnet" or resnet.controller.gamma == 0:
+        return None
+    return Roles(resnet.name, declared.frozen, declared.identity, declared.comparator,
+                 declared.baseline)
 
 
 def _best_value(row: BestRun, metric: str) -> float:

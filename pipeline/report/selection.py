@@ -80,9 +80,12 @@ def labels(study: Study) -> dict[str, str]:
 
 
 def resnet_of(study: Study) -> Architecture | None:
-    """The study's first adaptive ResNet (γ > 0), else its first ResNet (None if none)."""
+    """The study's subject (``study.roles.subject``: its adaptive ResNet unless declared);
+    without one, its ResNet if it has exactly one (a frozen one); else None."""
+    if study.roles.subject is not None:
+        return study.architecture(study.roles.subject)
     resnets = [a for a in study.architectures if a.kind == "resnet"]
-    return next((a for a in resnets if a.controller.gamma > 0.0), next(iter(resnets), None))
+    return resnets[0] if len(resnets) == 1 else None
 
 
 @dataclass(frozen=True)

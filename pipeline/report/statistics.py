@@ -28,8 +28,40 @@ from resnet_mc.pipeline.report.selection import (
     plant_value,
     study_plants,
 )
-from resnet_mc.pipeline.report.uncertainty import plant_median_interval
+from resnet_mc.pipeline.report.uncertainty import plant_median_ci
 from resnet_mc.pipeline.study import Study
+
+#: Two values are a tie (``equal``) where they differ by at most this, relative to the larger
+#: magnitude: a network is "below the baseline" only beyond it. The kernels are exact to the
+#: last bits, not beyond: the smoke study's fully-connected J differs from ``none``'s by
+#: 2e-10 to 4e-9 (relative 1e-11 to 1e-9), which is rounding, not control.
+REL_TOL = 1e-9
+
+
+def direction(subject_value: float, other_value: float, rel_tol: float = REL_TOL) -> str:
+    """``"lower"``, ``"higher"`` or ``"equal"``: ``subject_value`` against ``other_value``.
+
+    ``equal`` where ``|s - o| <= rel_tol * max(|s|, |o|)`` (``math.isclose`` with no
+    absolute tolerance; two +inf, two diverged runs, are equal). ValueError for a NaN (no
+    value to compare: say why instead).
+    """
+    if math.isnan(subject_value) or math.isnan(other_value):
+        raise ValueError(f"no direction between {subject_value!r} and {other_value!r}")
+    if math.isclose(subject_value, other_value, rel_tol=rel_tol, abs_tol=0.0):
+        return "equal"
+    return "lower" if subject_value < other_value else "higher"
+
+
+def below(values: np.ndarray | Sequence[float], bound: float, rel_tol: float = REL_TOL
+          ) -> np.ndarray:
+    """Elementwise: ``values`` lower than ``bound`` beyond the tie tolerance
+    (:func:`direction` is ``lower``); False for NaN."""
+    values = np.asarray(values, dtype=float)
+    if math.isinf(bound):
+        return np.isfinite(values) if bound > 0 else np.zeros(values.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        scale = np.maximum(np.abs(values), abs(bound))
+        return (values < bound) & ((bound - values) > rel_tol * scale)
 
 
 def _percentile(values: np.ndarray, q: float) -> float:
@@ -78,32 +110,47 @@ def improvement_pct(resnet: float, other: float) -> float:
 
 
 def comparison_pair(study: Study) -> tuple[str, str] | None:
-    """Names of the study's ResNet and fully-connected architectures (the first of each)."""
-    resnet = next((a.name for a in study.architectures if a.kind == "resnet"), None)
-    dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
-    return None if resnet is None or dense is None else (resnet, dense)
+    """The study's subject and comparator (``study.roles``: the adaptive ResNet and the
+    adaptive fully-connected DNN unless declared); None where either is missing."""
+    roles = study.roles
+    if roles.subject is None or roles.comparator is None:
+        return None
+    return roles.subject, roles.comparator
 
 
 def versus(study: Study) -> tuple[str, list[str]] | None:
-    """The ResNet and the networks it is compared with: the fully-connected DNN first (the
-    paper's comparison), then every other network (shallow, further ResNets), not ``none``
-    (the baseline has its own lines)."""
-    resnet = next((a.name for a in study.architectures if a.kind == "resnet"), None)
-    if resnet is None:
+    """The subject and the networks it is compared with: the comparator first (the paper's
+    comparison), then every other network in study order (shallow, further ResNets, frozen
+    ones), not the baseline or ``none`` (the baseline has its own lines). The roles are the
+    study's (``study.roles``), so the order of its architecture tables changes nothing."""
+    roles = study.roles
+    if roles.subject is None:
         return None
-    others = [a for a in study.architectures if a.name != resnet and a.kind != "none"]
-    others.sort(key=lambda a: a.kind != "fully-connected")
-    return (resnet, [a.name for a in others]) if others else None
+    others = [a.name for a in study.architectures
+              if a.name not in (roles.subject, roles.baseline) and a.kind != "none"]
+    others.sort(key=lambda name: name != roles.comparator)
+    return (roles.subject, others) if others else None
+
+
+def paper_decrease(study: Study, other: str, metric: str, reference: Reference) -> float:
+    """The paper's decrease of ``metric`` in percent, for the subject vs ``other``: only the
+    pair the paper compared (the subject vs the comparator) of a study that declares a
+    reference gets it; NaN for every other pair (a frozen DNN included)."""
+    if other != study.roles.comparator or study.roles.reference is None:
+        return math.nan
+    return reference.improvement.get(metric, math.nan)
 
 
 def improvements(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
                  reference: Reference = NO_REFERENCE) -> pd.DataFrame:
-    """ResNet vs each other network per plant: the decrease of each norm, best-J and median.
+    """The subject vs each other network per plant (:func:`versus`): the decrease of each
+    norm, best-J and median.
 
     Columns: plant_seed, versus (the other network), statistic (``best`` | ``median``),
-    metric, resnet, other, improvement_pct (:func:`improvement_pct`), paper_pct. The paper's
-    percentage is the one it quotes (fully-connected) or, for the other networks, the one its
-    Table I values imply. Empty when the study has no ResNet or nothing to compare it with.
+    metric, resnet (the subject's value), other, improvement_pct (:func:`improvement_pct`),
+    paper_pct: the paper's decrease for the comparator (:func:`paper_decrease`) or, for
+    another network, the one its Table I values imply (NaN where the paper has no value of
+    it). Empty when the study has no subject or nothing to compare it with.
     """
     columns = ["plant_seed", "versus", "statistic", "metric", "resnet", "other",
                "improvement_pct", "paper_pct"]
@@ -111,7 +158,6 @@ def improvements(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
     if pair is None:
         return pd.DataFrame(columns=columns)
     resnet, others = pair
-    kinds = {a.name: a.kind for a in study.architectures}
     records = []
     best = {(r.plant_seed, r.architecture): r for r in rows if r.selection == "best J"}
     medians = {(p if pd.notna(p) else None, a): rec for p, a, rec in
@@ -121,9 +167,8 @@ def improvements(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
         for other in others:
             res, oth = best[(plant, resnet)], best[(plant, other)]
             for metric in IMPROVEMENT_METRICS:
-                if kinds[other] == "fully-connected" and metric in reference.improvement:
-                    paper = reference.improvement[metric]
-                else:
+                paper = paper_decrease(study, other, metric, reference)
+                if math.isnan(paper):
                     paper = improvement_pct(res.paper.get(metric, math.nan),
                                             oth.paper.get(metric, math.nan))
                 records.append([plant, other, "best", metric, res.value(metric),
@@ -147,20 +192,23 @@ def robustness(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
     -------
     architectures : DataFrame
         Per architecture: plants, plants_all_diverged (and share), plants_beating_none
-        (best J below the baseline's, or a finished run where the baseline diverged in every
+        (best J below the baseline's beyond :data:`REL_TOL`, :func:`direction`; or a
+        finished run where the baseline diverged in every
         run), median over plants of the best J / ‖e_rms‖ (plants with a finished run) and of
-        the median ‖e_rms‖, each with its 95 % interval over the plant draws (``_lo``,
-        ``_hi``; :func:`~.uncertainty.plant_median_interval`), and the share of all runs
-        that diverged.
+        the median ‖e_rms‖, each with its interval over the plant draws (``_lo``, ``_hi``,
+        ``_method``, ``_level``, ``_n``; :func:`~.uncertainty.plant_median_ci`: 95 % from
+        the order statistics from 6 plant draws, the range below), and the share of all
+        runs that diverged.
     spread : DataFrame
         Per other network (versus), statistic (best / median) and metric: plants,
         plants_defined, plants where the ResNet's norm is smaller, and the median (with its
-        95 % interval over the plant draws compared, ``median_lo``, ``median_hi``), 25th /
+        interval over the plant draws compared, ``median_lo``, ``median_hi``,
+        ``median_method``, ``median_level``, ``median_n``), 25th /
         75th percentile, min and max of the improvement over plants (linear interpolation),
         and the paper's value (of its one plant).
     """
     best = [r for r in rows if r.selection == "best J"]
-    baseline = next((a.name for a in study.architectures if a.kind == "none"), None)
+    baseline = study.roles.baseline
     none_by_plant = {r.plant_seed: r for r in best if r.architecture == baseline}
     records = []
     for arch in study.architectures:
@@ -171,7 +219,8 @@ def robustness(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
         beating = math.nan
         if baseline is not None and arch.name != baseline:
             beating = sum(1 for r in finished if (none_by_plant[r.plant_seed].seed is None
-                                                  or r.cost < none_by_plant[r.plant_seed].cost))
+                                                  or direction(r.cost, none_by_plant[
+                                                      r.plant_seed].cost) == "lower"))
         all_div = sum(1 for r in mine if r.all_diverged)
         record = {
             "architecture": arch.name, "label": mine[0].label if mine else arch.name,
@@ -183,7 +232,7 @@ def robustness(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
                                ("best_e_rms_median", [r.e_rms for r in finished]),
                                ("median_e_rms_median", stats["e_rms_p50"].to_numpy(dtype=float))):
             record[column] = _median(values)
-            record[f"{column}_lo"], record[f"{column}_hi"] = plant_median_interval(values)
+            record.update(plant_median_ci(values).columns(column))
         records.append({**record, "runs": runs,
                         "diverged_share": diverged / runs if runs else math.nan})
     spread = []
@@ -193,11 +242,11 @@ def robustness(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
         defined = values[np.isfinite(values)]
         q = (np.percentile(defined, [50, 25, 75]) if len(defined)
              else [math.nan] * 3)
-        low, high = plant_median_interval(defined)
         spread.append({
             "versus": other, "statistic": statistic, "metric": metric, "plants": len(values),
             "plants_defined": len(defined), "plants_resnet_better": int((defined > 0).sum()),
-            "median": q[0], "median_lo": low, "median_hi": high, "q25": q[1], "q75": q[2],
+            "median": q[0], **plant_median_ci(defined).columns("median"),
+            "q25": q[1], "q75": q[2],
             "min": defined.min() if len(defined) else math.nan,
             "max": defined.max() if len(defined) else math.nan,
             "paper_pct": group["paper_pct"].iloc[0],

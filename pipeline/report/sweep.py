@@ -32,11 +32,16 @@ import pandas as pd
 from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE
 from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
 from resnet_mc.pipeline.report.selection import labels, table1
-from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, versus
+from resnet_mc.pipeline.report.statistics import (
+    distribution_summary,
+    improvements,
+    paper_decrease,
+    versus,
+)
 from resnet_mc.pipeline.report.uncertainty import (
     comparison_intervals,
     median_intervals,
-    plant_median_interval,
+    plant_median_ci,
 )
 from resnet_mc.pipeline.study import GridPoint, Study
 
@@ -108,7 +113,8 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
     ``t_diverged_median``, and for every network the ResNet is compared with
     (:func:`~.statistics.versus`): ``decrease_<statistic>_<metric>_pct``, the ResNet's
     decrease from its norm in percent (NaN where a run compared diverged; at the median runs
-    with its interval over the seeds, ``_lo`` and ``_hi``), ``comparison_<statistic>``
+    with its interval over the seeds, ``_lo``, ``_hi``, ``_method``, ``_level``, ``_n``:
+    :func:`~.uncertainty.decrease_ci`), ``comparison_<statistic>``
     (``compared``, ``other diverged``, ``resnet diverged``, ``both diverged``, ``no runs``)
     and ``p_resnet_lower_<metric>``, the probability that a run of the ResNet has the lower
     norm (:func:`~.uncertainty.p_lower`). Empty strings and NaN on the other rows.
@@ -150,8 +156,10 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
                     column = f"decrease_{statistic}_{metric}_pct"
                     record[column] = rec["improvement_pct"] if compared else math.nan
                     if statistic == "median":
-                        record[f"{column}_lo"] = rec["improvement_lo"] if compared else math.nan
-                        record[f"{column}_hi"] = rec["improvement_hi"] if compared else math.nan
+                        for end in ("lo", "hi", "method", "level", "n"):
+                            record[f"{column}_{end}"] = (rec[f"improvement_{end}"] if compared
+                                                         else None if end == "method"
+                                                         else math.nan)
                 record[f"comparison_{statistic}"] = ""
                 if compared:
                     res, oth = best_of[(plant, pair[0])], r
@@ -194,7 +202,8 @@ def improvement_spread(study: Study, table: pd.DataFrame,
     ``plants_resnet_diverged``, ``plants_both_diverged``, ``plants_advantage``
     (``plants_resnet_lower + plants_other_diverged``) and its share of the plants,
     ``plants_at_least_paper`` (a decrease at least the paper's), and the median (with its
-    95 % interval over the plant draws compared, ``median_pct_lo``, ``median_pct_hi``),
+    interval over the plant draws compared, ``median_pct_lo``, ``_hi``, ``_method``,
+    ``_level``, ``_n``: :func:`~.uncertainty.plant_median_ci`),
     10th and 90th percentile (linear interpolation), min and max of the decrease over the
     plants compared, ``p_resnet_lower_median`` (the median over all plant draws of the
     probability that a run of the ResNet has the lower norm; the same for both statistics)
@@ -204,7 +213,6 @@ def improvement_spread(study: Study, table: pd.DataFrame,
     records = []
     if pair is None:
         return pd.DataFrame(records)
-    kinds = {a.name: a.kind for a in study.architectures}
     for point in study.grid_points():
         mask = np.ones(len(table), dtype=bool)
         for key, value in point.values:
@@ -217,14 +225,12 @@ def improvement_spread(study: Study, table: pd.DataFrame,
                 for metric in METRICS:
                     values = mine[f"decrease_{statistic}_{metric}_pct"].to_numpy(dtype=float)
                     defined = values[np.isfinite(values)]
-                    paper = (reference.improvement.get(metric, math.nan)
-                             if kinds[other] == "fully-connected" else math.nan)
+                    paper = paper_decrease(study, other, metric, reference)
                     q = (np.percentile(defined, [50, *BAND]) if len(defined)
                          else [math.nan] * 3)
                     lower = int((defined > 0).sum())
                     other_div = int((outcome == OTHER_DIVERGED).sum())
                     plants = len(mine)
-                    low, high = plant_median_interval(defined)
                     p_runs = mine[f"p_resnet_lower_{metric}"].to_numpy(dtype=float)
                     p_runs = p_runs[~np.isnan(p_runs)]
                     records.append({
@@ -238,7 +244,7 @@ def improvement_spread(study: Study, table: pd.DataFrame,
                         "share_advantage": (lower + other_div) / plants if plants else math.nan,
                         "plants_at_least_paper": (int((defined >= paper).sum())
                                                   if math.isfinite(paper) else 0),
-                        "median_pct": q[0], "median_pct_lo": low, "median_pct_hi": high,
+                        "median_pct": q[0], **plant_median_ci(defined).columns("median_pct"),
                         f"p{BAND[0]}_pct": q[1], f"p{BAND[1]}_pct": q[2],
                         "min_pct": defined.min() if len(defined) else math.nan,
                         "max_pct": defined.max() if len(defined) else math.nan,

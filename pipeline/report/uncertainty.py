@@ -1,18 +1,38 @@
-"""The uncertainty of a report's comparisons: bootstrap intervals and the chance one run beats
+"""The uncertainty of a report's comparisons: confidence intervals and the chance one run beats
 another.
 
-:func:`median_interval` (a median over seeds), :func:`decrease_interval` (the decrease from
-one architecture's median to the ResNet's) and :func:`plant_median_interval` (a median over
-plant draws) are 95 % percentile-bootstrap confidence intervals from
-``scipy.stats.bootstrap``, each drawn from its own generator seeded :data:`SEED`, so that a
-report is the same byte for byte. A diverged run counts as +inf, as in the medians of
-:mod:`~.statistics`: a resample whose median run diverged has an infinite median, and an
-interval may reach +inf (“diverged”). :func:`p_lower` is the probability that a run of one
-architecture has a lower norm than a run of the other, exact from the ranks
-(``scipy.stats.mannwhitneyu``). :func:`median_intervals` and :func:`comparison_intervals`
-add these to the frames of :func:`~.statistics.distribution_summary` and
-:func:`~.statistics.improvements`. A best-J value (a minimum) gets no interval
-(:data:`UNCERTAINTY_NOTE` says why).
+Every interval is an :class:`Interval`: ``lo``, ``hi``, the ``method`` that made it, its
+``level`` (0.95, or None where the method cannot reach a level at that sample size) and the
+``n`` it is over. In a report's frames and CSV files an interval of a value ``<v>`` is five
+columns: ``<v>_lo``, ``<v>_hi``, ``<v>_method``, ``<v>_level`` and ``<v>_n``
+(:meth:`Interval.columns`). The methods (:data:`METHODS`):
+
+- ``order statistics`` (:func:`plant_median_ci`, a median over n plant draws): the
+  distribution-free interval [x₍ₖ₎, x₍ₙ₊₁₋ₖ₎] between order statistics, k the largest with
+  P(Bin(n, ½) ≤ k − 1) ≤ 2.5 %, so that it covers the true median with probability at least
+  95 % whatever the distribution (the interval of ``scipy.stats.quantile_test``). It needs
+  n ≥ 6 (with n = 5 even the range covers only 1 − 2/2⁵ = 93.75 %).
+- ``range`` (n ≤ 5 plant draws): the smallest and largest value, and n; no level.
+- ``percentile bootstrap`` (:func:`median_interval`, a median over seeds;
+  :func:`decrease_ci`, the decrease from one architecture's median to the subject's): the
+  95 % percentile bootstrap of ``scipy.stats.bootstrap``, each from its own generator seeded
+  :data:`SEED`, so that a report is the same byte for byte. A diverged run counts as +inf, as
+  in the medians of :mod:`~.statistics`: a resample whose median run diverged has an
+  infinite median, and an interval may reach +inf (“diverged”). A resample of a decrease
+  where *both* medians diverged has no decrease; the interval then takes those resamples at
+  either end, −inf for its lower bound and 100 % for its upper, so that it holds whatever
+  value they stand for (wider, never narrower), and its method says how many there were.
+- ``constant``: every value the same (v, v) (e.g. ``none``, whose runs do not depend on the
+  seed).
+
+An interval is missing (NaN, method None) only where its value is: no value, or a decrease
+whose own median run diverged, or fewer than two runs for a bootstrap.
+
+:func:`p_lower` is the probability that a run of one architecture has a lower norm than a
+run of the other, exact from the ranks (``scipy.stats.mannwhitneyu``).
+:func:`median_intervals` and :func:`comparison_intervals` add these to the frames of
+:func:`~.statistics.distribution_summary` and :func:`~.statistics.improvements`. A best-J
+value (a minimum) gets no interval (:data:`UNCERTAINTY_NOTE` says why).
 """
 
 from __future__ import annotations
@@ -20,6 +40,8 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import pandas as pd
@@ -34,6 +56,34 @@ N_RESAMPLES = 2000
 SEED = 0
 #: Bootstrap values held in memory at once (resamples x sample size).
 _CHUNK = 2_000_000
+#: The methods of an interval (its ``method``; None where there is no interval).
+ORDER_STATISTICS, RANGE, BOOTSTRAP, CONSTANT = (
+    "order statistics", "range", "percentile bootstrap", "constant")
+METHODS: tuple[str, ...] = (ORDER_STATISTICS, RANGE, BOOTSTRAP, CONSTANT)
+#: The fewest plant draws whose order-statistic interval reaches :data:`CONFIDENCE`.
+MIN_ORDER_N = 6
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A confidence interval with what it is: ``[lo, hi]`` by ``method`` at ``level``
+    (None: no level, e.g. a range) over a sample of ``n``; NaN and method None where none."""
+
+    lo: float
+    hi: float
+    method: str | None
+    level: float | None
+    n: int
+
+    def columns(self, prefix: str) -> dict[str, float | str | int | None]:
+        """``{prefix}_lo``, ``_hi``, ``_method``, ``_level``, ``_n``."""
+        return {f"{prefix}_lo": self.lo, f"{prefix}_hi": self.hi,
+                f"{prefix}_method": self.method, f"{prefix}_level": self.level,
+                f"{prefix}_n": self.n}
+
+
+def _missing(n: int) -> Interval:
+    return Interval(math.nan, math.nan, None, None, n)
 
 #: How the reports state their intervals.
 UNCERTAINTY_NOTE = (
@@ -69,6 +119,12 @@ def _decrease(resnet: np.ndarray, other: np.ndarray) -> np.ndarray:
 def _bootstrap(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarray]
                ) -> tuple[float, float]:
     """The percentile-bootstrap interval of ``statistic`` over independent ``samples``."""
+    low, high = _bootstrap_result(samples, statistic).confidence_interval
+    return float(low), float(high)
+
+
+def _bootstrap_result(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarray]):
+    """``scipy.stats.bootstrap``'s result (interval and distribution), seeded :data:`SEED`."""
     batch = max(1, _CHUNK // sum(len(s) for s in samples))
     with warnings.catch_warnings():
         # the standard error scipy computes beside the interval is inf - inf with +inf values
@@ -77,8 +133,7 @@ def _bootstrap(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarra
                                  batch=batch, vectorized=True, paired=False,
                                  confidence_level=CONFIDENCE, method="percentile",
                                  rng=np.random.default_rng(SEED))
-    low, high = result.confidence_interval
-    return float(low), float(high)
+    return result
 
 
 def _constant(values: np.ndarray) -> bool:
@@ -99,41 +154,94 @@ def median_interval(values: Sequence[float] | np.ndarray) -> tuple[float, float]
     return _bootstrap([values], run_median)
 
 
-def decrease_interval(resnet: Sequence[float] | np.ndarray,
-                      other: Sequence[float] | np.ndarray) -> tuple[float, float]:
-    """The 95 % interval of the decrease from the other's median run to the ResNet's, in %.
+def decrease_ci(resnet: Sequence[float] | np.ndarray,
+                other: Sequence[float] | np.ndarray) -> Interval:
+    """The 95 % interval of the decrease from the other's median run to the subject's, in %.
 
     Each architecture's runs are resampled on their own (they are independent draws). A
     resample whose other median run diverged counts as a decrease of 100 %, one whose
-    ResNet median run diverged as -inf. (NaN, NaN) when either has fewer than two runs or
-    the decrease itself is undefined (a median run diverged), or when a resample's two
-    median runs both diverged.
+    subject median run diverged as -inf. A resample where both diverged has no decrease: it
+    is taken as -inf for the lower bound and as 100 % for the upper (the interval holds
+    whatever it stands for), and the method says in how many resamples. Missing (NaN) only
+    when either has fewer than two runs or the decrease itself is undefined (a median run of
+    the sample diverged). ``n``: the smaller of the two samples.
     """
     resnet, other = np.asarray(resnet, dtype=float), np.asarray(other, dtype=float)
-    if len(resnet) < 2 or len(other) < 2:
-        return math.nan, math.nan
+    n = min(len(resnet), len(other))
+    if n < 2:
+        return _missing(n)
     if not (np.isfinite(run_median(resnet)) and np.isfinite(run_median(other))):
-        return math.nan, math.nan
+        return _missing(n)
     if _constant(resnet) and _constant(other):
         value = float(_decrease(resnet[:1], other[:1])[0])
-        return value, value
+        return Interval(value, value, CONSTANT, CONFIDENCE, n)
 
     def statistic(r: np.ndarray, o: np.ndarray, axis: int = -1) -> np.ndarray:
         return _decrease(run_median(r, axis), run_median(o, axis))
 
-    return _bootstrap([resnet, other], statistic)
+    result = _bootstrap_result([resnet, other], statistic)
+    values = np.asarray(result.bootstrap_distribution, dtype=float)
+    undefined = int(np.isnan(values).sum())
+    if not undefined:
+        low, high = result.confidence_interval
+        return Interval(float(low), float(high), BOOTSTRAP, CONFIDENCE, n)
+    # the same resamples (the same seed) with the undefined ones at either end
+    low = _bootstrap_result([resnet, other], _at(statistic, -math.inf)).confidence_interval[0]
+    high = _bootstrap_result([resnet, other], _at(statistic, 100.0)).confidence_interval[1]
+    method = (f"{BOOTSTRAP}; in {undefined} of {N_RESAMPLES} resamples both median runs "
+              "diverged, taken at either end")
+    return Interval(float(low), float(high), method, CONFIDENCE, n)
+
+
+def _at(statistic: Callable[..., np.ndarray], value: float) -> Callable[..., np.ndarray]:
+    """``statistic`` with its undefined (NaN) values replaced by ``value``."""
+    def replaced(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        result = statistic(*samples, axis=axis)
+        return np.where(np.isnan(result), value, result)
+    return replaced
+
+
+def decrease_interval(resnet: Sequence[float] | np.ndarray,
+                      other: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    """``(lo, hi)`` of :func:`decrease_ci`."""
+    interval = decrease_ci(resnet, other)
+    return interval.lo, interval.hi
+
+
+@lru_cache(maxsize=256)
+def order_statistic_ranks(n: int, level: float = CONFIDENCE) -> tuple[int, int] | None:
+    """The 1-based ranks (k, n + 1 - k) of the distribution-free interval of a median over n
+    values: k the largest with P(Bin(n, ½) ≤ k − 1) ≤ (1 − level) / 2; None where even the
+    range does not reach ``level`` (n < 6 for 95 %)."""
+    alpha = (1 - level) / 2
+    if n < 1 or stats.binom.cdf(0, n, 0.5) > alpha:
+        return None
+    k = int(stats.binom.ppf(alpha, n, 0.5))  # least k with cdf(k) >= alpha
+    if stats.binom.cdf(k, n, 0.5) > alpha:   # ppf's k may just exceed alpha: step back
+        k -= 1
+    return k + 1, n - k
+
+
+def plant_median_ci(values: Sequence[float] | np.ndarray) -> Interval:
+    """The interval of the median over plant draws of ``values`` (one per plant draw; +inf a
+    diverged median): ``order statistics`` at 95 % from 6 draws, below that the ``range``
+    of the values with no level; NaN for none. The point estimate beside it is
+    ``numpy.median`` (the mean of the middle two for an even count)."""
+    values = np.sort(np.asarray(values, dtype=float))
+    n = len(values)
+    if n == 0:
+        return _missing(0)
+    ranks = order_statistic_ranks(n)
+    if ranks is None:
+        return Interval(float(values[0]), float(values[-1]), RANGE, None, n)
+    return Interval(float(values[ranks[0] - 1]), float(values[ranks[1] - 1]),
+                    ORDER_STATISTICS, CONFIDENCE, n)
 
 
 def plant_median_interval(values: Sequence[float] | np.ndarray) -> tuple[float, float]:
-    """The 95 % interval of the median over plant draws of ``values`` (one per plant draw),
-    the median of ``numpy.median`` (the mean of the middle two for an even count), as the
-    spreads over plant draws are. (NaN, NaN) for fewer than two plant draws."""
-    values = np.asarray(values, dtype=float)
-    if len(values) < 2:
-        return math.nan, math.nan
-    if _constant(values):
-        return float(values[0]), float(values[0])
-    return _bootstrap([values], np.median)
+    """``(lo, hi)`` of :func:`plant_median_ci`."""
+    interval = plant_median_ci(values)
+    return interval.lo, interval.hi
 
 
 def p_lower(resnet: Sequence[float] | np.ndarray, other: Sequence[float] | np.ndarray) -> float:
@@ -187,7 +295,8 @@ def median_intervals(study: Study, frame: pd.DataFrame, summary: pd.DataFrame,
 #: The columns :func:`comparison_intervals` adds to the improvement frame.
 COMPARISON_COLUMNS: tuple[str, ...] = (
     "resnet_lo", "resnet_hi", "other_lo", "other_hi", "improvement_lo", "improvement_hi",
-    "p_resnet_lower", "runs_resnet", "runs_other")
+    "improvement_method", "improvement_level", "improvement_n", "p_resnet_lower",
+    "runs_resnet", "runs_other")
 
 
 def comparison_intervals(study: Study, frame: pd.DataFrame, improvement: pd.DataFrame,
@@ -203,14 +312,15 @@ def comparison_intervals(study: Study, frame: pd.DataFrame, improvement: pd.Data
     of the plant draw, the same for both statistics) and the runs behind it. Rows of a metric
     not in ``metrics`` (default: all) get NaN.
     """
-    resnet = next((a.name for a in study.architectures if a.kind == "resnet"), None)
+    resnet = study.roles.subject
     groups = _groups(frame)
     empty = frame.iloc[:0]
     medians = {(_key(rec["plant_seed"]), rec["architecture"]): rec
                for rec in summary.to_dict("records")}
     records = []
     for rec in improvement.to_dict("records"):
-        row = dict.fromkeys(COMPARISON_COLUMNS, math.nan)
+        row: dict[str, object] = dict.fromkeys(COMPARISON_COLUMNS, math.nan)
+        row["improvement_method"] = None
         metric = rec["metric"]
         if metrics is None or metric in metrics:
             plant = _key(rec["plant_seed"])
@@ -222,11 +332,12 @@ def comparison_intervals(study: Study, frame: pd.DataFrame, improvement: pd.Data
                 for side, arch in (("resnet", resnet), ("other", rec["versus"])):
                     for end in ("lo", "hi"):
                         row[f"{side}_{end}"] = medians[(plant, arch)][f"{metric}_p50_{end}"]
-                row["improvement_lo"], row["improvement_hi"] = decrease_interval(ours, theirs)
+                row.update(decrease_ci(ours, theirs).columns("improvement"))
         records.append(row)
     added = pd.DataFrame.from_records(records, columns=list(COMPARISON_COLUMNS),
                                       index=improvement.index)
     out = pd.concat([improvement, added], axis=1)
-    for column in ("runs_resnet", "runs_other"):
+    for column in ("runs_resnet", "runs_other", "improvement_n"):
         out[column] = out[column].astype("Int64")
+    out["improvement_method"] = out["improvement_method"].astype(object)
     return out

@@ -19,9 +19,11 @@ from scipy import stats
 
 from resnet_mc.pipeline.report import uncertainty
 from resnet_mc.pipeline.report.uncertainty import (
+    decrease_ci,
     decrease_interval,
     median_interval,
     p_lower,
+    plant_median_ci,
     plant_median_interval,
     run_median,
 )
@@ -89,7 +91,6 @@ def test_intervals_are_scipys_percentile_bootstrap_seeded():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # scipy's standard error of +inf
         assert median_interval(x) == scipy_interval((x,), run_median)
-    assert plant_median_interval(y) == scipy_interval((y,), np.median)
     assert decrease_interval(y, z) == scipy_interval(
         (y, z), lambda a, b, axis: 100 * (run_median(b, axis) - run_median(a, axis))
         / run_median(b, axis))
@@ -106,7 +107,8 @@ def test_degenerate_samples():
     assert median_interval([2.0, 2.0, 2.0]) == (2.0, 2.0)  # none: one value whatever the seed
     assert median_interval([INF] * 5) == (INF, INF)  # diverged in every run
     assert all(math.isnan(v) for v in median_interval([1.0]))
-    assert all(math.isnan(v) for v in plant_median_interval([1.0]))
+    assert plant_median_interval([1.0]) == (1.0, 1.0)  # the range of one plant draw
+    assert all(math.isnan(v) for v in plant_median_interval([]))
     assert all(math.isnan(v) for v in decrease_interval([1.0, 2.0], [INF, INF, 3.0]))
     assert decrease_interval([1.0, 1.0], [4.0, 4.0]) == (75.0, 75.0)
 
@@ -234,9 +236,23 @@ def test_the_table1_reports_intervals_equal_the_parquet_rows(smoke):
     assert "percentile bootstrap of scipy.stats.bootstrap" in (folder / "summary.md").read_text()
 
 
-def test_the_robustness_intervals_are_over_plant_draws(plants):
-    from .test_sensitivity import _scipy_interval
+def _order_interval(values) -> tuple[float, float]:
+    """The distribution-free interval of a median as scipy computes it (quantile_test, from
+    scipy 1.12), or by hand from the binomial where scipy is older: the widest symmetric pair
+    of order statistics (k, n + 1 - k) with P(Bin(n, 1/2) <= k - 1) <= 2.5 %."""
+    values = np.sort(np.asarray(values, dtype=float))
+    if hasattr(stats, "quantile_test"):
+        ci = stats.quantile_test(values, q=float(np.median(values)), p=0.5
+                                 ).confidence_interval(0.95)
+        return float(ci.low), float(ci.high)
+    n = len(values)
+    ks = [k for k in range(1, n // 2 + 1) if stats.binom.cdf(k - 1, n, 0.5) <= 0.025]
+    return (float(values[max(ks) - 1]), float(values[n - max(ks)])) if ks else (math.nan,) * 2
 
+
+def test_the_robustness_intervals_are_over_plant_draws(plants):
+    """The three-plant study: every interval over its plant draws is the range of 3 values,
+    with no level (3 < 6: even the range covers the median with probability 75 % only)."""
     _, results, _ = plants
     folder = results / "plants" / "report"
     improvement = pd.read_csv(folder / "improvement.csv")
@@ -246,15 +262,139 @@ def test_the_robustness_intervals_are_over_plant_draws(plants):
                            & (improvement["statistic"] == rec["statistic"])
                            & (improvement["metric"] == rec["metric"])]
         per_plant = mine["improvement_pct"].dropna().to_numpy()
-        np.testing.assert_array_equal([rec["median_lo"], rec["median_hi"]],
-                                      _scipy_interval((per_plant,), np.median))
+        assert rec["median_n"] == len(per_plant)
+        if len(per_plant):
+            np.testing.assert_array_equal([rec["median_lo"], rec["median_hi"]],
+                                          [per_plant.min(), per_plant.max()])
+            assert rec["median_method"] == "range" and math.isnan(rec["median_level"])
     archs = pd.read_csv(folder / "robustness.csv").set_index("architecture")
     table1 = pd.read_csv(folder / "table1.csv")
     best = table1[table1["status"] == "best"].groupby("architecture")["e_rms"]
     for arch, values in best:
         np.testing.assert_array_equal(
             archs.loc[arch, ["best_e_rms_median_lo", "best_e_rms_median_hi"]].to_numpy(float),
-            _scipy_interval((values.to_numpy(),), np.median))
+            [values.min(), values.max()])
+        assert archs.loc[arch, "best_e_rms_median_method"] == "range"
+        assert archs.loc[arch, "best_e_rms_median_n"] == len(values)
+
+
+# --- a median over few plant draws ---------------------------------------------------------
+
+SMALL_TRIALS = 4000
+
+
+@pytest.mark.parametrize("n", range(6, 11))
+def test_order_statistic_interval_covers_the_median_at_small_n(n):
+    """4000 samples of n log-normal values: the interval covers the true median (1) in at
+    least 95 % of them, less three binomial standard deviations (1.0 %). Its exact coverage,
+    1 - 2 P(Bin(n, 1/2) <= k - 1) (96.9 % for n = 6, 97.9 % for n = 10), is at least 95 %
+    by construction, and the simulated share agrees with it within the same allowance."""
+    rng = np.random.default_rng(100 + n)
+    samples = rng.lognormal(0.0, 1.0, size=(SMALL_TRIALS, n))
+    allowance = 3 * math.sqrt(0.95 * 0.05 / SMALL_TRIALS)
+    covered = 0
+    for values in samples:
+        interval = plant_median_ci(values)
+        assert (interval.method, interval.level, interval.n) == ("order statistics", 0.95, n)
+        assert (interval.lo, interval.hi) == _order_interval(values)
+        covered += interval.lo <= 1.0 <= interval.hi
+    k = uncertainty.order_statistic_ranks(n)[0]
+    exact = 1 - 2 * stats.binom.cdf(k - 1, n, 0.5)
+    assert exact >= 0.95
+    assert covered / SMALL_TRIALS >= 0.95 - allowance, covered
+    assert abs(covered / SMALL_TRIALS - exact) <= allowance, (covered, exact)
+
+
+@pytest.mark.parametrize("n", range(1, 6))
+def test_below_six_plant_draws_the_interval_is_the_range_with_no_level(n):
+    """With n = 4 the range covers the median with probability 1 - 2/2**4 = 87.5 %: it is
+    given as a range, never as a 95 % interval."""
+    values = np.random.default_rng(n).lognormal(size=n)
+    interval = plant_median_ci(values)
+    assert (interval.lo, interval.hi) == (values.min(), values.max())
+    assert (interval.method, interval.level, interval.n) == ("range", None, n)
+    assert interval.columns("median") == {
+        "median_lo": values.min(), "median_hi": values.max(), "median_method": "range",
+        "median_level": None, "median_n": n}
+
+
+def test_the_range_of_four_covers_less_than_95_percent():
+    rng = np.random.default_rng(4)
+    samples = rng.lognormal(size=(SMALL_TRIALS, 4))
+    covered = np.mean((samples.min(axis=1) <= 1.0) & (1.0 <= samples.max(axis=1)))
+    assert abs(covered - 0.875) <= 3 * math.sqrt(0.875 * 0.125 / SMALL_TRIALS)
+
+
+# --- a decrease whose resamples may both diverge ---------------------------------------------
+
+
+def _both_diverge_sometimes(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two samples of 30 runs, 14 of each diverged: the medians are finite (rank 15), but a
+    resample's median run diverges on a side in about 40 % of resamples, on both in some."""
+    rng = np.random.default_rng(seed)
+    ours, theirs = rng.exponential(1.0, 30), rng.exponential(2.0, 30)
+    ours[:14] = theirs[:14] = INF
+    return ours, theirs
+
+
+def test_a_decrease_gets_an_interval_when_some_resamples_both_diverged():
+    """Before, one resample with both medians diverged made the interval (NaN, NaN) although
+    the decrease is defined. Now the undefined resamples are taken at either end: the
+    interval is that of the same resamples with them at -inf (lower bound) and at 100 %
+    (upper), and its method says how many there were."""
+    ours, theirs = _both_diverge_sometimes(11)
+    point = 100 * (run_median(theirs) - run_median(ours)) / run_median(theirs)
+    assert math.isfinite(point)
+    interval = decrease_ci(ours, theirs)
+
+    def decrease(a, b, axis=-1):
+        return uncertainty._decrease(run_median(a, axis), run_median(b, axis))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        plain = stats.bootstrap((ours, theirs), decrease, n_resamples=uncertainty.N_RESAMPLES,
+                                method="percentile", paired=False, vectorized=True,
+                                rng=np.random.default_rng(uncertainty.SEED))
+    dist = plain.bootstrap_distribution
+    undefined = int(np.isnan(dist).sum())
+    assert undefined > 0 and math.isnan(plain.confidence_interval.low)  # what it was
+    for value, bound in ((-INF, 0), (100.0, 1)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            filled = stats.bootstrap(
+                (ours, theirs), lambda a, b, axis=-1, v=value: np.where(
+                    np.isnan(decrease(a, b, axis)), v, decrease(a, b, axis)),
+                n_resamples=uncertainty.N_RESAMPLES, method="percentile", paired=False,
+                vectorized=True, rng=np.random.default_rng(uncertainty.SEED))
+        assert (interval.lo, interval.hi)[bound] == float(filled.confidence_interval[bound])
+    assert not (math.isnan(interval.lo) or math.isnan(interval.hi))
+    assert interval.lo <= interval.hi and interval.hi <= 100.0
+    assert (interval.level, interval.n) == (0.95, 30)
+    assert interval.method == (f"percentile bootstrap; in {undefined} of "
+                               f"{uncertainty.N_RESAMPLES} resamples both median runs "
+                               "diverged, taken at either end")
+
+
+def test_the_filled_interval_is_never_narrower_than_the_defined_resamples():
+    """Whatever value the undefined resamples stand for, the interval holds the percentile
+    interval of the resamples with that value: check it for a few values between."""
+    ours, theirs = _both_diverge_sometimes(12)
+    interval = decrease_ci(ours, theirs)
+    for value in (-1e6, -50.0, 0.0, 50.0, 99.0):
+        def filled(a, b, axis=-1, v=value):
+            d = uncertainty._decrease(run_median(a, axis), run_median(b, axis))
+            return np.where(np.isnan(d), v, d)
+
+        low, high = uncertainty._bootstrap([ours, theirs], filled)
+        assert interval.lo <= low and high <= interval.hi
+
+
+def test_a_decrease_without_undefined_resamples_is_scipys_interval_unchanged():
+    rng = np.random.default_rng(3)
+    y, z = _runs(rng, 40, 2.0, 0.0), _runs(rng, 30, 3.0, 0.0)
+    interval = decrease_ci(y, z)
+    assert (interval.lo, interval.hi) == decrease_interval(y, z)
+    assert (interval.method, interval.level, interval.n) == ("percentile bootstrap", 0.95, 30)
 
 
 def test_an_increase_is_given_with_the_interval_of_the_increase():
