@@ -1,7 +1,8 @@
 """``mc report``'s entry point: :func:`build_report` checks that a study's runs are stored
 and are of this version of the study, then writes the Table I report of a plain study
-(:mod:`~.table1_report`) or the sensitivity report of a swept one (:mod:`~.sweep_report`)
-and its page, ``index.html`` (:mod:`~.html_page`), into a new folder that then takes the
+(:mod:`~.table1_report`) or the sensitivity report of a swept one (:mod:`~.sweep_report`),
+the records of its sentences, ``claims.json`` (:mod:`~.claims`), and its page,
+``index.html`` (:mod:`~.html_page`), into a new folder that then takes the
 place of ``<results>/<study>/report/`` whole (:mod:`~.swap`).
 """
 
@@ -11,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.report.claims import Claim, write_claims
 from resnet_mc.pipeline.report.html_page import write_page
 from resnet_mc.pipeline.report.outcome import Report, ReportError
 from resnet_mc.pipeline.report.selection import read_frame
@@ -71,6 +73,9 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
         if writer is not None:
             made.notes.append(f"{study.name} is still running (mc run, {writer}); this report "
                               "is of the batches finished so far")
+        # the records of every sentence of "What the data support", beside index.md
+        claims = [c for c in made.comparison if isinstance(c, Claim)]
+        made.files.append(write_claims(claims, staging / "claims.json"))
         say("writing index.html")
         made.files.append(write_page(made))
     return made.moved_to(folder)

@@ -1,230 +1,278 @@
-"""What the data support, in sentences: the ResNet vs each other network and vs the
-baseline on one plant (:func:`comparison_lines`), and over plant draws
-(:func:`robustness_lines`).
+"""What a plain study's data support, as claims (:mod:`~.claims`): the subject (the ResNet) vs
+each other network and vs the baseline on one plant draw (:func:`comparison_claims`), and
+over plant draws (:func:`robustness_claims`).
 
-Only what the stored runs support: a percentage where both architectures have a finished run,
-and otherwise what can be said (which finished, which diverged when); each median and median
-decrease with its 95 % interval, and the chance that a run of the ResNet has the lower
-‖e_rms‖ (:mod:`~.uncertainty`). The robust controller alone (``none``) is the baseline every
-network must beat.
+Only what the stored runs support: a decrease where both architectures have a finished run
+(at the best-J runs, and at the median runs with its 95 % interval over the seeds), and
+otherwise why none is defined and who diverged when; the chance that a run of the subject
+has the lower ‖e_rms‖ (:mod:`~.uncertainty`); the baseline (``none``) every network must
+beat, a run counting as below it only beyond :data:`~.claims.TOLERANCE`; a bound on ‖e(t)‖
+that is true of the value it bounds. The paper's numbers appear only where ``reference``
+has them (the study reproduces the paper). The sentences are the claims' :func:`render`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
+import numpy as np
 import pandas as pd
 
-from resnet_mc.pipeline.report.metrics import IMPROVEMENT_METRICS, METRIC_NAMES
+from resnet_mc.pipeline.report.claims import TOLERANCE, Claim, bound_above, direction
+from resnet_mc.pipeline.report.metrics import IMPROVEMENT_METRICS
 from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
-from resnet_mc.pipeline.report.render import fmt_ci
 from resnet_mc.pipeline.report.selection import BestRun, labels, plant_keys
-from resnet_mc.pipeline.report.statistics import improvement_pct, improvements, versus
+from resnet_mc.pipeline.report.statistics import improvements, versus
 from resnet_mc.pipeline.report.uncertainty import comparison_intervals, median_intervals
 from resnet_mc.pipeline.study import Study
 
-
-def _pct(value: float) -> str:
-    return f"{abs(value):.2f} % {'lower' if value >= 0 else 'higher'}"
-
-
-def _change(value: float, low: float, high: float) -> str:
-    """``39.73 % lower (95 % CI 39.51 to 39.95 %)``: a decrease and its interval, or an
-    increase and the interval of the increase (the decrease's, negated)."""
-    if value >= 0:
-        return f"{_pct(value)}{_interval(low, high)}"
-    return f"{_pct(value)}{_interval(-high, -low)}"
+#: The bootstrap of a median and of a decrease between medians (:mod:`~.uncertainty`).
+SEED_METHOD = "percentile bootstrap over the seeds"
 
 
-def _interval(low: float, high: float, digits: int = 2, over: str = "") -> str:
-    """`` (95 % CI 39.51 to 39.95 %)``, or nothing where the interval is undefined."""
-    if math.isnan(low) or math.isnan(high):
-        return ""
-    return f" (95 % CI{over} {low:.{digits}f} to {high:.{digits}f} %)"
+@dataclass(frozen=True)
+class Roles:
+    """Who a report compares: ``subject`` against each of ``others``, and ``baseline``."""
+
+    subject: str | None
+    others: tuple[str, ...]
+    baseline: str | None
 
 
-def comparison_lines(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
-                     frame: pd.DataFrame, reference: Reference = NO_REFERENCE,
-                     plant_seed: int | None = None,
-                     improvement: pd.DataFrame | None = None) -> list[str]:
-    """Sentences on the ResNet vs the other networks and the baseline, for one plant.
+def roles_of(study: Study) -> Roles:
+    """The study's declared roles (``study.roles``): its subject against the networks
+    :func:`~.statistics.versus` gives (the comparator first), and its baseline."""
+    pair = versus(study)
+    return Roles(study.roles.subject, tuple(pair[1]) if pair else (), study.roles.baseline)
 
-    Only what the stored runs support: a percentage where both architectures have a
-    finished run, and otherwise what can be said (which finished, which diverged when).
+
+def comparison_claims(study: Study, rows: Sequence[BestRun], summary: pd.DataFrame,
+                      frame: pd.DataFrame, reference: Reference = NO_REFERENCE,
+                      plant_seed: int | None = None,
+                      improvement: pd.DataFrame | None = None,
+                      roles: Roles | None = None) -> list[Claim]:
+    """The claims on one plant draw: subject vs each other network, vs the baseline, and
+    the bound on ‖e(t)‖ of the runs shown under e-modification (or with a paper bound).
+
     ``improvement`` is :func:`~.uncertainty.comparison_intervals`' frame; without it, it is
-    computed from ``summary`` (:func:`~.statistics.distribution_summary`'s, without its
-    intervals) and ``frame``.
+    computed from ``summary`` and ``frame``. A study over several plant draws gets its
+    plant draw in each claim (``plant_seed``, ``where``).
     """
-    plant = study.plant.plant_seeds()[0] if plant_seed is None else plant_seed
+    who = roles or roles_of(study)
+    plants = study.plant.plant_seeds()
+    plant = plants[0] if plant_seed is None else plant_seed
+    multi = len(plants) > 1
+    base = {"study": study.name, "plant_seed": plant if multi else None,
+            "where": f"Plant seed {plant}" if multi else None}
     by_name = {r.architecture: r for r in rows
                if r.plant_seed == plant and r.selection == "best J"}
     if improvement is None:
         improvement = comparison_intervals(
             study, frame, improvements(study, rows, summary, reference),
             median_intervals(study, frame, summary, IMPROVEMENT_METRICS))
-    lines: list[str] = []
-    pair = versus(study)
-    if pair is not None:
-        for other in pair[1]:
-            mine = improvement[(improvement["versus"] == other)
-                               & (improvement["plant_seed"].astype("Int64").fillna(-1)
-                                  == (-1 if plant is None else plant))]
-            lines += _versus_lines(by_name[pair[0]], by_name[other], mine)
-            lines += _p_lower_lines(by_name[pair[0]], by_name[other], mine)
-    baseline = next((a.name for a in study.architectures if a.kind == "none"), None)
-    if baseline is not None:
-        lines += _baseline_lines(by_name, by_name[baseline], frame, plant)
-    bound_rows = [r for r in rows if r.plant_seed == plant and r.seed is not None
-                  and (reference.ultimate_bound is not None
-                       or study.architecture(r.architecture).controller.adaptation
-                       != "gradient")]
-    for r in bound_rows:
-        paper = ("" if reference.ultimate_bound is None
-                 else f" (the paper's ultimate bound: {reference.ultimate_bound:g})")
-        lines.append(f"{r.label}, {r.selection} (seed {r.seed}): ‖e(t)‖ stays below "
-                     f"{r.e_tail_max:.3f} over the second half of the horizon{paper}.")
-    return lines
+    claims: list[Claim] = []
+    key = plant_keys(improvement) if len(improvement) else pd.Series(dtype="Int64")
+    for other in who.others if who.subject is not None else ():
+        mine = improvement[(improvement["versus"] == other)
+                           & (key == (-1 if plant is None else plant))]
+        claims += _versus(by_name[who.subject], by_name[other], mine, base)
+    for r in by_name.values():
+        if r.runs and r.all_diverged and r.architecture != who.baseline:
+            claims.append(_diverged(r, by_name.get(who.baseline), base))
+    if who.baseline is not None:
+        claims += _baseline(by_name, by_name[who.baseline], frame, plant, base)
+    for r in rows:
+        if r.plant_seed == plant and r.seed is not None and (
+                reference.ultimate_bound is not None
+                or study.architecture(r.architecture).controller.adaptation != "gradient"):
+            claims.append(Claim(
+                "bound", **base, metric="e_tail_max", statistic="tail-max",
+                subject=r.architecture, subject_label=r.label,
+                subject_value=float(r.e_tail_max), value=bound_above(r.e_tail_max),
+                other="paper" if reference.ultimate_bound is not None else None,
+                other_value=reference.ultimate_bound,
+                direction=(None if reference.ultimate_bound is None
+                           else direction(r.e_tail_max, reference.ultimate_bound)),
+                seed=r.seed, run=None if r.selection == "best J" else r.selection,
+                unit="‖e‖"))
+    return claims
 
 
-def _versus_lines(res: BestRun, other: BestRun, improvement: pd.DataFrame) -> list[str]:
-    """The comparison of the ResNet with one other network on one plant."""
-    name = other.label
+def _pair(res: BestRun, other: BestRun, base: Mapping) -> dict:
+    return dict(base, subject=res.architecture, other=other.architecture,
+                subject_label=res.label, other_label=other.label)
+
+
+def _versus(res: BestRun, other: BestRun, improvement: pd.DataFrame, base: Mapping
+            ) -> list[Claim]:
+    """The subject against one other network on one plant draw."""
+    pair = _pair(res, other, base)
+    sizes = {"subject_runs": res.runs, "other_runs": other.runs,
+             "subject_diverged": res.diverged, "other_diverged": other.diverged,
+             "other_finished": other.finished}
     if res.runs == 0 or other.runs == 0:
-        missing = " and ".join(r.label for r in (res, other) if r.runs == 0)
-        return [f"No runs of {missing} are stored: no comparison with {name}."]
+        which = " and ".join(r.label for r in (res, other) if r.runs == 0)
+        return [Claim("no-comparison", **pair, statistic="best", metric="e_rms",
+                      reason="no-runs", extra=sizes | {"which": which})]
     value = {(rec["statistic"], rec["metric"]): rec for rec in improvement.to_dict("records")}
-    if res.seed is not None and other.seed is not None:
-        parts = []
-        for metric in ("e_rms", "f_tilde_rms", "u_rms"):
-            rec = value[("best", metric)]
-            paper = ("" if not math.isfinite(rec["paper_pct"])
-                     else f" (paper: {_pct(rec['paper_pct'])})")
-            parts.append(f"{METRIC_NAMES[metric]} {rec['resnet']:.3f} vs {rec['other']:.3f}, "
-                         f"{_pct(rec['improvement_pct'])}{paper}")
-        lines = [f"Best-J runs, ResNet vs {name}: " + "; ".join(parts) + "."]
-        e50, f50 = value.get(("median", "e_rms")), value.get(("median", "f_tilde_rms"))
-        if e50 is None or f50 is None:
-            return lines
-        if math.isfinite(e50["improvement_pct"]):
-            lines.append(
-                f"Median runs, ResNet vs {name} (the typical run of {res.runs} and "
-                f"{other.runs}; in brackets the 95 % interval over the seeds): "
-                + "; ".join(f"{METRIC_NAMES[m]} {_with_interval(rec, 'resnet')} vs "
-                            f"{_with_interval(rec, 'other')}, "
-                            + _change(rec["improvement_pct"], rec["improvement_lo"],
-                                      rec["improvement_hi"])
-                            for m, rec in (("e_rms", e50), ("f_tilde_rms", f50))) + ".")
+    if res.seed is None or other.seed is None:
+        reason = ("both-diverged" if res.seed is None and other.seed is None
+                  else "subject-diverged" if res.seed is None else "other-diverged")
+        return [Claim("no-comparison", **pair, statistic="best", metric="e_rms",
+                      reason=reason, extra=sizes)]
+    claims = []
+    for metric in ("e_rms", "f_tilde_rms", "u_rms"):
+        rec = value[("best", metric)]
+        claims.append(_decrease(pair, "best", metric, rec))
+    for metric in ("e_rms", "f_tilde_rms"):
+        rec = value.get(("median", metric))
+        if rec is None:
+            continue
+        if math.isfinite(rec["improvement_pct"]):
+            claims.append(_decrease(pair, "median", metric, rec, n=res.runs,
+                                    extra={"other_runs": other.runs}))
         else:
-            which = [r.label for r, m in ((res, "resnet"), (other, "other"))
-                     if not math.isfinite(e50[m])]
-            lines.append(f"The median run of {' and '.join(which)} diverged "
-                         f"({res.diverged} of {res.runs} ResNet and {other.diverged} of "
-                         f"{other.runs} {name} runs diverged): no median comparison with "
-                         f"{name}.")
-        return lines
-    claim = [f"{rec['paper_pct']:.2f} %" for (stat, metric), rec in value.items()
-             if stat == "best" and metric in ("e_rms", "f_tilde_rms")
-             and math.isfinite(rec["paper_pct"])]
-    if other.seed is None and res.seed is not None:
-        return [
-            f"{name} diverged in every one of its {other.runs} runs (median time of "
-            f"divergence {other.t_diverged_median:.3g} s), so it has no best run and no "
-            "percentage improvement can be computed"
-            + (f" (the paper's decrease of {' and '.join(claim)} in ‖e_rms‖ and ‖f̃_rms‖ "
-               "compares two finished runs)" if len(claim) == 2 else "") + ". "
-            f"What the data support: the ResNet kept the loop bounded in {res.finished} of its "
-            f"{res.runs} runs (best ‖e_rms‖ {res.e_rms:.3f}, ‖f̃_rms‖ {res.f_tilde_rms:.3f}); "
-            f"{name} kept it bounded in none."]
-    if res.seed is None and other.seed is not None:
-        return [
-            f"The ResNet diverged in every one of its {res.runs} runs (median time of "
-            f"divergence {res.t_diverged_median:.3g} s) while {name} finished "
-            f"{other.finished} of {other.runs}: the data do not support the ResNet's advantage "
-            "here."]
-    return [f"Both the ResNet and {name} diverged in every run (median times "
-            f"{res.t_diverged_median:.3g} s and {other.t_diverged_median:.3g} s): the data "
-            "support no comparison between them."]
+            which = " and ".join(r.label for r, m in ((res, "resnet"), (other, "other"))
+                                 if not math.isfinite(rec[m]))
+            claims.append(Claim("no-comparison", **pair, statistic="median", metric=metric,
+                                reason="median-diverged", extra=sizes | {"which": which}))
+    rec = value.get(("median", "e_rms"))
+    if rec is not None and math.isfinite(rec.get("p_resnet_lower", math.nan)):
+        claims.append(Claim("probability", **pair, metric="e_rms", statistic="p-lower",
+                            value=float(rec["p_resnet_lower"]), n=res.runs * other.runs,
+                            method="Mann-Whitney U / (n1 n2), ties counting 1/2",
+                            extra={"subject_runs": res.runs, "other_runs": other.runs}))
+    return claims
 
 
-def _with_interval(rec: Mapping, which: str) -> str:
-    return fmt_ci(rec[which], rec[f"{which}_lo"], rec[f"{which}_hi"])
+def _decrease(pair: Mapping, statistic: str, metric: str, rec: Mapping, n: int | None = None,
+              extra: Mapping | None = None) -> Claim:
+    """A decrease of ``metric`` from ``other``'s (the base) to ``subject``'s."""
+    interval = level = method = None
+    if statistic == "median":
+        low, high = rec.get("improvement_lo", math.nan), rec.get("improvement_hi", math.nan)
+        if math.isfinite(low) and math.isfinite(high):
+            interval = (float(low), float(high))
+            level = interval_level(rec.get("improvement_level", 0.95))
+            method = rec.get("improvement_method") or SEED_METHOD
+            n = int(rec.get("improvement_n", n) if _finite(rec.get("improvement_n")) else n)
+    paper = rec.get("paper_pct", math.nan)
+    return Claim("decrease", **pair, metric=metric, statistic=statistic,
+                 subject_value=float(rec["resnet"]), other_value=float(rec["other"]),
+                 value=float(rec["improvement_pct"]), base=pair["other"],
+                 direction=direction(rec["resnet"], rec["other"]), tolerance=TOLERANCE,
+                 interval=interval, level=level, method=method, n=n, unit="%",
+                 paper_value=float(paper) if math.isfinite(paper) else None,
+                 extra=dict(extra or {}))
 
 
-def _p_lower_lines(res: BestRun, other: BestRun, improvement: pd.DataFrame) -> list[str]:
-    """The chance that a run of the ResNet has the lower ‖e_rms‖ than a run of the other."""
-    rec = improvement[(improvement["statistic"] == "median")
-                      & (improvement["metric"] == "e_rms")]
-    if res.runs == 0 or other.runs == 0 or not len(rec):
-        return []
-    rec = rec.iloc[0]
-    return [f"A run of the ResNet has a lower ‖e_rms‖ than a run of {other.label} with "
-            f"probability {rec['p_resnet_lower']:.3f} (from the ranks of their "
-            f"{res.runs} × {other.runs} pairs of runs; a diverged run counts as worse than "
-            "every finished one, two diverged runs as a tie)."]
+def _finite(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and math.isfinite(value)
 
 
-def _baseline_lines(by_name: Mapping[str, BestRun], none: BestRun, frame: pd.DataFrame,
-                    plant: int | None) -> list[str]:
-    networks = [r for r in by_name.values() if r.kind != "none" and r.runs > 0]
+def interval_level(value: object) -> float | None:
+    """An interval's level as a claim holds it: None where it has none (a range)."""
+    return float(value) if _finite(value) else None
+
+
+def _diverged(r: BestRun, baseline: BestRun | None, base: Mapping) -> Claim:
+    same = (baseline is not None and baseline.all_diverged and baseline is not r
+            and direction(r.t_diverged_median, baseline.t_diverged_median) == "equal")
+    return Claim("divergence", **base, subject=r.architecture, subject_label=r.label,
+                 statistic="all-runs", value=float(r.t_diverged_median), n=r.runs, unit="s",
+                 other=baseline.architecture if same else None,
+                 other_label=baseline.label if same else None,
+                 other_value=float(baseline.t_diverged_median) if same else None,
+                 direction="equal" if same else None, tolerance=TOLERANCE if same else None)
+
+
+def _baseline(by_name: Mapping[str, BestRun], none: BestRun, frame: pd.DataFrame,
+              plant: int | None, base: Mapping) -> list[Claim]:
+    """Each network against the baseline: kept the loop bounded where the baseline
+    diverges; else its best J and how many of its runs have a J below the baseline's."""
+    networks = [r for r in by_name.values()
+                if r.architecture != none.architecture and r.kind != "none" and r.runs > 0]
     if none.runs == 0:
-        return ["No runs of the robust controller alone (none) are stored: no baseline."]
+        return []
+    claims: list[Claim] = []
     if none.seed is None:
-        same = [r.label for r in networks
-                if r.all_diverged and abs(r.t_diverged_median - none.t_diverged_median) < 1e-9]
-        bounded = [f"{r.label} ({r.finished} of {r.runs} runs)" for r in networks if r.finished]
-        never = [r.label for r in networks if r.runs and not r.finished]
-        text = (f"The robust controller alone (none) diverges (median time "
-                f"{none.t_diverged_median:.3g} s; its runs do not depend on the seed), so a "
-                "network must keep the loop bounded to beat it. Kept it bounded: "
-                + (", ".join(bounded) or "none") + ". Never did: " + (", ".join(never) or "none")
-                + ".")
-        if same:
-            text += (" " + " and ".join(same) + " diverged at the same time as the robust "
-                     "controller alone.")
-        return [text]
-    parts = []
-    plants = plant_keys(frame)
+        claims.append(_diverged(none, None, base))
+        for r in networks:
+            claims.append(Claim("count", **_pair(r, none, base), counts="finished",
+                                value=r.finished, n=r.runs, unit="run"))
+        return claims
+    runs_of = frame.assign(_plant=plant_keys(frame))
     key = -1 if plant is None else plant
     for r in networks:
-        runs = frame[(frame["architecture"] == r.architecture) & (plants == key)]
-        below = int(((runs["status"] == "ok") & (runs["cost"] < none.cost)).sum())
-        best = (f"best J {_pct(improvement_pct(r.cost, none.cost))}" if r.seed is not None
-                else "no finished run")
-        parts.append(f"{r.label}: {best}, J below the baseline in {below} of {r.runs} runs")
-    return [f"Baseline, the robust controller alone (none): J = {none.cost:.3f}, ‖e_rms‖ = "
-            f"{none.e_rms:.3f}. " + "; ".join(parts) + "."]
+        pair = _pair(r, none, base)
+        if r.seed is not None:
+            claims.append(_decrease(pair, "best", "cost",
+                                    {"resnet": r.cost, "other": none.cost,
+                                     "improvement_pct": 100.0 * (none.cost - r.cost) / none.cost}))
+        runs = runs_of[(runs_of["architecture"] == r.architecture) & (runs_of["_plant"] == key)]
+        costs = runs.loc[runs["status"] == "ok", "cost"].to_numpy(dtype=float)
+        ways = np.array([direction(c, none.cost) for c in costs])
+        for statistic, way in (("below", "lower"), ("tie", "equal")):
+            count = int((ways == way).sum())
+            if statistic == "tie" and not count:
+                continue
+            claims.append(Claim("count", **pair, metric="cost", counts=statistic,
+                                value=count, n=r.runs, unit="run", other_value=none.cost,
+                                direction=way, tolerance=TOLERANCE))
+    return claims
 
 
-def robustness_lines(study: Study, architectures: pd.DataFrame, spread: pd.DataFrame) -> list[str]:
-    """Sentences on the spread over plants."""
+def robustness_claims(study: Study, architectures: pd.DataFrame, spread: pd.DataFrame,
+                      improvement: pd.DataFrame, roles: Roles | None = None) -> list[Claim]:
+    """Over the plant draws: where each architecture diverged in every run, and for the
+    subject vs each other network the median decrease with its interval over the plant
+    draws and on how many the subject's norm is lower (beyond the tolerance)."""
     n = len(study.plant.plant_seeds())
     names = labels(study)
-    lines = []
+    who = roles or roles_of(study)
+    claims: list[Claim] = []
     for rec in architectures.to_dict("records"):
         if rec["plants_all_diverged"]:
-            lines.append(f"{rec['label']} diverged in every run on {rec['plants_all_diverged']} "
-                         f"of {n} plants.")
-    for other, group in spread.groupby("versus", sort=False):
-        name = names.get(other, other)
-        shown = group[group["metric"].isin(["e_rms", "f_tilde_rms"])]
-        if not shown["plants_defined"].any():
-            lines.append(f"ResNet vs {name}: no plant where both have a finished run, so no "
-                         "improvement can be computed on any plant.")
+            claims.append(Claim("count", study.name, subject=rec["architecture"],
+                                subject_label=rec["label"], counts="all-diverged",
+                                value=int(rec["plants_all_diverged"]), n=n,
+                                unit="plant draw"))
+    for rec in spread.to_dict("records"):
+        if rec["metric"] not in ("e_rms", "f_tilde_rms"):
             continue
-        for rec in shown.to_dict("records"):
-            what = "best-J runs" if rec["statistic"] == "best" else "median runs"
-            metric = METRIC_NAMES[rec["metric"]]
-            if not rec["plants_defined"]:
-                lines.append(f"ResNet vs {name}, {what}, {metric}: no plant to compare.")
-                continue
-            paper = "" if not math.isfinite(rec["paper_pct"]) else \
-                f" (paper, one plant: {rec['paper_pct']:.2f} %)"
-            lines.append(
-                f"ResNet vs {name}, {what}, decrease of {metric}: median {rec['median']:.1f} %"
-                f"{_interval(rec['median_lo'], rec['median_hi'], 1, ' over plant draws')} "
-                f"over the {rec['plants_defined']} of {n} plants where both have one "
-                f"(interquartile {rec['q25']:.1f} to {rec['q75']:.1f} %, range "
-                f"{rec['min']:.1f} to {rec['max']:.1f} %); the ResNet's is smaller on "
-                f"{rec['plants_resnet_better']}{paper}.")
-    return lines
+        other, statistic, metric = rec["versus"], rec["statistic"], rec["metric"]
+        pair = {"study": study.name, "subject": who.subject, "other": other,
+                "subject_label": names.get(who.subject, who.subject),
+                "other_label": names.get(other, other)}
+        mine = improvement[(improvement["versus"] == other)
+                           & (improvement["statistic"] == statistic)
+                           & (improvement["metric"] == metric)]
+        both = mine[np.isfinite(mine["resnet"].to_numpy(dtype=float))
+                    & np.isfinite(mine["other"].to_numpy(dtype=float))]
+        over = ("where both have a finished run" if statistic == "best"
+                else "where both median runs finished")
+        if not len(both):
+            claims.append(Claim("no-comparison", **pair, statistic=statistic, metric=metric,
+                                reason="never-both"))
+            continue
+        low, high = rec["median_lo"], rec["median_hi"]
+        level = interval_level(rec.get("median_level", 0.95))
+        interval = ((float(low), float(high))
+                    if math.isfinite(low) and math.isfinite(high) else None)
+        claims.append(Claim(
+            "median-decrease", **pair, metric=metric, statistic=statistic,
+            value=float(rec["median"]), base=other, interval=interval,
+            level=level if interval else None,
+            method=(rec.get("median_method", "percentile bootstrap over plant draws")
+                    if interval else None),
+            n=int(rec["plants_defined"]), unit="plant draw", over=over,
+            paper_value=(float(rec["paper_pct"]) if math.isfinite(rec["paper_pct"])
+                         else None)))
+        ways = [direction(s, o) for s, o in zip(both["resnet"], both["other"], strict=True)]
+        claims.append(Claim("count", **pair, metric=metric, statistic=statistic,
+                            counts="lower", value=ways.count("lower"), n=len(both),
+                            unit="plant draw", over=over, direction="lower",
+                            tolerance=TOLERANCE))
+    return claims

@@ -1,10 +1,13 @@
-"""What a sweep shows about the paper's claim (the ResNet's ‖e_rms‖ 63.93 % below the
-fully-connected DNN's), in sentences, every number computed from the sweep's spreads.
+"""What a sweep shows, as claims (:mod:`~.claims`), every number from the sweep's spreads:
+the subject (the ResNet) against its comparator (the fully-connected DNN, the paper's pair).
 
-:func:`claim_lines` gives the verdict over the whole grid (where the ResNet's advantage
-holds, how large it is, with the median decrease's interval over the plant draws, where it
-reaches the paper's decrease, at the best-J and at the median runs), then one sentence per
-grid point, with the chance that a run of the ResNet has the lower ‖e_rms‖.
+:func:`sweep_claims` gives the verdict over the whole grid (on how many (grid point, plant
+draw) pairs the subject's advantage holds, and of those how many by the comparator
+diverging; on how many of the pairs where both finished the subject's ‖e_rms‖ is lower;
+where it reaches the paper's decrease), then per grid point where each diverged, the
+median decrease over the plant draws with its interval, and the same at the median runs.
+The paper's claim and numbers appear only where ``reference`` has them (a study that
+reproduces the paper); a user's study gets claims about its own architectures.
 """
 
 from __future__ import annotations
@@ -15,21 +18,12 @@ from typing import Any
 
 import pandas as pd
 
+from resnet_mc.pipeline.report.claims import TOLERANCE, Claim
 from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
-from resnet_mc.pipeline.report.statistics import versus
+from resnet_mc.pipeline.report.selection import labels
+from resnet_mc.pipeline.report.sentences import interval_level, roles_of
 from resnet_mc.pipeline.report.sweep import BAND, point_text, show, symbol
 from resnet_mc.pipeline.study import GridPoint, Study
-
-
-def _size(rec: Mapping[str, Any]) -> str:
-    """The decrease over the plant draws compared: one value, or the median with its 95 %
-    interval over those plant draws and the band."""
-    if rec["plants_compared"] == 1:
-        return f"{rec['median_pct']:.1f} %"
-    low, high = rec["median_pct_lo"], rec["median_pct_hi"]
-    interval = "" if math.isnan(low) else f"95 % CI {low:.1f} to {high:.1f} %; "
-    return (f"median {rec['median_pct']:.1f} % ({interval}{BAND[0]}–{BAND[1]} %: "
-            f"{rec[f'p{BAND[0]}_pct']:.1f} to {rec[f'p{BAND[1]}_pct']:.1f} %)")
 
 
 def points_text(points: Sequence[GridPoint]) -> str:
@@ -44,127 +38,130 @@ def points_text(points: Sequence[GridPoint]) -> str:
     return "; ".join(point_text(p) for p in points)
 
 
-def _plural(count: int, word: str) -> str:
-    return f"{count} {word}" + ("" if count == 1 else "s")
+def comparator_of(study: Study, others: Sequence[str]) -> str | None:
+    """The network the subject is held against: the declared comparator, else the first
+    other network (a study with no fully-connected DNN compares what it has)."""
+    return study.roles.comparator or (others[0] if others else None)
 
 
-def claim_lines(study: Study, spread: pd.DataFrame, divergence: pd.DataFrame,
-                reference: Reference = NO_REFERENCE) -> list[str]:
-    """What the sweep shows about the paper's claim, ResNet vs the fully-connected DNN.
-
-    First the verdict over the whole grid (where the ResNet's advantage holds, how large
-    it is, where it reaches the paper's decrease, at the best-J and at the median runs),
-    then one sentence per grid point. Every number comes from ``spread`` and
-    ``divergence``; the paper's decrease and settings from ``reference``.
-    """
-    pair = versus(study)
-    dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
-    if pair is None or dense is None:
-        return ["The study has no ResNet and fully-connected DNN to compare: the sweep says "
-                "nothing about the paper's claim."]
-    resnet = pair[0]
-    baseline = next((a.name for a in study.architectures if a.kind == "none"), None)
-    paper_e = reference.improvement.get("e_rms")
+def sweep_claims(study: Study, spread: pd.DataFrame, divergence: pd.DataFrame,
+                 reference: Reference = NO_REFERENCE) -> list[Claim]:
+    """What the sweep shows, the subject against its comparator: the verdict over the
+    whole grid, then each grid point; every number from ``spread`` and ``divergence``,
+    the paper's decrease and settings from ``reference`` (none for a user's study)."""
+    who = roles_of(study)
+    names = labels(study)
+    subject = who.subject
+    dense = comparator_of(study, who.others) if subject is not None else None
     n_plants = len(study.plant.plant_seeds())
     points = study.grid_points()
+    # the paper's decrease only for a study that reproduces the paper, of the paper's pair
+    paper_e = (reference.improvement.get("e_rms")
+               if study.roles.reference is not None and dense == study.roles.comparator
+               else None)
+    claims: list[Claim] = []
+    if paper_e is not None:
+        settings = "".join(f", {symbol(k)} = {show(reference.settings[k])}"
+                           for k in study.grid_columns if k in reference.settings)
+        claims.append(Claim("design", study.name, statistic="paper", metric="e_rms",
+                            value=paper_e, extra={"settings": settings}))
+    claims.append(Claim("design", study.name, statistic="sweep", extra={
+        "points": len(points), "plants": n_plants,
+        "seeds": len(study.monte_carlo.seed_range())}))
+    if dense is None or spread.empty:
+        there = ", ".join(f"{names[a.name]} ({a.name})" for a in study.architectures)
+        claims.append(Claim("no-comparison", study.name, subject=subject,
+                            subject_label=names.get(subject, subject) if subject else None,
+                            statistic="best", metric="e_rms", reason="nothing-to-compare",
+                            extra={"there": there}))
+        return claims
+    pair = {"study": study.name, "subject": subject, "other": dense,
+            "subject_label": names[subject], "other_label": names[dense]}
     fc = spread[spread["versus"] == dense]
 
     def rows(statistic: str, metric: str) -> list[dict[str, Any]]:
         return fc[(fc["statistic"] == statistic) & (fc["metric"] == metric)].to_dict("records")
 
-    best_e, median_e, best_f = rows("best", "e_rms"), rows("median", "e_rms"), \
-        rows("best", "f_tilde_rms")
-    where = {r["point"]: point_text(points[r["point"]]) for r in best_e}
-    settings = "".join(f", {symbol(k)} = {show(reference.settings[k])}"
-                       for k in study.grid_columns if k in reference.settings)
-    lines = [("The paper's claim: the ResNet's ‖e_rms‖ is "
-              + (f"{paper_e:.2f} % " if paper_e is not None else "")
-              + f"below the fully-connected DNN's (best-J runs, one plant draw{settings}). "
-              f"This sweep: {len(points)} grid points × {n_plants} plant draws × "
-              f"{len(study.monte_carlo.seed_range())} seeds per architecture.")]
-
+    best_e, median_e, best_f = (rows("best", "e_rms"), rows("median", "e_rms"),
+                                rows("best", "f_tilde_rms"))
+    pairs = "(grid point, plant draw) pair"
     total = sum(r["plants"] for r in best_e)
-    holds = sum(r["plants_advantage"] for r in best_e)
-    by_divergence = sum(r["plants_other_diverged"] for r in best_e)
     if not total:
-        return lines + ["No runs of the ResNet and the fully-connected DNN are stored."]
-    everywhere = points_text([points[r["point"]] for r in best_e
-                              if r["plants_advantage"] == r["plants"]])
-    partly = [f"{where[r['point']]} ({r['plants_advantage']} of {r['plants']})"
-              for r in best_e if r["plants_advantage"] < r["plants"]]
-    lines.append(
-        f"Where the ResNet's advantage holds (its best-J ‖e_rms‖ lower than the "
-        f"fully-connected DNN's, or it finished where the fully-connected DNN diverged in "
-        f"every run): on {holds} of {total} (grid point, plant draw) pairs "
-        f"({100 * holds / total:.0f} %), {by_divergence} of them by the fully-connected DNN "
-        f"diverging. On every plant draw at {everywhere}"
-        + (f"; on fewer at: {', '.join(partly)}." if partly else "."))
-    compared = [r for r in best_e if r["plants_compared"]]
-    if compared:
-        sizes = "; ".join(f"{where[r['point']]}: {_size(r)}, {r['plants_compared']} of "
-                          f"{r['plants']} compared" for r in compared)
-        lines.append(f"How large, where both finished (decrease of the best-J ‖e_rms‖ over "
-                     f"the plant draws): {sizes}.")
-        lo = min(compared, key=lambda r: r["median_pct"])
-        hi = max(compared, key=lambda r: r["median_pct"])
-        if len(compared) > 1:
-            lines.append(f"The median decrease runs from {lo['median_pct']:.1f} % "
-                         f"({where[lo['point']]}) to {hi['median_pct']:.1f} % "
-                         f"({where[hi['point']]}).")
-        if paper_e is not None:
-            reach = points_text([points[r["point"]] for r in compared
-                                 if r["median_pct"] >= paper_e])
-            n_reach = sum(r["plants_at_least_paper"] for r in compared)
-            n_comp = sum(r["plants_compared"] for r in compared)
-            lines.append(
-                f"The paper's {paper_e:.2f} % or more: as the median over plant draws at "
-                f"{reach}; on {n_reach} of the {n_comp} "
-                f"(grid point, plant draw) pairs where both finished "
-                f"({100 * n_reach / n_comp:.0f} %).")
-    else:
-        lines.append("On no grid point and plant draw did both finish a run: no decrease can "
-                     "be computed.")
-    med = [r for r in median_e if r["plants_compared"]]
-    if med:
-        lower = sum(r["plants_resnet_lower"] for r in med)
-        n_med = sum(r["plants_compared"] for r in med)
-        lines.append(
-            f"At the median runs (the typical run, not the luckiest): the ResNet's ‖e_rms‖ "
-            f"is lower on "
-            f"{lower} of the {n_med} pairs where both median runs finished; decrease "
-            + "; ".join(f"{where[r['point']]}: {_size(r)}" for r in med) + ".")
-    else:
-        lines.append("At the median runs: on no grid point and plant draw did both median "
-                     "runs finish.")
+        return claims + [Claim("no-comparison", **pair, statistic="best", metric="e_rms",
+                               reason="no-runs", extra={"which": "either"})]
 
+    def count(counts: str, recs: Sequence[Mapping[str, Any]], column: str, of: str,
+              statistic: str = "best", over: str | None = None, **more: Any) -> Claim:
+        return Claim("count", **pair, counts=counts, metric="e_rms", statistic=statistic,
+                     value=sum(int(r[column]) for r in recs),
+                     n=sum(int(r[of]) for r in recs), unit=pairs, over=over, **more)
+
+    claims.append(count("advantage", best_e, "plants_advantage", "plants"))
+    claims.append(count("other-diverged", best_e, "plants_other_diverged", "plants"))
+    both = "where both finished"
+    claims.append(count("lower", best_e, "plants_resnet_lower", "plants_compared", over=both,
+                        direction="lower", tolerance=TOLERANCE))
+    if paper_e is not None and any(r["plants_compared"] for r in best_e):
+        claims.append(count("at-least-paper", best_e, "plants_at_least_paper",
+                            "plants_compared", over=both, paper_value=paper_e))
+    claims.append(count("lower", median_e, "plants_resnet_lower", "plants_compared",
+                        statistic="median", over="where both median runs finished",
+                        direction="lower", tolerance=TOLERANCE))
     for b, m, f in zip(best_e, median_e, best_f, strict=True):
+        point = points[b["point"]]
+        at = {"where": point_text(point), "point": point.as_dict()}
         div = divergence[divergence["point"] == b["point"]].set_index("architecture")
-        fc_all = int(div.loc[dense, "plants_all_diverged"])
-        res_all = int(div.loc[resnet, "plants_all_diverged"])
-        text = (f"{where[b['point']]}: the fully-connected DNN diverged in every run on "
-                f"{fc_all} of {_plural(b['plants'], 'plant draw')} "
-                f"({100 * div.loc[dense, 'diverged_share']:.0f} % of its runs), the ResNet on "
-                f"{res_all} ({100 * div.loc[resnet, 'diverged_share']:.0f} %)")
-        if baseline is not None:
-            text += (f", the robust controller alone (none) on "
-                     f"{int(div.loc[baseline, 'plants_all_diverged'])}")
-        text += "."
-        if b["plants_compared"]:
-            at_paper = (f"; at least the paper's {paper_e:.2f} % on "
-                        f"{b['plants_at_least_paper']}" if paper_e is not None else "")
-            text += (f" Where both finished, the ResNet's best-J ‖e_rms‖ is lower on "
-                     f"{b['plants_resnet_lower']} of {b['plants_compared']}; decrease "
-                     f"{_size(b)}{at_paper}; of ‖f̃_rms‖ {_size(f)}.")
-        if b["plants_resnet_diverged"] or b["plants_both_diverged"]:
-            text += (f" The ResNet diverged in every run where the fully-connected DNN "
-                     f"finished on {b['plants_resnet_diverged']}, both on "
-                     f"{b['plants_both_diverged']}.")
-        text += (" Median runs: " + (f"lower on {m['plants_resnet_lower']} of "
-                                     f"{m['plants_compared']}; decrease {_size(m)}."
-                                     if m["plants_compared"] else "never both finished."))
-        if not math.isnan(m["p_resnet_lower_median"]):
-            text += (f" A run of the ResNet has a lower ‖e_rms‖ than a run of the "
-                     f"fully-connected DNN with probability {m['p_resnet_lower_median']:.3f} "
-                     f"(the median over the {_plural(m['plants'], 'plant draw')}).")
-        lines.append(text)
-    return lines
+        for arch in (dense, subject, who.baseline):
+            if arch is None or arch not in div.index or not div.loc[arch, "plants"]:
+                continue
+            claims.append(Claim("count", study.name, **at, counts="all-diverged",
+                                subject=arch, subject_label=names[arch],
+                                value=int(div.loc[arch, "plants_all_diverged"]),
+                                n=int(div.loc[arch, "plants"]), unit="plant draw"))
+        for rec, statistic, metric in ((b, "best", "e_rms"), (f, "best", "f_tilde_rms"),
+                                       (m, "median", "e_rms")):
+            if not rec["plants_compared"]:
+                continue
+            over = both if statistic == "best" else "where both median runs finished"
+            claims.append(_median_decrease(pair, at, rec, statistic, metric, over))
+            if metric == "e_rms":
+                claims.append(Claim("count", **pair, **at, counts="lower", metric=metric,
+                                    statistic=statistic, value=int(rec["plants_resnet_lower"]),
+                                    n=int(rec["plants_compared"]), unit="plant draw",
+                                    over=over, direction="lower", tolerance=TOLERANCE))
+        if paper_e is not None and b["plants_compared"]:
+            claims.append(Claim("count", **pair, **at, counts="at-least-paper",
+                                metric="e_rms", statistic="best",
+                                value=int(b["plants_at_least_paper"]),
+                                n=int(b["plants_compared"]), unit="plant draw", over=both,
+                                paper_value=paper_e))
+        for counts, column in (("other-diverged", "plants_other_diverged"),
+                               ("subject-diverged", "plants_resnet_diverged"),
+                               ("both-diverged", "plants_both_diverged")):
+            if b[column]:
+                claims.append(Claim("count", **pair, **at, counts=counts, metric="e_rms",
+                                    statistic="best", value=int(b[column]),
+                                    n=int(b["plants"]), unit="plant draw"))
+    return claims
+
+
+def _median_decrease(pair: Mapping[str, Any], at: Mapping[str, Any], rec: Mapping[str, Any],
+                     statistic: str, metric: str, over: str) -> Claim:
+    """The median over plant draws of the decrease at one grid point, with its interval."""
+    low, high = rec["median_pct_lo"], rec["median_pct_hi"]
+    interval = ((float(low), float(high)) if rec["plants_compared"] > 1
+                and math.isfinite(low) and math.isfinite(high) else None)
+    level = interval_level(rec.get("median_pct_level", 0.95))
+    return Claim("median-decrease", **pair, **at, metric=metric, statistic=statistic,
+                 value=float(rec["median_pct"]), base=pair["other"], interval=interval,
+                 level=level if interval else None,
+                 method=(rec.get("median_pct_method", "percentile bootstrap over plant draws")
+                         if interval else None),
+                 n=int(rec["plants_compared"]), unit="plant draw", over=over,
+                 extra={"band": [float(rec[f"p{BAND[0]}_pct"]), float(rec[f"p{BAND[1]}_pct"])]})
+
+
+def claim_lines(study: Study, spread: pd.DataFrame, divergence: pd.DataFrame,
+                reference: Reference = NO_REFERENCE) -> list[Claim]:
+    """:func:`sweep_claims` (its items write themselves as their sentences)."""
+    return sweep_claims(study, spread, divergence, reference)

@@ -23,6 +23,7 @@ from resnet_mc.pipeline.report.checks import FigureRun, check_lines, figure_run
 from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE, SUMMARY_METRICS
 from resnet_mc.pipeline.report.outcome import Report
 from resnet_mc.pipeline.report.reference import (
+    NO_REFERENCE,
     REFERENCE_FILE,
     Reference,
     load_reference,
@@ -38,7 +39,7 @@ from resnet_mc.pipeline.report.render import (
     write_csv,
 )
 from resnet_mc.pipeline.report.selection import table1
-from resnet_mc.pipeline.report.sentences import comparison_lines, robustness_lines
+from resnet_mc.pipeline.report.sentences import comparison_claims, robustness_claims
 from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, robustness
 from resnet_mc.pipeline.report.table1_figures import table1_figures
 from resnet_mc.pipeline.report.uncertainty import (
@@ -56,7 +57,9 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
     into ``folder`` (which exists); see :func:`~.build.build_report` (``weights_from``,
     ``results_root`` for the other study).
     """
-    reference = load_reference(study.name)
+    # the paper's numbers only where the study says it reproduces the paper
+    reference = (load_reference(study.roles.reference) if study.roles.reference is not None
+                 else NO_REFERENCE)
     rows = table1(study, frame, reference)
     say("bootstrap intervals")
     summary = median_intervals(study, frame, distribution_summary(study, frame),
@@ -84,12 +87,13 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
 
     improvement = comparison_intervals(study, frame,
                                        improvements(study, rows, summary, reference), summary)
-    report.comparison = comparison_lines(study, rows, summary, frame, reference, plant,
-                                         improvement)
+    # every sentence of "What the data support" is a claim (claims.json, :mod:`~.claims`)
+    report.comparison = comparison_claims(study, rows, summary, frame, reference, plant,
+                                          improvement)
     if len(study.plant.plant_seeds()) > 1:
         report.robustness = robustness(study, rows, summary, improvement)
-        report.comparison = robustness_lines(study, *report.robustness) + [
-            f"Plant seed {plant} alone: {line}" for line in report.comparison]
+        report.comparison = robustness_claims(study, *report.robustness,
+                                              improvement) + report.comparison
 
     say("writing tables")
     files = report.files
@@ -107,7 +111,8 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
     if report.robustness is not None:
         archs, spread = report.robustness
         (folder / "robustness.md").write_text(
-            robustness_markdown(study, archs, spread, robustness_lines(study, archs, spread)),
+            robustness_markdown(study, archs, spread,
+                                robustness_claims(study, archs, spread, improvement)),
             encoding="utf-8")
         files += [folder / "robustness.md", write_csv(archs, folder / "robustness.csv"),
                   write_csv(spread, folder / "robustness_spread.csv")]
@@ -175,6 +180,9 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
                 + (" and plant" if multi else "") + ", the expected J of the best-J run of N "
                 "runs drawn from the stored ones, that run's expected ‖e_rms‖ and the "
                 "probability that all N diverged, N = 1 to all")
+    text.append("- [Claims](claims.json): every sentence of “What the data support” as a "
+                "record (what it compares, the values, the base of a percentage, the "
+                "interval and the sample behind it)")
     text += ["", "## What the data support", ""]
     text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N_NOTE}_", "",
                                                             f"_{UNCERTAINTY_NOTE}_", ""]

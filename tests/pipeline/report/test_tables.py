@@ -143,18 +143,25 @@ def test_improvement_is_the_decrease_from_the_other_network():
 def test_comparison_says_what_the_data_support(study, frame):
     rows = tables.table1(study, frame)
     summary = tables.distribution_summary(study, frame)
-    lines = tables.comparison_lines(study, rows, summary, frame, plant_seed=0)
-    text = " ".join(lines)
+    claims = tables.comparison_claims(study, rows, summary, frame, plant_seed=0)
+    text = " ".join(c.text for c in claims)
     assert "Fully-connected diverged in every one of its 3 runs" in text
-    assert "no percentage improvement can be computed" in text
+    assert "no decrease of ‖e_rms‖ of ResNet from Fully-connected can be computed" in text
     assert "kept the loop bounded in 4 of its 5 runs" in text
-    assert "robust controller alone (none) diverges" in text
-    assert "%" not in lines[0]
+    assert "None (no network) diverged in every one of its 3 runs" in text
+    assert claims[0].kind == "no-comparison" and "%" not in claims[0].text
+    assert all(c.text == tables.render(c) == str(c) for c in claims)
 
-    lines = tables.comparison_lines(study, rows, summary, frame, plant_seed=1)
-    assert lines[0].startswith("Best-J runs, ResNet vs Fully-connected: ‖e_rms‖ 0.100 vs "
-                               "0.300, 66.67 % lower")
-    assert "J = 5.000" in " ".join(lines) and "below the baseline in 3 of 3 runs" in lines[-1]
+    claims = tables.comparison_claims(study, rows, summary, frame, plant_seed=1)
+    first = claims[0]
+    assert first.text.startswith("Plant seed 1: Best-J runs: the ‖e_rms‖ of ResNet (0.100) is "
+                                 "66.67 % lower than that of Fully-connected (0.300)")
+    assert (first.base, first.direction, first.value) == ("fully-connected", "lower",
+                                                          pytest.approx(200 / 3))
+    below = [c for c in claims if c.kind == "count" and c.counts == "below"]
+    assert [(c.subject, c.value, c.n) for c in below] == [("resnet", 3, 3),
+                                                          ("fully-connected", 2, 2)]
+    assert "(5.000)" in below[0].text
 
 
 def test_robustness_over_plants(study, frame):

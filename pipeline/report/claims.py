@@ -1,0 +1,396 @@
+"""A report's statements as records (:class:`Claim`), the one renderer that writes each as a
+sentence (:func:`render`), and ``claims.json`` (:func:`write_claims`).
+
+Every sentence of a report's "What the data support" is a claim first: what it compares
+(``subject`` vs ``other``, a metric at a statistic), the values, the number it states
+(``value``: a decrease in percent against ``base``, a count, a bound, a probability) and the
+sample behind it (``n``, an interval with its ``level`` and ``method``). The sentence is
+:func:`render` of the record and nothing else, so it cannot say more than the record, word a
+decrease against the wrong base or call a tie a decrease; ``tests/pipeline/report/
+test_claims_committed.py`` re-derives every committed claim from its report's CSV files.
+
+Kinds (``kind``) and what ``value`` is:
+
+- ``decrease``: one plant draw (or grid point), two architectures' ``metric`` at the
+  best-J or the median runs; ``value`` = 100 (b - s) / b, b the value of ``base`` (always
+  ``other``), s the other's; ``interval`` of ``value`` (medians: bootstrap over the seeds).
+- ``median-decrease``: the median over plant draws of the per-draw decrease; ``n`` the
+  draws compared, ``interval`` over those draws.
+- ``count``: ``value`` of ``n`` things (runs, plant draws, (grid point, plant draw) pairs);
+  ``counts`` says what is counted (``lower``: the subject's norm lower beyond the tolerance,
+  ``finished``, ``all-diverged``, ``other-diverged``, ``below`` / ``tie`` the baseline's J,
+  …), ``statistic`` at which runs, ``unit`` and ``over`` what ``n`` counts.
+- ``bound``: ``subject_value`` is a run's max ‖e(t)‖ over the second half of the horizon,
+  ``value`` the bound as printed, rounded up so that it is true of the value.
+- ``divergence``: ``subject`` diverged in all ``n`` runs, ``value`` the median time.
+- ``probability``: ``value`` the chance that a run of ``subject`` has the lower ``metric``.
+- ``no-comparison``: why no decrease is defined (``reason``).
+- ``design``: what the study is (grid points, plant draws, seeds), and the paper's claim.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from resnet_mc.pipeline.report.metrics import METRIC_NAMES
+
+#: Two values are ``equal`` where they differ by at most this, relative to the larger.
+try:  # the roles' statistics define it; the same number where they do not yet
+    from resnet_mc.pipeline.report.statistics import REL_TOL as TOLERANCE
+except ImportError:  # pragma: no cover - until statistics.direction lands
+    TOLERANCE = 1e-9
+
+#: The kinds of claim, in the order :func:`render` knows them.
+KINDS = ("decrease", "median-decrease", "count", "bound", "divergence", "probability",
+         "no-comparison", "design")
+#: Decimals of a bound as printed (``stays below 0.147``).
+BOUND_DIGITS = 3
+
+
+def direction(subject_value: float, other_value: float, rel_tol: float = TOLERANCE) -> str:
+    """``lower``, ``higher`` or ``equal`` (within ``rel_tol`` of the larger magnitude)."""
+    if math.isclose(subject_value, other_value, rel_tol=rel_tol, abs_tol=0.0):
+        return "equal"
+    return "lower" if subject_value < other_value else "higher"
+
+
+try:  # one definition of a tie for the whole report, where statistics has it
+    from resnet_mc.pipeline.report.statistics import direction  # type: ignore[no-redef]  # noqa: F811
+except ImportError:  # pragma: no cover
+    pass
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One statement of a report; :attr:`text` is :func:`render` of the rest.
+
+    ``point`` is a grid point's swept settings (``{"sigma_e": 5.0}``), ``where`` the same
+    (or the plant draw) in words; ``run`` names a run that is not a best-J one (another
+    study's best weights); ``extra`` holds what a kind needs beyond the common fields.
+    """
+
+    kind: str
+    study: str
+    counts: str | None = None
+    metric: str | None = None
+    statistic: str | None = None
+    subject: str | None = None
+    other: str | None = None
+    subject_label: str | None = None
+    other_label: str | None = None
+    subject_value: float | None = None
+    other_value: float | None = None
+    value: float | None = None
+    base: str | None = None
+    direction: str | None = None
+    interval: tuple[float, float] | None = None
+    level: float | None = None
+    method: str | None = None
+    n: int | None = None
+    unit: str | None = None
+    over: str | None = None
+    tolerance: float | None = None
+    plant_seed: int | None = None
+    point: Mapping[str, Any] | None = None
+    where: str | None = None
+    seed: int | None = None
+    run: str | None = None
+    paper_value: float | None = None
+    reason: str | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def id(self) -> str:
+        """Stable across re-runs: from what the claim is about, never its position."""
+        parts = [self.kind, self.counts, self.metric, self.statistic, self.subject,
+                 self.other]
+        if self.run:
+            parts.append(_slug(self.run))
+        if self.plant_seed is not None:
+            parts.append(f"plant-{self.plant_seed}")
+        for key, value in (self.point or {}).items():
+            parts.append(f"{key}={_number(value)}")
+        return f"{self.study}/" + "-".join(str(p) for p in parts if p is not None)
+
+    @property
+    def text(self) -> str:
+        return render(self)
+
+    def __str__(self) -> str:
+        return self.text
+
+    def record(self) -> dict[str, Any]:
+        """The claim as claims.json holds it: every field, ``id`` and ``text``."""
+        out = {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+        out["interval"] = None if self.interval is None else [_plain(v) for v in self.interval]
+        return out | {"id": self.id, "text": self.text}
+
+
+def _slug(text: str) -> str:
+    return "-".join("".join(c if c.isalnum() else " " for c in text.lower()).split())
+
+
+def _number(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _plain(value: Any) -> Any:
+    """JSON's value: numpy scalars as Python ones, non-finite floats as null."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def claims_json(claims: Iterable[Claim]) -> str:
+    """The records of ``claims``, in report order, keys sorted, floats as Python's repr."""
+    records = [c.record() for c in claims]
+    ids = [r["id"] for r in records]
+    twice = sorted({i for i in ids if ids.count(i) > 1})
+    if twice:  # a programming error: two statements about the same thing
+        raise ValueError(f"claims with the same id: {', '.join(twice)}")
+    return json.dumps(records, sort_keys=True, indent=1, ensure_ascii=False,
+                      allow_nan=False) + "\n"
+
+
+def write_claims(claims: Iterable[Claim], path: Path) -> Path:
+    path.write_text(claims_json(claims), encoding="utf-8")
+    return path
+
+
+def read_claims(path: Path) -> list[dict[str, Any]]:
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def from_record(record: Mapping[str, Any]) -> Claim:
+    """The claim a claims.json record holds (its ``id`` and ``text`` are recomputed)."""
+    names = {f.name for f in fields(Claim)}
+    values = {k: v for k, v in record.items() if k in names}
+    if values.get("interval") is not None:
+        values["interval"] = tuple(values["interval"])
+    return Claim(**values)
+
+
+# --- the renderer --------------------------------------------------------------------------
+
+#: How a statistic's runs are named.
+RUNS = {"best": "best-J runs", "median": "median runs"}
+
+
+def plural(count: int, unit: str) -> str:
+    """``1 plant draw``, ``2 plant draws``, ``3 (grid point, plant draw) pairs``."""
+    return f"{count} {unit}" + ("" if count == 1 else "s")
+
+
+def _of(count: int, total: int, unit: str, over: str | None) -> str:
+    """``3 of 10 plant draws``; with what they are, ``3 of the 8 plant draws where …``."""
+    if over:
+        return f"{count} of the {plural(total, unit)} {over}"
+    return f"{count} of {plural(total, unit)}"
+
+
+def _name(metric: str | None) -> str:
+    return METRIC_NAMES.get(metric or "", metric or "")
+
+
+def _where(c: Claim) -> str:
+    return f"{c.where}: " if c.where else ""
+
+
+def _cap(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _interval(c: Claim, digits: int, negate: bool = False) -> str:
+    """`` (95 % CI 39.51 to 39.95 %)`` of ``value`` (or of its negation, an increase), or
+    ``(range … over 4 plant draws)`` where the method cannot reach a level."""
+    if c.interval is None or not all(math.isfinite(v) for v in c.interval):
+        return ""
+    low, high = c.interval
+    if negate:
+        low, high = -high, -low
+    span = f"{low:.{digits}f} to {high:.{digits}f} %"
+    if c.level is None:
+        return f" (range {span} over {plural(c.n or 0, c.unit or 'plant draw')})"
+    over = " over plant draws" if c.kind == "median-decrease" else ""
+    return f" ({100 * c.level:g} % CI{over} {span})"
+
+
+def _pct(value: float) -> str:
+    """``|value|`` to two decimals, or to one significant digit where that shows 0.00."""
+    size = abs(value)
+    return f"{size:.2f}" if size >= 0.005 or size == 0 else f"{size:.1g}"
+
+
+def _decrease(c: Claim) -> str:
+    """``s``'s metric against ``base``'s: which is lower, by how much of base's value."""
+    first, second = ((c.subject_label, c.other_label) if c.base == c.other
+                     else (c.other_label, c.subject_label))
+    fv, sv = ((c.subject_value, c.other_value) if c.base == c.other
+              else (c.other_value, c.subject_value))
+    head = f"{_where(c)}{_cap(RUNS.get(c.statistic, c.statistic or ''))}: the {_name(c.metric)}"
+    if c.direction == "equal":
+        return (f"{head} of {first} ({fv:.3f}) equals that of {second} ({sv:.3f}) within a "
+                f"relative {c.tolerance:g}.")
+    # value is the decrease of the first from the base (second): positive = lower
+    word = "lower" if c.value > 0 else "higher"
+    paper = ("" if c.paper_value is None else
+             f" (paper: {abs(c.paper_value):.2f} % {'lower' if c.paper_value > 0 else 'higher'})")
+    return (f"{head} of {first} ({fv:.3f}) is {_pct(c.value)} % {word} than that of "
+            f"{second} ({sv:.3f}){_interval(c, 2, negate=c.value < 0)}{paper}.")
+
+
+def _median_decrease(c: Claim) -> str:
+    """``σ_e = 5: median 58.5 % decrease (95 % CI …) of the best-J ‖e_rms‖ of A from that
+    of B, over the 8 plant draws where both finished``; one draw: its value."""
+    word = "decrease" if c.value >= 0 else "increase"
+    band = c.extra.get("band")
+    spread = ("" if c.n == 1 or not band else
+              f" (10–90 % over the plant draws: {band[0]:.1f} to {band[1]:.1f} %)")
+    size = (f"{abs(c.value):.1f} % {word}" if c.n == 1 else
+            f"median {abs(c.value):.1f} % {word}{_interval(c, 1, negate=c.value < 0)}"
+            f"{spread}")
+    over = (f"on the one {c.unit}" if c.n == 1 else f"over the {plural(c.n, c.unit)}")
+    paper = ("" if c.paper_value is None else
+             f" (the paper's, on one plant draw: {c.paper_value:.2f} %)")
+    runs = RUNS[c.statistic].removesuffix(" runs")
+    text = (f"{size} of the {runs} {_name(c.metric)} of {c.subject_label} from that of "
+            f"{c.other_label}, {over} {c.over}{paper}.")
+    return f"{c.where}: {text}" if c.where else _cap(text)
+
+
+#: What a count counts, by its statistic: the sentence before "on k of n …".
+_COUNTS = {
+    "lower": "the {runs} {metric} of {s} is lower than that of {o}",
+    "higher": "the {runs} {metric} of {s} is higher than that of {o}",
+    "equal": "the {runs} {metric} of {s} equals that of {o} within a relative {tol:g}",
+    "advantage": "the ResNet's advantage holds ({s}'s best-J {metric} lower than {o}'s, or "
+                 "{s} finished where {o} diverged in every run)",
+    "other-diverged": "{o} diverged in every run while {s} finished",
+    "subject-diverged": "{s} diverged in every run while {o} finished",
+    "both-diverged": "both {s} and {o} diverged in every run",
+    "at-least-paper": "the decrease of the {runs} {metric} of {s} from that of {o} is at "
+                      "least the paper's {paper:.2f} %",
+    "all-diverged": "{s} diverged in every run",
+    "beats-baseline": "{s} beats {o} (best J lower, or a finished run where {o} diverged "
+                      "in every run)",
+}
+
+
+def _count(c: Claim) -> str:
+    k, n = int(c.value), int(c.n)
+    if c.counts == "finished":
+        did = "none" if k == 0 else f"{k}"
+        return (f"{_where(c)}{c.subject_label} kept the loop bounded in {did} of its "
+                f"{plural(n, 'run')}.")
+    if c.counts in ("below", "tie") and c.unit == "run":
+        what = ("below" if c.counts == "below" else "equal to")
+        tol = (f"by more than a relative {c.tolerance:g}" if c.counts == "below"
+               else f"within a relative {c.tolerance:g}")
+        return (f"{_where(c)}{c.subject_label}: J {what} that of {c.other_label} "
+                f"({c.other_value:.3f}) {tol} in {k} of its {plural(n, 'run')}.")
+    phrase = _COUNTS[c.counts].format(
+        runs=RUNS.get(c.statistic or "best", "best-J runs").removesuffix(" runs"),
+        metric=_name(c.metric), s=c.subject_label, o=c.other_label,
+        tol=c.tolerance or TOLERANCE, paper=c.paper_value or math.nan)
+    return f"{_where(c)}{_cap(phrase)} on {_of(k, n, c.unit, c.over)}."
+
+
+def _bound(c: Claim) -> str:
+    paper = ("" if c.other_value is None
+             else f" (the paper's ultimate bound: {c.other_value:g})")
+    return (f"{c.subject_label}, {c.run or 'best J'} (seed {c.seed}): ‖e(t)‖ stays below "
+            f"{c.value:.{BOUND_DIGITS}f} over the second half of the horizon (its maximum "
+            f"there: {c.subject_value:.{BOUND_DIGITS + 3}f}){paper}.")
+
+
+def _divergence(c: Claim) -> str:
+    text = (f"{_where(c)}{c.subject_label} diverged in every one of its "
+            f"{plural(int(c.n), 'run')} (median time of divergence {c.value:.3g} s)")
+    if c.other is not None and c.direction == "equal":
+        text += f", at the same time as {c.other_label}"
+    return text + "."
+
+
+def _probability(c: Claim) -> str:
+    n1, n2 = c.extra["subject_runs"], c.extra["other_runs"]
+    return (f"{_where(c)}A run of {c.subject_label} has a lower {_name(c.metric)} than a run "
+            f"of {c.other_label} with probability {c.value:.3f} (from the ranks of their "
+            f"{n1} × {n2} pairs of runs; a diverged run counts as worse than every finished "
+            "one, two diverged runs as a tie).")
+
+
+#: Why a decrease is undefined (``reason``).
+_REASONS = {
+    "other-diverged": "{o} diverged in every one of its {on}, so it has no best run",
+    "subject-diverged": "{s} diverged in every one of its {sn} while {o} finished "
+                        "{of_} of its {on}",
+    "both-diverged": "both diverged in every run",
+    "median-diverged": "the median run of {which} diverged ({sd} of {sn} of {s} and {od} of "
+                       "{on} of {o} diverged)",
+    "no-runs": "no runs of {which} are stored",
+    "never-both": "on no plant draw do both have one to compare",
+}
+
+
+def _no_comparison(c: Claim) -> str:
+    e = c.extra
+    if c.reason == "nothing-to-compare":
+        return (f"No network to compare {c.subject_label or 'a ResNet'} with: the study's "
+                f"architectures are {e['there']}.")
+    reason = _REASONS[c.reason].format(
+        s=c.subject_label, o=c.other_label, which=e.get("which", ""),
+        sn=plural(int(e.get("subject_runs", 0)), "run"),
+        on=plural(int(e.get("other_runs", 0)), "run"),
+        sd=e.get("subject_diverged", 0), od=e.get("other_diverged", 0),
+        of_=e.get("other_finished", 0))
+    return (f"{_where(c)}{_cap(RUNS.get(c.statistic, ''))}: no decrease of {_name(c.metric)} "
+            f"of {c.subject_label} from {c.other_label} can be computed: {reason}.")
+
+
+def _design(c: Claim) -> str:
+    e = c.extra
+    if c.statistic == "paper":
+        return (f"The paper's claim: the ResNet's {_name(c.metric)} is {c.value:.2f} % below "
+                f"the fully-connected DNN's (best-J runs, one plant draw{e.get('settings', '')}).")
+    return (f"This sweep: {plural(e['points'], 'grid point')} × "
+            f"{plural(e['plants'], 'plant draw')} × {plural(e['seeds'], 'seed')} per "
+            "architecture.")
+
+
+_RENDER = {"decrease": _decrease, "median-decrease": _median_decrease, "count": _count,
+           "bound": _bound, "divergence": _divergence, "probability": _probability,
+           "no-comparison": _no_comparison, "design": _design}
+
+
+def render(claim: Claim) -> str:
+    """The sentence of ``claim``: the one way a report writes a statement."""
+    return _RENDER[claim.kind](claim)
+
+
+def bound_above(value: float, digits: int = BOUND_DIGITS) -> float:
+    """The least number of ``digits`` decimals above ``value`` (strictly): the bound a
+    sentence may print ("stays below 0.147" for 0.1461149)."""
+    scale = 10 ** digits
+    bound = math.ceil(value * scale) / scale
+    while float(f"{bound:.{digits}f}") <= value:
+        bound = (round(bound * scale) + 1) / scale
+    return float(f"{bound:.{digits}f}")
+
+
+def texts(claims: Sequence[Claim]) -> list[str]:
+    return [c.text for c in claims]
+
+
+__all__ = ["Claim", "KINDS", "TOLERANCE", "bound_above", "claims_json", "direction",
+           "from_record", "plural", "read_claims", "render", "write_claims"]
