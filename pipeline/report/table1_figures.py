@@ -4,7 +4,7 @@ The error and weight plots of the ResNet and the fully-connected DNN (the paper'
 ResNet vs the shallow networks, the ResNet under e-modification with its ultimate bound
 (another study's best weights re-run here, :mod:`~.weights_from`), the distributions over
 seeds, for a study over many plant draws the decrease per plant draw, and the best-of-N
-curve (:mod:`~.best_of_n`); each drawn by :mod:`~.figures`.
+curve of every plant draw (:mod:`~.best_of_n`); each drawn by :mod:`~.figures`.
 """
 
 from __future__ import annotations
@@ -156,6 +156,8 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
             "no comparison on that plant (one of the two diverged in every run).",
             figures.robustness_figure(seeds, panels, "Decrease from each network to the "
                                                      "ResNet, per plant draw"))
+    count = len(study.plant.plant_seeds())
     add("fig7-best-of-n", best_of_n_caption(study, paper_runs(), curve),
-        best_of_n_figure(study, curve, paper_runs(), f"Best of N runs{where}"))
+        best_of_n_figure(study, curve, paper_runs(), "Best of N runs" + (
+            f", on each of {count} plant draws" if count > 1 else "")))
     return made
