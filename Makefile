@@ -8,15 +8,17 @@ JOBS   ?= $(shell nproc 2>/dev/null || echo 2)
 .PHONY: help venv test lint reproduce report bench clean
 
 help:
-	@echo "make venv       create .venv, install resnet-mc[test,dask], compile the paper's kernels"
+	@echo "make venv       create .venv, install resnet-mc[test,dask], compile the kernels of the"
+	@echo "                paper's studies and of studies/smoke.toml (mc warm)"
 	@echo "make test       make venv, then run the test suite"
 	@echo "make reproduce  run the paper's studies in full and write their reports"
 	@echo "make report     re-write the reports of the stored runs (Table I last)"
 	@echo "make bench      kernel and pipeline benchmarks (prints a table)"
 	@echo "make lint       ruff"
 
-# After the install, mc warm compiles the paper's kernels into Numba's cache (see docs/speed.md
-# for what it costs), so that the first mc run, report or trace of those studies loads them.
+# After the install, mc warm compiles the kernels of the paper's studies and of the README's
+# first look (studies/smoke.toml) into Numba's cache (see docs/speed.md for what it costs), so
+# that the first mc run, report or trace of those studies loads them.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip

@@ -181,7 +181,8 @@ def warm(
     study_files: Annotated[list[Path] | None, typer.Argument(
         metavar="STUDY", show_default=False,
         help="Study files (TOML); default: the paper's studies (studies/paper-table1.toml, "
-             "sensitivity, paper-emod, robustness, ablation, init-scale, authors-code).")]
+             "sensitivity, paper-emod, robustness, ablation, init-scale, authors-code) "
+             "and the README's first look, studies/smoke.toml.")]
     = None,
     jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, max=4096,
                                              show_default="all cores",

@@ -1,13 +1,17 @@
-"""The built wheel: kernels/ and pipeline/ install as resnet_mc.kernels and resnet_mc.pipeline.
+"""What ``make venv`` installs: the wheel, and the kernels it compiles into Numba's cache.
 
+The built wheel: kernels/ and pipeline/ install as resnet_mc.kernels and resnet_mc.pipeline.
 Builds the wheel from the checkout, installs it with no dependencies into a fresh venv whose
 dependencies come from the test venv's site-packages (added as a plain path, so the editable
 install's finder there is not loaded), and runs ``mc --help`` and the package data from it.
+The ``mc warm`` that ``make venv`` runs (read from ``make -n``) must cover the kernels of the
+README's first look.
 """
 
 from __future__ import annotations
 
 import os
+import shlex
 import subprocess
 import sys
 import sysconfig
@@ -15,6 +19,9 @@ import zipfile
 from pathlib import Path
 
 import pytest
+
+from resnet_mc.pipeline.commands.warm import kernels_of, studies_to_warm
+from resnet_mc.pipeline.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -73,3 +80,26 @@ def test_mc_runs_from_the_wheel_in_a_fresh_venv(wheel, tmp_path):
     kernels_file, pipeline_file, version, reference_chars = done.stdout.split()
     assert Path(kernels_file).is_relative_to(site) and Path(pipeline_file).is_relative_to(site)
     assert version != "0.0.0+unknown" and int(reference_chars) > 0
+
+
+def _make_venv_warm_args() -> list[str]:
+    """The arguments of the ``mc warm`` that ``make venv`` runs, as make expands them."""
+    plan = subprocess.run(["make", "-n", "-B", "venv"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60, check=True).stdout
+    [line] = [line for line in plan.splitlines() if "mc warm" in line]
+    words = shlex.split(line)
+    return words[words.index("warm") + 1:]
+
+
+def test_make_venv_warms_the_kernels_of_the_readmes_first_look(monkeypatch):
+    """The README's first look, ``mc run studies/smoke.toml``, loads every kernel it calls
+    from the cache that ``make venv`` filled, instead of compiling them (87 s once)."""
+    args = _make_venv_warm_args()
+    named = [Path(a) for i, a in enumerate(args)
+             if not a.startswith("-") and args[i - 1] not in ("--jobs", "-j")]
+    monkeypatch.chdir(ROOT)  # make runs it in the project folder: relative study paths
+    warmed = {k.key for k in kernels_of([load_study(p) for p in studies_to_warm(named)])}
+    smoke = {k.key for k in kernels_of([load_study(ROOT / "studies" / "smoke.toml")])}
+    assert smoke, "smoke needs no kernel?"
+    missing = sorted(k.describe() for k in smoke - warmed)
+    assert not missing, f"make venv's mc warm ({' '.join(args)}) leaves out: {missing}"

@@ -3,8 +3,9 @@
 A cold kernel compiles in seconds (≈ 8 s for the paper's n = w = 10 batched kernel, ≈ 18 s
 for shallow-100's); Numba then keeps its machine code in its cache, and every later process
 loads it (a tenth of a second). ``mc warm`` pays that once, at install time (``make venv``
-runs it): for each distinct compiled kernel (:class:`~resnet_mc.kernels.precompile.KernelKey`)
-that the studies' ``mc run`` calls, it runs a batch of one run for two steps through
+runs it, for the paper's studies and the README's first look): for each distinct compiled
+kernel (:class:`~resnet_mc.kernels.precompile.KernelKey`) that the studies' ``mc run``
+calls, it runs a batch of one run for two steps through
 :func:`resnet_mc.pipeline.work.run_batch` itself, and for each per-run kernel that
 ``mc report``'s re-simulation and ``mc trace`` call, a two-step
 :func:`resnet_mc.pipeline.trace.resimulate`: the same calls on the study's own inputs, so the
@@ -42,13 +43,25 @@ from resnet_mc.pipeline.study import Simulation, Study
 from resnet_mc.pipeline.study.inputs import kernel_inputs
 from resnet_mc.pipeline.study.user_code import UserCodeError
 
-#: ``mc warm`` without a study: the paper's studies, whose runs (paper plant, n = 10) need
-#: three kernels: the batched one of w = 10 (ResNet, fully-connected, shallow-10, identity,
-#: none), that of w = 100 (shallow-100) and the per-run one. The scenario studies (lorenz,
-#: van-der-pol: twelve kernels of their own, minutes of compiling) are warmed when named.
+#: The paper's studies, whose runs (paper plant, n = 10) need three kernels: the batched one
+#: of w = 10 (ResNet, fully-connected, shallow-10, identity, none), that of w = 100
+#: (shallow-100) and the per-run one.
 DEFAULT_STUDIES: tuple[Path, ...] = tuple(Path("studies") / f"{name}.toml" for name in (
     "paper-table1", "sensitivity", "paper-emod", "robustness", "ablation", "init-scale",
     "authors-code"))
+
+#: The README's first look (n = 4): two batched kernels of its own (w = 4 and w = 8; its
+#: per-run kernel is the paper's), else compiled by its first ``mc run`` (87 s on a fresh
+#: clone, 2 cores, when make venv warmed only the paper's studies).
+FIRST_LOOK = Path("studies") / "smoke.toml"
+
+
+def studies_to_warm(study_files: Sequence[Path] | None) -> list[Path]:
+    """The study files ``mc warm`` warms: those named, else (``make venv``'s call) the paper's
+    studies and the first look. The scenario studies (lorenz, van-der-pol: twelve kernels of
+    their own, minutes of compiling) are warmed when named."""
+    return list(study_files) if study_files else [*DEFAULT_STUDIES, FIRST_LOOK]
+
 
 #: Euler steps of a warming call: enough to run every part of the kernel once.
 STEPS = 2
@@ -106,7 +119,7 @@ def warm(study_files: Sequence[Path] | None, *, jobs: int | None) -> None:
     if not study_files and not DEFAULT_STUDIES[0].is_file():
         fail(f"no STUDY given, and the paper's studies are not here ({DEFAULT_STUDIES[0]}): "
              "run mc warm in the project folder, or name the study files")
-    studies = [load(path) for path in (study_files or DEFAULT_STUDIES)]
+    studies = [load(path) for path in studies_to_warm(study_files)]
     try:
         needed = kernels_of(studies)
     except UserCodeError as exc:
