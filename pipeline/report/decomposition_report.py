@@ -37,7 +37,7 @@ from resnet_mc.pipeline.report.decomposition_sentences import (
     share_text,
 )
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
-from resnet_mc.pipeline.report.reference import load_reference
+from resnet_mc.pipeline.report.reference import study_reference
 from resnet_mc.pipeline.report.render import fmt, md_table, write_csv
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.sweep import BAND, STATISTICS, show, symbol
@@ -191,7 +191,7 @@ def decomposition_report(study: Study, frame: pd.DataFrame, folder: Path
     who = roles(study)
     if who is None:
         return None
-    reference = load_reference(study.name)
+    reference = study_reference(study)
     table = decomposition_table(study, frame, who)
     spread = decomposition_spread(study, table, who)
     sentences = decomposition_sentences(study, spread, who, reference)

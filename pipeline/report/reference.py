@@ -1,5 +1,10 @@
 """The paper's numbers (:class:`Reference`), from the data file beside this module.
 
+A study's report quotes them only where the study declares which of them it reproduces,
+``[report] reference = "paper-table1"`` (:attr:`Study.roles`; :func:`study_reference`), not
+by its name: a renamed or cut-down copy with the reference keeps them, a user's study without
+one gets none.
+
 ``paper_reference.toml`` (package data of ``resnet_mc.pipeline.report``) holds every number of
 the paper that a report quotes: its Table I values per study and architecture, its decrease of
 the norms (ResNet vs the fully-connected DNN), the e-modification run's ultimate bound, the
@@ -15,6 +20,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 
 from resnet_mc.pipeline.report.metrics import PAPER_METRICS
+from resnet_mc.pipeline.study import Study
 
 #: Where the reference file is in a source tree (the reports say where their numbers are from).
 REFERENCE_FILE = "pipeline/report/paper_reference.toml"
@@ -73,7 +79,8 @@ def paper_runs(text: str | None = None) -> int:
 
 
 def load_reference(study_name: str, text: str | None = None) -> Reference:
-    """The paper's numbers for the study called ``study_name`` (from ``text``, or the file)."""
+    """The paper's numbers of the entry ``study_name`` of the reference file (from ``text``,
+    or the file); a study's are :func:`study_reference`'s."""
     data = tomllib.loads(reference_text() if text is None else text)
     entry = data.get("studies", {}).get(study_name, {})
     values = {k: {m: float(v[m]) for m in PAPER_METRICS if m in v}
@@ -89,3 +96,11 @@ def load_reference(study_name: str, text: str | None = None) -> Reference:
 
 #: No paper numbers (the default of the functions that take a reference).
 NO_REFERENCE = Reference()
+
+
+def study_reference(study: Study, text: str | None = None) -> Reference:
+    """The paper's numbers a study's report may quote: those of the entry it declares
+    (``study.roles.reference``), :data:`NO_REFERENCE` for a study that declares none."""
+    if study.roles.reference is None:
+        return NO_REFERENCE
+    return load_reference(study.roles.reference, text)

@@ -18,7 +18,8 @@ if that point were a study of its own (it is: ``point.study``):
 - :func:`divergence_spread`: per grid point and architecture, the share of runs diverged
   and of plant draws where every run diverged.
 
-:func:`symbol`, :func:`show` and :func:`point_text` write a swept setting and a grid point.
+:func:`symbol`, :func:`show` and :func:`point_text` write a swept setting and a grid point,
+:func:`counted` a count.
 """
 
 from __future__ import annotations
@@ -73,6 +74,11 @@ def symbol(key: str) -> str:
 def show(value: Any) -> str:
     """A swept value as text (``5`` for 5.0, ``0.0005`` for 5e-4)."""
     return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def counted(n: int, noun: str) -> str:
+    """``1 plant draw``, ``3 plant draws``: a count that agrees in number."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def point_text(point: GridPoint) -> str:

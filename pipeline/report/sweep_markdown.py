@@ -24,17 +24,33 @@ from resnet_mc.pipeline.report.sweep import (
     OTHER_DIVERGED,
     RESNET_DIVERGED,
     STATISTICS,
+    counted,
     show,
     symbol,
 )
-from resnet_mc.pipeline.report.uncertainty import UNCERTAINTY_NOTE
+from resnet_mc.pipeline.report.uncertainty import RANGE, UNCERTAINTY_NOTE
 from resnet_mc.pipeline.study import Study
 
 
 def short_name(study: Study, name: str) -> str:
-    """How a cell names an architecture: ``FC`` for the fully-connected DNN, ``ResNet``."""
-    kind = study.architecture(name).kind
-    return {"fully-connected": "FC", "resnet": "ResNet"}.get(kind, name)
+    """How a cell names an architecture: ``FC`` for the comparator when it is an adaptive
+    fully-connected DNN, ``ResNet`` for the subject when it is a ResNet, otherwise its label
+    (``ResNet (γ = 0)``, ``Fully-connected (γ = 0)``, ``Shallow NN, 100 neurons``): a cell
+    never names the subject for another network of its kind."""
+    arch = study.architecture(name)
+    if name == study.roles.comparator and arch.kind == "fully-connected":
+        return "FC"
+    if name == study.roles.subject and arch.kind == "resnet":
+        return "ResNet"
+    return labels(study)[name]
+
+
+def claim_heading(study: Study) -> str:
+    """The heading of a sweep's sentences: about the paper's claim only where the study
+    declares the paper as its reference."""
+    if study.roles.reference is not None:
+        return "What the sweep shows about the paper's claim"
+    return "What the sweep shows"
 
 
 def _decrease_cell(study: Study, rec: Mapping[str, Any], statistic: str, metric: str) -> str:
@@ -48,30 +64,56 @@ def _decrease_cell(study: Study, rec: Mapping[str, Any], statistic: str, metric:
                    f"{fmt(rec[f'{column}_hi'], 1)}]"
         return f"{rec[column]:.1f} %"
     other = short_name(study, rec["architecture"])
-    return {OTHER_DIVERGED: f"{other} diverged", RESNET_DIVERGED: "ResNet diverged",
+    subject = short_name(study, study.roles.subject) if study.roles.subject else "ResNet"
+    return {OTHER_DIVERGED: f"{other} diverged", RESNET_DIVERGED: f"{subject} diverged",
             BOTH_DIVERGED: "both diverged", NO_RUNS: "no runs"}[outcome]
 
 
+def interval_cell(value: float, rec: Mapping[str, Any], prefix: str, digits: int = 1) -> str:
+    """A median over plant draws with its interval as its method allows: ``12.3 [10.1,
+    14.0]`` (95 %, order statistics), ``12.3 (range 10.1 to 14.0 over 4 plant draws)``
+    (fewer than 6 draws: no level), the value alone where there is none."""
+    method = rec.get(f"{prefix}_method")
+    if not isinstance(method, str):
+        return fmt(value, digits)
+    low, high = rec[f"{prefix}_lo"], rec[f"{prefix}_hi"]
+    if method == RANGE:
+        n = int(rec[f"{prefix}_n"])
+        if n == 1:
+            return fmt(value, digits)
+        return (f"{fmt(value, digits)} (range {fmt(low, digits)} to {fmt(high, digits)} over "
+                f"{counted(n, 'plant draw')})")
+    return fmt_ci(value, low, high, digits)
+
+
 def spread_markdown(study: Study, spread: pd.DataFrame, versus_name: str) -> str:
-    """The spread over plant draws of the decrease vs one network, a row per grid point."""
+    """The spread over plant draws of the decrease vs one network, a row per grid point;
+    the column of draws with at least the paper's decrease only where the study declares
+    the paper as its reference."""
     keys = list(study.grid_columns)
     rows = spread[spread["versus"] == versus_name]
+    paper = study.roles.reference is not None
+    subject = short_name(study, study.roles.subject) if study.roles.subject else "ResNet"
     header = [symbol(k) for k in keys] + ["statistic", "metric", "advantage", "compared",
-                                          "ResNet lower", "other diverged",
-                                          "median [95 % CI]", f"p{BAND[0]}", f"p{BAND[1]}",
-                                          "≥ paper", "P(lower), median"]
+                                          f"{subject} lower", "other diverged",
+                                          "median [95 % CI] or (range)", f"p{BAND[0]}",
+                                          f"p{BAND[1]}", *(["≥ paper"] if paper else []),
+                                          "P(lower), median"]
     body = []
     for rec in rows.to_dict("records"):
+        at_least = (str(rec["plants_at_least_paper"]) if math.isfinite(rec["paper_pct"])
+                    else "—")
         body.append([show(rec[k]) for k in keys] + [
             rec["statistic"], METRIC_NAMES[rec["metric"]],
             f"{rec['plants_advantage']} of {rec['plants']}",
             str(rec["plants_compared"]), str(rec["plants_resnet_lower"]),
             str(rec["plants_other_diverged"]),
-            fmt_ci(rec["median_pct"], rec["median_pct_lo"], rec["median_pct_hi"], 1),
+            interval_cell(rec["median_pct"], rec, "median_pct"),
             *[fmt(rec[c], 1) for c in (f"p{BAND[0]}_pct", f"p{BAND[1]}_pct")],
-            str(rec["plants_at_least_paper"]) if math.isfinite(rec["paper_pct"]) else "—",
+            *([at_least] if paper else []),
             fmt(rec["p_resnet_lower_median"])])
-    return md_table(header, body, [True] * len(keys) + [False, False] + [True] * 9)
+    return md_table(header, body, [True] * len(keys) + [False, False]
+                    + [True] * (9 if paper else 8))
 
 
 def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame,
@@ -80,29 +122,35 @@ def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame
     keys = list(study.grid_columns)
     names = labels(study)
     pair = versus(study)
+    subject = short_name(study, study.roles.subject) if study.roles.subject else "ResNet"
     text = [f"# Sensitivity: {study.name}", "",
             f"Swept: {', '.join(symbol(k) for k in keys)}; "
-            f"{len(study.plant.plant_seeds())} plant draws × "
-            f"{len(study.monte_carlo.seed_range())} seeds × {len(study.architectures)} "
-            "architectures at every grid point. Best: the best-J run (least J among the "
-            "finished runs, ties to the lowest seed). Median: the median run, a diverged run "
-            "counting as +inf (“diverged” when the median run diverged). Decrease: from the "
-            "other network's norm to the ResNet's, in percent (negative: the ResNet's is "
-            "larger); “FC diverged” (or another network's name): that network's run "
-            "compared diverged while the ResNet's finished.", ""]
-    text += ["## What the sweep shows about the paper's claim", ""]
+            f"{counted(study.plant.n_draws, 'plant draw')} × "
+            f"{counted(len(study.monte_carlo.seed_range()), 'seed')} × "
+            f"{counted(len(study.architectures), 'architecture')} at every grid point. "
+            "Best: the best-J run (least J among the finished runs, ties to the lowest "
+            "seed). Median: the median run, a diverged run counting as +inf (“diverged” "
+            "when the median run diverged). Decrease: from the "
+            f"other network's norm to the {subject}'s, in percent (negative: the {subject}'s "
+            "is larger); “FC diverged” (or another network's label, “ResNet (γ = 0) "
+            f"diverged”): that network's run compared diverged while the {subject}'s "
+            "finished.", ""]
+    text += [f"## {claim_heading(study)}", ""]
     text += [f"- {line}" for line in lines] + ["", f"_{BEST_OF_N}_", "",
                                                 f"_{UNCERTAINTY_NOTE}_", ""]
     if pair is not None:
         for other in pair[1]:
-            text += [f"## ResNet vs {names[other]}, over plant draws", "",
-                     "Per grid point: plant draws where the ResNet's advantage holds (its "
+            text += [f"## {names[pair[0]]} vs {names[other]}, over plant draws", "",
+                     f"Per grid point: plant draws where the {subject}'s advantage holds (its "
                      "norm lower, or it finished where the other diverged), where both "
                      "finished, and the decrease over those (median with its 95 % interval "
-                     f"over those plant draws, {BAND[0]}th and {BAND[1]}th percentile, %); "
-                     "≥ paper: plant draws with a decrease at least the paper's; P(lower): "
-                     "the median over the plant draws of the probability that a run of the "
-                     "ResNet has the lower norm.", "",
+                     "over those plant draws from the order statistics, or with fewer than 6 "
+                     "of them the range, which reaches no 95 %; "
+                     f"{BAND[0]}th and {BAND[1]}th percentile, %); "
+                     + ("≥ paper: plant draws with a decrease at least the paper's; "
+                        if study.roles.reference is not None else "")
+                     + "P(lower): the median over the plant draws of the probability that a "
+                     f"run of the {subject} has the lower norm.", "",
                      spread_markdown(study, spread, other), ""]
     header = [symbol(k) for k in keys] + ["Architecture", "runs", "diverged", "share",
                                           "all diverged on"]

@@ -8,7 +8,6 @@ Markdown from :mod:`~.sweep_markdown` and the figures from :mod:`~.sweep_figures
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -18,11 +17,13 @@ from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import check_lines, sweep_checks
 from resnet_mc.pipeline.report.decomposition_report import decomposition_report
 from resnet_mc.pipeline.report.outcome import Report
-from resnet_mc.pipeline.report.reference import REFERENCE_FILE, load_reference, paper_claim
+from resnet_mc.pipeline.report.reference import REFERENCE_FILE, study_reference
 from resnet_mc.pipeline.report.render import write_csv
+from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.statistics import versus
 from resnet_mc.pipeline.report.sweep import (
     BEST_OF_N,
+    counted,
     divergence_spread,
     improvement_spread,
     point_text,
@@ -32,7 +33,11 @@ from resnet_mc.pipeline.report.sweep import (
 )
 from resnet_mc.pipeline.report.sweep_claim import claim_lines
 from resnet_mc.pipeline.report.sweep_figures import sensitivity_figures
-from resnet_mc.pipeline.report.sweep_markdown import sensitivity_markdown, spread_markdown
+from resnet_mc.pipeline.report.sweep_markdown import (
+    claim_heading,
+    sensitivity_markdown,
+    spread_markdown,
+)
 from resnet_mc.pipeline.report.uncertainty import UNCERTAINTY_NOTE
 from resnet_mc.pipeline.study import Study
 
@@ -43,10 +48,11 @@ def build_sweep_report(study: Study, frame: pd.DataFrame, folder: Path,
     plant draws, figures against each swept setting, the re-simulation checks, index.md,
     written into ``folder`` (which exists).
 
-    The paper's claim (its decrease of the norms, ResNet vs the fully-connected DNN) is
-    what a sweep tests, so it is quoted whatever the study's name.
+    The paper's claim (its decrease of the norms, the subject vs the comparator) is quoted
+    where the study declares the paper as its reference (``[report] reference``); a user's
+    study gets sentences about its own architectures only.
     """
-    reference = replace(load_reference(study.name), improvement=paper_claim())
+    reference = study_reference(study)
     say("tables per grid point")
     table = sensitivity_table(study, frame, reference)
     spread = improvement_spread(study, table, reference)
@@ -106,16 +112,20 @@ def _sweep_coverage_notes(study: Study, table: pd.DataFrame) -> list[str]:
 def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
            frame: pd.DataFrame, spread: pd.DataFrame, decomposition: Sequence[str] = ()) -> str:
     study = report.study
+    names = labels(study)
+    subject_name = names.get(study.roles.subject or "", "ResNet")
     versions = sorted(set(frame["version"]))
     created = pd.to_datetime(frame["created_at"])
     grid = "; ".join(f"{symbol(k)} ∈ {{"
                      f"{', '.join(show(v) for v in study.sweep.values(k))}}}"
                      for k in study.grid_columns)
     text = [f"# Report: {study.name}", "", study.description or "", "",
-            f"- study hash `{study.hash}`, a sweep of {len(study.grid_points())} grid points "
-            f"({grid}) × {len(study.plant.plant_seeds())} plant draws × "
-            f"{len(study.monte_carlo.seed_range())} seeds × {len(study.architectures)} "
-            f"architectures; {len(frame)} runs stored "
+            f"- study hash `{study.hash}`, a sweep of "
+            f"{counted(len(study.grid_points()), 'grid point')} ({grid}) × "
+            f"{counted(study.plant.n_draws, 'plant draw')} × "
+            f"{counted(len(study.monte_carlo.seed_range()), 'seed')} × "
+            f"{counted(len(study.architectures), 'architecture')}; "
+            f"{counted(len(frame), 'run')} stored "
             f"({int((frame['status'] != 'ok').sum())} diverged), written "
             f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC",
             f"- runs made by resnet-mc {', '.join(versions)}",
@@ -125,33 +135,35 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
         text += ["**Notes**", ""] + [f"- {n}" for n in report.notes] + [""]
     text += ["## Tables", "",
              "- [Sensitivity](sensitivity.md) ([CSV](sensitivity.csv)): per grid point, plant "
-             "draw and architecture: runs, diverged share, best-J and median ‖e_rms‖ and "
-             "‖f̃_rms‖, the ResNet's decrease from each other network's (medians with their "
-             "intervals over the seeds) and the chance that a run of the ResNet is lower",
+             f"draw and architecture: runs, diverged share, best-J and median ‖e_rms‖ and "
+             f"‖f̃_rms‖, the {subject_name}'s decrease from each other network's (medians with "
+             f"their intervals over the seeds) and the chance that a run of the "
+             f"{subject_name} is lower",
              "- [Over plant draws](sensitivity_spread.csv): per grid point, the spread of the "
              "decrease over the plant draws (its median with an interval over them); "
              "[divergence](sensitivity_divergence.csv) per grid point and architecture", "",
-             "## What the sweep shows about the paper's claim", ""]
+             f"## {claim_heading(study)}", ""]
     text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N}_", "",
                                                             f"_{UNCERTAINTY_NOTE}_", ""]
     pair = versus(study)
-    dense = next((a.name for a in study.architectures if a.kind == "fully-connected"), None)
-    if pair is not None and dense is not None:
+    dense = study.roles.comparator
+    if pair is not None and dense is not None and not spread.empty:
         rows = spread[(spread["versus"] == dense) & (spread["metric"] == "e_rms")]
-        text += ["## ResNet vs the fully-connected DNN, ‖e_rms‖, over plant draws", "",
+        text += [f"## {names[pair[0]]} vs {names[dense]}, ‖e_rms‖, over plant draws", "",
                  spread_markdown(study, rows, dense), ""]
     text += list(decomposition)
     text += ["## Figures", ""]
     for stem, caption, _paths in figure_list:
-        text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", "",
-                 f"[PNG]({stem}.png) · [PDF]({stem}.pdf)", ""]
+        text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", ""]
     text += ["## Checks", "",
              "The ResNet's best-J run of each grid point (on its first plant draw with a "
              "finished run) was re-simulated from its seeds; its J must equal the stored one "
              "bit for bit (the batched kernel of mc run and the per-run kernel agree "
              "exactly).", ""]
     text += check_lines(report.checks)
-    text += [f"The paper's numbers come from `{REFERENCE_FILE}`.", "",
-             "## Study settings", "", f"From `{study.path}`:", "", "```toml",
+    if study.roles.reference is not None:
+        text += [f"The paper's numbers come from `{REFERENCE_FILE}` (entry "
+                 f"`{study.roles.reference}`, the study's `[report] reference`).", ""]
+    text += ["## Study settings", "", f"From `{study.path}`:", "", "```toml",
              study.text.rstrip(), "```", ""]
     return "\n".join(text)
