@@ -146,8 +146,7 @@ def _section(study: Study, spread: pd.DataFrame, who: Roles, sentences: Sequence
             rows = spread[(spread["metric"] == metric) & (spread["statistic"] == statistic)]
             text += [f"### {METRIC_NAMES[metric]}, {RUNS[statistic].removeprefix('the ')}s",
                      "", _spread_markdown(study, rows), ""]
-    text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", "",
-             f"[PNG]({stem}.png) · [PDF]({stem}.pdf)", ""]
+    text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", ""]
     return text
 
 

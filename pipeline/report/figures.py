@@ -2,7 +2,8 @@
 distributions over seeds and plants, sized and styled to be read in print.
 
 Every figure has the same size (:data:`FIGSIZE` at :data:`DPI`, so a PNG is exactly
-:func:`pixel_size`) and is saved as PNG and PDF by :func:`save`. Lines differ in colour
+:func:`pixel_size`) and is saved as PNG (a palette of :data:`PALETTE_COLOURS`, so that
+a committed figure stays small) and PDF by :func:`save`. Lines differ in colour
 (Okabe-Ito, safe for colour-blind readers) *and* in dash pattern, so a grey-scale print
 still tells them apart. The functions take plain data (traces, arrays) and return a
 figure; which runs to draw is decided by :mod:`~.table1_figures`, and the curves against a
@@ -11,6 +12,7 @@ swept setting are in :mod:`~.sweep_figures`.
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from PIL import Image, PngImagePlugin  # noqa: E402
 
 from resnet_mc.kernels import Trace  # noqa: E402
 from resnet_mc.pipeline.study import Study  # noqa: E402
@@ -333,14 +336,37 @@ def robustness_figure(plant_seeds: Sequence[int],
     return fig
 
 
+#: A PNG has at most this many colours (an adaptive palette): the figures are lines and
+#: text on white, so a palette keeps them sharp at about a third of the bytes of RGBA, and
+#: a committed report's figures stay small (docs/report.md, Committed files).
+PALETTE_COLOURS = 256
+
+
 def save(fig: Figure, folder: Path, stem: str) -> list[Path]:
-    """Write ``fig`` as ``stem.png`` and ``stem.pdf`` in ``folder``; return both paths."""
+    """Write ``fig`` as ``stem.png`` (palette, optimised: :func:`write_png`) and
+    ``stem.pdf`` in ``folder``; return both paths."""
     folder.mkdir(parents=True, exist_ok=True)
-    paths = [folder / f"{stem}.png", folder / f"{stem}.pdf"]
+    png, pdf = folder / f"{stem}.png", folder / f"{stem}.pdf"
     with plt.rc_context(RC):
-        for path in paths:
-            fig.savefig(path, dpi=DPI, metadata=_metadata(path.suffix))
-    return paths
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=DPI)
+        fig.savefig(pdf, dpi=DPI, metadata=_metadata(".pdf"))
+    write_png(buffer.getvalue(), png)
+    return [png, pdf]
+
+
+def write_png(rendered: bytes, path: Path) -> Path:
+    """The PNG matplotlib rendered, as a palette PNG of :data:`PALETTE_COLOURS` colours
+    (median cut, no dithering: the lines stay solid), optimised, with no date in it."""
+    with Image.open(io.BytesIO(rendered)) as image:
+        rgb = image.convert("RGB")  # the figure's background is opaque white
+    # 0, 0: Image.Quantize.MEDIANCUT, Image.Dither.NONE (the enums are Pillow >= 9.1's)
+    palette = rgb.quantize(PALETTE_COLOURS, method=0, dither=0)
+    info = PngImagePlugin.PngInfo()
+    for key, value in _metadata(".png").items():
+        info.add_text(key, value)
+    palette.save(path, format="PNG", optimize=True, pnginfo=info)
+    return path
 
 
 def _metadata(suffix: str) -> dict[str, str | None]:

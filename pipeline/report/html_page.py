@@ -5,8 +5,8 @@ Markdown document it links (``table1.md``, ``summary.md``, ``robustness.md``,
 ``sensitivity.md``) as a section of the page, its links pointing there; every PNG is
 embedded as a ``data:`` URI, so the page reads the same copied alone, offline, with no
 server and no JavaScript. A bar on top links the sections and says whether the re-simulation
-checks passed; a check that failed is marked on its line. The CSV, LaTeX and PDF links point
-at the files beside the page.
+checks passed; a check that failed is marked on its line. The CSV and LaTeX links point at
+the files beside the page (each figure's PDF is beside it too, linked from neither page).
 """
 
 from __future__ import annotations
@@ -99,9 +99,9 @@ def report_page(folder: Path, checks: Sequence[Check] = ()) -> str:
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>{escape(title)}</title>", f"<style>\n{_CSS}</style>", "</head>", "<body>",
         _bar(index.headings, linked, checks), "<main>", html,
-        "<footer>Tables and figures are in this page; the CSV, LaTeX and PDF files it links "
-        "are beside it in the report folder, and index.md holds the same report as "
-        "Markdown.</footer>", "</main>", "</body>", "</html>", ""])
+        "<footer>Tables and figures are in this page; the CSV and LaTeX files it links are "
+        "beside it in the report folder, with each figure as a PDF too, and index.md holds "
+        "the same report as Markdown.</footer>", "</main>", "</body>", "</html>", ""])
 
 
 def _bar(headings: Sequence[Heading], documents: Sequence[str],

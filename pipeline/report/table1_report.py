@@ -197,8 +197,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     text += ["## Figures", ""]
     for stem, caption, paths in figure_list:
         if paths:
-            text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", "",
-                     f"[PNG]({stem}.png) · [PDF]({stem}.pdf)", ""]
+            text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", ""]
         else:
             text += [f"### {stem}", "", caption, ""]
     text += ["## Checks", "",

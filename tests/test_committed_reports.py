@@ -1,0 +1,268 @@
+"""The committed reports stand on their own: whatever a committed ``index.md`` links is in git.
+
+A report folder holds more than is committed (the PDFs, ``index.html``; the runs beside it
+stay out of git), so a link that works where ``mc report`` ran can be broken on a fresh
+clone or on the repository's web page. Every relative link and image of every committed
+``results/*/report/index.md``, and of the Markdown documents it links, must name a file
+that ``git ls-files`` lists, and every committed PNG is at most :data:`MAX_PNG` bytes.
+Reports are re-made by hand, so the same is checked on reports made here and now (a Table
+I report over two plant draws and a sweep with the ablation's steps): committed under the
+project's ``.gitignore`` in a scratch repository, each reads whole, as the committed ones
+must once they are re-made.
+"""
+
+from __future__ import annotations
+
+import posixpath
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The most bytes a committed figure may have.
+MAX_PNG = 150 * 1024
+_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
+_SCHEME = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*:")
+
+
+def _git(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=120)
+
+
+def _tracked(repo: Path = ROOT) -> set[str]:
+    done = _git("ls-files", "-z", cwd=repo)
+    if done.returncode != 0:
+        pytest.skip(f"not a git checkout: {done.stderr.strip()}")
+    return set(filter(None, done.stdout.split("\0")))
+
+
+def links(markdown: str) -> list[str]:
+    """The relative targets of the links and images of ``markdown``, outside code blocks
+    (no URL with a scheme, no anchor on the same page; a target's own anchor dropped)."""
+    found, fenced = [], False
+    for line in markdown.splitlines():
+        if line.startswith("```"):
+            fenced = not fenced
+            continue
+        if fenced:
+            continue
+        for target in _LINK.findall(re.sub(r"`[^`]*`", "", line)):
+            target = target.split("#", 1)[0]
+            if target and not _SCHEME.match(target):
+                found.append(target)
+    return found
+
+
+def linked_files(index: str, read) -> dict[str, list[str]]:
+    """Each Markdown document reached from ``index`` (a repository path) through its links,
+    with the repository paths its links name; ``read(path)`` gives a document's text or
+    None where there is no such file."""
+    seen: dict[str, list[str]] = {}
+    todo = [index]
+    while todo:
+        doc = todo.pop()
+        if doc in seen:
+            continue
+        text = read(doc)
+        seen[doc] = [] if text is None else [
+            posixpath.normpath(posixpath.join(posixpath.dirname(doc), t)) for t in links(text)]
+        todo += [t for t in seen[doc] if t.endswith(".md")]
+    return seen
+
+
+def _broken(repo: Path, tracked: set[str], index: str) -> list[str]:
+    def read(path: str) -> str | None:
+        file = repo / path
+        return file.read_text(encoding="utf-8") if path in tracked and file.is_file() else None
+
+    return sorted({f"{doc} links {target}"
+            for doc, targets in linked_files(index, read).items()
+            for target in targets if target not in tracked})
+
+
+def test_links_are_read_as_a_reader_follows_them():
+    text = ("# R\n\n- [Table I](table1.md) ([CSV](table1.csv)), [web](https://x.org/a.md)\n"
+            "![fig](fig1.png)\n[here](#checks) `[no](code.md)` [sub](../other/report/x.md#a)\n"
+            "```toml\n[a](inside.md)\n```\n")
+    assert links(text) == ["table1.md", "table1.csv", "fig1.png", "../other/report/x.md"]
+    docs = {"r/index.md": "[t](t.md) ![f](f.png)", "r/t.md": "[back](index.md) [c](t.csv)"}
+    assert linked_files("r/index.md", docs.get) == {
+        "r/index.md": ["r/t.md", "r/f.png"], "r/t.md": ["r/index.md", "r/t.csv"]}
+
+
+COMMITTED = sorted(p for p in _tracked()
+                   if re.fullmatch(r"results/[^/]+/report/index\.md", p)) if (
+    ROOT / ".git").exists() else []
+
+
+@pytest.mark.parametrize("index", COMMITTED)
+def test_every_link_of_a_committed_report_is_committed(index):
+    broken = _broken(ROOT, _tracked(), index)
+    assert not broken, (f"{len(broken)} links of {index} name files not in git (re-make the "
+                        "report and commit its folder, or stop linking them): "
+                        + "; ".join(broken[:8]))
+
+
+def test_every_committed_figure_is_small():
+    pngs = sorted(p for p in _tracked() if re.fullmatch(r"results/[^/]+/report/[^/]+\.png", p))
+    for path in pngs:
+        data = (ROOT / path).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n", path
+        assert len(data) <= MAX_PNG, f"{path}: {len(data):,} bytes, more than {MAX_PNG:,}"
+
+
+# --- reports made here ------------------------------------------------------------------
+
+TABLE1_STUDY = """\
+name = "fresh-table1"
+
+[plant]
+seed = [0, 2]
+n = 4
+
+[simulation]
+t_final = 0.5
+dt = 1e-3
+
+[controller]
+sigma_e = 2.0
+sigma_s = 2.0
+gamma = 1.0
+
+[monte_carlo]
+seeds = 3
+weight_init = 0.05
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "fully-connected"
+kind = "fully-connected"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "shallow-8"
+kind = "shallow"
+width = 8
+
+[[architecture]]
+name = "none"
+kind = "none"
+"""
+
+#: A sweep with the ablation's steps (identity, the frozen ResNet): the sensitivity
+#: report's figures and the decomposition's.
+SWEEP_STUDY = """\
+name = "fresh-ablation"
+
+[plant]
+n = 4
+
+[simulation]
+t_final = 0.5
+dt = 1e-3
+
+[controller]
+sigma_s = 0.0
+gamma = 1.0
+
+[monte_carlo]
+seeds = 3
+weight_init = 0.3
+
+[sweep]
+sigma_e = [0.8, 2.0]
+plant_seed = [22, 23]
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "resnet-frozen"
+kind = "resnet"
+blocks = 3
+width = 4
+gamma = 0.0
+
+[[architecture]]
+name = "identity"
+kind = "identity"
+
+[[architecture]]
+name = "fully-connected"
+kind = "fully-connected"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "none"
+kind = "none"
+"""
+
+
+def _mc(*args: str | Path) -> None:
+    script = shutil.which("mc", path=str(Path(sys.executable).parent))
+    if script is None:
+        pytest.fail("the mc console script is not installed; run pip install -e '.[test]'")
+    done = subprocess.run([script, *map(str, args)], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.fixture(scope="module", params=[TABLE1_STUDY, SWEEP_STUDY], ids=["table1", "sweep"])
+def fresh(request, tmp_path_factory) -> tuple[Path, str]:
+    """A report made now, its results folder laid out in a scratch git repository under
+    the project's ``.gitignore`` and added whole: (the repository, the study's name)."""
+    name = re.search(r'^name = "(.+)"', request.param, re.M).group(1)
+    folder = tmp_path_factory.mktemp(name)
+    study = folder / f"{name}.toml"
+    study.write_text(request.param)
+    repo = folder / "repo"
+    _mc("run", study, "--results", repo / "results", "--jobs", "1", "--quiet")
+    _mc("report", study, "--results", repo / "results")
+    shutil.copy(ROOT / ".gitignore", repo / ".gitignore")
+    assert _git("init", "-q", cwd=repo).returncode == 0
+    done = _git("add", "-A", cwd=repo)
+    assert done.returncode == 0, done.stderr
+    return repo, name
+
+
+def test_a_fresh_report_links_only_what_would_be_committed(fresh):
+    repo, name = fresh
+    tracked = _tracked(repo)
+    report = f"results/{name}/report"
+    index = f"{report}/index.md"
+    assert index in tracked
+    docs = linked_files(index, lambda p: (repo / p).read_text(encoding="utf-8")
+                        if (repo / p).is_file() else None)
+    targets = sorted({t for ts in docs.values() for t in ts})
+    assert any(t.endswith(".png") for t in targets)
+    if name == "fresh-table1":
+        assert f"{report}/table1.tex" in targets
+    missing = [t for t in targets if not (repo / t).is_file()]
+    assert not missing, f"links to files the report did not write: {missing}"
+    # git check-ignore answers 1 where no rule ignores a path
+    ignored = _git("check-ignore", "--verbose", *targets, cwd=repo)
+    assert ignored.returncode == 1, f"ignored by .gitignore, yet linked:\n{ignored.stdout}"
+    assert not _broken(repo, tracked, index)
+    written = {p.relative_to(repo).as_posix() for p in (repo / report).iterdir()}
+    # what stays out: the PDFs and index.html (linked from no committed page), the runs
+    assert {t for t in written if t.endswith((".pdf", ".html"))}.isdisjoint(tracked)
+    assert any(t.endswith(".pdf") for t in written)
+    assert not any(t.startswith(f"results/{name}/runs/") for t in tracked)
+    for path in sorted(t for t in tracked if t.endswith(".png")):
+        size = (repo / path).stat().st_size
+        assert size <= MAX_PNG, f"{path}: {size:,} bytes, more than {MAX_PNG:,}"
