@@ -1,12 +1,17 @@
-"""Every number the README's findings quote is in the committed file that paragraph cites.
+"""Every number the README's findings quote is in the committed file that paragraph cites,
+and every sentence they quote from a report is that report's claim, word for word.
 
 The findings section is read block by block (a paragraph, a table); each block names its
 sources as links or code spans to files of the repository, and each number in its text
-(outside those) must occur in one of them.
+(outside those and outside quoted claims) must occur in one of them. A quoted claim is
+``<!-- claim: STUDY/ID -->text<!-- /claim -->``: ``text`` (its line breaks as spaces) must
+equal the ``text`` of the claim of that id in ``results/STUDY/report/claims.json``, so the
+README and the reports cannot drift.
 """
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -17,6 +22,8 @@ SECTION = "## What the reproduction finds"
 
 _LINK = re.compile(r"\[([^\]]*)\]\(([^)\s]+)\)")
 _CODE = re.compile(r"`([^`]+)`")
+#: A quoted claim: its id and the text quoted.
+_CLAIM = re.compile(r"<!-- claim: (\S+) -->(.*?)<!-- /claim -->", re.S)
 #: A number as prose writes it: 10,000, 0.288, 1e-3, 39.08 (not a digit inside a word).
 _NUMBER = re.compile(r"(?<![\w.-])\d+(?:,\d{3})*(?:\.\d+)?(?:e-?\d+)?(?![\w])")
 
@@ -38,7 +45,7 @@ def _without_citations(block: str) -> str:
     def label(link: re.Match[str]) -> str:
         return " " if "`" in link.group(1) or "/" in link.group(1) else link.group(1)
 
-    return _CODE.sub(" ", _LINK.sub(label, block))
+    return _CODE.sub(" ", _LINK.sub(label, _CLAIM.sub(" ", block)))
 
 
 def unsourced(block: str, root: Path = ROOT) -> list[str]:
@@ -84,3 +91,43 @@ def test_the_findings_have_sources():
                          ids=lambda b: b.splitlines()[0][:40])
 def test_every_number_of_the_findings_is_in_its_cited_file(block):
     assert unsourced(block) == [], (block[:200], sources_and_numbers(block)[0])
+
+
+def quoted_claims(readme: str) -> list[tuple[str, str]]:
+    """(claim id, the text quoted, line breaks as spaces) of each quote in the findings."""
+    start = readme.index(SECTION)
+    end = readme.find("\n## ", start + len(SECTION))
+    section = readme[start:end if end >= 0 else None]
+    return [(claim, " ".join(text.split())) for claim, text in _CLAIM.findall(section)]
+
+
+def claim_text(claim: str, root: Path = ROOT) -> str | None:
+    """The text of claim ``claim`` (``study/...``) of the committed report, or None."""
+    path = root / "results" / claim.split("/")[0] / "report" / "claims.json"
+    if not path.is_file():
+        return None
+    return next((r["text"] for r in json.loads(path.read_text("utf-8")) if r["id"] == claim),
+                None)
+
+
+def test_a_misquoted_claim_is_found(tmp_path):
+    folder = tmp_path / "results" / "s" / "report"
+    folder.mkdir(parents=True)
+    (folder / "claims.json").write_text(json.dumps([{"id": "s/a", "text": "A is 3.60 % lower."}]))
+    good = f"{SECTION}\n\n<!-- claim: s/a -->A is\n3.60 % lower.<!-- /claim -->\n"
+    assert quoted_claims(good) == [("s/a", "A is 3.60 % lower.")]
+    assert claim_text("s/a", tmp_path) == "A is 3.60 % lower."
+    assert claim_text("s/b", tmp_path) is None
+    bad = good.replace("3.60", "3.74")
+    assert [claim_text(c, tmp_path) == t for c, t in quoted_claims(bad)] == [False]
+    assert unsourced(bad.split("\n\n", 1)[1], tmp_path) == []  # a quote is checked whole
+
+
+def test_the_findings_quote_claims():
+    assert len(quoted_claims((ROOT / "README.md").read_text("utf-8"))) >= 3
+
+
+@pytest.mark.parametrize("claim,text", quoted_claims((ROOT / "README.md").read_text("utf-8")),
+                         ids=lambda v: v if "/" in v else "")
+def test_every_quoted_claim_is_the_reports(claim, text):
+    assert claim_text(claim) == text, claim

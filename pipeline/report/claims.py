@@ -26,6 +26,10 @@ Kinds (``kind``) and what ``value`` is:
 - ``probability``: ``value`` the chance that a run of ``subject`` has the lower ``metric``.
 - ``no-comparison``: why no decrease is defined (``reason``).
 - ``design``: what the study is (grid points, plant draws, seeds), and the paper's claim.
+- ``share``: the decomposition (:mod:`~.decomposition_sentences`): learning's share of the
+  subject's decrease (``value``, the median over the ``n`` plant draws split), where the
+  comparator diverged and which step ends it; ``extra`` holds the rows of
+  ``decomposition_spread.csv`` it speaks of.
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ except ImportError:  # pragma: no cover - until statistics.direction lands
 
 #: The kinds of claim, in the order :func:`render` knows them.
 KINDS = ("decrease", "median-decrease", "count", "bound", "divergence", "probability",
-         "no-comparison", "design")
+         "no-comparison", "design", "share")
 #: Decimals of a bound as printed (``stays below 0.147``).
 BOUND_DIGITS = 3
 
@@ -255,7 +259,7 @@ def _median_decrease(c: Claim) -> str:
     of B, over the 8 plant draws where both finished``; one draw: its value."""
     word = "decrease" if c.value >= 0 else "increase"
     band = c.extra.get("band")
-    spread = ("" if c.n == 1 or not band else
+    spread = ("" if c.n == 1 or not band or c.level is None else
               f" (10–90 % over the plant draws: {band[0]:.1f} to {band[1]:.1f} %)")
     size = (f"{abs(c.value):.1f} % {word}" if c.n == 1 else
             f"median {abs(c.value):.1f} % {word}{_interval(c, 1, negate=c.value < 0)}"
@@ -303,7 +307,7 @@ def _count(c: Claim) -> str:
         runs=RUNS.get(c.statistic or "best", "best-J runs").removesuffix(" runs"),
         metric=_name(c.metric), s=c.subject_label, o=c.other_label,
         tol=c.tolerance or TOLERANCE, paper=c.paper_value or math.nan)
-    return f"{_where(c)}{_cap(phrase)} on {_of(k, n, c.unit, c.over)}."
+    return f"{_where(c)}{phrase if c.where else _cap(phrase)} on {_of(k, n, c.unit, c.over)}."
 
 
 def _bound(c: Claim) -> str:
@@ -373,9 +377,17 @@ _RENDER = {"decrease": _decrease, "median-decrease": _median_decrease, "count": 
            "no-comparison": _no_comparison, "design": _design}
 
 
+def _share(c: Claim) -> str:
+    # the decomposition's sentences know its spread's columns; imported here, not above,
+    # because that module builds its claims with this one
+    from resnet_mc.pipeline.report.decomposition_sentences import render_share
+
+    return render_share(c)
+
+
 def render(claim: Claim) -> str:
     """The sentence of ``claim``: the one way a report writes a statement."""
-    return _RENDER[claim.kind](claim)
+    return (_share if claim.kind == "share" else _RENDER[claim.kind])(claim)
 
 
 def bound_above(value: float, digits: int = BOUND_DIGITS) -> float:

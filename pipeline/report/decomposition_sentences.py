@@ -5,17 +5,21 @@ of a share that its sentences and tables (:mod:`~.decomposition_report`) write.
 
 :func:`decomposition_sentences` says it in detail at each grid point at the paper's settings
 (or a study's one point) and compactly at every other grid point; every number in it is a
-column of ``decomposition_spread.csv``.
+column of ``decomposition_spread.csv``. Each sentence is a claim (:mod:`~.claims`, kind
+``share``) that holds the row of ``decomposition_spread.csv`` it speaks of; :func:`render_share`
+writes it (the one renderer, :func:`~.claims.render`, calls it for that kind).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import pandas as pd
 
+from resnet_mc.pipeline.report.claims import Claim
 from resnet_mc.pipeline.report.decomposition import STEPS, Roles
 from resnet_mc.pipeline.report.reference import Reference
 from resnet_mc.pipeline.report.sweep import BAND, point_text, show
@@ -60,14 +64,22 @@ def _where(study: Study, point: GridPoint, who: Roles) -> str:
     return f"this study's settings (σ_e = {show(sigma_e)})"
 
 
-def _against(rec: Mapping[str, Any], who: Roles) -> str:
+@dataclass(frozen=True)
+class _Ends:
+    """What the sentences need of the roles: whether the comparators are there."""
+
+    dense: bool
+    baseline: bool
+
+
+def _against(rec: Mapping[str, Any], who: _Ends) -> str:
     """From which comparator the decrease is, in words."""
     if who.dense is None or rec["draws_vs_baseline"] == rec["draws"]:
         return ("from the controller without a network (`none`"
                 + ("; the fully-connected DNN diverged)" if who.dense else ")"))
     if rec["draws_vs_baseline"]:
-        return (f"from the fully-connected DNN (from `none` on {rec['draws_vs_baseline']} "
-                "plant draws, where the DNN's run diverged)")
+        return (f"from the fully-connected DNN (from `none` on "
+                f"{_draws(rec['draws_vs_baseline'])}, where the DNN's run diverged)")
     return "from the fully-connected DNN"
 
 
@@ -76,11 +88,12 @@ def _at_paper(reference: Reference, point: GridPoint) -> bool:
     return all(reference.settings.get(k, v) == v for k, v in point.values)
 
 
-def _headline(study: Study, rec: Mapping[str, Any], point: GridPoint, who: Roles) -> str:
-    at = f"At {_where(study, point, who)}, on {RUNS[rec['statistic']]}"
+def _headline(where: str, rec: Mapping[str, Any], who: _Ends) -> str:
+    at = f"At {where}, on {RUNS[rec['statistic']]}"
     if not rec["draws_split"]:
-        return (f"{at}, the ResNet's decrease of ‖e_rms‖ cannot be split on any of the "
-                f"{rec['draws']} plant draws ({rec['not_split']}).")
+        return (f"{at}, the ResNet's decrease of ‖e_rms‖ cannot be split on "
+                f"{'any of the ' if rec['draws'] > 1 else ''}{_draws(rec['draws'])} "
+                f"({rec['not_split']}).")
     others = f"; on the others: {rec['not_split']}" if rec["not_split"] else ""
     before = round(100 - 100 * rec["share_learning_median"])
     return (f"{at}, learning gives {share_text(rec, 'share_learning', band=True)} of the "
@@ -88,10 +101,10 @@ def _headline(study: Study, rec: Mapping[str, Any], point: GridPoint, who: Roles
             f"before any weight adapts: the shortcut's feedback gives "
             f"{share_text(rec, 'share_feedback')}, the frozen initial weights "
             f"{share_text(rec, 'share_weights')} (medians over the {rec['draws_split']} of "
-            f"{rec['draws']} plant draws where every run compared finished and the ResNet's "
+            f"{_draws(rec['draws'])} where every run compared finished and the ResNet's "
             f"‖e_rms‖ is lower{others}; the decrease itself is {share_text(rec, 'total_pct')} "
             f"of the comparator's ‖e_rms‖). Learning lowers ‖e_rms‖ on "
-            f"{rec['learning_helps']} of {rec['draws']} plant draws, the shortcut's feedback "
+            f"{rec['learning_helps']} of {_draws(rec['draws'])}, the shortcut's feedback "
             f"on {rec['feedback_helps']}, the initial weights on {rec['weights_helps']}.")
 
 
@@ -100,7 +113,7 @@ _ENDERS = {"feedback": "the shortcut's feedback alone", "weights": "the frozen i
            "learning": "learning"}
 
 
-def _diverged(who: Roles) -> str:
+def _diverged(who: _Ends) -> str:
     """The comparators that diverged, in words (both, where the DNN falls back to none)."""
     if who.dense is None:
         return "`none`"
@@ -114,7 +127,7 @@ def _draws(count: int) -> str:
 def _of(count: int, total: int) -> str:
     if count == total:
         return f"all {total} plant draws" if total > 1 else "its one plant draw"
-    return f"{count} of the {total} plant draws"
+    return f"{count} of the {_draws(total)}"
 
 
 def _endings(rec: Mapping[str, Any]) -> list[tuple[str, int]]:
@@ -165,79 +178,141 @@ def fine_band(rec: Mapping[str, Any], column: str, *, note: str = "",
             f"{high}{note})")
 
 
-def _divergence(study: Study, rec: Mapping[str, Any], point: GridPoint, who: Roles
-                ) -> list[str]:
-    """At one grid point and statistic: on how many draws the comparator diverged, which step
-    ends it, and the split from identity (none where the comparator never diverged)."""
-    if not rec["draws_diverged"]:
-        return []
-    lines = [f"At {_where(study, point, who)}, on {RUNS[rec['statistic']]}, "
-             f"{_diverged(who)} diverge on {_of(rec['draws_diverged'], rec['draws'])}; "
-             f"{_ended(rec)}."]
-    if rec["draws_from_identity"]:
-        lines.append(_from_identity(rec))
-    return lines
+def _divergence(where: str, rec: Mapping[str, Any], who: _Ends) -> str:
+    """At one grid point and statistic: on how many draws the comparator diverged and which
+    step ends it."""
+    return (f"At {where}, on {RUNS[rec['statistic']]}, {_diverged(who)} diverge on "
+            f"{_of(rec['draws_diverged'], rec['draws'])}; {_ended(rec)}.")
 
 
-def _divergence_elsewhere(rows: pd.DataFrame, points: list[GridPoint], statistic: str,
-                          who: Roles) -> list[str]:
+def _divergence_elsewhere(cells: list, never: list[str], statistic: str, who: _Ends) -> str:
     """The divergence at the other grid points, compactly, on one statistic's runs."""
-    recs = [(p, rows.loc[(p.index, statistic)]) for p in points]
-    diverged = [(p, r) for p, r in recs if r["draws_diverged"]]
-    if not diverged:
-        return []
-    cells = [f"{point_text(p)}: {r['draws_diverged']} of {r['draws']} (" + ", ".join(
+    parts = [f"{where}: {r['draws_diverged']} of {r['draws']} (" + ", ".join(
         f"{name} {'ends it ' if not k else ''}on {n}" for k, (name, n) in enumerate(_endings(r)))
-        + ")" for p, r in diverged]
-    never = [p for p, r in recs if not r["draws_diverged"]]
+        + ")" for where, r in cells]
     if never:
-        cells.append("on no plant draw at " + ", ".join(point_text(p) for p in never))
-    lines = [f"At the other grid points, on {RUNS[statistic]}, {_diverged(who)} diverge on "
-             "(and which step ends the divergence on how many of them): "
-             + "; ".join(cells) + "."]
-    split = [(p, r) for p, r in diverged if r["draws_from_identity"]]
-    if split:
-        lines.append(
-            "Where they diverge and identity finishes, learning gives this share of the "
-            "ResNet's decrease of ‖e_rms‖ measured from identity's (median and "
-            f"{BAND[0]}–{BAND[1]} % over plant draws; the decrease in percent of identity's "
-            "‖e_rms‖): " + "; ".join(
-                f"{point_text(p)}: " + fine_band(
-                    r, "from_identity_share_learning", where="",
-                    note=f"; a {percent(r['from_identity_pct_median'] / 100)} decrease, on "
-                         f"{_draws(r['draws_from_identity'])}") for p, r in split) + ".")
-    return lines
+        parts.append("on no plant draw at " + ", ".join(never))
+    return (f"At the other grid points, on {RUNS[statistic]}, {_diverged(who)} diverge on "
+            "(and which step ends the divergence on how many of them): "
+            + "; ".join(parts) + ".")
+
+
+def _identity_elsewhere(cells: list) -> str:
+    return (
+        "Where they diverge and identity finishes, learning gives this share of the "
+        "ResNet's decrease of ‖e_rms‖ measured from identity's (median and "
+        f"{BAND[0]}–{BAND[1]} % over plant draws; the decrease in percent of identity's "
+        "‖e_rms‖): " + "; ".join(
+            f"{where}: " + fine_band(
+                r, "from_identity_share_learning", where="",
+                note=f"; a {percent(r['from_identity_pct_median'] / 100)} decrease, on "
+                     f"{_draws(r['draws_from_identity'])}") for where, r in cells) + ".")
+
+
+def _shares_elsewhere(cells: list, statistic: str, head: bool) -> str:
+    parts = [f"{where}: " + (
+        share_text(r, "share_learning", note=f", on {r['draws_split']} of "
+                                             f"{_draws(r['draws'])}")
+        if r["draws_split"] else "not split on any plant draw") for where, r in cells]
+    return (f"At the {'other ' if head else ''}grid points, on {RUNS[statistic]}, "
+            "learning gives this share of the ResNet's decrease of ‖e_rms‖ (median "
+            f"and {BAND[0]}–{BAND[1]} % over plant draws): " + "; ".join(parts) + ".")
+
+
+def render_share(claim: Claim) -> str:
+    """The sentence of a decomposition claim (kind ``share``), from its record alone."""
+    e = _nan(claim.extra)
+    who = _Ends(bool(e["dense"]), bool(e["baseline"]))
+    if claim.counts == "headline":
+        return _headline(e["at"], e["rec"], who)
+    if claim.counts == "divergence":
+        return _divergence(e["at"], e["rec"], who)
+    if claim.counts == "from-identity":
+        return _from_identity(e["rec"])
+    if claim.counts == "divergence-elsewhere":
+        return _divergence_elsewhere(e["cells"], e["never"], claim.statistic, who)
+    if claim.counts == "identity-elsewhere":
+        return _identity_elsewhere(e["cells"])
+    return _shares_elsewhere(e["cells"], claim.statistic, bool(e["head"]))
+
+
+def _nan(value: Any) -> Any:
+    """A record read back from claims.json: null (a NaN there) is NaN again."""
+    if isinstance(value, Mapping):
+        return {k: _nan(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_nan(v) for v in value]
+    return math.nan if value is None else value
+
+
+def _record(rec: Mapping[str, Any]) -> dict[str, Any]:
+    """A spread row as a claim holds it: plain numbers (ints as ints), no NaN."""
+    out = {}
+    for key, value in rec.items():
+        if hasattr(value, "item"):
+            value = value.item()
+        if isinstance(value, float) and value.is_integer() and (
+                key.startswith(("draws", "ended_")) or key.endswith(
+                    ("_helps", "_compared", "_lower", "_divergence"))):
+            value = int(value)
+        out[str(key)] = value
+    return out
 
 
 def decomposition_sentences(study: Study, spread: pd.DataFrame, who: Roles,
-                            reference: Reference) -> list[str]:
-    """What the ResNet's decrease of ‖e_rms‖ comes from, in sentences: in detail at each grid
+                            reference: Reference) -> list[Claim]:
+    """What the ResNet's decrease of ‖e_rms‖ comes from, as claims: in detail at each grid
     point at the paper's settings (or the study's one point), first where the comparator
     diverged (which step ends it, the split from identity), then learning's share where it
     finished (left out where it diverged on every draw: nothing is split there); then the
-    same at every other grid point, compactly; every number from ``spread``."""
+    same at every other grid point, compactly; every number from ``spread``, each claim
+    holding the rows it speaks of."""
     rows = spread[spread["metric"] == "e_rms"].set_index(["point", "statistic"])
     points = study.grid_points()
     head = [p for p in points if _at_paper(reference, p)]
-    lines = []
+    ends = {"dense": who.dense is not None, "baseline": who.baseline is not None}
+    base = {"study": study.name, "kind": "share", "metric": "e_rms", "subject": who.resnet,
+            "other": who.dense or who.baseline, "unit": "plant draw"}
+    claims: list[Claim] = []
     for point in head:
+        at = {"point": point.as_dict() or None, "where": point_text(point) or None}
         for statistic in ("median", "best"):
-            rec = rows.loc[(point.index, statistic)].to_dict() | {"statistic": statistic}
-            lines += _divergence(study, rec, point, who)
+            rec = _record(rows.loc[(point.index, statistic)].to_dict() | {"point": point.index,
+                                                                          "statistic": statistic})
+            extra = {**ends, "at": _where(study, point, who), "rec": rec}
+            if rec["draws_diverged"]:
+                claims.append(Claim(**base, **at, statistic=statistic, counts="divergence",
+                                    value=rec["draws_diverged"], n=rec["draws"], extra=extra))
+                if rec["draws_from_identity"]:
+                    claims.append(Claim(
+                        **base, **at, statistic=statistic, counts="from-identity",
+                        value=rec["from_identity_share_learning_median"],
+                        n=rec["draws_from_identity"], method="median over plant draws",
+                        extra=extra))
             if rec["draws_split"] or rec["draws_diverged"] < rec["draws"]:
-                lines.append(_headline(study, rec, point, who))
+                claims.append(Claim(**base, **at, statistic=statistic, counts="headline",
+                                    value=rec["share_learning_median"], n=rec["draws_split"],
+                                    method="median over plant draws", extra=extra))
     others = [p for p in points if p not in head]
     for statistic in ("median", "best") if others else ():
-        lines += _divergence_elsewhere(rows, others, statistic, who)
-        cells = []
-        for point in others:
-            rec = rows.loc[(point.index, statistic)]
-            cells.append(f"{point_text(point)}: " + (
-                share_text(rec, "share_learning", note=f", on {rec['draws_split']} of "
-                                                       f"{rec['draws']} plant draws")
-                if rec["draws_split"]
-                else "not split on any plant draw"))
-        lines.append(f"At the {'other ' if head else ''}grid points, on {RUNS[statistic]}, "
-                     "learning gives this share of the ResNet's decrease of ‖e_rms‖ (median "
-                     f"and {BAND[0]}–{BAND[1]} % over plant draws): " + "; ".join(cells) + ".")
-    return lines
+        recs = [(point_text(p), _record(rows.loc[(p.index, statistic)].to_dict()
+                                        | {"point": p.index, "statistic": statistic}))
+                for p in others]
+        diverged = [(w, r) for w, r in recs if r["draws_diverged"]]
+        if diverged:
+            never = [w for w, r in recs if not r["draws_diverged"]]
+            claims.append(Claim(**base, statistic=statistic, counts="divergence-elsewhere",
+                                value=sum(r["draws_diverged"] for _, r in diverged),
+                                n=sum(r["draws"] for _, r in recs),
+                                extra={**ends, "cells": diverged, "never": never}))
+            split = [(w, r) for w, r in diverged if r["draws_from_identity"]]
+            if split:
+                claims.append(Claim(**base, statistic=statistic, counts="identity-elsewhere",
+                                    value=sum(r["draws_from_identity"] for _, r in split),
+                                    n=sum(r["draws"] for _, r in split),
+                                    extra={**ends, "cells": split}))
+        claims.append(Claim(**base, statistic=statistic, counts="shares-elsewhere",
+                            value=sum(r["draws_split"] for _, r in recs),
+                            n=sum(r["draws"] for _, r in recs),
+                            extra={**ends, "cells": recs, "head": bool(head)}))
+    return claims

@@ -111,6 +111,8 @@ def _check(rec: dict, csv: dict[str, pd.DataFrame]) -> list[str]:
         r = row.iloc[0]
         if not (r["diverged"] == r["runs"] == rec["n"] and _close(r["t_diverged_median"], v)):
             bad.append("not the table's diverged runs and median time")
+    elif kind == "share":
+        bad += _share(rec, csv)
     elif kind == "probability":
         row = _improvement(rec, csv, "median")
         if not len(row) or not _close(row["p_resnet_lower"].iloc[0], v):
@@ -227,3 +229,35 @@ def _sweep_count(rec: dict, csv: dict) -> list[str]:
             got = (int((outcome == name).sum()), len(mine))
     return [] if tuple(got) == (rec["value"], rec["n"]) else [
         f"{rec['value']} of {rec['n']}, the table says {got[0]} of {got[1]}"]
+
+
+def _share(rec: dict, csv: dict) -> list[str]:
+    """A decomposition claim: its numbers from decomposition.csv's per-draw rows (a median
+    over the draws split, a count of draws), the rows it holds equal to the spread's."""
+    draws = csv["decomposition"]
+    draws = draws[(draws["metric"] == rec["metric"]) & (draws["statistic"] == rec["statistic"])]
+    spread = csv["decomposition_spread"]
+    spread = spread[(spread["metric"] == rec["metric"])
+                    & (spread["statistic"] == rec["statistic"])].set_index("point")
+    bad = []
+    held = ([rec["extra"]["rec"]] if "rec" in rec["extra"]
+            else [r for _, r in rec["extra"]["cells"]])
+    for row in held:
+        want = spread.loc[row["point"]]
+        for key, value in row.items():
+            if key in want.index and isinstance(value, (int, float)) and not _close(
+                    want[key], value):
+                bad.append(f"{key} at point {row['point']} is not the spread's")
+    points = [r["point"] for r in held]
+    mine = draws[draws["point"].isin(points)]
+    column = {"headline": "share_learning", "from-identity": "from_identity_share_learning"
+              }.get(rec["counts"])
+    if column is not None:
+        values = mine[column].dropna()
+        if len(values) != rec["n"] or (len(values) and not _close(np.median(values),
+                                                                  rec["value"])):
+            bad.append(f"not the median of {column} over the draws split")
+    elif rec["counts"] in ("divergence", "divergence-elsewhere"):
+        if int(mine["ended_by"].notna().sum()) != rec["value"]:
+            bad.append("not the draws where the comparator diverged")
+    return bad

@@ -145,3 +145,39 @@ def test_a_corrupted_claim_is_found(smoke, tmp_path):
     (copy / "claims.json").write_text(json.dumps(records))
     found = problems(copy)
     assert any(first["id"] in p and "base" in p for p in found), found
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The tiny ablation (a sweep of 2 gains × 2 plant draws with identity and the frozen
+    ResNet) and the same without identity, run and reported: their report folders."""
+    from tests.pipeline.report.conftest import invoke
+    from tests.pipeline.report.test_decomposition import STUDY
+
+    folders = []
+    for name, text in (("tiny-ablation", STUDY), ("tiny-sweep", STUDY.replace(
+            '[[architecture]]\nname = "identity"\nkind = "identity"\n', "").replace(
+            'name = "tiny-ablation"', 'name = "tiny-sweep"'))):
+        folder = tmp_path_factory.mktemp(name)
+        (folder / "study.toml").write_text(text)
+        for command, extra in (("run", ("--jobs", "1", "--quiet")), ("report", ())):
+            done = invoke(command, folder / "study.toml", "--results", folder / "results",
+                          *extra)
+            assert done.returncode == 0, done.stdout + done.stderr
+        folders.append(folder / "results" / name / "report")
+    return folders
+
+
+def test_fresh_sweep_claims_hold(swept):
+    ablation, sweep = swept
+    for folder in swept:
+        assert problems(folder) == [], folder
+        index = (folder / "index.md").read_text()
+        records = json.loads((folder / "claims.json").read_text())
+        assert all(f"- {r['text']}" in index for r in records)
+        # a user's study: no paper numbers, and counts agree in number
+        assert not any("paper" in r["text"] for r in records)
+        assert not any(" 1 plant draws" in r["text"] for r in records)
+    kinds = {r["kind"] for r in json.loads((ablation / "claims.json").read_text())}
+    assert {"share", "count", "median-decrease", "design"} <= kinds
+    assert "share" not in {r["kind"] for r in json.loads((sweep / "claims.json").read_text())}

@@ -278,7 +278,7 @@ def test_sentences_and_markdown_say_the_numbers(made):
     for statistic, run in (("median", "the median run"), ("best", "the best-J run")):
         at = expected.xs((2.0, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
         shares = at.loc[at["split"], "share_learning"]
-        headline = [s for s in made.sentences
+        headline = [s for s in map(str, made.sentences)
                     if s.startswith(f"At σ_e = 2, on {run}") and " diverge on " not in s]
         if not len(shares):  # left out where the comparator diverged on every draw
             assert (not headline if at["ended_by"].notna().all()
@@ -290,7 +290,7 @@ def test_sentences_and_markdown_say_the_numbers(made):
                     f"{_pct(shares.quantile(0.9))})") in line
             assert f"so {round(100 - 100 * shares.median())} % of it is there before" in line
             assert f"over the {len(shares)} of 2 plant draws" in line
-        other = next(s for s in made.sentences
+        other = next(s for s in map(str, made.sentences)
                      if s.startswith(f"At the other grid points, on {run}, learning gives"))
         at = expected.xs((0.8, statistic, "e_rms"), level=["sigma_e", "statistic", "metric"])
         shares = at.loc[at["split"], "share_learning"]
@@ -299,7 +299,7 @@ def test_sentences_and_markdown_say_the_numbers(made):
             assert f"on {len(shares)} of 2 plant draws" in other
         else:
             assert "σ_e = 0.8: not split on any plant draw" in other
-        _check_divergence_sentences(made.sentences, expected, statistic, run)
+        _check_divergence_sentences(list(map(str, made.sentences)), expected, statistic, run)
     # a draw that cannot be split says why, in the tables and on the page
     assert "diverged: Fully-connected and None (no network)" in section
     if (expected["outcome_weights"] == "ends in divergence").any():  # the doctored rows
@@ -328,7 +328,7 @@ def test_a_study_without_a_sweep_and_one_without_the_steps(ran, tmp_path):
     table = one.table.set_index(["plant_seed", "statistic", "metric"]).loc[swept.index]
     np.testing.assert_allclose(table["share_learning"], swept["share_learning"], rtol=1e-9)
     assert len(one.sentences) == 2
-    assert one.sentences[0].startswith("At this study's settings (σ_e = 2), on the median run")
+    assert str(one.sentences[0]).startswith("At this study's settings (σ_e = 2), on the median run")
     check_figures(tmp_path, ["decomposition-e_rms"])
     from dataclasses import replace
     lacking = replace(point.study, architectures=tuple(
