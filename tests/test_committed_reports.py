@@ -116,6 +116,36 @@ def test_every_committed_figure_is_small():
         assert len(data) <= MAX_PNG, f"{path}: {len(data):,} bytes, more than {MAX_PNG:,}"
 
 
+def test_a_dense_figure_is_saved_small(tmp_path):
+    """Four 4,000-point random walks on each of two panels, as a long run's error plot is
+    drawn (matplotlib's own PNG of it: about 300 KB): saved at most MAX_PNG, the house
+    size, its colours a palette, the same bytes when saved again."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from PIL import Image
+
+    from resnet_mc.pipeline.report import figures
+
+    rng = np.random.default_rng(0)
+    fig, axes = figures.new_figure(2, 1, sharex=True)
+    t = np.linspace(0.0, 10.0, figures.MAX_POINTS)
+    with plt.rc_context(figures.RC):
+        for ax in axes[:, 0]:
+            for k, kind in enumerate(("resnet", "fully-connected", "shallow", "none")):
+                style = figures.style_for(kind)
+                ax.plot(t, (1 + k) * np.abs(np.cumsum(rng.normal(0.0, 1.0, len(t)))),
+                        color=style.color, linestyle=style.linestyle, label=kind)
+        axes[0, 0].legend()
+    png, pdf = figures.save(fig, tmp_path, "dense")
+    assert png.stat().st_size <= MAX_PNG, f"{png.stat().st_size:,} bytes"
+    with Image.open(png) as image:
+        assert image.mode == "P" and image.size == figures.pixel_size()
+        assert image.info.get("Software") == "resnet-mc"
+    assert pdf.read_bytes()[:5] == b"%PDF-"
+    again, _ = figures.save(fig, tmp_path / "again", "dense")
+    assert again.read_bytes() == png.read_bytes()  # no date, no random palette
+
+
 # --- reports made here ------------------------------------------------------------------
 
 TABLE1_STUDY = """\
