@@ -52,16 +52,19 @@ def test_shipped_studies_load():
 
 
 #: The hash of every shipped study, pinned: their runs are stored under these hashes, and a
-#: new setting at its default must leave a study's canonical form (and hash) as it was.
+#: new setting at its default must leave a study's canonical form (and hash) as it was. The
+#: Python plants' (lorenz, van-der-pol) hash their modules' text, as they did at aa21adc.
 SHIPPED_HASHES = {
     "ablation.toml": "37dec7d01396bf15",
     "authors-code.toml": "5e585de8e6e5b13d",
     "init-scale.toml": "3d3acfa68dec9545",
+    "lorenz.toml": "db8a6c05e5edebf6",
     "paper-emod.toml": "9392e3c58f403b20",
     "paper-table1.toml": "36f6f52ed1d4df32",
     "robustness.toml": "6b605998eab34a24",
     "sensitivity.toml": "b804155a90c09b85",
     "smoke.toml": "7962af9ed4bd1ae9",
+    "van-der-pol.toml": "bedc34c6818e593e",
 }
 
 
@@ -71,15 +74,18 @@ SHIPPED_POINT_HASHES = {
     "ablation.toml": "b7ddfd98021ac2b9",
     "authors-code.toml": "21871a0c6b914662",
     "init-scale.toml": "40048f795904431f",
+    "lorenz.toml": "120702657296ec2e",
     "paper-emod.toml": "ccd01babf76e6e15",
     "paper-table1.toml": "901cea39e3be3f0e",
     "robustness.toml": "00bf265c98f1900b",
     "sensitivity.toml": "fff3792aecc8d43a",
     "smoke.toml": "2a33547b341b2eda",
+    "van-der-pol.toml": "9b667c7e5bf24954",
 }
 
 
 def test_shipped_studies_keep_their_hashes():
+    assert sorted(SHIPPED_HASHES) == sorted(path.name for path in STUDIES.glob("*.toml"))
     studies = {name: load_study(STUDIES / name) for name in SHIPPED_HASHES}
     assert {name: study.hash for name, study in studies.items()} == SHIPPED_HASHES
     points = {name: hashlib.sha256(" ".join(p.hash for p in study.grid_points()).encode())
