@@ -10,7 +10,8 @@ the :class:`~resnet_mc.pipeline.study.settings.PlantSpec` of its ``kind``:
 - ``python``: ``drift(x, params) -> ẋ`` of the module ``module`` (beside the study file),
   ``params`` a table of numbers, ``x0`` the initial state. The module's text is read here
   (it is part of the hash); :func:`check_drift` compiles the function with Numba and calls
-  it once on x0, at each grid point (``params`` may be swept).
+  it once on x0, at each grid point (``params`` may be swept), and refuses a key of
+  ``params`` the function never reads (:class:`UnreadParameter`).
 """
 
 from __future__ import annotations
@@ -25,11 +26,12 @@ from typing import Any
 import numpy as np
 
 from resnet_mc.pipeline.randomness import Plant
-from resnet_mc.pipeline.study.errors import _describe
+from resnet_mc.pipeline.study.errors import StudyError, _describe
 from resnet_mc.pipeline.study.limits import MAX_N
 from resnet_mc.pipeline.study.settings import PLANT_KINDS, PlantSpec
 from resnet_mc.pipeline.study.toml_table import _REQUIRED, _Table
 from resnet_mc.pipeline.study.user_code import UserCodeError, parameters, read_module
+from resnet_mc.pipeline.study.user_source import parameters_read
 
 #: The keys of each plant kind (besides ``kind``).
 _KIND_KEYS = {
@@ -142,6 +144,7 @@ def check_drift(table: _Table, plant: PlantSpec) -> None:
     """Compile a Python plant's drift and call it once on x0: a finite array of shape (n,)."""
     assert plant.drift is not None and plant.x0 is not None
     drift = plant.drift
+    _every_parameter_read(table, plant, misspelt_only=True)
     try:
         value = drift.call(np.array(plant.x0), parameters(plant.params))
     except UserCodeError as exc:
@@ -158,6 +161,48 @@ def check_drift(table: _Table, plant: PlantSpec) -> None:
                                f"shape of x0; got shape {value.shape}")
     if not np.isfinite(value).all():
         table.fail("function", f"{call} must be finite; got {value.tolist()}")
+    _every_parameter_read(table, plant, misspelt_only=False)
+
+
+class UnreadParameter(StudyError):
+    """A key of ``params`` that the drift never reads (``name``, without ``params.``).
+
+    :func:`~.sweep._at_point` names such a key by its ``[sweep.params]`` entry where it is
+    swept: the key is wrong, not one of its values.
+    """
+
+    def __init__(self, file: str, key: str, message: str, name: str) -> None:
+        super().__init__(file, key, message)
+        self.name = name
+
+
+def _every_parameter_read(table: _Table, plant: PlantSpec, *, misspelt_only: bool) -> None:
+    """Refuse a key of ``params`` that the drift never reads (it would change no run).
+
+    What counts as reading a key is :func:`~.user_source.parameters_read`'s; where it cannot
+    tell, every key is read. With ``misspelt_only`` (before Numba compiles the drift), only
+    where the drift also reads a key that ``params`` lacks: Numba's message would name the
+    missing key, this one names both.
+    """
+    assert plant.drift is not None
+    drift, names = plant.drift, tuple(name for name, _ in plant.params)
+    read = parameters_read(drift.source, drift.function, names)
+    unread = [] if read is None else [name for name in names if name not in read]
+    if not unread:
+        return
+    assert read is not None
+    missing = sorted(read - {*names, ""})
+    if misspelt_only and not missing:
+        return
+    shown = ", ".join(f"params.{name}" for name in names if name in read) or "no key"
+    if missing:
+        shown += (f", and {', '.join(f'params.{name}' for name in missing)}, not "
+                  f"{'a key' if len(missing) == 1 else 'keys'} of params")
+    name = unread[0]
+    raise UnreadParameter(table.file, table.path(f"params.{name}"),
+                          f"{drift.function}(x, params) of {drift.path} never reads "
+                          f"params.{name} (it reads {shown}), so its value would change no "
+                          f"run: remove the key, or read it in {drift.function}", name)
 
 
 def _n(table: _Table, default: Any = _REQUIRED) -> int:

@@ -23,6 +23,7 @@ from typing import Any
 
 from resnet_mc.pipeline.study.errors import StudyError, _describe, _toml
 from resnet_mc.pipeline.study.limits import MAX_SEED
+from resnet_mc.pipeline.study.plants import UnreadParameter
 from resnet_mc.pipeline.study.settings import _TABLE_KEYS, Controller
 from resnet_mc.pipeline.study.toml_table import _Table
 
@@ -324,9 +325,17 @@ def _no_swept_overrides(top: _Table, swept: list[str]) -> None:
 
 
 def _at_point(exc: StudyError, values: Mapping[str, Any], sweep: Sweep) -> StudyError:
-    """``exc``, raised at the grid point ``values``, as an error of the swept value behind it."""
+    """``exc``, raised at the grid point ``values``, as an error of the swept value behind it.
+
+    A key of ``[sweep.params]`` that the drift never reads is an error of the key
+    (``sweep.params.dleta``), not of one of its values.
+    """
     if not values:
         return exc
+    if isinstance(exc, UnreadParameter):  # the key is wrong, whatever its value
+        swept = PARAMS_PREFIX + exc.name in values
+        return StudyError(exc.file, f"sweep.{PARAMS_PREFIX}{exc.name}", exc.message) \
+            if swept else exc
     where = ", ".join(f"{k} = {_toml(v)}" for k, v in values.items())
     for key, value in values.items():
         table, name = sweep_home(key)

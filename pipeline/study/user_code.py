@@ -11,8 +11,9 @@ named one may call helpers defined beside it); :func:`parameters` makes a plant'
 the named tuple its drift reads (``params.rho``).
 
 Errors are :class:`UserCodeError`, one line that names the file and the line: the module
-cannot be read, does not run, has no such function, or Numba cannot compile it (Numba's
-own message, its file and line).
+cannot be read, imports a module or reads a file that its hash would not see (the hash is
+the module's text alone: only numpy and math may be imported), does not run, has no such
+function, or Numba cannot compile it (Numba's own message, its file and line).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from resnet_mc.pipeline.study.user_source import foreign_code
 
 
 class UserCodeError(ValueError):
@@ -98,7 +101,9 @@ def read_module(base: Path, path: str, function: str) -> UserFunction:
     Raises
     ------
     UserCodeError
-        No such file, not readable as UTF-8 text, or not a ``.py`` file.
+        No such file, not readable as UTF-8 text, not a ``.py`` file, or a module that
+        imports other modules than numpy and math or reads a file
+        (:func:`~.user_source.foreign_code`: the study's hash would not see them).
     """
     file = (base / path).resolve()
     if file.suffix != ".py":
@@ -109,6 +114,13 @@ def read_module(base: Path, path: str, function: str) -> UserFunction:
         raise UserCodeError(f"no such module: {base / path}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise UserCodeError(f"cannot read {base / path} ({exc})") from None
+    foreign = foreign_code(source)
+    if foreign is not None:
+        line, what = foreign
+        raise UserCodeError(f"{path}, line {line}: the module {what}; a plant or reference "
+                            f"module may import only numpy and math and read no file, since "
+                            f"the study's hash covers this file's text alone (a change "
+                            f"elsewhere would go unseen): put what it needs in {path} itself")
     return UserFunction(path=path, resolved=str(file), function=function, source=source)
 
 

@@ -63,6 +63,19 @@ def _grid(size: int) -> str:
         f"\n[sweep]\nsigma_e = [{values}]\ngamma = [{values}]\n")
 
 
+#: A Python plant of three states (``p.py`` beside the study) reading params.a.
+PYTHON_PLANT = edit(("seed = 3\nn = 3", 'kind = "python"\nmodule = "p.py"\n'
+                     "params = { a = 1.0 }\nx0 = [1.0, 0.5, 0.2]"),
+                    ("[simulation]", "[reference]\nomega = 1.0\n\n[simulation]"))
+DRIFT = "import numpy as np\n\n\ndef drift(x, params):\n    return -params.a * x\n"
+
+
+def python_plant(module: str, key: str, allowed: str, *, study: str = PYTHON_PLANT,
+                 files: tuple[tuple[str, str], ...] = ()) -> StudyCase:
+    """The tiny study on the Python plant of ``p.py``, which holds ``module``."""
+    return StudyCase(study, key, allowed, files=(("p.py", module), *files))
+
+
 FINITE = "must be a finite number"
 NUMBER = "must be a number; got a boolean (true)"
 STUDY_CASES: dict[str, StudyCase] = {
@@ -161,6 +174,17 @@ STUDY_CASES: dict[str, StudyCase] = {
         "must hold numbers only"),
     "plant file missing": StudyCase(edit(("seed = 3\nn = 3", 'file = "p.json"')), "plant.file",
                                     "no such plant file"),
+    # Python plants: every params key read, numpy and math the only imports
+    "params key never read": python_plant(
+        DRIFT, "plant.params.dleta", "never reads params.dleta (it reads params.a)",
+        study=PYTHON_PLANT.replace("{ a = 1.0 }", "{ a = 1.0, dleta = 5.0 }")),
+    "swept params key never read": python_plant(
+        DRIFT, "sweep.params.dleta", "never reads params.dleta (it reads params.a)",
+        study=PYTHON_PLANT + "\n[sweep.params]\ndleta = [1.0, 2.0]\n"),
+    "plant module imports a sibling": python_plant(
+        DRIFT.replace("import numpy as np", "import numpy as np\nfrom rates import K"),
+        "plant.module", "p.py, line 2: the module imports rates; a plant or reference module "
+        "may import only numpy and math", files=(("rates.py", "K = 1.0\n"),)),
     # architectures without weights, frozen networks
     "identity with a width": StudyCase(edit(('kind = "none"', 'kind = "identity"\nwidth = 3')),
                                        "architecture[2] (none).width",
