@@ -358,8 +358,10 @@ def _no_comparison(c: Claim) -> str:
         on=plural(int(e.get("other_runs", 0)), "run"),
         sd=e.get("subject_diverged", 0), od=e.get("other_diverged", 0),
         of_=e.get("other_finished", 0))
+    paper = ("" if c.paper_value is None else
+             f" (the paper's decrease, {c.paper_value:.2f} %, is between two finished runs)")
     return (f"{_where(c)}{_cap(RUNS.get(c.statistic, ''))}: no decrease of {_name(c.metric)} "
-            f"of {c.subject_label} from {c.other_label} can be computed: {reason}.")
+            f"of {c.subject_label} from {c.other_label} can be computed: {reason}{paper}.")
 
 
 def _design(c: Claim) -> str:

@@ -117,12 +117,15 @@ def _versus(res: BestRun, other: BestRun, improvement: pd.DataFrame, base: Mappi
         return [Claim("no-comparison", **pair, statistic="best", metric="e_rms",
                       reason="no-runs", extra=sizes | {"which": which})]
     value = {(rec["statistic"], rec["metric"]): rec for rec in improvement.to_dict("records")}
+    claims = []
     if res.seed is None or other.seed is None:
         reason = ("both-diverged" if res.seed is None and other.seed is None
                   else "subject-diverged" if res.seed is None else "other-diverged")
-        return [Claim("no-comparison", **pair, statistic="best", metric="e_rms",
-                      reason=reason, extra=sizes)]
-    claims = []
+        paper = value.get(("best", "e_rms"), {}).get("paper_pct", math.nan)
+        claims.append(Claim("no-comparison", **pair, statistic="best", metric="e_rms",
+                            reason=reason, extra=sizes,
+                            paper_value=float(paper) if math.isfinite(paper) else None))
+        return claims + _p_lower(pair, res, other, value)
     for metric in ("e_rms", "f_tilde_rms", "u_rms"):
         rec = value[("best", metric)]
         claims.append(_decrease(pair, "best", metric, rec))
@@ -138,13 +141,19 @@ def _versus(res: BestRun, other: BestRun, improvement: pd.DataFrame, base: Mappi
                                  if not math.isfinite(rec[m]))
             claims.append(Claim("no-comparison", **pair, statistic="median", metric=metric,
                                 reason="median-diverged", extra=sizes | {"which": which}))
+    return claims + _p_lower(pair, res, other, value)
+
+
+def _p_lower(pair: Mapping, res: BestRun, other: BestRun, value: Mapping) -> list[Claim]:
+    """The chance that a run of the subject has the lower ‖e_rms‖ (defined where one of
+    them diverged in every run too: a diverged run is worse than every finished one)."""
     rec = value.get(("median", "e_rms"))
-    if rec is not None and math.isfinite(rec.get("p_resnet_lower", math.nan)):
-        claims.append(Claim("probability", **pair, metric="e_rms", statistic="p-lower",
-                            value=float(rec["p_resnet_lower"]), n=res.runs * other.runs,
-                            method="Mann-Whitney U / (n1 n2), ties counting 1/2",
-                            extra={"subject_runs": res.runs, "other_runs": other.runs}))
-    return claims
+    if rec is None or not math.isfinite(rec.get("p_resnet_lower", math.nan)):
+        return []
+    return [Claim("probability", **pair, metric="e_rms", statistic="p-lower",
+                  value=float(rec["p_resnet_lower"]), n=res.runs * other.runs,
+                  method="Mann-Whitney U / (n1 n2), ties counting 1/2",
+                  extra={"subject_runs": res.runs, "other_runs": other.runs})]
 
 
 def _decrease(pair: Mapping, statistic: str, metric: str, rec: Mapping, n: int | None = None,
