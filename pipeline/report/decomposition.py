@@ -73,15 +73,17 @@ def roles(study: Study) -> Roles | None:
     subject (an adaptive ResNet), the frozen ResNet, identity, the comparator and the
     baseline; None when a step's end is missing (or the subject is not an adaptive ResNet)."""
     declared = study.roles
-    if declared.subject is None or declared.frozen is None or declared.identity is None:
-        return None
-    if declared.comparator is None and declared.baseline is None:
+    present = {a.name for a in study.architectures}
+    if not {declared.subject, declared.frozen, declared.identity} <= present:
+        return None  # a step's end is missing (or a role names a network not in the study)
+    if not ({declared.comparator, declared.baseline} & present):
         return None
     resnet = study.architecture(declared.subject)
     if resnet.kind != "resnet" or resnet.controller.gamma == 0:
         return None
-    return Roles(resnet.name, declared.frozen, declared.identity, declared.comparator,
-                 declared.baseline)
+    return Roles(resnet.name, str(declared.frozen), str(declared.identity),
+                 declared.comparator if declared.comparator in present else None,
+                 declared.baseline if declared.baseline in present else None)
 
 
 def _best_value(row: BestRun, metric: str) -> float:

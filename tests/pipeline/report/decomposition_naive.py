@@ -63,6 +63,9 @@ width = 4
 [[architecture]]
 name = "none"
 kind = "none"
+
+[report]                # the paper's settings (sigma_e = 2) are the headline grid point
+reference = "paper-table1"
 """
 
 KEY = ["sigma_e", "plant_seed", "statistic", "metric"]

@@ -66,6 +66,9 @@ width = 8
 [[architecture]]
 name = "none"
 kind = "none"
+
+[report]                # a sweep of the paper's settings: its claim is quoted
+reference = "paper-table1"
 """
 
 CELL = ["sigma_e", "plant_seed", "architecture"]
@@ -161,7 +164,7 @@ def test_sensitivity_table_equals_the_parquet_rows(swept, expected):
     assert written.loc[(0.8, 23, "shallow-8"), "comparison_best"] == "compared"
     md = (report / "sensitivity.md").read_text()
     assert "| FC diverged | FC diverged | FC diverged | FC diverged |" in md
-    assert "shallow-8 diverged" in md
+    assert "Shallow NN, 8 neurons diverged" in md  # the network's label, not its kind's
 
 
 def test_spread_over_plants_equals_the_parquet_rows(swept, expected):
@@ -219,7 +222,8 @@ def test_index_states_the_claim_from_the_data(swept, expected):
     # the re-simulation checks: one per grid point, each the stored J
     checks = re.findall(r"^- sigma_e=.*: stored J .*: same$", index, flags=re.M)
     assert len(checks) == 2 and "MISMATCH" not in index
-    assert "table1" not in index and not (report / "table1.md").exists()
+    assert not re.search(r"table1\.(md|csv|tex)", index)  # no Table I ([report] names one)
+    assert not (report / "table1.md").exists()
     assert "ResNet vs fully-connected" in done.stdout
     assert done.stdout.splitlines()[-1].startswith(f"report: {report / 'index.html'} (index.md ")
     assert "Traceback" not in done.stderr
@@ -303,8 +307,12 @@ def test_intervals_equal_the_parquet_rows(swept):
     for rec in spread[spread["metric"] == "e_rms"].to_dict("records"):
         cells = written.xs(rec["versus"], level=2).loc[rec["sigma_e"]]
         per_plant = cells[f"decrease_{rec['statistic']}_e_rms_pct"].dropna().to_numpy()
-        np.testing.assert_array_equal([rec["median_pct_lo"], rec["median_pct_hi"]],
-                                      _scipy_interval((per_plant,), np.median))
+        # 2 plant draws: the range, with no level (the order statistics need 6)
+        bounds = ([per_plant.min(), per_plant.max()] if len(per_plant) else [math.nan] * 2)
+        np.testing.assert_array_equal([rec["median_pct_lo"], rec["median_pct_hi"]], bounds)
+        assert rec["median_pct_n"] == len(per_plant)
+        if len(per_plant):
+            assert rec["median_pct_method"] == "range" and math.isnan(rec["median_pct_level"])
         assert rec["p_resnet_lower_median"] == np.median(cells["p_resnet_lower_e_rms"])
     md = (report / "sensitivity.md").read_text()
     fc = written.loc[(5.0, 22, "fully-connected")]

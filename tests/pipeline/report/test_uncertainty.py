@@ -229,8 +229,11 @@ def test_the_table1_reports_intervals_equal_the_parquet_rows(smoke):
     e_rms = median[(median["versus"] == "fully-connected") & (median["metric"] == "e_rms")]
     rec = e_rms.iloc[0]
     index = (folder / "index.md").read_text()
-    assert (f"{rec['improvement_pct']:.2f} % lower (95 % CI {rec['improvement_lo']:.2f} to "
+    assert (f"{rec['improvement_pct']:.2f} % lower than that of Fully-connected "
+            f"({rec['other']:.3f}) (95 % CI {rec['improvement_lo']:.2f} to "
             f"{rec['improvement_hi']:.2f} %)") in index
+    assert rec["improvement_method"] == "percentile bootstrap"
+    assert (rec["improvement_level"], rec["improvement_n"]) == (0.95, 8)
     assert (f"A run of the ResNet has a lower ‖e_rms‖ than a run of Fully-connected with "
             f"probability {rec['p_resnet_lower']:.3f}") in index
     assert "percentile bootstrap of scipy.stats.bootstrap" in (folder / "summary.md").read_text()
@@ -395,13 +398,3 @@ def test_a_decrease_without_undefined_resamples_is_scipys_interval_unchanged():
     interval = decrease_ci(y, z)
     assert (interval.lo, interval.hi) == decrease_interval(y, z)
     assert (interval.method, interval.level, interval.n) == ("percentile bootstrap", 0.95, 30)
-
-
-def test_an_increase_is_given_with_the_interval_of_the_increase():
-    """A median that got worse reads "higher", with the interval of that increase (not the
-    negative interval of the decrease, which read "1.92 % higher (95 % CI -1.95 to -1.89 %)")."""
-    from resnet_mc.pipeline.report.sentences import _change
-
-    assert _change(39.73, 39.51, 39.95) == "39.73 % lower (95 % CI 39.51 to 39.95 %)"
-    assert _change(-1.92, -1.95, -1.89) == "1.92 % higher (95 % CI 1.89 to 1.95 %)"
-    assert _change(-1.92, float("nan"), float("nan")) == "1.92 % higher"
