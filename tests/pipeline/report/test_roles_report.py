@@ -254,3 +254,47 @@ def test_a_users_sweep_speaks_of_its_own_networks(user_report):
     finite = spread[np.isfinite(spread["median_pct"])]
     assert len(finite) and (finite["median_pct_lo"] == finite["median_pct"]).all()
     assert not any(math.isfinite(v) for v in spread["paper_pct"])
+
+
+def _shuffled_ablation(order: list[int]) -> str:
+    """studies/ablation.toml with its [[architecture]] tables in ``order``."""
+    text = (Path(__file__).resolve().parents[3] / "studies" / "ablation.toml").read_text()
+    head, *tables = text.split("\n[[architecture]]\n")
+    tail = tables[-1].split("\n[report]", 1)
+    tables[-1] = tail[0].rstrip("\n") + "\n"
+    report = "\n[report]" + tail[1] if len(tail) > 1 else ""
+    return head + "".join(f"\n[[architecture]]\n{tables[i].rstrip(chr(10))}\n"
+                          for i in order) + report
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_shipped_ablation_shuffled_has_the_same_pairs(seed):
+    """studies/ablation.toml (98,000 runs, not run here) with its seven tables shuffled:
+    the same subject, the same networks compared with it (the comparator first), the same
+    decomposition steps and the paper's decrease on the same pair; the last permutation
+    puts the frozen networks first, which is where table order used to decide."""
+    import tomllib
+
+    from resnet_mc.pipeline.report.decomposition import roles
+    from resnet_mc.pipeline.report.reference import study_reference
+    from resnet_mc.pipeline.report.statistics import paper_decrease, versus
+    from resnet_mc.pipeline.study import parse_study
+
+    def parsed(text):
+        return parse_study(tomllib.loads(text), file="ablation.toml", text=text,
+                           base=Path(__file__).resolve().parents[3] / "studies")
+
+    plain = parsed(_shuffled_ablation(list(range(7))))
+    order = ([6, 4, 1, 2, 3, 5, 0] if seed == 5
+             else list(np.random.default_rng(seed).permutation(7)))
+    shuffled = parsed(_shuffled_ablation(order))
+    assert [a.name for a in shuffled.architectures] != [a.name for a in plain.architectures]
+    assert shuffled.roles == plain.roles
+    (subject, others), (subject2, others2) = versus(plain), versus(shuffled)
+    assert subject == subject2 == "resnet"
+    assert others[0] == others2[0] == "fully-connected" and set(others) == set(others2)
+    assert roles(shuffled) == roles(plain)
+    reference = study_reference(shuffled)
+    papers = {o: paper_decrease(shuffled, o, "e_rms", reference) for o in others2}
+    assert papers.pop("fully-connected") == 63.93
+    assert all(math.isnan(v) for v in papers.values())
