@@ -18,6 +18,7 @@ tree:
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Iterator
 
 #: Modules a user's module may import (and their submodules, for numpy).
@@ -37,9 +38,8 @@ def foreign_code(source: str) -> tuple[int, str] | None:
     ``what`` reads as the object of "the module …", e.g. ``imports helper`` or ``calls
     open()``. A module that is not valid Python gives None (compiling it says why).
     """
-    try:
-        tree = ast.parse(source)
-    except (SyntaxError, ValueError):
+    tree = _parse(source)
+    if tree is None:
         return None
     numpy_names: set[str] = set()
     found: list[tuple[int, str]] = []
@@ -70,6 +70,16 @@ def foreign_code(source: str) -> tuple[int, str] | None:
     return min(found) if found else None
 
 
+@functools.lru_cache(maxsize=16)
+def _parse(source: str) -> ast.Module | None:
+    """The module's syntax tree (read, never changed; once per text: a sweep asks at every
+    grid point), or None for text that is not Python."""
+    try:
+        return ast.parse(source)
+    except (SyntaxError, ValueError):
+        return None
+
+
 def _allowed(module: str, *, numpy_only: bool = False) -> bool:
     top = module.split(".")[0]
     if numpy_only:
@@ -89,9 +99,8 @@ def parameters_read(source: str, function: str, names: tuple[str, ...],
     function, ``params._asdict()``) does not say which keys it reads: None (every key read),
     as for a module that is not valid Python or a function that is not a top-level ``def``.
     """
-    try:
-        tree = ast.parse(source)
-    except (SyntaxError, ValueError):
+    tree = _parse(source)
+    if tree is None:
         return None
     functions = {node.name: node for node in tree.body
                  if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)}
