@@ -53,7 +53,8 @@ def foreign_code(source: str) -> tuple[int, str] | None:
         elif isinstance(node, ast.ImportFrom):
             module = "." * node.level + (node.module or "")
             if node.level or not _allowed(module):
-                found.append((node.lineno, f"imports {module}"))
+                named = module if node.module else module + node.names[0].name  # from . import x
+                found.append((node.lineno, f"imports {named}"))
             elif _allowed(module, numpy_only=True):
                 readers = [a.name for a in node.names if a.name in _NUMPY_READERS]
                 if readers:

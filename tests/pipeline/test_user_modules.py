@@ -224,7 +224,7 @@ def test_a_reference_module_that_imports_a_sibling_is_refused(tmp_path):
 FOREIGN = {
     "import os": "line 1: the module imports os;",
     "import numpy, scipy": "line 1: the module imports scipy;",
-    "from . import rates": "line 1: the module imports .;",
+    "from . import rates": "line 1: the module imports .rates;",
     "from .rates import A": "line 1: the module imports .rates;",
     "from numpy import loadtxt": "line 1: the module imports loadtxt from numpy, which reads "
                                  "a file;",
