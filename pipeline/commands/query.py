@@ -1,8 +1,9 @@
 """``mc query STUDY "SQL"``: DuckDB SQL over a study's runs, printed or written to a file.
 
-:func:`resnet_mc.pipeline.query.query` runs the SQL on the views ``runs`` and ``study``;
-the result is printed as a table (its first :data:`PRINTED_ROWS` rows) or, with
-``-o FILE.csv|FILE.parquet``, written whole. A bad query is one line and exit 2.
+:func:`resnet_mc.pipeline.query.query` runs the SQL, one read-only query, on the tables
+``runs`` and ``study``; the result is printed as a table (its first :data:`PRINTED_ROWS`
+rows) or, with ``-o FILE.csv|FILE.parquet``, written whole. A bad query, a statement that
+is no query (or more than one) and a study with no stored run are one line and exit 2.
 """
 
 from __future__ import annotations

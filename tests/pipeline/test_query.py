@@ -12,6 +12,7 @@ import re
 import shutil
 from pathlib import Path
 
+import duckdb
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
@@ -163,10 +164,37 @@ def test_only_the_files_the_integrity_pass_accepts(swept, tmp_path, monkeypatch)
         query(copy, study, count)
 
 
-def test_a_folder_without_runs_gives_an_empty_runs(swept, tmp_path):
+def test_a_folder_without_runs_is_refused(swept, tmp_path):
     _, study = swept
-    table = query(ResultsDir.of(tmp_path, study.name), study, "SELECT * FROM runs")
-    assert table.num_rows == 0 and table.column_names == SCHEMA.names
+    folder = ResultsDir.of(tmp_path, study.name)
+    with pytest.raises(QueryError, match=r"^no runs of query-sweep are stored in .*; run "
+                                         r"them first: mc run .*sweep\.toml$"):
+        query(folder, study, "SELECT * FROM study")
+    assert not tmp_path.joinpath(study.name).exists()
+
+
+def test_the_rows_are_those_read_whatever_a_compaction_does_meanwhile(swept, tmp_path,
+                                                                      monkeypatch):
+    """A compaction between the integrity pass and the SQL (here: as DuckDB opens) deletes
+    every file the pass read; the SQL still sees exactly the rows it accepted (before, DuckDB
+    opened the deleted paths again: IO Error, no files found)."""
+    results, study = swept
+    copy = ResultsDir(tmp_path / study.name)
+    shutil.copytree(results.root, copy.root)
+    expected = storage.read_runs(copy).to_pandas()
+    before = set(storage.batch_files(copy))
+    connect = duckdb.connect
+
+    def compacted_meanwhile(*args, **kwargs):
+        with storage.lock(copy):
+            storage.compact(copy, study)
+        return connect(*args, **kwargs)
+
+    monkeypatch.setattr(duckdb, "connect", compacted_meanwhile)
+    found = query(copy, study, "SELECT * FROM runs").to_pandas()
+    assert not before & set(storage.batch_files(copy))  # every file read is gone
+    expected["architecture"] = expected["architecture"].astype(str)
+    pd.testing.assert_frame_equal(found, expected, check_exact=True)
 
 
 def test_a_changed_study_is_refused(swept, tmp_path):
