@@ -12,6 +12,10 @@ steps that a kill may interrupt at any moment without losing or doubling a run:
    goes through :func:`.integrity.inspect_batches` skips them;
 3. the files it covers are deleted.
 
+A reader needs no lock meanwhile: because a merge publishes before it deletes, and never
+changes a file in place, :func:`.integrity.inspect_batches` reads a consistent snapshot of
+the folder however many merges run during one read.
+
 A compaction first finishes what a killed one left (its temporary files, superseded files),
 so running it again after a kill always ends in the same folder. Files of
 :data:`FILE_ROWS` rows or more stay as they are, so a study that grows is compacted by

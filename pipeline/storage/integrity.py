@@ -15,11 +15,14 @@ identical files, the later by name); the others are in *conflict*.
 ``mc run --repair`` (:mod:`.quarantine`). A file that a compacted file of its folder covers
 (:data:`META_COVERS`; left by a compaction that was killed) is *superseded*: its rows are in
 the compacted file, so it is neither read nor damage, and the next compaction removes it.
+A compaction may run while a reader reads: the pass reads a consistent snapshot of the
+folder however many merges it makes meanwhile (see :func:`inspect_batches`).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from collections import defaultdict
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
@@ -61,9 +64,6 @@ BATCH_METADATA = frozenset({META_STUDY_TOML, META_STUDY_HASH, META_SCHEMA_VERSIO
 
 #: A message lists at most this many damaged files, then how many more.
 LISTED = 10
-
-#: How often :func:`inspect_batches` lists the folder again when a listed file went.
-_RELISTS = 3
 
 DamageKind = Literal["unreadable", "schema", "version", "foreign", "copy", "conflict"]
 
@@ -133,35 +133,68 @@ def inspect_batches(results: ResultsDir, points: Collection[str] | None,
         The scenario settings the study sweeps, columns of every file
         (:func:`.manifest.recorded_scenario`).
 
-    A file that goes between listing and reading (a compaction of ``mc run`` deleted it,
-    its rows now in a compacted file) makes the pass start again, a few times, before it
-    counts as damage: a reader meanwhile sees every run once.
+    The pass is a consistent snapshot of a folder that a compaction changes meanwhile,
+    however many merges it makes during one pass: it lists the folder, reads each listed
+    file it has not read yet (a file, once renamed into place, never changes), and lists
+    again, until a listing finds every listed file there, keeps every file of the listing
+    before it and adds no compacted file (new batch files of a running ``mc run`` are read
+    and kept). A file that went between listing and reading is no damage: its rows are in
+    the compacted file that covers it, published before it was deleted, which the next
+    listing finds. So no reader calls a healthy folder damaged, and none sees a run twice
+    or misses one.
     """
     expected = file_schema(scenario)
     read = list(dict.fromkeys([*RUN_COLUMNS, *columns]))
-    for attempt in range(_RELISTS + 1):
-        paths: list[Path] = []
-        tables: list[pa.Table] = []
-        damage: list[Damage] = []
-        for path in batch_files(results):
-            table, problem = _inspect_file(results, path, read, points, expected)
-            if problem is not None:
-                damage.append(problem)
-            else:
-                paths.append(path)
-                tables.append(table)
-        if attempt == _RELISTS or not any(d.gone for d in damage):
-            break
+    found: dict[Path, tuple[pa.Table | None, Damage | None]] = {}  # path -> what it holds
+    before: set[Path] | None = None
+    while True:
+        listed = batch_files(results)
+        for path in listed:
+            if path not in found:
+                found[path] = _inspect_file(results, path, read, points, expected)
+        for path in found.keys() - set(listed):
+            del found[path]
+        gone = {path for path in listed if _gone(found[path][1])}
+        settled = before is not None and not gone and before <= set(listed) and not any(
+            covers(found[path][0].schema) for path in set(listed) - before
+            if found[path][0] is not None)
+        if settled:
+            inspection = _inspection(results, listed, found, columns)
+            if inspection is not None:
+                return inspection
+        for path in gone:
+            del found[path]
+        before = set(listed) - gone
+
+
+def _inspection(results: ResultsDir, listed: list[Path],
+                found: dict[Path, tuple[pa.Table | None, Damage | None]],
+                columns: Sequence[str]) -> Inspection | None:
+    """The inspection of the settled listing ``listed``, or ``None`` if a file shared a run
+    and went before its rows could be compared (then the folder is listed again)."""
+    paths = [path for path in listed if found[path][1] is None]
+    tables = [found[path][0] for path in paths]
+    damage = [found[path][1] for path in listed if found[path][1] is not None]
     covered = {path.parent / name for path, table in zip(paths, tables, strict=True)
                for name in covers(table.schema)}
-    superseded = [path for path in batch_files(results) if path in covered]
+    superseded = [path for path in listed if path in covered]
     kept = [(path, table) for path, table in zip(paths, tables, strict=True)
             if path not in covered]
     paths, tables = [path for path, _ in kept], [table for _, table in kept]
-    damage = [d for d in damage if d.path not in covered] + _stored_twice(paths, tables)
+    twice = _stored_twice(paths, tables)
+    if any(_gone(d) for d in twice):
+        for d in twice:
+            if _gone(d):
+                del found[d.path]
+        return None
+    damage = [d for d in damage if d.path not in covered] + twice
     damage.sort(key=lambda d: d.path)
     return Inspection(results, paths, [t.select(list(columns)) for t in tables], damage,
                       superseded)
+
+
+def _gone(damage: Damage | None) -> bool:
+    return damage is not None and damage.gone
 
 
 def covers(schema: pa.Schema) -> list[str]:
@@ -205,7 +238,7 @@ def _inspect_file(results: ResultsDir, path: Path, columns: list[str],
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return None, Damage(path, "unreadable", f"not readable as Parquet ({size} bytes; "
                                                 f"truncated or overwritten?): {reason}",
-                            gone=not path.exists())
+                            gone=not os.path.lexists(path))
     architecture = schema.metadata[META_ARCHITECTURE].decode(errors="replace")
     problem = _rows_problem(results, path, table, architecture, points)
     return (None, problem) if problem else (row_table(table, architecture), None)
@@ -286,7 +319,8 @@ def _stored_twice(paths: list[Path], tables: list[pa.Table]) -> list[Damage]:
         try:
             rows[i] = _full_rows(paths[i])
         except (pa.ArrowException, OSError) as exc:
-            damage.append(Damage(paths[i], "unreadable", f"its rows cannot be read: {exc}"))
+            damage.append(Damage(paths[i], "unreadable", f"its rows cannot be read: {exc}",
+                                 gone=not os.path.lexists(paths[i])))
     left = set(rows)
     # Smaller files first, of equal ones the later by name: a copy goes, its original stays.
     for i in sorted(left - twice, key=lambda i: (len(rows[i]), -i)):
