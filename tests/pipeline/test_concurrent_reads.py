@@ -17,7 +17,11 @@ files a merge had deleted damaged).
 from __future__ import annotations
 
 import itertools
+import os
+import re
 import shutil
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -31,6 +35,34 @@ from resnet_mc.pipeline.storage import ResultsDir, compaction
 from resnet_mc.pipeline.study import load_study
 
 from .conftest import TINY_STUDY, run_mc
+
+#: ``mc`` as its console script runs it, in a process where a whole merge of a compaction
+#: (at most 2 rows a file) runs after every listing of the folder, before the reader opens a
+#: listed file: argv is RESULTS STUDY-NAME STUDY-FILE, then the mc command line.
+MERGING_MC = """
+import sys
+from resnet_mc.pipeline.cli import app
+from resnet_mc.pipeline.storage import ResultsDir, compaction, integrity
+from resnet_mc.pipeline.study import load_study
+
+results, name, study = sys.argv.pop(1), sys.argv.pop(1), sys.argv.pop(1)
+compaction.FILE_ROWS = 2
+steps = iter(compaction.plan_compaction(ResultsDir.of(results, name), load_study(study)).steps())
+listing = integrity.batch_files
+merges = []
+
+def merged_after_listing(*args):
+    files = listing(*args)
+    for step in steps:  # one merge: write, publish, remove, remove, sync
+        step.run()
+        merges.append(step.what)
+        if step.what.startswith("sync ") and any(m.startswith("publish ") for m in merges):
+            break
+    return files
+
+integrity.batch_files = merged_after_listing
+app(prog_name="mc")
+"""
 
 #: The compaction's passes: the rows of its compacted files, at most.
 PASSES = (2, 4, 8, 16, 32)
@@ -155,3 +187,28 @@ def test_one_read_beside_a_merge_after_every_listing(stored, tmp_path, monkeypat
     assert len(merges) == 36 and len(listings) > 36, (len(merges), listings)
     assert found.equals(expected)
     assert len(listing(folder)) == 36  # every file merged once, each run stored once
+
+
+@pytest.mark.parametrize(("command", "expected"), [
+    ("status", [rf"│ {a} +│ +24 │ +0 │ +0 │ +24 │" for a in ARCHITECTURES]),
+    ("query", [r"\n +72 │ +72 │ +3 \n"]),
+])
+def test_mc_status_and_query_beside_a_merge_after_every_listing(stored, tmp_path, command,
+                                                                  expected):
+    """The same through the real command line: ``mc status`` and ``mc query`` read the
+    folder while 36 merges run, one after each listing, and count every run once (before,
+    both said the folder was damaged, exit 2)."""
+    study_file, results = stored
+    shutil.copytree(results, tmp_path / "results")
+    sql = ("SELECT count(*) AS rows, count(DISTINCT (architecture, seed)) AS runs, "
+           "count(DISTINCT architecture) AS architectures FROM runs")
+    args = [command, study_file, *([sql] if command == "query" else []),
+            "--results", tmp_path / "results"]
+    done = subprocess.run([sys.executable, "-c", MERGING_MC, tmp_path / "results", "many",
+                           study_file, *map(str, args)], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "COLUMNS": "200"})
+    assert done.returncode == 0, done.stdout + done.stderr
+    for line in expected:
+        assert re.search(line, done.stdout), done.stdout
+    folder = ResultsDir.of(tmp_path / "results", "many")
+    assert len(storage.batch_files(folder)) == 36  # the merges did run, all of them
