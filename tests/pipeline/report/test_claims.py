@@ -155,9 +155,17 @@ def swept(tmp_path_factory):
     from tests.pipeline.report.test_decomposition import STUDY
 
     folders = []
-    for name, text in (("tiny-ablation", STUDY), ("tiny-sweep", STUDY.replace(
-            '[[architecture]]\nname = "identity"\nkind = "identity"\n', "").replace(
-            'name = "tiny-ablation"', 'name = "tiny-sweep"'))):
+    user = STUDY[:STUDY.index("[report]")]  # a user's study: no reference, no paper numbers
+    sweep = user.replace('[[architecture]]\nname = "identity"\nkind = "identity"\n', "")
+    no_dense = sweep.replace('name = "tiny-ablation"', 'name = "no-dense"')
+    no_dense = no_dense[:no_dense.index("[[architecture]]")] + "\n\n".join(
+        block for block in no_dense[no_dense.index("[[architecture]]"):].split("\n\n")
+        if 'kind = "fully-connected"' not in block and "[report]" not in block
+        and "comparator" not in block)
+    for name, text in (("tiny-ablation", STUDY),
+                       ("tiny-sweep", sweep.replace('name = "tiny-ablation"',
+                                                    'name = "tiny-sweep"')),
+                       ("no-dense", no_dense)):
         folder = tmp_path_factory.mktemp(name)
         (folder / "study.toml").write_text(text)
         for command, extra in (("run", ("--jobs", "1", "--quiet")), ("report", ())):
@@ -169,15 +177,45 @@ def swept(tmp_path_factory):
 
 
 def test_fresh_sweep_claims_hold(swept):
-    ablation, sweep = swept
+    ablation, sweep, no_dense = swept
     for folder in swept:
         assert problems(folder) == [], folder
         index = (folder / "index.md").read_text()
         records = json.loads((folder / "claims.json").read_text())
         assert all(f"- {r['text']}" in index for r in records)
-        # a user's study: no paper numbers, and counts agree in number
-        assert not any("paper" in r["text"] for r in records)
-        assert not any(" 1 plant draws" in r["text"] for r in records)
+        assert not any(" 1 plant draws" in r["text"] for r in records)  # in number
+        if folder is not ablation:  # a user's study: no paper numbers
+            assert not any("paper" in r["text"] for r in records)
+    assert any(r["paper_value"] for r in json.loads((ablation / "claims.json").read_text()))
     kinds = {r["kind"] for r in json.loads((ablation / "claims.json").read_text())}
     assert {"share", "count", "median-decrease", "design"} <= kinds
     assert "share" not in {r["kind"] for r in json.loads((sweep / "claims.json").read_text())}
+
+
+def test_a_copy_named_like_the_paper_quotes_no_paper(tmp_path):
+    """Item 12: the paper's numbers come with a declared reference, not with the study's
+    name: the smoke study renamed paper-table1 (without ``[report] reference``) gets
+    claims about its own architectures and no paper number. The old report matched the
+    name and quoted the paper's Table I beside the smoke study's nets."""
+    from tests.pipeline.report.conftest import STUDIES, invoke
+
+    study = tmp_path / "paper-table1.toml"
+    study.write_text((STUDIES / "smoke.toml").read_text().replace('name = "smoke"',
+                                                                  'name = "paper-table1"'))
+    for command, extra in (("run", ("--jobs", "1", "--quiet")), ("report", ())):
+        done = invoke(command, study, "--results", tmp_path / "results", *extra)
+        assert done.returncode == 0, done.stdout + done.stderr
+    folder = tmp_path / "results" / "paper-table1" / "report"
+    records = json.loads((folder / "claims.json").read_text())
+    assert records and all(r["paper_value"] is None for r in records)
+    assert "paper" not in (folder / "table1.md").read_text().split("**What the data")[1]
+    assert problems(folder) == []
+
+
+def test_a_sweep_without_a_fully_connected_dnn_compares_what_is_there(swept):
+    """Item 12: "The study has no ResNet and fully-connected DNN to compare" although a
+    ResNet is there; now the ResNet is held against the network the study has."""
+    records = json.loads((swept[2] / "claims.json").read_text())
+    text = " ".join(r["text"] for r in records)
+    assert "no ResNet and fully-connected DNN" not in text
+    assert {r["other"] for r in records if r["kind"] == "median-decrease"} == {"resnet-frozen"}

@@ -22,7 +22,7 @@ from resnet_mc.pipeline.study import load_study
 from .conftest import check_figures, invoke
 
 TABLES = ["table1.md", "table1.csv", "table1.tex", "summary.md", "summary.csv",
-          "improvement.csv", "index.md"]
+          "improvement.csv", "claims.json", "index.md"]
 SMOKE_FIGURES = ["fig1-errors", "fig2-weights", "fig3-shallow", "fig5-distributions"]
 
 

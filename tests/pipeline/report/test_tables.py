@@ -197,3 +197,22 @@ def test_reference_numbers_come_from_one_file():
     assert (emod.ultimate_bound, emod.weights_from) == (0.15, "paper-table1")
     assert tables.load_reference("smoke").empty
     assert tables.load_reference("robustness").improvement["e_rms"] == 63.93
+
+
+def test_where_the_baseline_diverges_each_network_is_named(study):
+    """Issue 26, item 7: with the baseline diverged and every network finishing some run
+    (a partial study), the old sentence ended "Never did: none.", which reads as the
+    architecture ``none``; each network now has its own count."""
+    rows = [_row("resnet", 0, s, 2.0 + s) for s in range(3)]
+    rows += [_row("fully-connected", 0, 0, 4.0),
+             _row("fully-connected", 0, 1, None, "diverged", t_end=0.5)]
+    rows += [_row("none", 0, s, None, "diverged", t_end=0.3) for s in range(2)]
+    frame = _frame(rows)
+    table = tables.table1(study, frame)
+    summary = tables.distribution_summary(study, frame)
+    claims = tables.comparison_claims(study, table, summary, frame, plant_seed=0)
+    text = " ".join(c.text for c in claims)
+    assert "Never did" not in text and ": none." not in text
+    finished = {c.subject: (c.value, c.n) for c in claims if c.counts == "finished"}
+    assert finished == {"resnet": (3, 3), "fully-connected": (1, 2)}
+    assert "Fully-connected kept the loop bounded in 1 of its 2 runs." in text
