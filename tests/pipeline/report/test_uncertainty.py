@@ -234,7 +234,7 @@ def test_the_table1_reports_intervals_equal_the_parquet_rows(smoke):
             f"{rec['improvement_hi']:.2f} %)") in index
     assert rec["improvement_method"] == "percentile bootstrap"
     assert (rec["improvement_level"], rec["improvement_n"]) == (0.95, 8)
-    assert (f"A run of the ResNet has a lower ‖e_rms‖ than a run of Fully-connected with "
+    assert (f"A run of ResNet has a lower ‖e_rms‖ than a run of Fully-connected with "
             f"probability {rec['p_resnet_lower']:.3f}") in index
     assert "percentile bootstrap of scipy.stats.bootstrap" in (folder / "summary.md").read_text()
 
