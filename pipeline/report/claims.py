@@ -131,8 +131,17 @@ class Claim:
     def record(self) -> dict[str, Any]:
         """The claim as claims.json holds it: every field, ``id`` and ``text``."""
         out = {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
-        out["interval"] = None if self.interval is None else [_plain(v) for v in self.interval]
+        # an end where some resamples diverged is ±inf: "inf" / "-inf" (JSON has no inf)
+        out["interval"] = (None if self.interval is None else
+                           [_end(v) for v in self.interval])
         return out | {"id": self.id, "text": self.text}
+
+
+def _end(value: float) -> float | str | None:
+    value = float(value)
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return None if math.isnan(value) else value
 
 
 def _slug(text: str) -> str:
@@ -181,7 +190,8 @@ def from_record(record: Mapping[str, Any]) -> Claim:
     names = {f.name for f in fields(Claim)}
     values = {k: v for k, v in record.items() if k in names}
     if values.get("interval") is not None:
-        values["interval"] = tuple(values["interval"])
+        values["interval"] = tuple(math.nan if v is None else float(v)
+                                   for v in values["interval"])
     return Claim(**values)
 
 
@@ -218,12 +228,16 @@ def _cap(text: str) -> str:
 def _interval(c: Claim, digits: int, negate: bool = False) -> str:
     """`` (95 % CI 39.51 to 39.95 %)`` of ``value`` (or of its negation, an increase), or
     ``(range … over 4 plant draws)`` where the method cannot reach a level."""
-    if c.interval is None or not all(math.isfinite(v) for v in c.interval):
+    if c.interval is None or any(math.isnan(v) for v in c.interval):
         return ""
     low, high = c.interval
     if negate:
         low, high = -high, -low
-    span = f"{low:.{digits}f} to {high:.{digits}f} %"
+
+    def end(v: float) -> str:  # -inf: in some resamples the subject's median diverged
+        return ("−∞" if v < 0 else "∞") if math.isinf(v) else f"{v:.{digits}f}"
+
+    span = f"{end(low)} to {end(high)} %"
     if c.level is None:
         return f" (range {span} over {plural(c.n or 0, c.unit or 'plant draw')})"
     over = " over plant draws" if c.kind == "median-decrease" else ""

@@ -162,7 +162,7 @@ def _decrease(pair: Mapping, statistic: str, metric: str, rec: Mapping, n: int |
     interval = level = method = None
     if statistic == "median":
         low, high = rec.get("improvement_lo", math.nan), rec.get("improvement_hi", math.nan)
-        if math.isfinite(low) and math.isfinite(high):
+        if not (math.isnan(low) or math.isnan(high)):  # an end may be -inf (diverged)
             interval = (float(low), float(high))
             level = interval_level(rec.get("improvement_level", 0.95))
             method = rec.get("improvement_method") or SEED_METHOD

@@ -27,7 +27,9 @@ EXACT = dict(rel=1e-12, abs=0.0)
 def _close(a: Any, b: Any) -> bool:
     if a is None or b is None:
         return a is None and b is None
-    a, b = float(a), float(b)
+    a, b = float(a), float(b)  # "inf" / "-inf" read as floats too
+    if math.isinf(a) or math.isinf(b):
+        return a == b
     if math.isnan(a) or math.isnan(b):
         return math.isnan(a) and math.isnan(b)
     return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12)

@@ -219,3 +219,15 @@ def test_a_sweep_without_a_fully_connected_dnn_compares_what_is_there(swept):
     text = " ".join(r["text"] for r in records)
     assert "no ResNet and fully-connected DNN" not in text
     assert {r["other"] for r in records if r["kind"] == "median-decrease"} == {"resnet-frozen"}
+
+
+def test_an_interval_that_ends_in_divergence_reads_back():
+    """A decrease's interval ends at -inf where, in some resamples, the subject's median
+    run diverged: it is kept (as "-inf" in claims.json) and said, not dropped."""
+    import math
+
+    claim = replace(_decrease(1.0, 2.0), interval=(-math.inf, 80.0), level=0.95,
+                    method="percentile bootstrap", n=10)
+    record = json.loads(claims_json([claim]))[0]
+    assert record["interval"] == ["-inf", 80.0] and "(95 % CI −∞ to 80.00 %)" in record["text"]
+    assert render(from_record(record)) == record["text"]
