@@ -11,15 +11,13 @@ test_claims_committed.py`` re-derives every committed claim from its report's CS
 
 Kinds (``kind``) and what ``value`` is:
 
-- ``decrease``: one plant draw (or grid point), two architectures' ``metric`` at the
-  best-J or the median runs; ``value`` = 100 (b - s) / b, b the value of ``base`` (always
-  ``other``), s the other's; ``interval`` of ``value`` (medians: bootstrap over the seeds).
+- ``decrease``: two architectures' ``metric`` at the best-J or median runs of a plant draw;
+  ``value`` = 100 (b - s) / b, b the value of ``base`` (``other``), s the subject's.
 - ``median-decrease``: the median over plant draws of the per-draw decrease; ``n`` the
   draws compared, ``interval`` over those draws.
-- ``count``: ``value`` of ``n`` things (runs, plant draws, (grid point, plant draw) pairs);
-  ``counts`` says what is counted (``lower``: the subject's norm lower beyond the tolerance,
-  ``finished``, ``all-diverged``, ``other-diverged``, ``below`` / ``tie`` the baseline's J,
-  …), ``statistic`` at which runs, ``unit`` and ``over`` what ``n`` counts.
+- ``count``: ``value`` of ``n`` runs, plant draws or pairs; ``counts`` says what is counted
+  (``lower`` beyond the tolerance, ``finished``, ``all-diverged``, ``below`` / ``tie`` the
+  baseline's J, …), ``statistic`` at which runs, ``unit`` and ``over`` what ``n`` counts.
 - ``bound``: ``subject_value`` is a run's max ‖e(t)‖ over the second half of the horizon,
   ``value`` the bound as printed, rounded up so that it is true of the value.
 - ``divergence``: ``subject`` diverged in all ``n`` runs, ``value`` the median time.
@@ -27,46 +25,28 @@ Kinds (``kind``) and what ``value`` is:
 - ``no-comparison``: why no decrease is defined (``reason``).
 - ``design``: what the study is (grid points, plant draws, seeds), and the paper's claim.
 - ``share``: the decomposition (:mod:`~.decomposition_sentences`): learning's share of the
-  subject's decrease (``value``, the median over the ``n`` plant draws split), where the
-  comparator diverged and which step ends it; ``extra`` holds the rows of
-  ``decomposition_spread.csv`` it speaks of.
+  decrease, where the comparator diverged; ``extra`` holds the spread's rows it speaks of.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
+from resnet_mc.pipeline.report.statistics import REL_TOL, direction
 
 #: Two values are ``equal`` where they differ by at most this, relative to the larger.
-try:  # the roles' statistics define it; the same number where they do not yet
-    from resnet_mc.pipeline.report.statistics import REL_TOL as TOLERANCE
-except ImportError:  # pragma: no cover - until statistics.direction lands
-    TOLERANCE = 1e-9
-
+TOLERANCE = REL_TOL
 #: The kinds of claim, in the order :func:`render` knows them.
 KINDS = ("decrease", "median-decrease", "count", "bound", "divergence", "probability",
          "no-comparison", "design", "share")
 #: Decimals of a bound as printed (``stays below 0.147``).
 BOUND_DIGITS = 3
-
-
-def direction(subject_value: float, other_value: float, rel_tol: float = TOLERANCE) -> str:
-    """``lower``, ``higher`` or ``equal`` (within ``rel_tol`` of the larger magnitude)."""
-    if math.isclose(subject_value, other_value, rel_tol=rel_tol, abs_tol=0.0):
-        return "equal"
-    return "lower" if subject_value < other_value else "higher"
-
-
-try:  # one definition of a tie for the whole report, where statistics has it
-    from resnet_mc.pipeline.report.statistics import direction  # type: ignore[no-redef]  # noqa: F811
-except ImportError:  # pragma: no cover
-    pass
 
 
 @dataclass(frozen=True)
@@ -416,9 +396,5 @@ def bound_above(value: float, digits: int = BOUND_DIGITS) -> float:
     return float(f"{bound:.{digits}f}")
 
 
-def texts(claims: Sequence[Claim]) -> list[str]:
-    return [c.text for c in claims]
-
-
-__all__ = ["Claim", "KINDS", "TOLERANCE", "bound_above", "claims_json", "direction",
+__all__ = ["KINDS", "TOLERANCE", "Claim", "bound_above", "claims_json", "direction",
            "from_record", "plural", "read_claims", "render", "write_claims"]
