@@ -5,12 +5,13 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 JOBS   ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: help venv test lint reproduce report bench clean
+.PHONY: help venv test test-lowest lint reproduce report bench clean
 
 help:
 	@echo "make venv       create .venv, install resnet-mc[test,dask], compile the kernels of the"
 	@echo "                paper's studies and of studies/smoke.toml (mc warm)"
 	@echo "make test       make venv, then run the test suite"
+	@echo "make test-lowest  a fast part of the suite on the lowest versions pyproject.toml allows"
 	@echo "make reproduce  run the paper's studies in full and write their reports"
 	@echo "make report     re-write the reports of the stored runs (Table I last)"
 	@echo "make bench      kernel and pipeline benchmarks (prints a table)"
@@ -30,6 +31,26 @@ venv: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
+
+# pyproject.toml's lower bounds, held to: .venv-lowest gets exactly the lowest version of each
+# direct dependency (.ci/lowest_constraints.py writes them as pins), on Python 3.11, and runs
+# a fast part of the suite: mc run + mc report of smoke through the CLI, mc query, the
+# kernels' bits, the wheel, the dask backend, and a check that the pins are what is
+# installed. Its own Numba cache: another Numba version's entries would replace .venv's.
+LOWEST        := .venv-lowest
+PYTHON_LOWEST ?= python3.11
+LOWEST_TESTS  := tests/test_lower_bounds.py \
+	tests/pipeline/report/test_report_cli.py::test_smoke_report_writes_every_file \
+	tests/pipeline/report/test_report_cli.py::test_resimulated_best_run_has_the_stored_cost \
+	tests/pipeline/test_query.py tests/kernels/test_paper_bits.py tests/test_packaging.py \
+	tests/pipeline/test_backends.py::test_dask_gives_the_rows_of_local_processes
+
+test-lowest:
+	test -x $(LOWEST)/bin/python || $(PYTHON_LOWEST) -m venv $(LOWEST)
+	$(LOWEST)/bin/python .ci/lowest_constraints.py > $(LOWEST)/constraints.txt
+	$(LOWEST)/bin/python -m pip install --quiet -c $(LOWEST)/constraints.txt -e '.[test,dask]'
+	NUMBA_CACHE_DIR=$(CURDIR)/$(LOWEST)/numba-cache RESNET_MC_LOWEST=$(LOWEST)/constraints.txt \
+		$(LOWEST)/bin/python -m pytest -q -p no:cacheprovider $(LOWEST_TESTS)
 
 # The paper's studies in full (10,000 seeds per architecture), the sigma_e sweep (sensitivity:
 # 7 gains x 10 plant draws x 200 seeds), the robustness study (20 plant draws x 1,000 seeds),
@@ -69,4 +90,4 @@ lint: $(STAMP)
 	$(BIN)/ruff check kernels pipeline tests benchmarks
 
 clean:
-	rm -rf $(VENV) build dist *.egg-info .pytest_cache
+	rm -rf $(VENV) $(LOWEST) build dist *.egg-info .pytest_cache
