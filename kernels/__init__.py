@@ -32,6 +32,7 @@ _HOMES: dict[str, str] = {
     "DEFAULT_LANES": "vocabulary",
     "ESCAPE_NORM": "closed_loop",
     "METRIC_FIELDS": "closed_loop",
+    "PLANT_NONFINITE": "closed_loop",
     "GRADIENT_LAYOUTS": "layout",
     "NETWORK_KINDS": "layout",
     "WEIGHTLESS_KINDS": "layout",
@@ -44,6 +45,7 @@ _HOMES: dict[str, str] = {
     "regressor": "plant",
     "sinusoid_tables": "plant",
     "Scenario": "scenario",
+    "PlantRaised": "user_plant",
     "METHODS": "simulate",
     "RunMetrics": "simulate",
     "Trace": "simulate",
@@ -63,6 +65,8 @@ __all__ = [
     "METRIC_FIELDS",
     "NETWORK_KINDS",
     "NetworkLayout",
+    "PLANT_NONFINITE",
+    "PlantRaised",
     "RunMetrics",
     "Scenario",
     "Trace",
@@ -79,7 +83,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time __getattr__ loads them
-    from resnet_mc.kernels.closed_loop import ESCAPE_NORM, METRIC_FIELDS
+    from resnet_mc.kernels.closed_loop import ESCAPE_NORM, METRIC_FIELDS, PLANT_NONFINITE
     from resnet_mc.kernels.layout import (
         GRADIENT_LAYOUTS,
         NETWORK_KINDS,
@@ -97,6 +101,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time __getattr__ lo
         simulate,
         simulate_trace,
     )
+    from resnet_mc.kernels.user_plant import PlantRaised
     from resnet_mc.kernels.vocabulary import ACTIVATIONS, ADAPTATION_LAWS, DEFAULT_LANES
 
 

@@ -44,9 +44,10 @@ How it is made fast
 Scenarios (:mod:`~resnet_mc.kernels.scenario`) are compile-time choices too: the factory
 builds one kernel per (n, w, lanes, :class:`~resnet_mc.kernels.scenario.Variant`), and the
 paper's variant compiles to the code it was before they existed. A user's plant is called
-once per lane and step (it is scalar code), through the C callback the scenario's arrays end
-with (:mod:`~resnet_mc.kernels.user_plant`): a function argument, not a closure, so the
-kernel is cached like the others; a given reference replaces the table
+once per busy lane and step (it is scalar code), through the C callback after the scenario's
+arrays (:mod:`~resnet_mc.kernels.user_plant`): a function argument, not a closure, so the
+kernel is cached like the others; a lane whose plant fails stops its run with
+``plant_fault`` (:mod:`~resnet_mc.kernels.closed_loop`); a given reference replaces the table
 computed here; a disturbance is added in the Euler step; under measurement noise the
 network and the control law see x̂ = x + v, gathered per lane like the reference.
 
@@ -65,7 +66,12 @@ from resnet_mc.kernels._lanes import u64, zeros_aligned
 from resnet_mc.kernels.activation import TANH
 from resnet_mc.kernels.batched_network import forward_pass, reverse_pass, work_arrays
 from resnet_mc.kernels.batched_plant import basis_drift, reference_table, user_drift
-from resnet_mc.kernels.closed_loop import ESCAPE_NORM, write_diverged, write_finished
+from resnet_mc.kernels.closed_loop import (
+    ESCAPE_NORM,
+    write_diverged,
+    write_finished,
+    write_plant_fault,
+)
 from resnet_mc.kernels.scenario import (
     PAPER,
     RUN_DISTURBANCE,
@@ -105,6 +111,17 @@ def _start_lane(s, run, theta0, x0, theta, x, sums, lane_step, lane_run, theta_b
         x[j * lanes + s] = x0[j]
     for k in range(theta0.shape[1]):
         theta[k * lanes + s] = theta0[run, k] if run >= 0 else 0.0
+
+
+@jit
+def _write_stopped(metrics, run, i, dt, lane_fault, s):
+    """A user's plant's lane that escaped at step i: its plant failed there (the step's
+    f was not finite, :func:`~.batched_plant.user_drift`), or its run diverged."""
+    if lane_fault[s] != 0:
+        write_plant_fault(metrics, run, i, dt, lane_fault[s])
+        lane_fault[s] = 0
+    else:
+        write_diverged(metrics, run, i + 1, dt)
 
 
 _KERNELS: dict[tuple, object] = {}
@@ -171,6 +188,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
         if plant == USER_PLANT:
             x_lane = np.zeros(n)
             f_lane = np.zeros(n)
+            lane_fault = np.zeros(lanes, dtype=np.int64)  # its plant failed this step
         work = work_arrays(act_offset[act_offset.shape[0] - 1], n, signal_rows, lanes)
         if activation == TANH:
             slopes = work[0]  # never read: tanh's φ′ comes from φ
@@ -230,7 +248,8 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                 forward_pass(theta, x, phi, work, slopes, layout_arrays, shortcut, activation,
                              n, w, lanes)
             if plant == USER_PLANT:
-                user_drift(scenario[6], scenario[0], x, x_lane, f_lane, f, n, lanes)
+                user_drift(scenario[6], scenario[0], x, x_lane, f_lane, f, n, lanes, lane_run,
+                           lane_fault, scenario[7])
             else:
                 basis_drift(A, x, y, f, n, lanes)
             # ---- control law and running sums ----
@@ -319,7 +338,10 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                 if lane_run[s] < 0:
                     done = escaped  # idle lane: only keep its dummy state bounded
                 elif escaped:
-                    write_diverged(metrics, lane_run[s], i + 1, dt)
+                    if plant == USER_PLANT:  # a failed plant call escapes x (NaN or ±inf)
+                        _write_stopped(metrics, lane_run[s], i, dt, lane_fault, s)
+                    else:
+                        write_diverged(metrics, lane_run[s], i + 1, dt)
                     done = True
                 elif i + 1 == n_steps:
                     e_final_sq = 0.0

@@ -4,7 +4,7 @@ The paper's drift f = A·y(x) for every lane of :mod:`~resnet_mc.kernels.batched
 arrays: :mod:`~resnet_mc.kernels._lanes`), with the regressor y(x) of
 :mod:`~resnet_mc.kernels.plant` and the per-run kernel's order of operations, so that both
 kernels agree bit for bit; a user's plant called one lane at a time through its C
-callback; and the
+callback, a lane whose plant fails marked; and the
 reference x_d(t_i), ẋ_d(t_i) tabulated once per call, as the per-run kernel computes it.
 """
 
@@ -17,6 +17,7 @@ import numpy as np
 from resnet_mc.kernels import elementary
 from resnet_mc.kernels._jit import jit, jit_inline
 from resnet_mc.kernels._lanes import chunks, u64
+from resnet_mc.kernels.closed_loop import plant_fault
 
 
 @jit_inline
@@ -51,17 +52,33 @@ def basis_drift(A, x, y, f, n, lanes):
 
 
 @jit
-def user_drift(plant, params, x, x_lane, f_lane, f, n, lanes):
-    """f = drift(x, params) for every lane: the user's plant, one lane at a time, through its
-    C callback (:mod:`~resnet_mc.kernels.user_plant`); ``x_lane`` and ``f_lane`` (n,) are
-    scratch. Raises ValueError where the user's function raised."""
+def user_drift(plant, params, x, x_lane, f_lane, f, n, lanes, lane_run, lane_fault, fault_x):
+    """f = drift(x, params) for every busy lane: the user's plant, one lane at a time,
+    through its C callback (:mod:`~resnet_mc.kernels.user_plant`); ``x_lane`` and ``f_lane``
+    (n,) are scratch.
+
+    A lane whose plant fails (:func:`~resnet_mc.kernels.closed_loop.plant_fault`: it raised,
+    or f is not finite) gets its code in ``lane_fault``, the x it was called with in
+    ``fault_x[run]`` and a NaN f where none came, so that its x is not finite after the
+    Euler step and the kernel stops the run there. An idle lane (``lane_run`` −1) is not
+    called (f = 0): its dummy state could make the plant fail where no run does.
+    """
     for s in range(lanes):
+        run = lane_run[s]
+        if run < 0:
+            for j in range(n):
+                f[j * lanes + s] = 0.0
+            continue
         for j in range(n):
             x_lane[j] = x[j * lanes + s]
-        if plant(x_lane.ctypes, n, params.ctypes, params.shape[0], f_lane.ctypes) != 0:
-            raise ValueError("the plant's drift(x, params) raised an exception")
+        status = plant(x_lane.ctypes, n, params.ctypes, params.shape[0], f_lane.ctypes)
+        fault = plant_fault(status, f_lane)
+        if fault != 0:
+            lane_fault[s] = fault
+            for j in range(n):
+                fault_x[run, j] = x_lane[j]
         for j in range(n):
-            f[j * lanes + s] = f_lane[j]
+            f[j * lanes + s] = np.nan if status != 0 else f_lane[j]
 
 
 @jit

@@ -17,6 +17,14 @@ Divergence: after a step, if x or θ̂ holds a non-finite value, or ‖x‖ > 1e
 the run stops with ``diverged`` set, ``steps`` the number of steps taken (that one included)
 and every other metric +inf. Kernels never raise on it.
 
+A user's plant that fails at step i, its x finite (x diverges first otherwise), stops the
+run there with ``plant_fault`` set and ``diverged`` not: :data:`PLANT_NONFINITE` where f(x)
+holds NaN or ±inf, :data:`PLANT_RAISED` where the function raised; ``steps = i`` (the steps
+completed before it), ``t_end = i·dt`` (the t the plant was called at), every other metric
++inf, and the x it was called with in the scenario's last array (for the message of
+:func:`~resnet_mc.kernels.simulate.simulate`). The paper's plant A·y(x) is finite for
+every finite x below the escape threshold, and is not checked.
+
 A :class:`~resnet_mc.kernels.scenario.Scenario` may replace the plant, the reference, add a
 disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module); the
 kernel is then built for its :class:`~resnet_mc.kernels.scenario.Variant`
@@ -46,12 +54,16 @@ from resnet_mc.kernels.scenario import (
 #: Column order of the metrics array every closed-loop kernel writes.
 METRIC_FIELDS: tuple[str, ...] = (
     "cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end", "steps",
-    "diverged",
+    "diverged", "plant_fault",
 )
 N_METRICS = len(METRIC_FIELDS)
 
 #: A run whose ‖x‖ or ‖θ̂‖ exceeds this has escaped (divergence threshold).
 ESCAPE_NORM = 1e6
+
+#: ``plant_fault`` codes: a user's plant returned a non-finite f(x) while x was finite, or
+#: its function raised (the C callback returns non-zero).
+PLANT_NONFINITE, PLANT_RAISED = 1, 2
 
 
 @jit
@@ -72,6 +84,30 @@ def write_diverged(metrics, row, steps, dt):
     metrics[row, 6] = steps * dt
     metrics[row, 7] = steps
     metrics[row, 8] = 1.0
+    metrics[row, 9] = 0.0
+
+
+@jit
+def write_plant_fault(metrics, row, steps, dt, fault):
+    """Fill ``metrics[row]`` for a run whose plant failed (``fault``) at t = steps·dt."""
+    for c in range(6):
+        metrics[row, c] = np.inf
+    metrics[row, 6] = steps * dt
+    metrics[row, 7] = steps
+    metrics[row, 8] = 0.0
+    metrics[row, 9] = fault
+
+
+@jit
+def plant_fault(status, f):
+    """The ``plant_fault`` code of one call of a user's plant: its C callback's ``status``
+    (non-zero: it raised, f not written), else whether f holds a non-finite value."""
+    if status != 0:
+        return PLANT_RAISED
+    for j in range(f.shape[0]):
+        if not math.isfinite(f[j]):
+            return PLANT_NONFINITE
+    return 0
 
 
 @jit
@@ -86,6 +122,7 @@ def write_finished(metrics, row, n_steps, dt, q_ee_r_uu, ee, ff, uu, e_final, ta
     metrics[row, 6] = n_steps * dt
     metrics[row, 7] = n_steps
     metrics[row, 8] = 0.0
+    metrics[row, 9] = 0.0
 
 
 _KERNELS: dict[tuple, object] = {}
@@ -119,7 +156,8 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         number of samples recorded of the last run. ``adaptation``: 0 gradient, 1 e-mod,
         2 σ-mod; ``gradient_layout``: 0 consistent, 1 authors-code; ``scenario``: the arrays
         of :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says,
-        and for a user's plant its C callback after them.
+        and for a user's plant its C callback after them, then a (B, n) array that receives
+        the x of a run whose plant failed.
         """
         params, xd_given, xd_dot_given = scenario[0], scenario[1], scenario[2]
         d_shared, d_runs, noise_runs = scenario[3], scenario[4], scenario[5]
@@ -181,9 +219,15 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                 else:
                     forward_kernel(x, theta, layout_arrays, shortcut, activation,
                                    layer_inputs, layer_slopes, block_out, phi)
-                if plant == USER_PLANT:  # f = drift(x, params)
-                    if scenario[6](x.ctypes, n, params.ctypes, params.shape[0], f.ctypes) != 0:
-                        raise ValueError("the plant's drift(x, params) raised an exception")
+                if plant == USER_PLANT:  # f = drift(x, params); a failure stops the run here
+                    fault = plant_fault(scenario[6](x.ctypes, n, params.ctypes,
+                                                    params.shape[0], f.ctypes), f)
+                    if fault != 0:
+                        write_plant_fault(metrics, row, i, dt, fault)
+                        for j in range(n):
+                            scenario[7][row, j] = x[j]
+                        diverged = True  # stopped: no finished metrics
+                        break
                 else:
                     drift_kernel(A, x, y, f)
                 uu = 0.0

@@ -17,7 +17,12 @@ from typing import NamedTuple
 import numpy as np
 
 from resnet_mc.kernels.batched import batch_kernel_for
-from resnet_mc.kernels.closed_loop import METRIC_FIELDS, N_METRICS, per_run_kernel_for
+from resnet_mc.kernels.closed_loop import (
+    METRIC_FIELDS,
+    N_METRICS,
+    PLANT_RAISED,
+    per_run_kernel_for,
+)
 from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
 from resnet_mc.kernels.scenario import (
     Scenario,
@@ -26,7 +31,7 @@ from resnet_mc.kernels.scenario import (
     scenario_arrays,
     variant_of,
 )
-from resnet_mc.kernels.user_plant import plant_callback
+from resnet_mc.kernels.user_plant import PlantRaised, plant_callback, raised_at
 from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS, DEFAULT_LANES
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
@@ -44,12 +49,16 @@ class RunMetrics(NamedTuple):
     t_end: np.ndarray
     steps: np.ndarray
     diverged: np.ndarray
+    #: 0, or :data:`~resnet_mc.kernels.closed_loop.PLANT_NONFINITE`: a user's plant
+    #: returned a non-finite f(x) at t_end, x finite (the run stopped there, not diverged).
+    plant_fault: np.ndarray
 
     @classmethod
     def from_array(cls, metrics: np.ndarray) -> RunMetrics:
         cols = {name: metrics[:, c].copy() for c, name in enumerate(METRIC_FIELDS)}
         cols["steps"] = cols["steps"].astype(np.int64)
         cols["diverged"] = cols["diverged"].astype(bool)
+        cols["plant_fault"] = cols["plant_fault"].astype(np.int64)
         return cls(**cols)
 
 
@@ -231,6 +240,9 @@ def simulate(
         An argument of the wrong shape or value; a NaN or ±inf entry of ``A``, ``x0``,
         ``omega``, ``theta0`` or a scenario's array (the message names the argument and the
         first such entry).
+    PlantRaised
+        A scenario's ``drift`` raised in a run (the first such row: its t, x and the
+        exception); a ``ValueError``.
     """
     ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
                       gradient_layout, q, r)
@@ -252,7 +264,7 @@ def simulate(
     if theta0.shape[0] == 0:
         return RunMetrics.from_array(metrics)
     variant = variant_of(layout.activation_code, scenario)
-    arrays = _kernel_scenario(scenario)
+    arrays = _kernel_scenario(scenario, theta0.shape[0], layout.n)
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
@@ -262,15 +274,29 @@ def simulate(
         per_run_kernel_for(variant)(
             A, x0, omega, theta0, *_layout_args(layout), *ctl, 0, np.zeros(0, dtype=np.int64),
             *_recording(0, layout.n, 0), metrics, arrays)
+    _raise_for_plant(metrics, scenario, arrays)
     return RunMetrics.from_array(metrics)
 
 
-def _kernel_scenario(scenario: Scenario | None) -> tuple:
-    """The kernels' last argument: the scenario's arrays, then a user's plant's C callback."""
+def _kernel_scenario(scenario: Scenario | None, runs: int, n: int) -> tuple:
+    """The kernels' last argument: the scenario's arrays, then a user's plant's C callback
+    and the (runs, n) array of the x a failed call of it saw."""
     arrays = scenario_arrays(scenario)
     if scenario is None or scenario.drift is None:
         return arrays
-    return (*arrays, plant_callback(scenario.drift, scenario.params))
+    return (*arrays, plant_callback(scenario.drift, scenario.params), np.zeros((runs, n)))
+
+
+def _raise_for_plant(metrics: np.ndarray, scenario: Scenario | None, arrays: tuple) -> None:
+    """:class:`PlantRaised` for the first run whose plant raised, if any."""
+    if scenario is None or scenario.drift is None:
+        return
+    raised = np.flatnonzero(metrics[:, METRIC_FIELDS.index("plant_fault")] == PLANT_RAISED)
+    if raised.size:
+        row = int(raised[0])
+        x = arrays[7][row].copy()
+        raise PlantRaised(row, float(metrics[row, METRIC_FIELDS.index("t_end")]), x,
+                          raised_at(scenario.drift, scenario.params, x))
 
 
 def _recording(samples: int, n: int, weights: int) -> tuple[np.ndarray, ...]:
@@ -332,8 +358,10 @@ def simulate_trace(
     rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w = recording
     metrics = np.zeros((1, N_METRICS))
     kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario))
+    arrays = _kernel_scenario(scenario, 1, layout.n)
     got = kernel(A, x0, omega, theta0[None, :], *_layout_args(layout), *ctl, k, weight_indices,
-                 *recording, metrics, _kernel_scenario(scenario))
+                 *recording, metrics, arrays)
+    _raise_for_plant(metrics, scenario, arrays)
     return Trace(
         t=rec_t[:got],
         e_norm=rec_norms[:got, 0].copy(),

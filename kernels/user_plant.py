@@ -13,9 +13,12 @@ signature, is compiled in each process (a fraction of a second).
 The adapter rebuilds ``params`` as the user's function receives it (the float vector itself,
 a plain tuple, or the named tuple of its class, e.g. ``params.rho``) and calls the user's
 function as the kernels did before, so f(x) is the same to the last bit. An exception the
-user's function raises cannot cross the C boundary: the callback returns 1 for it (0 when
-f is written) and the kernels raise a ``ValueError`` saying so, as they raised the
-function's own exception before.
+user's function raises cannot cross the C boundary (a ``cfunc`` cannot raise into its
+caller): the callback returns 1 for it (0 when f is written), the kernels stop that run and
+keep the x it was called with, and :func:`raised_at` calls the same compiled function
+again at that x, from Python, where Numba raises the exception itself: its type and
+message go into the :class:`PlantRaised` that ``simulate`` raises. Only a failing run pays
+for it.
 """
 
 from __future__ import annotations
@@ -36,6 +39,44 @@ PLANT_SIGNATURE = types.intc(types.CPointer(types.float64), types.intp,
                              types.CPointer(types.float64))
 
 _CALLBACKS: dict[tuple, Any] = {}
+
+
+class PlantRaised(ValueError):
+    """A user's ``drift`` raised in run ``row`` of a batch, at time ``t`` and state ``x``.
+
+    ``error`` is the exception it raises there (None where calling it again did not raise);
+    ``str()`` is one line saying so.
+    """
+
+    def __init__(self, row: int, t: float, x: np.ndarray, error: BaseException | None) -> None:
+        self.row, self.t, self.x, self.error = row, t, np.asarray(x, dtype=np.float64), error
+        super().__init__(f"the plant's drift(x, params) raised {self.what} at "
+                         f"t = {t:.6g} s, x = {format_state(self.x)} (row {row})")
+
+    @property
+    def what(self) -> str:
+        """``ValueError('x1 must stay positive')``: the exception as Python writes it."""
+        if self.error is None:
+            return "an exception (calling it again at this x did not raise)"
+        return repr(self.error)
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.row, self.t, self.x, self.error))
+
+
+def format_state(x: np.ndarray) -> str:
+    """``[0.19986, -0.0123]``: a state for a message (6 significant digits)."""
+    return "[" + ", ".join(f"{float(v):.6g}" for v in x) + "]"
+
+
+def raised_at(drift: Any, params: np.ndarray | tuple | None, x: np.ndarray) -> BaseException | None:
+    """What ``drift(x, params)`` raises, called from Python (the kernels' compiled function,
+    Numba raising its exception here); None if it returns."""
+    try:
+        drift(np.array(x, dtype=np.float64), np.zeros(0) if params is None else params)
+    except Exception as exc:  # noqa: BLE001 - whatever the user's function raises
+        return exc
+    return None
 
 
 def plant_callback(drift: Any, params: np.ndarray | tuple | None) -> Any:

@@ -39,6 +39,16 @@ DIGESTS = {
 }
 #: The paper's ResNet (n = 10, 10 blocks of width 10) on plant seed 0, 40 runs, 300 steps.
 PAPER_RESNET_DIGEST = "20220f5d13d6cf9a"
+#: The metrics the digests were taken of; a later field (plant_fault, 0 for the paper's
+#: plant, checked apart) is no part of them.
+PINNED_FIELDS = ("cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end",
+                 "steps", "diverged")
+
+
+def _pinned(metrics) -> list[np.ndarray]:
+    """The :data:`PINNED_FIELDS` of ``metrics``, after checking that no plant failed."""
+    assert not metrics.plant_fault.any()
+    return [getattr(metrics, name) for name in PINNED_FIELDS]
 
 
 def _digest(arrays) -> str:
@@ -56,8 +66,9 @@ def test_paper_scenario_is_bit_for_bit_what_it_was(kind):
     arrays = []
     for law in LAWS:
         for method in ("batched", "per-run"):
-            arrays.extend(simulate(layout, plant.A, plant.x0, plant.omega, theta0, dt=1e-3,
-                                   n_steps=400, method=method, **{**GAINS, **law}))
+            arrays.extend(_pinned(simulate(layout, plant.A, plant.x0, plant.omega, theta0,
+                                           dt=1e-3, n_steps=400, method=method,
+                                           **{**GAINS, **law})))
     tr = simulate_trace(layout, plant.A, plant.x0, plant.omega, theta0[1], dt=1e-3,
                         n_steps=400, record_every=7, **GAINS)
     arrays.extend((tr.t, tr.e, tr.x, tr.x_d, tr.weights, tr.e_norm, tr.f_tilde_norm,
@@ -71,4 +82,4 @@ def test_paper_resnet_is_bit_for_bit_what_it_was():
     theta0 = initial_weights(range(40), layout.n_weights, 0.05)
     metrics = simulate(layout, plant.A, plant.x0, plant.omega, theta0, dt=5e-4, n_steps=300,
                        sigma_e=2.0, sigma_s=2.0, gamma=1.0)
-    assert _digest(metrics) == PAPER_RESNET_DIGEST
+    assert _digest(_pinned(metrics)) == PAPER_RESNET_DIGEST

@@ -18,7 +18,13 @@ import sys
 import numpy as np
 from numba import njit
 
-from resnet_mc.kernels import network_layout
+from resnet_mc.kernels import (
+    PLANT_NONFINITE,
+    RunMetrics,
+    Scenario,
+    network_layout,
+    simulate,
+)
 from resnet_mc.kernels.user_plant import plant_callback
 
 from . import naive
@@ -61,6 +67,10 @@ print(json.dumps({"hits": sum(sum(k.stats.cache_hits.values()) for k in kernels)
                   "cost": cost, "raised": said}))
 """
 
+#: What both kernels raise for ``raises``: x0 = (0.2, -0.1) has x[0] > 0 at t = 0 in row 0.
+RAISED = ("the plant's drift(x, params) raised ZeroDivisionError('x[0] > 0') at t = 0 s, "
+          "x = [0.2, -0.1] (row 0)")
+
 SOURCES = {"linear": "def drift(x, params):\n    return -params[0] * x\n",
            "cubic": "def drift(x, params):\n    return -params[0] * x * x * x\n"}
 NAIVE_DRIFTS = {"linear": lambda x: -0.5 * x, "cubic": lambda x: -0.5 * x * x * x}
@@ -85,7 +95,8 @@ def test_a_new_process_loads_the_user_plant_kernels_from_numbas_cache(tmp_path):
     """Compiled in the first process, loaded in the next ones, even with the plant's module
     changed between them: the kernels no longer hold the user's function, the callback does,
     and the numbers are the changed function's (the naive loop's), never the old one's. A
-    function that raises stops both kernels with a ValueError (never stale numbers)."""
+    function that raises stops both kernels with a ValueError (never stale numbers) that
+    names its exception, the t and the x of the first run it raised in."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     module = tmp_path / "plant.py"
     runs = []
@@ -98,8 +109,7 @@ def test_a_new_process_loads_the_user_plant_kernels_from_numbas_cache(tmp_path):
     for name, run in runs:
         assert run["cost"]["batched"] == run["cost"]["per-run"]  # bit for bit
         np.testing.assert_allclose(run["cost"]["batched"], _naive_costs(name), rtol=NAIVE_RTOL)
-        assert run["raised"] == dict.fromkeys(("batched", "per-run"),
-                                              "the plant's drift(x, params) raised an exception")
+        assert run["raised"] == dict.fromkeys(("batched", "per-run"), RAISED)
     assert runs[0][1]["cost"] == runs[2][1]["cost"]
     assert runs[0][1]["cost"] != runs[1][1]["cost"]
 
@@ -149,3 +159,58 @@ def test_the_callback_is_built_once_per_function_and_kind_of_params():
         expected = drift(x, params)
         assert np.array_equal(_call(plant_callback(drift, params), x, params), expected)
     assert not np.array_equal(_scaled(x, vector), _other(x, vector))
+
+
+@njit
+def _sqrt_of_x1(x, params):
+    return np.array([-np.sqrt(x[0]) - params[0], -x[1]])
+
+
+@njit
+def _raises_above(x, params):
+    if x[0] > params[0]:
+        raise ValueError("x[0] above the bound")
+    return -x
+
+
+def _user_run(drift, params, theta0, method, n_steps=400, omega=1.0):
+    layout = network_layout("shallow", 2, width=2)
+    return simulate(layout, None, np.array([0.2, -0.1]), np.full(2, omega), theta0, dt=1e-3,
+                    n_steps=n_steps, sigma_e=3.0, sigma_s=1.0, gamma=2.0, lanes=4,
+                    method=method, scenario=Scenario(drift=drift, params=params))
+
+
+def test_a_non_finite_plant_stops_the_run_where_the_naive_loop_first_sees_it():
+    """f = (−√x1 − 10, −x2) pulls x1 from 0.2 below 0 (the control law cannot hold it):
+    both kernels stop every run at the step i where the naive loop's f first is NaN (the
+    naive loop diverges one step later, at i + 1, its x NaN), with plant_fault set, not
+    diverged, t_end = i·dt, the metrics +inf; the two kernels agree bit for bit, and 6 runs
+    in 4 lanes keep the queue's lanes apart."""
+    layout = network_layout("shallow", 2, width=2)
+    theta0 = np.linspace(-0.2, 0.2, 6 * layout.n_weights).reshape(6, layout.n_weights)
+    net = naive.describe("shallow", 2, width=2)
+    got = {m: _user_run(_sqrt_of_x1, np.array([10.0]), theta0, m) for m in ("batched", "per-run")}
+    for name in RunMetrics._fields:
+        assert getattr(got["batched"], name).tobytes() == getattr(got["per-run"], name).tobytes()
+    m = got["batched"]
+    for row, th in enumerate(theta0):
+        ref = naive.simulate(net, None, np.array([0.2, -0.1]), np.ones(2), th, dt=1e-3,
+                             n_steps=400, sigma_e=3.0, sigma_s=1.0, gamma=2.0,
+                             drift=lambda x: np.array([-np.sqrt(x[0]) - 10.0, -x[1]]))
+        assert ref.diverged and 1 < ref.steps < 400  # NaN x after the step of the NaN f
+        assert (m.plant_fault[row], m.diverged[row]) == (PLANT_NONFINITE, False)
+        assert m.steps[row] == ref.steps - 1 and m.t_end[row] == (ref.steps - 1) * 1e-3
+        assert np.isinf(m.cost[row]) and np.isinf(m.e_rms[row])
+
+
+def test_an_idle_lane_never_calls_the_plant():
+    """One run in 4 lanes: the 3 idle lanes' dummy state, stuck at x_d(0) with ẋ_d(0) = ω,
+    climbs far above the bound that the run itself (tracking 0.5 + sin ωt) never reaches.
+    Calling the plant there raised for a run that never failed; now the run finishes, as
+    in the per-run kernel."""
+    layout = network_layout("shallow", 2, width=2)
+    theta0 = np.full((1, layout.n_weights), 0.01)
+    got = [_user_run(_raises_above, np.array([5.0]), theta0, m, omega=50.0)
+           for m in ("batched", "per-run")]
+    assert not got[0].diverged[0] and got[0].steps[0] == 400
+    assert got[0].cost.tobytes() == got[1].cost.tobytes()
