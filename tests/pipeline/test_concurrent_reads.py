@@ -2,27 +2,24 @@
 during it.
 
 The tiny study, with 24 seeds, is run once through the CLI in batches of one run (72 batch
-files, 24 per architecture). A compaction then merges them in five passes (compacted files
-of at most 2, 4, 8, 16 and 32 rows: 23 merges per architecture, compacted files merged
-again) in one thread, as :func:`storage.compact` does it, under the study's lock: the first
-pass at full speed (many merges during one read), each merge of the others once two more
-reads began (a file published at any point of a read). Beside it the test's thread reads
+files, 24 per architecture). A compaction in a process of its own then merges them in five
+passes (69 merges, compacted files merged again, :data:`COMPACTING`) while the test reads
 the folder with :func:`storage.read_runs` (what ``mc status``, ``report``, ``trace`` and
 ``query`` read through) until the compaction is done and it has read at least 200 times.
 Every read must give exactly the stored rows, each run once, and none may call the folder
 damaged (before, a reader listed the folder again at most 3 times and then called the
-files a merge had deleted damaged).
+files a merge had deleted damaged). Timing decides how many merges one such read sees;
+the tests after it put a whole merge after every listing of one read, in-process and
+through ``mc status`` and ``mc query``.
 """
 
 from __future__ import annotations
 
-import itertools
 import os
 import re
 import shutil
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -64,14 +61,37 @@ integrity.batch_files = merged_after_listing
 app(prog_name="mc")
 """
 
-#: The compaction's passes: the rows of its compacted files, at most.
-PASSES = (2, 4, 8, 16, 32)
 READS = 200
 KEYS = ["architecture", "plant_seed", "seed"]
-#: In the order a reader reads their folders; each pass compacts them the other way round
-#: (as ``mc run --arch`` compacts one folder), so that a merge deletes files a reader has
-#: listed and not yet read.
+#: In the order a reader reads their folders.
 ARCHITECTURES = ("none", "resnet", "shallow-4")
+
+#: A compaction in its own process (argv: RESULTS STUDY-NAME STUDY-FILE), with
+#: :func:`storage.compact` under the study's lock, in five passes: compacted files of at most
+#: 2, 4, 8, 16 and 32 rows (23 merges per architecture; compacted files merged again), the
+#: folders the other way round from a reader's (as ``mc run --arch`` compacts one folder),
+#: so that a merge deletes files a reader has listed and not yet read. The first pass runs
+#: at full speed; each later call waits for a line on stdin (the reader sends one every two
+#: reads). It prints each call's merges, start and end (Unix time).
+COMPACTING = """
+import itertools, sys, time
+from resnet_mc.pipeline import storage
+from resnet_mc.pipeline.storage import ResultsDir, compaction
+from resnet_mc.pipeline.study import load_study
+
+folder, study = ResultsDir.of(sys.argv[1], sys.argv[2]), load_study(sys.argv[3])
+compaction.ROW_GROUP_ROWS = 2
+print("ready", flush=True)
+sys.stdin.readline()
+for rows, architecture in itertools.product((2, 4, 8, 16, 32), ("shallow-4", "resnet", "none")):
+    if rows > 2:
+        sys.stdin.readline()
+    compaction.FILE_ROWS = rows
+    start = time.time()
+    with storage.lock(folder):
+        merges = storage.compact(folder, study, [architecture]).files_after
+    print(merges, start, time.time(), flush=True)
+"""
 
 
 @pytest.fixture(scope="module")
@@ -94,64 +114,43 @@ def _canonical(table: pa.Table) -> pa.Table:
     return table.sort_by([(k, "ascending") for k in KEYS])
 
 
-def _wait_for(reads: list, count: int, stop: threading.Event) -> None:
-    """Until ``count`` reads are done (or the reader stopped)."""
-    while len(reads) < count and not stop.is_set():
-        time.sleep(0.002)
-
-
-def test_reads_beside_a_compaction_of_many_merges_see_every_run_once(stored, tmp_path,
-                                                                      monkeypatch):
+def test_reads_beside_a_compaction_of_many_merges_see_every_run_once(stored, tmp_path):
     study_file, results = stored
     shutil.copytree(results, tmp_path / "results")
     folder = ResultsDir.of(tmp_path / "results", "many")
-    study = load_study(study_file)
-    monkeypatch.setattr(compaction, "ROW_GROUP_ROWS", 2)
     expected = _canonical(storage.read_runs(folder))
     assert expected.num_rows == 72 and len(storage.batch_files(folder)) == 72
-    published: list[float] = []
+    compactor = subprocess.Popen([sys.executable, "-c", COMPACTING, tmp_path / "results",
+                                  "many", study_file], stdin=subprocess.PIPE,
+                                 stdout=subprocess.PIPE, text=True)
     reads: list[tuple[float, float]] = []
-    failures: list[BaseException] = []
-    finished, stop = threading.Event(), threading.Event()
-
-    def compacting() -> None:
-        try:
-            for rows, architecture in itertools.product(PASSES, reversed(ARCHITECTURES)):
-                monkeypatch.setattr(compaction, "FILE_ROWS", rows)
-                plan = compaction.plan_compaction(folder, study, [architecture])
-                with storage.lock(folder):  # compact(), step by step, timing each publish
-                    for step in plan.steps():
-                        step.run()
-                        if step.what.startswith("publish "):
-                            published.append(time.perf_counter())
-                        elif step.what.startswith("sync ") and rows > PASSES[0]:
-                            _wait_for(reads, len(reads) + 2, stop)
-        except BaseException as exc:  # noqa: BLE001 - reported by the reading thread
-            failures.append(exc)
-        finally:
-            finished.set()
-
-    compactor = threading.Thread(target=compacting)
-    began = time.perf_counter()
-    compactor.start()
     try:
-        while len(reads) < READS or not finished.is_set():
-            start = time.perf_counter()
+        assert compactor.stdout.readline() == "ready\n"
+        compactor.stdin.write("go\n")
+        compactor.stdin.flush()
+        while len(reads) < READS or compactor.poll() is None:
+            start = time.time()
             table = storage.read_runs(folder)  # DamagedBatches fails the test
-            reads.append((start, time.perf_counter()))
+            reads.append((start, time.time()))
             found = _canonical(table)
             assert found.equals(expected), f"read {len(reads)}: {found.num_rows} rows"
+            if len(reads) % 2 == 0 and compactor.poll() is None:
+                compactor.stdin.write("go\n")  # the next compaction call, if it waits
+                compactor.stdin.flush()
     finally:
-        stop.set()
-        compactor.join()
-    took = time.perf_counter() - began
-    assert not failures, failures
-    during = [sum(start <= t <= end for t in published) for start, end in reads]
-    print(f"\n{len(published)} merges, {len(reads)} reads in {took:.2f} s; "
-          f"{sum(n > 0 for n in during)} reads saw a merge, up to {max(during)} in one read")
-    assert len(published) == 3 * 23 and len(reads) >= READS
-    assert max(during) > 3  # more merges in one read than the old reader could stand
-    assert sum(n > 0 for n in during) >= 20  # and many reads saw one
+        compactor.stdin.close()
+        calls = [tuple(map(float, line.split())) for line in compactor.stdout]
+        compactor.wait(timeout=60)
+    assert compactor.returncode == 0
+    merges = sum(int(n) for n, _, _ in calls)
+    during = [sum(int(n) for n, begun, ended in calls if begun < end and ended > start)
+              for start, end in reads]
+    took = reads[-1][1] - reads[0][0]
+    print(f"\n{merges} merges in {len(calls)} compactions, {len(reads)} reads in {took:.2f} s;"
+          f" {sum(n > 0 for n in during)} reads beside a compaction, up to {max(during)} "
+          "merges in one")
+    assert merges == 3 * 23 and len(reads) >= READS
+    assert sum(n > 0 for n in during) >= len(calls)  # the reads did run beside the merges
     assert [pq.ParquetFile(p).metadata.num_rows for p in storage.batch_files(folder)] == \
         [24, 24, 24]
 
