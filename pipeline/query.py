@@ -150,7 +150,7 @@ def _check_statement(con: duckdb.DuckDBPyConnection, sql: str) -> None:
     kind = statements[0].type.name
     if kind not in QUERY_STATEMENTS:
         shown = "INSTALL or LOAD" if kind == "LOAD" else kind
-        raise QueryError(f"the SQL is a {shown} statement, not a query; {WHAT_RUNS}, and "
+        raise QueryError(f"the SQL is a statement of type {shown}, not a query; {WHAT_RUNS}, and "
                          "never writes a file, attaches a database or changes a setting")
 
 
