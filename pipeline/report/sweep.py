@@ -115,7 +115,8 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
     ``diverged``, ``diverged_share``, ``best_seed``, ``best_cost``, ``best_e_rms``,
     ``best_f_tilde_rms`` (the best-J run, ties to the lowest seed; NaN when every run
     diverged), ``median_e_rms``, ``median_f_tilde_rms`` (the median run, a diverged run
-    counting as +inf; each with its 95 % interval over the seeds, ``_lo`` and ``_hi``),
+    counting as +inf; each with its interval over the seeds, ``_lo``, ``_hi``, ``_method``,
+    ``_level``, ``_n``: :func:`~.uncertainty.median_ci`),
     ``t_diverged_median``, and for every network the ResNet is compared with
     (:func:`~.statistics.versus`): ``decrease_<statistic>_<metric>_pct``, the ResNet's
     decrease from its norm in percent (NaN where a run compared diverged; at the median runs
@@ -153,6 +154,8 @@ def sensitivity_table(study: Study, frame: pd.DataFrame,
                 **{f"best_{m}": r.value(m) for m in METRICS},
                 **{f"median_{m}{end}": float(med[f"{m}_p50{end}"]) for m in METRICS
                    for end in ("", "_lo", "_hi")},
+                **{f"median_{m}_{end}": med[f"{m}_p50_{end}"] for m in METRICS
+                   for end in ("method", "level", "n")},
                 "t_diverged_median": r.t_diverged_median,
             }
             compared = pair is not None and r.architecture in pair[1]

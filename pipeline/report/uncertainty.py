@@ -13,9 +13,10 @@ columns: ``<v>_lo``, ``<v>_hi``, ``<v>_method``, ``<v>_level`` and ``<v>_n``
   95 % whatever the distribution (the interval of ``scipy.stats.quantile_test``). It needs
   n ≥ 6 (with n = 5 even the range covers only 1 − 2/2⁵ = 93.75 %).
 - ``range`` (n ≤ 5 plant draws): the smallest and largest value, and n; no level.
-- ``percentile bootstrap`` (:func:`median_interval`, a median over seeds;
-  :func:`decrease_ci`, the decrease from one architecture's median to the subject's): the
-  95 % percentile bootstrap of ``scipy.stats.bootstrap``, each from its own generator seeded
+- ``percentile bootstrap`` (:func:`median_ci`, a median over seeds, from 6 runs, the
+  ``range`` below; :func:`decrease_ci`, the decrease from one architecture's median to the
+  subject's, with no level below 6 runs on a side): the 95 % percentile bootstrap of
+  ``scipy.stats.bootstrap``, each from its own generator seeded
   :data:`SEED`, so that a report is the same byte for byte. A diverged run counts as +inf, as
   in the medians of :mod:`~.statistics`: a resample whose median run diverged has an
   infinite median, and an interval may reach +inf (“diverged”). A resample of a decrease
@@ -140,18 +141,31 @@ def _constant(values: np.ndarray) -> bool:
     return bool(np.all(values == values[0]))
 
 
-def median_interval(values: Sequence[float] | np.ndarray) -> tuple[float, float]:
-    """The 95 % interval of the median run of ``values`` (+inf for a diverged run).
+def median_ci(values: Sequence[float] | np.ndarray) -> Interval:
+    """The interval of the median run of ``values`` over the seeds (+inf for a diverged run).
 
-    (NaN, NaN) for fewer than two values; (v, v) when every value is v (every resample's
-    median is v: e.g. ``none``, whose runs do not depend on the seed, or all diverged).
+    ``percentile bootstrap`` at 95 % from 6 runs; with fewer, the ``range`` with no level (a
+    bootstrap of fewer than 6 runs gives the range anyway, and the range of 5 covers the
+    median with probability 93.75 % only); NaN for fewer than two; ``constant`` (v, v) when every value
+    is v (every resample's median is v: e.g. ``none``, whose runs do not depend on the seed,
+    or all diverged).
     """
     values = np.asarray(values, dtype=float)
-    if len(values) < 2:
-        return math.nan, math.nan
+    n = len(values)
+    if n < 2:
+        return _missing(n)
     if _constant(values):
-        return float(values[0]), float(values[0])
-    return _bootstrap([values], run_median)
+        return Interval(float(values[0]), float(values[0]), CONSTANT, CONFIDENCE, n)
+    if n < MIN_ORDER_N:
+        return Interval(float(values.min()), float(values.max()), RANGE, None, n)
+    low, high = _bootstrap([values], run_median)
+    return Interval(low, high, BOOTSTRAP, CONFIDENCE, n)
+
+
+def median_interval(values: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    """``(lo, hi)`` of :func:`median_ci`."""
+    interval = median_ci(values)
+    return interval.lo, interval.hi
 
 
 def decrease_ci(resnet: Sequence[float] | np.ndarray,
@@ -164,7 +178,8 @@ def decrease_ci(resnet: Sequence[float] | np.ndarray,
     is taken as -inf for the lower bound and as 100 % for the upper (the interval holds
     whatever it stands for), and the method says in how many resamples. Missing (NaN) only
     when either has fewer than two runs or the decrease itself is undefined (a median run of
-    the sample diverged). ``n``: the smaller of the two samples.
+    the sample diverged). ``n``: the smaller of the two samples; with fewer than 6 runs on
+    a side the interval has no level (its method says so).
     """
     resnet, other = np.asarray(resnet, dtype=float), np.asarray(other, dtype=float)
     n = min(len(resnet), len(other))
@@ -182,15 +197,17 @@ def decrease_ci(resnet: Sequence[float] | np.ndarray,
     result = _bootstrap_result([resnet, other], statistic)
     values = np.asarray(result.bootstrap_distribution, dtype=float)
     undefined = int(np.isnan(values).sum())
+    level = CONFIDENCE if n >= MIN_ORDER_N else None
+    few = "" if level else f"; fewer than {MIN_ORDER_N} runs on a side, so no level"
     if not undefined:
         low, high = result.confidence_interval
-        return Interval(float(low), float(high), BOOTSTRAP, CONFIDENCE, n)
+        return Interval(float(low), float(high), BOOTSTRAP + few, level, n)
     # the same resamples (the same seed) with the undefined ones at either end
     low = _bootstrap_result([resnet, other], _at(statistic, -math.inf)).confidence_interval[0]
     high = _bootstrap_result([resnet, other], _at(statistic, 100.0)).confidence_interval[1]
     method = (f"{BOOTSTRAP}; in {undefined} of {N_RESAMPLES} resamples both median runs "
-              "diverged, taken at either end")
-    return Interval(float(low), float(high), method, CONFIDENCE, n)
+              f"diverged, taken at either end{few}")
+    return Interval(float(low), float(high), method, level, n)
 
 
 def _at(statistic: Callable[..., np.ndarray], value: float) -> Callable[..., np.ndarray]:
@@ -278,17 +295,20 @@ def _key(plant) -> int:
 def median_intervals(study: Study, frame: pd.DataFrame, summary: pd.DataFrame,
                      metrics: Sequence[str]) -> pd.DataFrame:
     """``summary`` (:func:`~.statistics.distribution_summary` of ``frame``) with
-    ``<metric>_p50_lo`` and ``<metric>_p50_hi`` after each ``<metric>_p50``: the interval
-    of the median run over the seeds of its plant draw (:func:`median_interval`)."""
+    ``<metric>_p50_lo``, ``_hi``, ``_method``, ``_level`` and ``_n`` after each
+    ``<metric>_p50``: the interval of the median run over the seeds of its plant draw
+    (:func:`median_ci`)."""
     groups = _groups(frame)
     empty = frame.iloc[:0]
     out = summary.copy()
     for metric in metrics:
-        bounds = [median_interval(run_values(groups.get((_key(p), a), empty), metric))
+        bounds = [median_ci(run_values(groups.get((_key(p), a), empty), metric))
                   for p, a in zip(summary["plant_seed"], summary["architecture"], strict=True)]
         at = out.columns.get_loc(f"{metric}_p50") + 1
-        out.insert(at, f"{metric}_p50_lo", [b[0] for b in bounds])
-        out.insert(at + 1, f"{metric}_p50_hi", [b[1] for b in bounds])
+        for offset, end in enumerate(("lo", "hi", "method", "level", "n")):
+            out.insert(at + offset, f"{metric}_p50_{end}",
+                       pd.Series([getattr(b, end) for b in bounds], index=out.index,
+                                 dtype=object if end in ("method", "level") else None))
     return out
 
 

@@ -398,3 +398,29 @@ def test_a_decrease_without_undefined_resamples_is_scipys_interval_unchanged():
     interval = decrease_ci(y, z)
     assert (interval.lo, interval.hi) == decrease_interval(y, z)
     assert (interval.method, interval.level, interval.n) == ("percentile bootstrap", 0.95, 30)
+
+
+@pytest.mark.parametrize("n", range(2, 9))
+def test_a_median_over_few_seeds_has_no_level(n):
+    """Below 6 runs the percentile bootstrap of a median is the range (each extreme carries
+    more than 2.5 % of the resampled medians), which covers the median with probability
+    1 - 2^(1-n) < 95 %: the interval keeps its numbers but is called a range, with no level.
+    From 6 runs it is the 95 % bootstrap."""
+    rng = np.random.default_rng(n)
+    x = rng.exponential(size=n)
+    x[0] = INF
+    interval = uncertainty.median_ci(x)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        boot = uncertainty._bootstrap([x], run_median)
+    assert (interval.lo, interval.hi) == boot
+    if n < 6:
+        assert boot == (x.min(), x.max())
+        assert (interval.method, interval.level, interval.n) == ("range", None, n)
+    else:
+        assert (interval.method, interval.level, interval.n) == ("percentile bootstrap",
+                                                                 0.95, n)
+    ours, theirs = rng.exponential(1.0, n), rng.exponential(2.0, n)
+    decrease = decrease_ci(ours, theirs)
+    assert (decrease.level is None) == (n < 6)
+    assert ("no level" in decrease.method) == (n < 6)
