@@ -2,12 +2,16 @@
 
 :class:`Reporter` is what :func:`resnet_mc.pipeline.runner.run_study` tells its caller as
 batches are written; :class:`RichReporter` shows it as a rich progress bar (a plain line now
-and then where the console is not a terminal). :func:`study_status` counts the stored,
-diverged and missing runs per grid point and architecture from the results folder.
+and then where the console is not a terminal): the runs stored of the selection and how
+many of them diverged, the stored ones included, and the rate of the runs computed by this
+command since it started (the runs it found stored are no part of it, nor of the time
+left). :func:`study_status` counts the stored, diverged and missing runs per grid point and
+architecture from the results folder. A run's ``status`` is one of :data:`STATUSES`.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -24,30 +28,38 @@ from rich.progress import (
     TaskID,
     TextColumn,
     TimeElapsedColumn,
-    TimeRemainingColumn,
 )
+from rich.table import Column
 from rich.text import Text
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Study, scenario_columns
 
+#: A run's ``status``: it reached t_final; its state or weights escaped (``diverged``);
+#: a user's plant returned a non-finite f(x) while x was finite (the run stopped at t_end).
+OK, DIVERGED, PLANT_NONFINITE = "ok", "diverged", "plant_nonfinite"
+STATUSES: tuple[str, ...] = (OK, DIVERGED, PLANT_NONFINITE)
+
 
 class Reporter(Protocol):
     """What :func:`.runner.run_study` tells its caller while it runs (e.g. a progress bar)."""
 
-    def start(self, total: int, stored: int) -> None:
-        """``total`` runs selected, ``stored`` of them already stored (skipped)."""
+    def start(self, total: int, stored: int, diverged: int = 0, nonfinite: int = 0) -> None:
+        """``total`` runs selected, ``stored`` of them already stored (skipped), of which
+        ``diverged`` diverged and ``nonfinite`` stopped at a non-finite plant."""
 
-    def advance(self, runs: int, diverged: int) -> None:
-        """A batch of ``runs`` runs was written, ``diverged`` of them diverged."""
+    def advance(self, runs: int, diverged: int, nonfinite: int = 0) -> None:
+        """A batch of ``runs`` runs was written: ``diverged`` of them diverged,
+        ``nonfinite`` stopped at a non-finite plant."""
 
     def stop(self) -> None:
         """No more batches will come."""
 
 
 class RichReporter:
-    """A rich progress bar: runs done / total, diverged, runs per second, time left.
+    """A rich progress bar: runs stored / total, diverged (stored ones included), the runs
+    this command computed per second, time left at that rate.
 
     Where the console is not a terminal (a log file, CI), a plain line is printed every
     :attr:`log_every_s` seconds instead.
@@ -62,44 +74,96 @@ class RichReporter:
             TextColumn("[bold]{task.description}"),
             BarColumn(),
             MofNCompleteColumn(),
-            TextColumn("runs, {task.fields[diverged]} diverged"),
+            _CountsColumn(),
             _RateColumn(),
             TimeElapsedColumn(),
             TextColumn("left"),
-            TimeRemainingColumn(),
+            _LeftColumn(),
             console=self.console,
         )
         self.task: TaskID | None = None
         self.last_log = time.monotonic()
 
-    def start(self, total: int, stored: int) -> None:
+    def start(self, total: int, stored: int, diverged: int = 0, nonfinite: int = 0) -> None:
         self.progress.start()
         self.task = self.progress.add_task(self.label, total=total, completed=stored,
-                                           diverged=0)
+                                           diverged=diverged, nonfinite=nonfinite, computed=0,
+                                           since=time.monotonic())
 
-    def advance(self, runs: int, diverged: int) -> None:
+    def advance(self, runs: int, diverged: int, nonfinite: int = 0) -> None:
         assert self.task is not None
         task = self.progress.tasks[self.task]
-        self.progress.update(self.task, advance=runs, diverged=task.fields["diverged"] + diverged)
+        fields = task.fields
+        self.progress.update(self.task, advance=runs, diverged=fields["diverged"] + diverged,
+                             nonfinite=fields["nonfinite"] + nonfinite,
+                             computed=fields["computed"] + runs)
         if not self.console.is_terminal and time.monotonic() - self.last_log >= self.log_every_s:
             self.last_log = time.monotonic()
-            left = task.time_remaining
-            self.console.print(
-                f"{self.label}: {task.completed:.0f}/{task.total:.0f} runs, "
-                f"{task.fields['diverged']} diverged, {task.speed or 0:.1f} runs/s"
-                + ("" if left is None else f", {left / 60:.1f} min left"),
-                highlight=False, markup=False, soft_wrap=True)
+            self.console.print(self.line(), highlight=False, markup=False, soft_wrap=True)
+
+    def line(self) -> str:
+        """The plain line of a console that is not a terminal."""
+        assert self.task is not None
+        task = self.progress.tasks[self.task]
+        left = time_left(task)
+        nonfinite = task.fields["nonfinite"]
+        return (f"{self.label}: {task.completed:.0f}/{task.total:.0f} runs, "
+                f"{task.fields['diverged']} diverged"
+                + (f", {nonfinite} plant non-finite" if nonfinite else "")
+                + f", {computed_rate(task):.1f} runs/s"
+                + ("" if left is None else f", {left / 60:.1f} min left"))
 
     def stop(self) -> None:
         self.progress.stop()
 
 
+def computed_rate(task: Task) -> float:
+    """The runs this command computed per second since it started (not rich's speed, which
+    counts the gaps between batches, a few ms where two workers end at once)."""
+    elapsed = time.monotonic() - task.fields["since"]
+    return task.fields["computed"] / elapsed if elapsed > 0 else 0.0
+
+
+def time_left(task: Task) -> float | None:
+    """Seconds until every selected run is stored, at :func:`computed_rate`."""
+    rate = computed_rate(task)
+    if task.total is None or not rate:
+        return None
+    return max(task.total - task.completed, 0) / rate
+
+
 class _RateColumn(ProgressColumn):
-    """Runs per second, over rich's recent-speed window."""
+    """Runs computed per second by this command (:func:`computed_rate`)."""
 
     def render(self, task: Task) -> Text:
-        speed = task.speed
-        return Text("" if speed is None else f"{speed:,.1f} runs/s", style="progress.data.speed")
+        if not task.fields.get("computed"):
+            return Text("")
+        return Text(f"{computed_rate(task):,.1f} runs/s", style="progress.data.speed")
+
+
+class _LeftColumn(ProgressColumn):
+    """Time left at :func:`computed_rate`, h:mm:ss."""
+
+    def render(self, task: Task) -> Text:
+        left = time_left(task)
+        if left is None:
+            return Text("-:--:--", style="progress.remaining")
+        minutes, seconds = divmod(math.ceil(left), 60)
+        hours, minutes = divmod(minutes, 60)
+        return Text(f"{hours:d}:{minutes:02d}:{seconds:02d}", style="progress.remaining")
+
+
+class _CountsColumn(ProgressColumn):
+    """``runs, 96 diverged`` (``, 3 plant non-finite`` where a user's plant returned a
+    non-finite f(x)), stored runs included."""
+
+    def __init__(self) -> None:
+        super().__init__(table_column=Column(no_wrap=True))
+
+    def render(self, task: Task) -> Text:
+        nonfinite = task.fields["nonfinite"]
+        return Text(f"runs, {task.fields['diverged']} diverged"
+                    + (f", {nonfinite} plant non-finite" if nonfinite else ""))
 
 
 @dataclass(frozen=True)
@@ -116,6 +180,8 @@ class ArchitectureStatus:
     missing: int
     total: int
     grid_point: tuple[tuple[str, Any], ...] = ()
+    #: Stored runs whose plant returned a non-finite f(x) (:data:`PLANT_NONFINITE`).
+    plant_nonfinite: int = 0
 
 
 def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
@@ -132,28 +198,31 @@ def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
     """
     columns = [*study.grid_columns, "architecture", "status"]
     table = storage.read_runs(results, columns, scenario_columns(study.grid_columns))
-    *keys, (status, statuses) = (_encoded(table.column(c)) for c in columns)
+    *keys, (status, statuses) = (encoded(table.column(c)) for c in columns)
     sizes = [len(values) for _, values in keys]
     # One number per (grid point, architecture) cell, and each cell's runs.
     numbers = np.ravel_multi_index([codes for codes, _ in keys], sizes)
     cells, cell_of_run, done = np.unique(numbers, return_inverse=True, return_counts=True)
-    is_diverged = status == (statuses.index("diverged") if "diverged" in statuses else -1)
-    diverged = np.bincount(cell_of_run, weights=is_diverged, minlength=len(cells))
-    counts: dict[tuple[Any, ...], tuple[int, int]] = {}
-    for codes, n, d in zip(np.transpose(np.unravel_index(cells, sizes)), done, diverged,
-                           strict=True):
+    diverged, nonfinite = (
+        np.bincount(cell_of_run, weights=status == (statuses.index(name) if name in statuses
+                                                    else -1), minlength=len(cells))
+        for name in (DIVERGED, PLANT_NONFINITE))
+    counts: dict[tuple[Any, ...], tuple[int, int, int]] = {}
+    for codes, n, d, p in zip(np.transpose(np.unravel_index(cells, sizes)), done, diverged,
+                              nonfinite, strict=True):
         cell = tuple(values[i] for (_, values), i in zip(keys, codes, strict=True))
-        counts[cell] = (int(n), int(d))
+        counts[cell] = (int(n), int(d), int(p))
     total = len(study.plant.plant_seeds()) * len(study.monte_carlo.seed_range())
     rows = []
     for point in study.grid_points():
         for arch in study.architectures:
-            n, d = counts.get((*dict(point.values).values(), arch.name), (0, 0))
-            rows.append(ArchitectureStatus(arch.name, n, d, total - n, total, point.values))
+            n, d, p = counts.get((*dict(point.values).values(), arch.name), (0, 0, 0))
+            rows.append(ArchitectureStatus(arch.name, n, d, total - n, total, point.values,
+                                           plant_nonfinite=p))
     return rows
 
 
-def _encoded(column: pa.ChunkedArray) -> tuple[np.ndarray, list[Any]]:
+def encoded(column: pa.ChunkedArray) -> tuple[np.ndarray, list[Any]]:
     """``column`` as codes into its distinct values, and those values.
 
     Runs are counted by code in numpy, not as Python objects, so that ``mc status`` of a study

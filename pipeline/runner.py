@@ -16,7 +16,11 @@ Three layers, as elsewhere in the project:
 
 A folder it cannot write is refused before anything runs (:class:`NotWritable`); a batch it
 cannot write (a full disk) stops the run, keeping every batch written before
-(``RunSummary.write_error``).
+(``RunSummary.write_error``). A user's function that raised in a batch
+(:class:`~.work.PlantFailed`) stops it too, keeping the batches written before; a folder
+this run made and stored nothing in is removed again. :func:`all_stored` tells, reading
+what ``mc status`` reads, whether a selection has anything left to run, so that ``mc run``
+of a complete study starts no worker.
 """
 
 from __future__ import annotations
@@ -30,16 +34,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import joblib
 import numpy as np
+import pyarrow as pa
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.planning import BatchTask, completed_by, plan
-from resnet_mc.pipeline.progress import Reporter
+from resnet_mc.pipeline.progress import DIVERGED, OK, PLANT_NONFINITE, Reporter, encoded
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.storage.batches import check_writable
 from resnet_mc.pipeline.study import Study, scenario_columns
-from resnet_mc.pipeline.work import BatchResult, run_batch
+from resnet_mc.pipeline.work import BatchResult, PlantFailed, run_batch
 
 
 def execute(tasks: Iterable[BatchTask], jobs: int) -> Generator[BatchResult, None, None]:
@@ -51,6 +55,8 @@ def execute(tasks: Iterable[BatchTask], jobs: int) -> Generator[BatchResult, Non
     the first result is asked for. With ``jobs = 1`` the batches run in this process, one
     per result asked for.
     """
+    import joblib  # here: a run with nothing left to run never loads it
+
     parallel = joblib.Parallel(n_jobs=jobs, return_as="generator_unordered", batch_size=1,
                                pre_dispatch="2*n_jobs")
     driver = os.getpid()
@@ -86,7 +92,7 @@ def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
         "r": np.full(size, task.cost.r),
         **{k: np.asarray(m[k], dtype=np.float64) for k in (
             "cost", "e_rms", "f_tilde_rms", "u_rms", "e_final", "e_tail_max", "t_end")},
-        "status": np.where(np.asarray(m["diverged"], dtype=bool), "diverged", "ok").tolist(),
+        "status": run_statuses(m).tolist(),
         "steps": np.asarray(m["steps"], dtype=np.int64),
         "wall_s": np.full(size, result.wall_s / size),
         "study_hash": repeat(study.grid_points()[task.point].hash),
@@ -96,6 +102,12 @@ def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
            for key, value in study.grid_points()[task.point].values
            if key in scenario_columns(study.grid_columns)},
     }
+
+
+def run_statuses(metrics: dict[str, np.ndarray]) -> np.ndarray:
+    """Each run's ``status`` (:data:`~.progress.STATUSES`) from the kernels' metrics."""
+    return np.where(np.asarray(metrics["diverged"], dtype=bool), DIVERGED,
+                    np.where(np.asarray(metrics["plant_fault"]) != 0, PLANT_NONFINITE, OK))
 
 
 # ------------------------------------------------------------------------------------------
@@ -117,8 +129,13 @@ class RunSummary:
 
     selected: int = 0
     stored_before: int = 0
+    #: Of the ``stored_before`` runs: diverged, and stopped at a non-finite plant.
+    stored_diverged: int = 0
+    stored_nonfinite: int = 0
     runs: int = 0
     diverged: int = 0
+    #: Runs of this command whose plant returned a non-finite f(x) (status plant_nonfinite).
+    nonfinite: int = 0
     wall_s: float = 0.0
     interrupted: bool = False
     moved_aside: str | None = None
@@ -189,11 +206,33 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
         nothing was run.
     storage.StorageError
         Another ``mc run`` holds the folder.
+    PlantFailed
+        A user's function raised in a batch: the batches written before are kept; a folder
+        that did not exist before and holds no run is removed.
     """
     summary = RunSummary()
     seeds = study.monte_carlo.seed_range() if seeds is None else seeds
     names = [a.name for a in study.architectures] if architectures is None else architectures
     stale = storage.stale_writer(results)
+    made = not results.root.exists()
+    try:
+        _run_locked(study, results, summary, seeds=seeds, names=names, batch_size=batch_size,
+                    jobs=jobs, force_new=force_new, repair=repair, compact=compact,
+                    reporter=reporter, note=note, compacting=compacting, stale=stale)
+    except PlantFailed:
+        if made and summary.runs == 0:
+            _remove_unused(results)
+        raise
+    return summary
+
+
+def _run_locked(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: range,
+                names: Sequence[str], batch_size: int | None, jobs: int, force_new: bool,
+                repair: bool, compact: bool, reporter: Reporter | None,
+                note: Callable[[str], None] | None,
+                compacting: Callable[[storage.CompactionSummary], None] | None,
+                stale: int | None) -> None:
+    """:func:`run_study`'s work, under the folder's lock."""
     with ExitStack() as held:
         try:
             held.enter_context(storage.lock(results))
@@ -215,7 +254,55 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
                 summary.compact_error = exc
             except KeyboardInterrupt:  # as safe: each step leaves every run stored once
                 summary.interrupted = summary.compact_interrupted = True
-    return summary
+
+
+def _remove_unused(results: ResultsDir) -> None:
+    """Remove the folder a run made, where it holds nothing but its manifest, its lock file
+    and empty folders (a plant that raised in the first batch): no trace of a run that
+    stored nothing. Anything else in it, and it stays as it is."""
+    root = results.root
+    known = {results.lock_file, root / "study.json"}
+    paths = sorted(root.rglob("*"), key=lambda q: len(q.parts), reverse=True)
+    if any(not q.is_dir() and q not in known for q in paths):
+        return
+    try:
+        for q in paths:
+            if q.is_dir():
+                q.rmdir()
+            else:
+                q.unlink()
+        root.rmdir()
+    except OSError:  # something appeared meanwhile: leave the rest
+        pass
+
+
+def all_stored(study: Study, results: ResultsDir, *, seeds: range,
+               architectures: Sequence[str]) -> bool:
+    """Whether every run of the selection is stored, from the stored rows' architecture and
+    seed columns (counted in Arrow, as ``mc status`` counts). False where the folder cannot
+    be read (a damaged file, another schema): :func:`run_study` then says why."""
+    if not results.root.exists():
+        return False
+    try:
+        table = storage.read_runs(results, ["architecture", "seed"],
+                                  scenario_columns(study.grid_columns))
+    except storage.StorageError:
+        return False
+    wanted = (study.sweep.n_points * len(architectures) * len(study.plant.plant_seeds())
+              * len(seeds))
+    return int(np.count_nonzero(_selected(table, architectures, seeds))) == wanted
+
+
+def _selected(table: pa.Table, names: Sequence[str], seeds: range) -> np.ndarray:
+    """Which stored rows are runs of the selection (the architectures ``names``, ``seeds``),
+    in numpy (Arrow's compute functions import pandas: a second of a command that has
+    nothing to run)."""
+    codes, values = encoded(table.column("architecture"))
+    wanted = np.isin(codes, [i for i, name in enumerate(values) if name in set(names)])
+    seed = encoded(table.column("seed"))
+    seed_values = np.asarray(seed[1], dtype=np.int64)[seed[0]] if len(seed[1]) else \
+        np.zeros(0, dtype=np.int64)
+    return wanted & (seed_values >= seeds.start) & (seed_values < seeds.stop)
 
 
 def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: range,
@@ -238,24 +325,39 @@ def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: r
                                                          storage.recorded_scenario(results))
     storage.write_manifest(results, study)
     leftovers = storage.remove_temporary_files(results)
-    done = storage.stored_keys(results, storage.key_columns(study),
-                               scenario_columns(study.grid_columns))
+    keys = storage.key_columns(study)
+    stored = storage.read_runs(results, [*keys, "status"], scenario_columns(study.grid_columns))
+    done = set(zip(*(stored.column(c).to_pylist() for c in keys), strict=True))
     tasks = plan(study, seeds=seeds, architectures=names, done=done,
                  batch_size=batch_size, jobs=jobs)
     summary.selected = (study.sweep.n_points * len(names) * len(study.plant.plant_seeds())
                         * len(seeds))
     summary.stored_before = summary.selected - sum(len(task.seeds) for task in tasks)
+    summary.stored_diverged, summary.stored_nonfinite = _stored_statuses(stored, names, seeds)
     return tasks, leftovers, completed_by(study, tasks, done)
+
+
+def _stored_statuses(stored: pa.Table, names: Sequence[str], seeds: range) -> tuple[int, int]:
+    """Of the stored runs of the selection: how many diverged, how many stopped at a
+    non-finite plant (each run is stored once: the integrity pass refuses a duplicate)."""
+    codes, values = encoded(stored.column("status"))
+    codes = codes[_selected(stored, names, seeds)]
+    diverged, nonfinite = (int(np.count_nonzero(codes == values.index(name)))
+                           if name in values else 0 for name in (DIVERGED, PLANT_NONFINITE))
+    return diverged, nonfinite
 
 
 def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summary: RunSummary,
                *, jobs: int, reporter: Reporter | None) -> None:
     """Run ``tasks`` and write each finished batch; stop at Ctrl-C or a batch not written."""
     if reporter:
-        reporter.start(summary.selected, summary.stored_before)
+        reporter.start(summary.selected, summary.stored_before, summary.stored_diverged,
+                       summary.stored_nonfinite)
     start = time.perf_counter()
     batches: Generator[BatchResult, None, None] | None = None
     try:
+        if not tasks:
+            return
         batches = execute(tasks, jobs)
         for result in batches:
             point = study.grid_points()[result.task.point].study
@@ -266,11 +368,14 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
             except OSError as exc:  # write_batch leaves no partial file
                 summary.write_error = exc
                 break
-            diverged = int(np.count_nonzero(result.metrics["diverged"]))
+            statuses = run_statuses(result.metrics)
+            diverged = int(np.count_nonzero(statuses == DIVERGED))
+            nonfinite = int(np.count_nonzero(statuses == PLANT_NONFINITE))
             summary.runs += table.num_rows
             summary.diverged += diverged
+            summary.nonfinite += nonfinite
             if reporter:
-                reporter.advance(table.num_rows, diverged)
+                reporter.advance(table.num_rows, diverged, nonfinite)
     except KeyboardInterrupt:
         summary.interrupted = True
     finally:

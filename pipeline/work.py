@@ -6,6 +6,11 @@ the study's settings) and nothing of the parent's (Parquet writing, the progress
 the results folder's checks): a worker that starts sooner puts the first batch on disk
 sooner (issue 18's start-up figure, ``make bench``'s first-batch section). What a local
 worker does when it starts is :func:`.backends.start_worker`.
+
+A user's function that raises in a batch (a Python plant's ``drift``, a Python reference's
+``xd``) ends the batch with :class:`PlantFailed`, one line for the user (what it raised,
+at which t and x, in which run), which ``mc run`` prints as it is: the plant is wrong, not
+the machine.
 """
 
 from __future__ import annotations
@@ -22,10 +27,15 @@ from resnet_mc import kernels
 from resnet_mc.pipeline.backends import exit_with_parent
 from resnet_mc.pipeline.randomness import initial_weights
 from resnet_mc.pipeline.study.inputs import kernel_inputs
+from resnet_mc.pipeline.study.user_code import UserCodeError
 
 if TYPE_CHECKING:
     from resnet_mc.pipeline.planning import BatchTask
     from resnet_mc.pipeline.study import Architecture
+
+
+class PlantFailed(ValueError):
+    """A user's function raised in a batch; ``str()`` is the user's one line."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +67,12 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
     Returns
     -------
     BatchResult
+
+    Raises
+    ------
+    PlantFailed
+        The plant's ``drift`` raised in a run (the first one of the batch that did), or the
+        reference's ``xd``.
     """
     if driver_pid is not None and driver_pid != os.getpid():
         exit_with_parent()
@@ -65,14 +81,40 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
     theta0 = initial_weights(task.seeds, layout.n_weights, task.weight_init)
     controller = arch.controller
     start = time.perf_counter()
-    A, x0, omega, scenario = kernel_inputs(plant, task.scenario, task.simulation, task.seeds)
-    metrics = kernels.simulate(
-        layout, A, x0, omega, theta0,
-        dt=task.simulation.dt, n_steps=task.simulation.n_steps,
-        sigma_e=controller.sigma_e, sigma_s=controller.sigma_s, gamma=controller.gamma,
-        adaptation=controller.adaptation, sigma_theta=controller.sigma_theta,
-        gradient_layout=controller.gradient_layout,
-        q=task.cost.q, r=task.cost.r, method="batched", scenario=scenario,
-    )
+    try:
+        A, x0, omega, scenario = kernel_inputs(plant, task.scenario, task.simulation,
+                                               task.seeds)
+        metrics = kernels.simulate(
+            layout, A, x0, omega, theta0,
+            dt=task.simulation.dt, n_steps=task.simulation.n_steps,
+            sigma_e=controller.sigma_e, sigma_s=controller.sigma_s, gamma=controller.gamma,
+            adaptation=controller.adaptation, sigma_theta=controller.sigma_theta,
+            gradient_layout=controller.gradient_layout,
+            q=task.cost.q, r=task.cost.r, method="batched", scenario=scenario,
+        )
+    except UserCodeError as exc:  # the reference's xd raised, or returned a bad value
+        raise PlantFailed(f"{exc}; {_which_batch(task)}") from None
+    except kernels.PlantRaised as exc:
+        raise PlantFailed(plant_raised_line(task, exc)) from None
     wall_s = time.perf_counter() - start
     return BatchResult(task, {k: np.asarray(v) for k, v in metrics._asdict().items()}, wall_s)
+
+
+def plant_raised_line(task: BatchTask, exc: kernels.PlantRaised) -> str:
+    """``plant drift(x, params) of plants/p.py raised ValueError('…') at t = 3.141 s,
+    x = […], run seed 7 (architecture resnet)``: the first run of ``task`` whose plant
+    raised, for the user."""
+    from resnet_mc.kernels.user_plant import format_state
+
+    drift = task.plant.drift
+    where = "" if drift is None else f"{drift.function}(x, params) of {drift.path} "
+    plant_seed = "" if task.plant_seed is None else f", plant seed {task.plant_seed}"
+    return (f"plant {where}raised {exc.what} at t = {exc.t:.6g} s, "
+            f"x = {format_state(exc.x)}, run seed {task.seeds[exc.row]} (architecture "
+            f"{task.architecture.name}{plant_seed})")
+
+
+def _which_batch(task: BatchTask) -> str:
+    seeds = f"{task.seeds[0]}" if len(task.seeds) == 1 else \
+        f"{task.seeds[0]}…{task.seeds[-1]}"
+    return f"in the batch of run seeds {seeds} (architecture {task.architecture.name})"

@@ -3,8 +3,10 @@
 Checks the options, enters the backend, calls :func:`~resnet_mc.pipeline.runner.run_study`
 and says in one line how it ended: done (exit 0), interrupted (130), a worker process lost
 or a batch file that could not be written (1; every batch written before is kept, the same
-command runs the rest), or refused at start (2, nothing run). The architectures it leaves
-complete are compacted first (``--no-compact``: not).
+command runs the rest), a user's plant or reference function that raised (2: the one line
+of :class:`~resnet_mc.pipeline.work.PlantFailed`, the batches written before kept), or
+refused at start (2, nothing run). The architectures it leaves complete are compacted first
+(``--no-compact``: not). A selection whose runs are all stored starts no worker.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import NoReturn
 
 import typer
 
-from resnet_mc.pipeline import backends, progress, runner, storage
+from resnet_mc.pipeline import backends, progress, runner, storage, work
 from resnet_mc.pipeline.commands.common import (
     EXIT_INTERRUPTED,
     EXIT_WORKER_LOST,
@@ -53,21 +55,28 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
             say(f"{study.name}: compacting {plan.files_before} batch files ({plan.rows} rows) "
                 f"into {plan.files_after}…", error=True)
 
+    options = {"seeds": seed_range, "architectures": selected, "batch_size": batch_size,
+               "force_new": force_new, "repair": repair, "compact": compact,
+               "reporter": reporter, "note": note, "compacting": compacting}
     try:
-        with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
-                                  ray_address=ray_address, note=note) as workers:
-            if not quiet:
-                say(f"{study.name}: {workers.description}", error=True)
-            try:
-                summary = runner.run_study(study, folder, jobs=workers.count, seeds=seed_range,
-                                           architectures=selected, batch_size=batch_size,
-                                           force_new=force_new, repair=repair,
-                                           compact=compact, reporter=reporter, note=note,
-                                           compacting=compacting)
-            except workers.lost as exc:
-                _worker_lost(exc)
+        if not (force_new or repair) and runner.all_stored(study, folder, seeds=seed_range,
+                                                            architectures=selected):
+            # Nothing to run: no backend, no worker (it would start only to be ended).
+            summary = runner.run_study(study, folder, jobs=1, **options)
+        else:
+            with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
+                                      ray_address=ray_address, note=note) as workers:
+                if not quiet:
+                    say(f"{study.name}: {workers.description}", error=True)
+                try:
+                    summary = runner.run_study(study, folder, jobs=workers.count, **options)
+                except workers.lost as exc:
+                    _worker_lost(exc)
     except (backends.BackendError, storage.StorageError) as exc:
         fail(str(exc))
+    except work.PlantFailed as exc:
+        fail(f"{exc}. The batches written before are kept; fix the function and run the same "
+             "command again")
     except KeyboardInterrupt:  # while a cluster starts or stops: nothing was lost
         say("interrupted", error=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None
@@ -87,7 +96,9 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
         say(f"{study.path} has {summary.new_grid_points} grid point(s) more than the "
             f"runs stored in {folder.root}; running them, resuming the others")
     rate = summary.runs / summary.wall_s if summary.wall_s > 0 else 0.0
-    line = (f"{study.name}: {summary.runs} runs ({summary.diverged} diverged) in "
+    nonfinite = (f", {summary.nonfinite} stopped at a non-finite plant f(x)"
+                 if summary.nonfinite else "")
+    line = (f"{study.name}: {summary.runs} runs ({summary.diverged} diverged{nonfinite}) in "
             f"{summary.wall_s:.1f} s, {rate:.1f} runs/s; {summary.stored_before} of "
             f"{summary.selected} were already stored; results in {folder.runs}")
     if summary.write_error is not None:

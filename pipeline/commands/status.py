@@ -1,7 +1,9 @@
 """``mc status STUDY``: runs done / diverged / missing per grid point and architecture.
 
 Reads the finished batch files only (through the storage checks, which refuse a damaged
-folder) and says so when an ``mc run`` is writing the study meanwhile.
+folder) and says so when an ``mc run`` is writing the study meanwhile. A column ``plant
+non-finite`` counts the runs stopped by a user's plant that returned NaN or ±inf, where
+there are any.
 """
 
 from __future__ import annotations
@@ -26,12 +28,16 @@ def status(study_file: Path, *, results: Path) -> None:
         counts = progress.study_status(study, folder)
     except storage.StorageError as exc:
         fail(str(exc))
+    nonfinite = any(row.plant_nonfinite for row in counts)
     table = Table(title=f"{study.name} ({study.hash}) in {folder.root}")
-    for column in (*study.grid_columns, "architecture", *_COUNTS):
-        table.add_column(column, justify="right" if column in _COUNTS else "left")
+    for column in (*study.grid_columns, "architecture", *_COUNTS[:2],
+                   *(["plant non-finite"] if nonfinite else []), *_COUNTS[2:]):
+        table.add_column(column, justify="left" if column in (*study.grid_columns,
+                                                               "architecture") else "right")
     for row in counts:
         values = [f"{v:g}" if isinstance(v, float) else str(v) for _, v in row.grid_point]
         table.add_row(*values, row.architecture, str(row.done), str(row.diverged),
+                      *([str(row.plant_nonfinite)] if nonfinite else []),
                       str(row.missing), str(row.total))
     out.print(table)
     if writer is not None:

@@ -1,5 +1,6 @@
-"""What ``mc report`` made (:class:`Report`: its folder, files, rows, checks and notes) and
-why it could not make one (:class:`ReportError`).
+"""What ``mc report`` made (:class:`Report`: its folder, files, rows, checks and notes),
+why it could not make one (:class:`ReportError`), and how the stored runs that did not
+finish ended (:func:`stored_outcomes`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,17 @@ import pandas as pd
 from resnet_mc.pipeline.report.checks import Check
 from resnet_mc.pipeline.report.selection import BestRun
 from resnet_mc.pipeline.study import Study
+
+
+def stored_outcomes(frame: pd.DataFrame) -> str:
+    """``96 diverged``, and ``, 3 stopped at a non-finite plant f(x) (plant_nonfinite)``
+    where a Python plant returned NaN or ±inf: the runs of ``frame`` that did not finish,
+    counted by their status."""
+    status = frame["status"]
+    nonfinite = int((status == "plant_nonfinite").sum())
+    return f"{int((status == 'diverged').sum())} diverged" + (
+        f", {nonfinite} stopped at a non-finite plant f(x) (plant_nonfinite)" if nonfinite
+        else "")
 
 
 class ReportError(ValueError):

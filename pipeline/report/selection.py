@@ -106,6 +106,8 @@ class BestRun:
     runs: int
     diverged: int
     seed: int | None = None
+    #: Runs stopped by a Python plant's non-finite f(x) (status plant_nonfinite).
+    plant_nonfinite: int = 0
     cost: float = math.nan
     e_rms: float = math.nan
     f_tilde_rms: float = math.nan
@@ -118,7 +120,7 @@ class BestRun:
 
     @property
     def finished(self) -> int:
-        return self.runs - self.diverged
+        return self.runs - self.diverged - self.plant_nonfinite
 
     @property
     def all_diverged(self) -> bool:
@@ -160,7 +162,8 @@ def table1(study: Study, frame: pd.DataFrame, reference: Reference = NO_REFERENC
             t_div = (float(runs.loc[runs["status"] == "diverged", "t_end"].median())
                      if diverged else math.nan)
             row = BestRun(arch.name, names[arch.name], arch.kind, plant_value(plant), n_runs,
-                          diverged, t_diverged_median=t_div,
+                          diverged, t_diverged_median=t_div, plant_nonfinite=0 if runs is None
+                          else int((runs["status"] == "plant_nonfinite").sum()),
                           paper=dict(reference.values.get(arch.name, {})))
             hit = best_by.get((plant, arch.name))
             if hit is not None:

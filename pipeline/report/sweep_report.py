@@ -16,7 +16,7 @@ import pandas as pd
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import check_lines, sweep_checks
 from resnet_mc.pipeline.report.decomposition_report import decomposition_report
-from resnet_mc.pipeline.report.outcome import Report
+from resnet_mc.pipeline.report.outcome import Report, stored_outcomes
 from resnet_mc.pipeline.report.reference import REFERENCE_FILE, study_reference
 from resnet_mc.pipeline.report.render import write_csv
 from resnet_mc.pipeline.report.selection import labels
@@ -126,7 +126,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
             f"{counted(len(study.monte_carlo.seed_range()), 'seed')} × "
             f"{counted(len(study.architectures), 'architecture')}; "
             f"{counted(len(frame), 'run')} stored "
-            f"({int((frame['status'] != 'ok').sum())} diverged), written "
+            f"({stored_outcomes(frame)}), written "
             f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC",
             f"- runs made by resnet-mc {', '.join(versions)}",
             f"- report made by resnet-mc {storage.package_version()} on "

@@ -21,7 +21,7 @@ from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.best_of_n import best_of_n_lines, best_of_n_table
 from resnet_mc.pipeline.report.checks import FigureRun, check_lines, figure_run
 from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE, SUMMARY_METRICS
-from resnet_mc.pipeline.report.outcome import Report
+from resnet_mc.pipeline.report.outcome import Report, stored_outcomes
 from resnet_mc.pipeline.report.reference import (
     NO_REFERENCE,
     REFERENCE_FILE,
@@ -155,7 +155,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     text = [f"# Report: {study.name}", "",
             study.description or "", "",
             f"- study hash `{study.hash}`, {len(frame)} runs stored "
-            f"({int((frame['status'] != 'ok').sum())} diverged), written "
+            f"({stored_outcomes(frame)}), written "
             f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC",
             f"- runs made by resnet-mc {', '.join(versions)}",
             f"- report made by resnet-mc {storage.package_version()} on "
