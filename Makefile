@@ -34,15 +34,17 @@ test: $(STAMP)
 
 # pyproject.toml's lower bounds, held to: .venv-lowest gets exactly the lowest version of each
 # direct dependency (.ci/lowest_constraints.py writes them as pins), on Python 3.11, and runs
-# a fast part of the suite: mc run + mc report of smoke through the CLI, mc query, the
-# kernels' bits, the wheel, the dask backend, and a check that the pins are what is
-# installed. Its own Numba cache: another Numba version's entries would replace .venv's.
+# a fast part of the suite: mc run + mc report of smoke through the CLI, its Parquet read by
+# pandas, pyarrow, polars, DuckDB and mc query, the kernels' bits, hypothesis' plant tests,
+# the wheel, the dask backend, and a check that the pins are what is installed. Its own
+# Numba cache: another Numba version's entries would replace .venv's.
 LOWEST        := .venv-lowest
 PYTHON_LOWEST ?= python3.11
 LOWEST_TESTS  := tests/test_lower_bounds.py \
 	tests/pipeline/report/test_report_cli.py::test_smoke_report_writes_every_file \
 	tests/pipeline/report/test_report_cli.py::test_resimulated_best_run_has_the_stored_cost \
-	tests/pipeline/test_query.py tests/kernels/test_paper_bits.py tests/test_packaging.py \
+	tests/pipeline/test_query.py tests/kernels/test_paper_bits.py tests/kernels/test_plant.py \
+	tests/test_packaging.py \
 	tests/pipeline/test_backends.py::test_dask_gives_the_rows_of_local_processes
 
 test-lowest:

@@ -4,23 +4,37 @@
 runs a fast part of the suite there with ``RESNET_MC_LOWEST`` naming the pins; then
 :func:`test_the_lowest_venv_holds_exactly_the_lower_bounds` checks that those versions, and
 Python's lowest, are the ones the tests ran on (a pin pip did not honour would prove nothing).
+:func:`test_smoke_through_the_cli_and_every_reader` runs the README's first look through the
+real ``mc`` and reads its Parquet back with pandas, pyarrow, polars and DuckDB, and through
+``mc query``: the readers whose versions the bounds name, on the kernels ``make venv`` warms.
 """
 
 from __future__ import annotations
 
+import csv
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
 from importlib import metadata
 from pathlib import Path
 
+import duckdb
+import pandas as pd
+import polars as pl
+import pyarrow as pa
+import pyarrow.dataset as ds
 import pytest
 from packaging.requirements import Requirement
 from packaging.version import Version
 
+from resnet_mc.pipeline.storage import SCHEMA, ResultsDir, read_runs
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / ".ci" / "lowest_constraints.py"
+SMOKE = ROOT / "studies" / "smoke.toml"
+KEYS = ["architecture", "plant_seed", "seed"]
 
 
 def _pins(text: str) -> dict[str, Version]:
@@ -71,3 +85,47 @@ def test_the_lowest_venv_holds_exactly_the_lower_bounds():
     python = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["requires-python"]
     assert python.startswith(">=")  # and so Python's lowest minor version is the one to run
     assert sys.version_info[:2] == Version(python.removeprefix(">=")).release[:2]
+
+
+def _mc(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    mc = shutil.which("mc", path=str(Path(sys.executable).parent))
+    assert mc is not None, "the mc console script is not installed"
+    return subprocess.run([mc, *map(str, args)], capture_output=True, text=True, timeout=900,
+                          env={**os.environ, "COLUMNS": "200"})
+
+
+def _rows(table: pa.Table) -> pd.DataFrame:
+    frame = table.to_pandas()
+    frame["architecture"] = frame["architecture"].astype(str)
+    frame["created_at"] = frame["created_at"].dt.tz_convert("UTC")
+    return frame[SCHEMA.names].sort_values(KEYS).reset_index(drop=True)
+
+
+def test_smoke_through_the_cli_and_every_reader(tmp_path):
+    done = _mc("run", SMOKE, "--results", tmp_path, "--jobs", "2", "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert "smoke: 32 runs (0 diverged)" in done.stdout
+    runs = ResultsDir.of(tmp_path, "smoke").runs
+    stored = _rows(read_runs(ResultsDir.of(tmp_path, "smoke")))
+    assert len(stored) == 32
+    con = duckdb.connect()  # kept: before 1.5, a relation does not keep its connection open
+    readers = {
+        "pandas": pa.Table.from_pandas(pd.read_parquet(runs), preserve_index=False),
+        "pyarrow.dataset": ds.dataset(runs, partitioning="hive").to_table(),
+        "polars": pl.scan_parquet(runs / "**/*.parquet", hive_partitioning=True).collect()
+        .to_arrow(),
+        "duckdb": con.sql(f"SELECT * FROM read_parquet('{runs}/**/*.parquet', "
+                          "hive_partitioning = true)").to_arrow_table(),
+    }
+    for name, table in readers.items():
+        pd.testing.assert_frame_equal(_rows(table), stored, check_exact=True, obj=name)
+
+    sql = "SELECT architecture, min(cost) AS best_J, count(*) AS n FROM runs GROUP BY 1"
+    output = tmp_path / "best.csv"
+    queried = _mc("query", SMOKE, sql, "--results", tmp_path, "-o", output)
+    assert queried.returncode == 0, queried.stderr
+    with open(output) as handle:
+        got = {r["architecture"]: (float(r["best_J"]), int(r["n"]))
+               for r in csv.DictReader(handle)}
+    expected = stored.groupby("architecture")["cost"].agg(["min", "count"])
+    assert got == {a: (row["min"], row["count"]) for a, row in expected.iterrows()}
