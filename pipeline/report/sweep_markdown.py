@@ -157,7 +157,7 @@ def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame
     body = [[show(rec[k]) for k in keys] + [
         rec["label"], str(rec["runs"]), str(rec["diverged"]),
         f"{100 * rec['diverged_share']:.1f} %" if math.isfinite(rec["diverged_share"])
-        else "—", f"{rec['plants_all_diverged']} of {rec['plants']} plants"]
+        else "—", f"{rec['plants_all_diverged']} of {counted(rec['plants'], 'plant draw')}"]
         for rec in divergence.to_dict("records")]
     text += ["## Divergence", "", md_table(header, body, [True] * len(keys) + [False]
                                            + [True] * 4), ""]
