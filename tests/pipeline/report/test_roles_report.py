@@ -245,6 +245,7 @@ def test_a_users_sweep_speaks_of_its_own_networks(user_report):
         assert "no ResNet and fully-connected DNN" not in text
     assert "× 1 plant draw ×" in index
     assert "1 plant draw × 3 seeds × 3 architectures at every grid point" in page
+    assert " of 1 plant draw |" in page and " plants |" not in page  # the divergence table
     assert "## ResNet vs Shallow NN, 8 neurons, over plant draws" in page
     spread = pd.read_csv(user_report / "sensitivity_spread.csv")
     assert set(spread["versus"]) == {"shallow-8"} and spread["paper_pct"].isna().all()
