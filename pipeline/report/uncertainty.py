@@ -146,9 +146,9 @@ def median_ci(values: Sequence[float] | np.ndarray) -> Interval:
 
     ``percentile bootstrap`` at 95 % from 6 runs; with fewer, the ``range`` with no level (a
     bootstrap of fewer than 6 runs gives the range anyway, and the range of 5 covers the
-    median with probability 93.75 % only); NaN for fewer than two; ``constant`` (v, v) when every value
-    is v (every resample's median is v: e.g. ``none``, whose runs do not depend on the seed,
-    or all diverged).
+    median with probability 93.75 % only); NaN for fewer than two; ``constant`` (v, v) when
+    every value is v (every resample's median is v: e.g. ``none``, whose runs do not depend
+    on the seed, or all diverged).
     """
     values = np.asarray(values, dtype=float)
     n = len(values)
