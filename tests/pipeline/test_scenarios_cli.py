@@ -149,8 +149,9 @@ def test_a_swept_scenario_setting_is_a_column_of_its_study(tmp_path):
     first = run_mc("status", swept, "--results", results)
     assert first.returncode == 0 and "measurement_noise" in first.stdout, first.stderr
     none_yet = run_mc("query", swept, "SELECT count(measurement_noise) AS n FROM runs",
-                      "--results", results)
-    assert none_yet.returncode == 0, none_yet.stderr
+                      "--results", results)  # nothing to query yet: one line, exit 2
+    assert none_yet.returncode == 2 and "no runs of swept are stored" in none_yet.stderr, \
+        none_yet.stderr
     done = run_mc("run", swept, "--results", results, "--quiet")
     assert done.returncode == 0, done.stderr
     assert "swept: compacted" in done.stdout  # the compacted files keep the columns
