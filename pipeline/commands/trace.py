@@ -53,8 +53,18 @@ def trace(study_file: Path, *, arch: str, seed: int, plant_seed: int | None,
     except tracing.TraceError as exc:
         fail(str(exc))
     stored = _stored_cost(study, results, arch, plant, seed)  # refuses a damaged folder first
-    recording = tracing.resimulate(study, arch, seed, plant, record_every=record_every,
-                                   weights=None if weights == "all" else int(weights))
+    try:
+        recording = tracing.resimulate(study, arch, seed, plant, record_every=record_every,
+                                       weights=None if weights == "all" else int(weights))
+    except ValueError as exc:
+        from resnet_mc import kernels
+
+        if not isinstance(exc, kernels.PlantRaised):
+            raise
+        from resnet_mc.kernels.user_plant import format_state
+
+        fail(f"plant drift(x, params) raised {exc.what} at t = {exc.t:.6g} s, "
+             f"x = {format_state(exc.x)}, run seed {seed} (architecture {arch}); fix the plant")
     if output is None:
         suffix = "" if plant_seed is None else f"-plant{plant}"
         output = ResultsDir.of(results, study.name).root / "traces" / \
@@ -66,6 +76,8 @@ def trace(study_file: Path, *, arch: str, seed: int, plant_seed: int | None,
         fail(f"cannot write {output}: {exc}")
     m = recording.metrics
     status = (f"diverged at t = {m.t_end[0]:.4g} s" if m.diverged[0]
+              else f"stopped at t = {m.t_end[0]:.4g} s: the plant returned a non-finite f(x) "
+                   "(plant_nonfinite)" if m.plant_fault[0]
               else f"J = {m.cost[0]:.6g}, ‖e_rms‖ = {m.e_rms[0]:.4g}")
     same = stored is None or tracing.same_cost(stored, float(m.cost[0]))
     if stored is not None:

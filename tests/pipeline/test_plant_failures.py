@@ -118,6 +118,12 @@ def test_a_plant_that_raises_is_one_line_and_exit_2(tmp_path):
     assert hit["seed"] == "0"  # the first run of the first batch
     assert "Traceback" not in done.stderr + done.stdout
     assert not (tmp_path / "results" / "raises").exists()
+    trace = run_mc("trace", study, "--arch", "none", "--seed", "0", "--results",
+                   tmp_path / "results")  # the same run, re-simulated alone: the same line
+    assert trace.returncode == 2, trace.stderr
+    assert trace.stderr.strip() == (
+        f"error: plant drift(x, params) raised ValueError('x1 must stay positive') at "
+        f"t = {hit['t']} s, x = [{hit['x']}], run seed 0 (architecture none); fix the plant")
 
 
 def test_the_runs_stored_before_a_plant_raised_stay_stored(tmp_path):
@@ -158,6 +164,10 @@ def test_a_non_finite_plant_is_a_status_of_its_own(tmp_path, jobs):
     assert list(stored["steps"]) == [step] * 3
     assert list(stored["t_end"]) == [step * 1e-3] * 3
     assert all(math.isinf(v) for v in stored["cost"])
+    trace = run_mc("trace", study, "--arch", "none", "--seed", "1", "--results", results)
+    assert trace.returncode == 0, trace.stderr
+    assert (f"sqrt none seed 1: stopped at t = {step * 1e-3:.4g} s: the plant returned a "
+            "non-finite f(x) (plant_nonfinite); equals the stored run") in trace.stdout
     status = run_mc("status", study, "--results", results)
     assert re.search(r"plant non-finite", status.stdout), status.stdout
     assert re.search(r"none\s*│\s*3\s*│\s*0\s*│\s*3\s*│\s*0\s*│\s*3", status.stdout), \
