@@ -15,6 +15,10 @@ from pathlib import Path
 
 import pytest
 
+from resnet_mc.pipeline.report.outcome import stored_outcomes
+from resnet_mc.pipeline.report.selection import table1
+from resnet_mc.pipeline.study import load_study
+
 from .conftest import rows, run_mc
 
 #: x1 falls from 1 towards the reference −1 + sin t, below ``limit`` after about 0.2 s.
@@ -164,6 +168,11 @@ def test_a_non_finite_plant_is_a_status_of_its_own(tmp_path, jobs):
     assert list(stored["steps"]) == [step] * 3
     assert list(stored["t_end"]) == [step * 1e-3] * 3
     assert all(math.isinf(v) for v in stored["cost"])
+    # the report counts them apart (its header, and Table I's rows: none of them finished)
+    assert stored_outcomes(stored) == \
+        "0 diverged, 3 stopped at a non-finite plant f(x) (plant_nonfinite)"
+    [row] = table1(load_study(study), stored)
+    assert (row.runs, row.diverged, row.plant_nonfinite, row.finished) == (3, 0, 3, 0)
     trace = run_mc("trace", study, "--arch", "none", "--seed", "1", "--results", results)
     assert trace.returncode == 0, trace.stderr
     assert (f"sqrt none seed 1: stopped at t = {step * 1e-3:.4g} s: the plant returned a "
