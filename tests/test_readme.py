@@ -124,7 +124,11 @@ def test_a_misquoted_claim_is_found(tmp_path):
 
 
 def test_the_findings_quote_claims():
-    assert len(quoted_claims((ROOT / "README.md").read_text("utf-8"))) >= 3
+    readme = (ROOT / "README.md").read_text("utf-8")
+    quotes = quoted_claims(readme)
+    assert len(quotes) >= 3
+    # a marker the pattern does not read (broken across a line) would go unchecked
+    assert len(quotes) == readme.count("<!-- claim:") == readme.count("<!-- /claim -->")
 
 
 @pytest.mark.parametrize("claim,text", quoted_claims((ROOT / "README.md").read_text("utf-8")),
