@@ -162,7 +162,7 @@ def compact(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None
 def query(
     study_file: StudyArg,
     sql: Annotated[str, typer.Argument(metavar="SQL", show_default=False,
-                                       help="DuckDB SQL on the views runs and study, e.g. "
+                                       help="One read-only DuckDB query on the tables runs and study, e.g. "
                                             "\"SELECT architecture, median(cost) FROM runs "
                                             "GROUP BY 1\".")],
     output: Annotated[Path | None, typer.Option(

@@ -47,7 +47,9 @@ def folders(tmp_path_factory) -> dict[str, Path]:
 
 def _duckdb(runs: Path) -> pa.Table:
     query = f"SELECT * FROM read_parquet('{runs}/**/*.parquet', hive_partitioning = true)"
-    return duckdb.connect().sql(query).to_arrow_table()
+    # The connection is held while the result is read: duckdb < 1.5 closes an unnamed one first.
+    with duckdb.connect() as con:
+        return con.sql(query).to_arrow_table()
 
 
 #: Each reader as its documentation reads a hive-partitioned folder, default options.
