@@ -291,6 +291,11 @@ def _count(c: Claim) -> str:
         did = "none" if k == 0 else f"{k}"
         return (f"{_where(c)}{c.subject_label} kept the loop bounded in {did} of its "
                 f"{plural(n, 'run')}.")
+    if c.counts == "plant-nonfinite":
+        return (f"{_where(c)}{c.subject_label}: {k} of its {plural(n, 'run')} stopped at a "
+                f"non-finite plant f(x) (status plant_nonfinite, median t "
+                f"{c.subject_value:.3g} s): the plant returned NaN or ±inf at a finite state, a "
+                "fault of the plant function, not a divergence.")
     if c.counts in ("below", "tie") and c.unit == "run":
         what = ("below" if c.counts == "below" else "equal to")
         tol = (f"by more than a relative {c.tolerance:g}" if c.counts == "below"

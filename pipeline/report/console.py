@@ -52,8 +52,12 @@ def rich_table1(report: Report) -> Table:
         name = r.architecture if r.selection == "best J" else f"{r.architecture}*"
         cells = [name, str(r.runs), str(r.diverged), "—" if r.seed is None else str(r.seed)]
         if r.seed is None:
-            cells += ["diverged" if r.all_diverged else "no runs",
-                      f"t={r.t_diverged_median:.3g}" if r.all_diverged else ""]
+            if r.every_run_diverged:
+                cells += ["diverged", f"t={r.t_diverged_median:.3g}"]
+            elif r.all_diverged:  # some stopped at a non-finite plant f(x)
+                cells += ["unfinished", f"{r.plant_nonfinite} plant f(x) non-finite"]
+            else:
+                cells += ["no runs", ""]
             cells += [""] * (len(TABLE_METRICS) - 2)
         else:
             cells += [fmt(r.value(m)) for m in TABLE_METRICS]

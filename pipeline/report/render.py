@@ -116,6 +116,11 @@ def table1_frame(rows: Sequence[BestRun]) -> pd.DataFrame:
     frame = pd.DataFrame.from_records(records)
     for column in ("plant_seed", "seed"):
         frame[column] = frame[column].astype("Int64")
+    if any(r.plant_nonfinite for r in rows):  # a Python plant's fault: counted apart
+        at = frame.columns.get_loc("diverged") + 1
+        frame.insert(at, "plant_nonfinite", [r.plant_nonfinite for r in rows])
+        frame.insert(frame.columns.get_loc("t_diverged_median") + 1,
+                     "t_plant_nonfinite_median", [r.t_plant_nonfinite_median for r in rows])
     return frame
 
 
@@ -142,7 +147,8 @@ def table1_tex(study: Study, rows: Sequence[BestRun]) -> str:
         cells = ([str(r.plant_seed)] if multi else []) + [_tex_escape(row_title(r))]
         if r.seed is None:
             text = (f"diverged in all {r.runs} runs (median at $t = "
-                    f"{r.t_diverged_median:.3g}$\\,s)" if r.all_diverged else "no runs stored")
+                    f"{r.t_diverged_median:.3g}$\\,s)" if r.every_run_diverged
+                    else _tex_escape(r.verdict()))
             cells += ["--", f"\\multicolumn{{{len(TABLE_METRICS)}}}{{c}}{{{text}}}"]
         else:
             cells += [str(r.seed)] + [fmt(r.value(m)) for m in TABLE_METRICS]

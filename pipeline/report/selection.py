@@ -114,6 +114,8 @@ class BestRun:
     u_rms: float = math.nan
     e_tail_max: float = math.nan
     t_diverged_median: float = math.nan
+    #: The median t at which a run stopped at a non-finite plant f(x) (NaN: none did).
+    t_plant_nonfinite_median: float = math.nan
     selection: str = "best J"
     source: str = "stored"
     paper: Mapping[str, float] = field(default_factory=dict)
@@ -124,22 +126,38 @@ class BestRun:
 
     @property
     def all_diverged(self) -> bool:
+        """No run finished: every run diverged or stopped at a non-finite plant f(x)."""
         return self.runs > 0 and self.seed is None and self.finished == 0
+
+    @property
+    def every_run_diverged(self) -> bool:
+        """Every run diverged (none stopped at a non-finite plant f(x))."""
+        return self.all_diverged and self.diverged == self.runs
 
     def value(self, metric: str) -> float:
         return float(getattr(self, metric))
 
     def status(self) -> str:
-        """``best``, ``all diverged`` or ``no runs``."""
+        """``best``, ``all diverged``, ``none finished`` (some runs stopped at a non-finite
+        plant f(x), the others diverged) or ``no runs``."""
         if self.seed is not None:
             return "best"
-        return "all diverged" if self.all_diverged else "no runs"
+        if self.all_diverged:
+            return "all diverged" if self.every_run_diverged else "none finished"
+        return "no runs"
 
     def verdict(self) -> str:
         """The text a row without numbers shows instead."""
-        if self.all_diverged:
+        if self.every_run_diverged:
             return (f"diverged in all {self.runs} runs (median time of divergence "
                     f"{self.t_diverged_median:.3g} s)")
+        if self.all_diverged:
+            parts = [f"{self.plant_nonfinite} stopped at a non-finite plant f(x) (median t "
+                     f"{self.t_plant_nonfinite_median:.3g} s)"]
+            if self.diverged:
+                parts.append(f"{self.diverged} diverged (median t "
+                             f"{self.t_diverged_median:.3g} s)")
+            return f"no run of {self.runs} finished: " + ", ".join(parts)
         return "no runs stored"
 
 
@@ -161,9 +179,12 @@ def table1(study: Study, frame: pd.DataFrame, reference: Reference = NO_REFERENC
             diverged = 0 if runs is None else int((runs["status"] == "diverged").sum())
             t_div = (float(runs.loc[runs["status"] == "diverged", "t_end"].median())
                      if diverged else math.nan)
+            faults = 0 if runs is None else int((runs["status"] == "plant_nonfinite").sum())
+            t_fault = (float(runs.loc[runs["status"] == "plant_nonfinite", "t_end"].median())
+                       if faults else math.nan)
             row = BestRun(arch.name, names[arch.name], arch.kind, plant_value(plant), n_runs,
-                          diverged, t_diverged_median=t_div, plant_nonfinite=0 if runs is None
-                          else int((runs["status"] == "plant_nonfinite").sum()),
+                          diverged, t_diverged_median=t_div, plant_nonfinite=faults,
+                          t_plant_nonfinite_median=t_fault,
                           paper=dict(reference.values.get(arch.name, {})))
             hit = best_by.get((plant, arch.name))
             if hit is not None:

@@ -79,7 +79,12 @@ def comparison_claims(study: Study, rows: Sequence[BestRun], summary: pd.DataFra
                            & (key == (-1 if plant is None else plant))]
         claims += _versus(by_name[who.subject], by_name[other], mine, base)
     for r in by_name.values():
-        if r.runs and r.all_diverged and r.architecture != who.baseline:
+        if r.plant_nonfinite:  # a fault of the plant, counted apart from divergence
+            claims.append(Claim("count", **base, subject=r.architecture, subject_label=r.label,
+                                counts="plant-nonfinite", value=r.plant_nonfinite, n=r.runs,
+                                subject_value=float(r.t_plant_nonfinite_median), unit="run"))
+    for r in by_name.values():
+        if r.runs and r.every_run_diverged and r.architecture != who.baseline:
             claims.append(_diverged(r, by_name.get(who.baseline), base))
     if who.baseline is not None:
         claims += _baseline(by_name, by_name[who.baseline], frame, plant, base)
@@ -187,7 +192,7 @@ def interval_level(value: object) -> float | None:
 
 
 def _diverged(r: BestRun, baseline: BestRun | None, base: Mapping) -> Claim:
-    same = (baseline is not None and baseline.all_diverged and baseline is not r
+    same = (baseline is not None and baseline.every_run_diverged and baseline is not r
             and direction(r.t_diverged_median, baseline.t_diverged_median) == "equal")
     return Claim("divergence", **base, subject=r.architecture, subject_label=r.label,
                  statistic="all-runs", value=float(r.t_diverged_median), n=r.runs, unit="s",
@@ -207,7 +212,8 @@ def _baseline(by_name: Mapping[str, BestRun], none: BestRun, frame: pd.DataFrame
         return []
     claims: list[Claim] = []
     if none.seed is None:
-        claims.append(_diverged(none, None, base))
+        if none.every_run_diverged:  # else its plant-nonfinite count says why
+            claims.append(_diverged(none, None, base))
         for r in networks:
             claims.append(Claim("count", **_pair(r, none, base), counts="finished",
                                 value=r.finished, n=r.runs, unit="run"))

@@ -9,6 +9,7 @@ small specialisation, compiled once into Numba's cache.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from pathlib import Path
@@ -20,6 +21,7 @@ from resnet_mc.pipeline.report.selection import table1
 from resnet_mc.pipeline.study import load_study
 
 from .conftest import rows, run_mc
+from .report.claims_naive import problems
 
 #: x1 falls from 1 towards the reference −1 + sin t, below ``limit`` after about 0.2 s.
 STUDY = """\
@@ -181,3 +183,15 @@ def test_a_non_finite_plant_is_a_status_of_its_own(tmp_path, jobs):
     assert re.search(r"plant non-finite", status.stdout), status.stdout
     assert re.search(r"none\s*│\s*3\s*│\s*0\s*│\s*3\s*│\s*0\s*│\s*3", status.stdout), \
         status.stdout
+    if jobs == "1":  # mc report counts them apart too, and names them, in a checked claim
+        report = run_mc("report", study, "--results", results, timeout=900)
+        assert report.returncode == 0, report.stderr
+        folder = results / "sqrt" / "report"
+        claims = json.loads((folder / "claims.json").read_text())
+        [fault] = [c for c in claims if c["counts"] == "plant-nonfinite"]
+        assert (fault["subject"], fault["value"], fault["n"]) == ("none", 3, 3)
+        assert fault["subject_value"] == step * 1e-3
+        assert "stopped at a non-finite plant f(x)" in fault["text"]
+        assert not [c for c in claims if c["kind"] == "divergence"]  # not called diverged
+        assert fault["text"] in (folder / "index.md").read_text()
+        assert problems(folder) == []
