@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.pipeline.report.decomposition_naive import STUDY as ABLATION_STUDY
+
 ROOT = Path(__file__).resolve().parents[1]
 #: The most bytes a committed figure may have.
 MAX_PNG = 150 * 1024
@@ -191,56 +193,8 @@ kind = "none"
 """
 
 #: A sweep with the ablation's steps (identity, the frozen ResNet): the sensitivity
-#: report's figures and the decomposition's.
-SWEEP_STUDY = """\
-name = "fresh-ablation"
-
-[plant]
-n = 4
-
-[simulation]
-t_final = 0.5
-dt = 1e-3
-
-[controller]
-sigma_s = 0.0
-gamma = 1.0
-
-[monte_carlo]
-seeds = 3
-weight_init = 0.3
-
-[sweep]
-sigma_e = [0.8, 2.0]
-plant_seed = [22, 23]
-
-[[architecture]]
-name = "resnet"
-kind = "resnet"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "resnet-frozen"
-kind = "resnet"
-blocks = 3
-width = 4
-gamma = 0.0
-
-[[architecture]]
-name = "identity"
-kind = "identity"
-
-[[architecture]]
-name = "fully-connected"
-kind = "fully-connected"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "none"
-kind = "none"
-"""
+#: report's figures and the decomposition's (the decomposition test's tiny ablation).
+SWEEP_STUDY = ABLATION_STUDY.replace('name = "tiny-ablation"', 'name = "fresh-ablation"')
 
 
 def _mc(*args: str | Path) -> None:
