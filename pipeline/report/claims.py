@@ -253,6 +253,8 @@ def _median_decrease(c: Claim) -> str:
     of B, over the 8 plant draws where both finished``; one draw: its value."""
     word = "decrease" if c.value >= 0 else "increase"
     band = c.extra.get("band")
+    if band and c.value < 0:  # an increase: its band in the same sign as its interval
+        band = (-band[1], -band[0])
     spread = ("" if c.n == 1 or not band or c.level is None else
               f" (10–90 % over the plant draws: {band[0]:.1f} to {band[1]:.1f} %)")
     size = (f"{abs(c.value):.1f} % {word}" if c.n == 1 else

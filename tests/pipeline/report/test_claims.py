@@ -231,3 +231,17 @@ def test_an_interval_that_ends_in_divergence_reads_back():
     record = json.loads(claims_json([claim]))[0]
     assert record["interval"] == ["-inf", 80.0] and "(95 % CI −∞ to 80.00 %)" in record["text"]
     assert render(from_record(record)) == record["text"]
+
+
+def test_an_increase_prints_its_band_in_the_sign_of_its_interval():
+    """A negative median decrease reads as an increase: its interval and its 10–90 % band are
+    both negated (init-scale's ‖f̃_rms‖ printed '44.0 % increase (95 % CI 28.2 to 58.9 %)
+    (10–90 %: -59.0 to -27.6 %)')."""
+    claim = Claim("median-decrease", study="s", metric="f_tilde_rms", statistic="best",
+                  subject="resnet", subject_label="ResNet", other="fully-connected",
+                  other_label="Fully-connected", value=-44.0, base="fully-connected",
+                  interval=(-58.9, -28.2), level=0.95, method="order statistics", n=10,
+                  unit="plant draw", over="where both finished",
+                  extra={"band": [-59.0, -27.6]})
+    assert ("Median 44.0 % increase (95 % CI over plant draws 28.2 to 58.9 %) (10–90 % over "
+            "the plant draws: 27.6 to 59.0 %)") in render(claim)
