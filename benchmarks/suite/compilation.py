@@ -74,8 +74,8 @@ def compile_targets(archs: Sequence[Arch], every_kernel: bool) -> list[dict[str,
 
 
 def install_command(targets: Sequence[dict[str, Any]], folder: Path) -> tuple[list[str], str]:
-    """``mc warm --jobs 2`` as ``make venv`` runs it (the paper's studies, its default), and
-    what it warms.
+    """``mc warm --jobs 2`` as ``make venv`` runs it (its default: the paper's studies and
+    ``studies/smoke.toml``), and what it warms.
 
     A quick pass (its targets hold no per-run kernel: the ResNet's batched kernel only)
     warms a study of the ResNet alone, written to ``folder``: its batched and per-run
