@@ -7,7 +7,7 @@ run of N runs drawn without replacement from the M stored, the expected ‖e_rms
 and the probability that every one of the N diverged: with the runs sorted by J (ties by
 seed, as Table I breaks them; diverged runs last), the best of N is the i-th with probability
 C(M − i, N − 1) / C(M, N), a product of exact ratios from N to N + 1. :func:`best_of_n_table`
-is its CSV (``best_of_n.csv``), :func:`best_of_n_lines` its sentences (how optimistic the
+is its CSV (``best_of_n.csv``), :func:`best_of_n_claims` its claims (how optimistic the
 best of N is, from how many runs the ResNet's lead holds), :func:`best_of_n_figure` its
 figure.
 """
@@ -23,8 +23,9 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report.claims import Claim
 from resnet_mc.pipeline.report.selection import labels, plant_keys, plant_value, study_plants
-from resnet_mc.pipeline.report.statistics import versus
+from resnet_mc.pipeline.report.statistics import direction, versus
 from resnet_mc.pipeline.study import Study
 
 #: The columns of ``best_of_n.csv``.
@@ -138,37 +139,37 @@ def _of_plant(curve: pd.DataFrame, plant: int) -> pd.DataFrame:
     return curve[curve["plant_seed"].fillna(-1).astype(np.int64) == plant]
 
 
-def best_of_n_lines(study: Study, curve: pd.DataFrame, paper_n: int) -> list[str]:
-    """Sentences on the first plant draw's curve: per architecture that finished a run, the
-    expected best J and its run's ‖e_rms‖ at N = 1, 10, ..., M; then, per network the ResNet
-    is compared with, the decrease of the expected ‖e_rms‖ of the best-J run at those N and
-    from which N on the ResNet's stays the lower."""
+def best_of_n_claims(study: Study, curve: pd.DataFrame, paper_n: int) -> list[Claim]:
+    """The claims on the first plant draw's curve (kind ``best-of-n``): per architecture that
+    finished a run, the expected best J and its run's ‖e_rms‖ at N = 1, 10, ..., M and how far
+    the best of all M lies below a single run's expected ‖e_rms‖ (its base); then, for the
+    subject against each other network, the decrease of the expected ‖e_rms‖ of the best-J run
+    at those N and from which N on the subject's stays the lower. Rendered by
+    :func:`render_best_of_n`."""
     names = labels(study)
-    mine = _of_plant(curve, study_plants(study)[0])
+    plants = study_plants(study)
+    mine = _of_plant(curve, plants[0])
     by_arch = {a: c.set_index("N") for a, c in mine.groupby("architecture", sort=False)}
-    lines = []
+    base = {"study": study.name, "statistic": "best-of-n", "metric": "e_rms", "unit": "run",
+            "plant_seed": plant_value(plants[0]) if len(plants) > 1 else None}
+    claims = []
     for name, c in by_arch.items():
         m = len(c)
         if c["expected_best_cost"].isna().all():
             continue
-        at = shown_n(m, paper_n)
-        values = "; ".join(
-            f"N = {n}{_papers(n, paper_n)}: J {c.at[n, 'expected_best_cost']:.3f}, "
-            f"‖e_rms‖ {c.at[n, 'expected_e_rms_of_best']:.3f}" for n in at)
-        drop = c.at[1, "expected_e_rms_of_best"] - c.at[m, "expected_e_rms_of_best"]
-        drop_pct = 100 * drop / c.at[1, "expected_e_rms_of_best"]
-        diverged = c.at[1, "p_best_diverged"]
-        # The least J need not have the least error: its ‖e_rms‖ may be above a single run's.
-        lines.append(
-            f"Best of N, {names[name]} (its {m} stored runs; the expected best-J run of N "
-            f"drawn from them, given that one finished): {values}. The best of all {m} has "
-            f"an ‖e_rms‖ {abs(drop_pct):.1f} % {'below' if drop_pct >= 0 else 'above'} a "
-            "single run's expected"
-            + (f"; {100 * diverged:.1f} % of single runs diverged" if diverged > 0 else "")
-            + ".")
+        e_rms = c["expected_e_rms_of_best"]
+        one, best = float(e_rms.at[1]), float(e_rms.at[m])
+        at = [[n, float(c.at[n, "expected_best_cost"]), float(e_rms.at[n])]
+              for n in shown_n(m, paper_n)]
+        claims.append(Claim(
+            "best-of-n", **base, subject=name, subject_label=names[name], subject_value=best,
+            other="single run", other_value=one, value=100 * (one - best) / one,
+            base="single run", direction=direction(best, one), n=m,
+            extra={"at": at, "paper_n": paper_n,
+                   "p_diverged": float(c.at[1, "p_best_diverged"])}))
     pair = versus(study)
     if pair is None or pair[0] not in by_arch:
-        return lines
+        return claims
     ours = by_arch[pair[0]]["expected_e_rms_of_best"]
     for other in pair[1]:
         if other not in by_arch or by_arch[other]["expected_best_cost"].isna().all():
@@ -176,17 +177,40 @@ def best_of_n_lines(study: Study, curve: pd.DataFrame, paper_n: int) -> list[str
         theirs = by_arch[other]["expected_e_rms_of_best"]
         m = min(len(ours), len(theirs))
         decrease = 100 * (theirs.loc[1:m] - ours.loc[1:m]) / theirs.loc[1:m]
-        lower = (ours.loc[1:m] < theirs.loc[1:m]).to_numpy()
-        losing = np.flatnonzero(~lower)
+        losing = np.flatnonzero(~(ours.loc[1:m] < theirs.loc[1:m]).to_numpy())
+        lower_from = (1 if not len(losing) else
+                      int(losing[-1] + 2) if losing[-1] + 1 < m else None)
+        claims.append(Claim(
+            "best-of-n", **base, counts="pair", subject=pair[0], subject_label=names[pair[0]],
+            other=other, other_label=names[other], subject_value=float(ours.loc[m]),
+            other_value=float(theirs.loc[m]), value=float(decrease.loc[m]), base=other,
+            direction=direction(float(ours.loc[m]), float(theirs.loc[m])), n=m,
+            extra={"at": [[n, float(decrease.loc[n])] for n in shown_n(m, paper_n)],
+                   "lower_from": lower_from}))
+    return claims
+
+
+def render_best_of_n(c: Claim) -> str:
+    """The sentence of a ``best-of-n`` claim of :func:`best_of_n_claims`."""
+    paper_n, m = c.extra.get("paper_n"), int(c.n)
+    if c.counts == "pair":
+        at = ", ".join(f"{_pct(v)} at N = {n}" for n, v in c.extra["at"])
+        since = c.extra["lower_from"]
         since = ("the lower at every N from 1 (one run of each gives the ranking)"
-                 if not len(losing) else
-                 f"the lower from N = {losing[-1] + 2} on" if losing[-1] + 1 < m else
-                 f"not the lower at N = {m}")
-        at = ", ".join(f"{_pct(decrease.loc[n])} at N = {n}" for n in shown_n(m, paper_n))
-        lines.append(
-            f"Best of N, ResNet vs {names[other]}: the expected ‖e_rms‖ of the best-J run of N "
-            f"is, for the ResNet, {at}; it is {since}.")
-    return lines
+                 if since == 1 else f"the lower from N = {since} on" if since is not None
+                 else f"not the lower at N = {m}")
+        return (f"Best of N, {c.subject_label} vs {c.other_label}: the expected ‖e_rms‖ of the "
+                f"best-J run of N is, for {c.subject_label}, {at}; it is {since}.")
+    values = "; ".join(f"N = {n}{_papers(n, paper_n)}: J {j:.3f}, ‖e_rms‖ {e:.3f}"
+                       for n, j, e in c.extra["at"])
+    diverged = c.extra.get("p_diverged", 0.0)
+    # The least J need not have the least error: its ‖e_rms‖ may be above a single run's.
+    return (f"Best of N, {c.subject_label} (its {m} stored runs; the expected best-J run of N "
+            f"drawn from them, given that one finished): {values}. The best of all {m} has an "
+            f"‖e_rms‖ {abs(c.value):.1f} % {'below' if c.value >= 0 else 'above'} a single "
+            "run's expected"
+            + (f"; {100 * diverged:.1f} % of single runs diverged" if diverged > 0 else "")
+            + ".")
 
 
 @dataclass(frozen=True)

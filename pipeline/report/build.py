@@ -73,8 +73,8 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
         if writer is not None:
             made.notes.append(f"{study.name} is still running (mc run, {writer}); this report "
                               "is of the batches finished so far")
-        # the records of every sentence of "What the data support", beside index.md
-        claims = [c for c in made.comparison if isinstance(c, Claim)]
+        # the records of every sentence of the report, beside index.md
+        claims = [c for c in made.comparison if isinstance(c, Claim)] + made.more_claims
         made.files.append(write_claims(claims, staging / "claims.json"))
         say("writing index.html")
         made.files.append(write_page(made))

@@ -44,7 +44,7 @@ from resnet_mc.pipeline.report.statistics import REL_TOL, direction
 TOLERANCE = REL_TOL
 #: The kinds of claim, in the order :func:`render` knows them.
 KINDS = ("decrease", "median-decrease", "count", "bound", "divergence", "probability",
-         "no-comparison", "design", "share")
+         "no-comparison", "design", "share", "best-of-n")
 #: Decimals of a bound as printed (``stays below 0.147``).
 BOUND_DIGITS = 3
 
@@ -388,9 +388,16 @@ def _share(c: Claim) -> str:
     return render_share(c)
 
 
+def _best_of_n(c: Claim) -> str:
+    from resnet_mc.pipeline.report.best_of_n import render_best_of_n  # as _share's
+
+    return render_best_of_n(c)
+
+
 def render(claim: Claim) -> str:
     """The sentence of ``claim``: the one way a report writes a statement."""
-    return (_share if claim.kind == "share" else _RENDER[claim.kind])(claim)
+    special = {"share": _share, "best-of-n": _best_of_n}
+    return special.get(claim.kind, _RENDER.get(claim.kind))(claim)
 
 
 def bound_above(value: float, digits: int = BOUND_DIGITS) -> float:

@@ -38,6 +38,8 @@ class Report:
     folder: Path
     rows: list[BestRun]
     comparison: list[str]
+    #: The claims of the sections after What the data support (best of N), for claims.json.
+    more_claims: list = field(default_factory=list)
     checks: list[Check] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)

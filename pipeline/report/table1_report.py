@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from resnet_mc.pipeline import storage
-from resnet_mc.pipeline.report.best_of_n import best_of_n_lines, best_of_n_table
+from resnet_mc.pipeline.report.best_of_n import best_of_n_claims, best_of_n_table
 from resnet_mc.pipeline.report.checks import FigureRun, check_lines, figure_run
 from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE, SUMMARY_METRICS
 from resnet_mc.pipeline.report.outcome import Report, stored_outcomes
@@ -120,7 +120,8 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
     say("best of N")
     curve = best_of_n_table(study, frame)
     files.append(write_csv(curve, folder / "best_of_n.csv"))
-    best_lines = best_of_n_lines(study, curve, paper_runs())
+    report.more_claims = best_of_n_claims(study, curve, paper_runs())
+    best_lines = [str(c) for c in report.more_claims]
 
     say("drawing the figures")
     figure_list = table1_figures(study, rows, frame, traces, emod, reference, improvement,

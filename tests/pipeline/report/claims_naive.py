@@ -115,10 +115,46 @@ def _check(rec: dict, csv: dict[str, pd.DataFrame]) -> list[str]:
             bad.append("not the table's diverged runs and median time")
     elif kind == "share":
         bad += _share(rec, csv)
+    elif kind == "best-of-n":
+        bad += _best_of_n(rec, csv)
     elif kind == "probability":
         row = _improvement(rec, csv, "median")
         if not len(row) or not _close(row["p_resnet_lower"].iloc[0], v):
             bad.append("P(lower) is not improvement.csv's")
+    return bad
+
+
+def _best_of_n(rec: dict, csv: dict) -> list[str]:
+    """From best_of_n.csv: the curve's values at the N quoted, the decrease against its base
+    (a single run's expected ‖e_rms‖, or the other network's), and from which N on the
+    subject's stays the lower."""
+    bad = []
+    curve = _plant(csv["best_of_n"], rec["plant_seed"])
+    ours = curve[curve["architecture"] == rec["subject"]].set_index("N")
+    if rec["counts"] == "pair":
+        theirs = curve[curve["architecture"] == rec["other"]].set_index("N")
+        m = min(len(ours), len(theirs))
+        e, f = ours["expected_e_rms_of_best"].loc[1:m], theirs["expected_e_rms_of_best"].loc[1:m]
+        for n, value in rec["extra"]["at"]:
+            if not _close(value, 100 * (f.loc[n] - e.loc[n]) / f.loc[n]):
+                bad.append(f"the decrease at N = {n} is not best_of_n.csv's")
+        lower = list(e < f)
+        from_n = next((n for n in range(1, m + 1) if all(lower[n - 1:])), None)
+        if from_n != rec["extra"]["lower_from"] or rec["n"] != m:
+            bad.append(f"lower from N = {from_n} over {m}, not as claimed")
+        if not _close(rec["value"], 100 * (f.loc[m] - e.loc[m]) / f.loc[m]):
+            bad.append("value is not the decrease at N = M against the other's")
+        return bad
+    m = len(ours)
+    for n, cost, e_rms in rec["extra"]["at"]:
+        if not (_close(cost, ours.at[n, "expected_best_cost"])
+                and _close(e_rms, ours.at[n, "expected_e_rms_of_best"])):
+            bad.append(f"N = {n} is not best_of_n.csv's")
+    one, best = ours.at[1, "expected_e_rms_of_best"], ours.at[m, "expected_e_rms_of_best"]
+    if rec["n"] != m or not _close(rec["value"], 100 * (one - best) / one):
+        bad.append("value is not the decrease from a single run's expected ‖e_rms‖")
+    if rec["direction"] != _way(best, one, 1e-9):
+        bad.append("direction of the best of all against a single run")
     return bad
 
 

@@ -156,7 +156,7 @@ def test_the_sentences_say_from_which_n_the_resnet_leads():
     its best of N is the lower only from some N on, and the sentence says from which."""
     import tomllib
 
-    from resnet_mc.pipeline.report.best_of_n import best_of_n_lines, best_of_n_table
+    from resnet_mc.pipeline.report.best_of_n import best_of_n_claims, best_of_n_table
     from resnet_mc.pipeline.study import parse_study
 
     from .test_tables import STUDY
@@ -180,7 +180,7 @@ def test_the_sentences_say_from_which_n_the_resnet_leads():
     theirs = mine[mine["architecture"] == "fully-connected"]["expected_e_rms_of_best"].to_numpy()
     first = next(n for n in range(1, 41) if (ours[n - 1:] < theirs[n - 1:]).all())
     assert 1 < first < 40
-    lines = best_of_n_lines(study, curve, paper_runs())
+    lines = [str(c) for c in best_of_n_claims(study, curve, paper_runs())]
     [versus] = [line for line in lines if line.startswith("Best of N, ResNet vs")]
     assert versus.endswith(f"it is the lower from N = {first} on.")
     assert ours[0] > 0.5 and f"{100 * (ours[0] - 0.5) / 0.5:.1f} % higher at N = 1" in versus
@@ -195,7 +195,7 @@ def test_a_best_j_run_of_higher_error_reads_above():
     single run's expected, the sentence says "above" (it said "-0.4 % below")."""
     import tomllib
 
-    from resnet_mc.pipeline.report.best_of_n import best_of_n_lines, best_of_n_table
+    from resnet_mc.pipeline.report.best_of_n import best_of_n_claims, best_of_n_table
     from resnet_mc.pipeline.study import parse_study
 
     from .test_tables import STUDY
@@ -208,7 +208,7 @@ def test_a_best_j_run_of_higher_error_reads_above():
                for arch in ("resnet", "fully-connected", "none")]
     frame = pd.DataFrame.from_records(records)
     frame["plant_seed"] = frame["plant_seed"].astype("Int64")
-    lines = best_of_n_lines(study, best_of_n_table(study, frame), paper_runs())
+    lines = [str(c) for c in best_of_n_claims(study, best_of_n_table(study, frame), paper_runs())]
     [fc] = [line for line in lines if line.startswith("Best of N, Fully-connected")]
     [res] = [line for line in lines if line.startswith("Best of N, ResNet (")]
     mean = 0.5 + 9.5e-2  # a single run's expected ‖e_rms‖; the best-J runs: 0.69 and 0.5
