@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from resnet_mc.pipeline.report.claims import from_record, render
 from tests.pipeline.report.claims_naive import problems
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -60,3 +61,16 @@ def test_a_corrupted_committed_claim_is_found(corrupt, tmp_path):
         target["n"] += 1
     (copy / "claims.json").write_text(json.dumps(records), encoding="utf-8")
     assert any(target["id"] in p for p in problems(copy))
+
+
+def test_a_corrupted_best_of_n_claim_is_found(tmp_path):
+    """A best-of-N claim whose curve value is off, its text re-rendered to match: the checker
+    re-derives it from best_of_n.csv and finds it."""
+    copy = tmp_path / "report"
+    shutil.copytree(_with("best-of-n").parent, copy)
+    records = json.loads((copy / "claims.json").read_text(encoding="utf-8"))
+    target = next(r for r in records if r["kind"] == "best-of-n" and r["counts"] is None)
+    target["extra"]["at"][-1][2] *= 1 + 1e-6
+    target["text"] = render(from_record(target))
+    (copy / "claims.json").write_text(json.dumps(records), encoding="utf-8")
+    assert any(target["id"] in p and "best_of_n.csv" in p for p in problems(copy))
