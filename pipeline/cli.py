@@ -162,9 +162,9 @@ def compact(study_file: StudyArg, results: ResultsOpt = Path("results")) -> None
 def query(
     study_file: StudyArg,
     sql: Annotated[str, typer.Argument(metavar="SQL", show_default=False,
-                                       help="One read-only DuckDB query on the tables runs and study, e.g. "
-                                            "\"SELECT architecture, median(cost) FROM runs "
-                                            "GROUP BY 1\".")],
+                                       help="One read-only DuckDB query on the tables runs "
+                                            "and study, e.g. \"SELECT architecture, "
+                                            "median(cost) FROM runs GROUP BY 1\".")],
     output: Annotated[Path | None, typer.Option(
         "--output", "-o", metavar="FILE.csv|FILE.parquet", show_default="print a table",
         help="Write the whole result to this file.")] = None,
