@@ -30,6 +30,7 @@ Kinds (``kind``) and what ``value`` is:
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 from collections.abc import Iterable, Mapping
@@ -380,24 +381,20 @@ _RENDER = {"decrease": _decrease, "median-decrease": _median_decrease, "count": 
            "no-comparison": _no_comparison, "design": _design}
 
 
-def _share(c: Claim) -> str:
-    # the decomposition's sentences know its spread's columns; imported here, not above,
-    # because that module builds its claims with this one
-    from resnet_mc.pipeline.report.decomposition_sentences import render_share
-
-    return render_share(c)
-
-
-def _best_of_n(c: Claim) -> str:
-    from resnet_mc.pipeline.report.best_of_n import render_best_of_n  # as _share's
-
-    return render_best_of_n(c)
+#: Kinds whose sentences the module that builds them writes, imported when first rendered
+#: (not above: those modules build their claims with this one).
+_RENDERED_ELSEWHERE = {
+    "share": ("resnet_mc.pipeline.report.decomposition_sentences", "render_share"),
+    "best-of-n": ("resnet_mc.pipeline.report.best_of_n", "render_best_of_n"),
+}
 
 
 def render(claim: Claim) -> str:
     """The sentence of ``claim``: the one way a report writes a statement."""
-    special = {"share": _share, "best-of-n": _best_of_n}
-    return special.get(claim.kind, _RENDER.get(claim.kind))(claim)
+    if claim.kind in _RENDERED_ELSEWHERE:
+        module, name = _RENDERED_ELSEWHERE[claim.kind]
+        return getattr(importlib.import_module(module), name)(claim)
+    return _RENDER[claim.kind](claim)
 
 
 def bound_above(value: float, digits: int = BOUND_DIGITS) -> float:
