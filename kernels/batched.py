@@ -249,7 +249,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                              n, w, lanes)
             if plant == USER_PLANT:
                 user_drift(scenario[6], scenario[0], x, x_lane, f_lane, f, n, lanes, lane_run,
-                           lane_fault, scenario[7])
+                           lane_fault, scenario[7], lane_step, dt)
             else:
                 basis_drift(A, x, y, f, n, lanes)
             # ---- control law and running sums ----

@@ -52,10 +52,11 @@ def basis_drift(A, x, y, f, n, lanes):
 
 
 @jit
-def user_drift(plant, params, x, x_lane, f_lane, f, n, lanes, lane_run, lane_fault, fault_x):
-    """f = drift(x, params) for every busy lane: the user's plant, one lane at a time,
-    through its C callback (:mod:`~resnet_mc.kernels.user_plant`); ``x_lane`` and ``f_lane``
-    (n,) are scratch.
+def user_drift(plant, params, x, x_lane, f_lane, f, n, lanes, lane_run, lane_fault, fault_x,
+               lane_step, dt):
+    """f = drift(x, t, params) for every busy lane, t = (the lane's step)·dt: the user's
+    plant, one lane at a time, through its C callback (:mod:`~resnet_mc.kernels.user_plant`);
+    ``x_lane`` and ``f_lane`` (n,) are scratch.
 
     A lane whose plant fails (:func:`~resnet_mc.kernels.closed_loop.plant_fault`: it raised,
     or f is not finite) gets its code in ``lane_fault``, the x it was called with in
@@ -71,7 +72,8 @@ def user_drift(plant, params, x, x_lane, f_lane, f, n, lanes, lane_run, lane_fau
             continue
         for j in range(n):
             x_lane[j] = x[j * lanes + s]
-        status = plant(x_lane.ctypes, n, params.ctypes, params.shape[0], f_lane.ctypes)
+        status = plant(x_lane.ctypes, n, lane_step[s] * dt, params.ctypes, params.shape[0],
+                       f_lane.ctypes)
         fault = plant_fault(status, f_lane)
         if fault != 0:
             lane_fault[s] = fault

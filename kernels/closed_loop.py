@@ -219,8 +219,8 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                 else:
                     forward_kernel(x, theta, layout_arrays, shortcut, activation,
                                    layer_inputs, layer_slopes, block_out, phi)
-                if plant == USER_PLANT:  # f = drift(x, params); a failure stops the run here
-                    fault = plant_fault(scenario[6](x.ctypes, n, params.ctypes,
+                if plant == USER_PLANT:  # f = drift(x, t, params); a failure stops the run here
+                    fault = plant_fault(scenario[6](x.ctypes, n, t, params.ctypes,
                                                     params.shape[0], f.ctypes), f)
                     if fault != 0:
                         write_plant_fault(metrics, row, i, dt, fault)

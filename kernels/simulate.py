@@ -295,8 +295,8 @@ def _raise_for_plant(metrics: np.ndarray, scenario: Scenario | None, arrays: tup
     if raised.size:
         row = int(raised[0])
         x = arrays[7][row].copy()
-        raise PlantRaised(row, float(metrics[row, METRIC_FIELDS.index("t_end")]), x,
-                          raised_at(scenario.drift, scenario.params, x))
+        t = float(metrics[row, METRIC_FIELDS.index("t_end")])
+        raise PlantRaised(row, t, x, raised_at(scenario.drift, scenario.params, x, t))
 
 
 def _recording(samples: int, n: int, weights: int) -> tuple[np.ndarray, ...]:

@@ -1,14 +1,15 @@
 """A user's plant function as the kernels call it: a small C callback built once per process.
 
-A scenario's ``drift(x, params)`` is the user's Numba dispatcher (a new one in every process,
-and its source may change between runs). A kernel that called it directly would close over
-it, so Numba's cache key of the kernel would differ in every process and each one would
-compile the whole kernel again. Instead the kernels take the plant as a first-class
-function argument of the fixed type :data:`PLANT_SIGNATURE`,
-``plant(x, n, params, k, f) -> status``: x (n,) in, the parameters as a float vector (k,) in,
-f(x) (n,) out, all through pointers. The kernels are then cached like any other
-(``cache=True``); only :func:`plant_callback`, the adapter of the user's function to that
-signature, is compiled in each process (a fraction of a second).
+A scenario's ``drift(x, params)`` — or ``drift(x, t, params)`` for a time-varying plant,
+told apart by its number of parameters (:func:`takes_time`) — is the user's Numba dispatcher
+(a new one in every process, and its source may change between runs). A kernel that called
+it directly would close over it, so Numba's cache key of the kernel would differ in every
+process and each one would compile the whole kernel again. Instead the kernels take the
+plant as a first-class function argument of the fixed type :data:`PLANT_SIGNATURE`,
+``plant(x, n, t, params, k, f) -> status``: x (n,) and the step's time t = t_i = i·dt in,
+the parameters as a float vector (k,) in, f(x, t) (n,) out, through pointers. The kernels
+are then cached like any other (``cache=True``); only :func:`plant_callback`, the adapter of
+the user's function to that signature, is compiled in each process (a fraction of a second).
 
 The adapter rebuilds ``params`` as the user's function receives it (the float vector itself,
 a plain tuple, or the named tuple of its class, e.g. ``params.rho``) and calls the user's
@@ -32,9 +33,10 @@ from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from resnet_mc.kernels._jit import callback, jit_per_process
 
-#: ``plant(x, n, params, k, f)``: f[:n] = drift(x[:n], params built from params[:k]); returns
-#: 0, or 1 where ``drift`` raised (f is then not written).
-PLANT_SIGNATURE = types.intc(types.CPointer(types.float64), types.intp,
+#: ``plant(x, n, t, params, k, f)``: f[:n] = drift(x[:n], t, params built from params[:k])
+#: (``drift(x, params)`` for a plant without t); returns 0, or 1 where ``drift`` raised (f
+#: is then not written).
+PLANT_SIGNATURE = types.intc(types.CPointer(types.float64), types.intp, types.float64,
                              types.CPointer(types.float64), types.intp,
                              types.CPointer(types.float64))
 
@@ -69,11 +71,26 @@ def format_state(x: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(v):.6g}" for v in x) + "]"
 
 
-def raised_at(drift: Any, params: np.ndarray | tuple | None, x: np.ndarray) -> BaseException | None:
-    """What ``drift(x, params)`` raises, called from Python (the kernels' compiled function,
-    Numba raising its exception here); None if it returns."""
+def takes_time(function: Any) -> bool:
+    """Whether a user's plant function takes ``(x, t, params)`` (three parameters), not
+    ``(x, params)``: a time-varying plant, called with t = t_i = i·dt."""
+    import inspect
+
+    py_func = getattr(function, "py_func", function)
+    return len(inspect.signature(py_func).parameters) == 3
+
+
+def raised_at(drift: Any, params: np.ndarray | tuple | None, x: np.ndarray,
+              t: float = 0.0) -> BaseException | None:
+    """What ``drift(x, params)`` (``drift(x, t, params)``) raises, called from Python (the
+    kernels' compiled function, Numba raising its exception here); None if it returns."""
+    params = np.zeros(0) if params is None else params
+    x = np.array(x, dtype=np.float64)
     try:
-        drift(np.array(x, dtype=np.float64), np.zeros(0) if params is None else params)
+        if takes_time(drift):
+            drift(x, float(t), params)
+        else:
+            drift(x, params)
     except Exception as exc:  # noqa: BLE001 - whatever the user's function raises
         return exc
     return None
@@ -100,11 +117,11 @@ def plant_callback(drift: Any, params: np.ndarray | tuple | None) -> Any:
     kind = (type(params), len(params)) if isinstance(params, tuple) else (np.ndarray, 0)
     key = (drift, *kind)
     if key not in _CALLBACKS:
-        _CALLBACKS[key] = _make_callback(drift, *kind)
+        _CALLBACKS[key] = _make_callback(drift, *kind, takes_time(drift))
     return _CALLBACKS[key]
 
 
-def _make_callback(drift: Any, params_class: type, length: int) -> Any:
+def _make_callback(drift: Any, params_class: type, length: int, timed: bool) -> Any:
     if params_class is np.ndarray:
         def rebuild(p):
             return p
@@ -116,10 +133,18 @@ def _make_callback(drift: Any, params_class: type, length: int) -> Any:
             return params_class(*to_fixed_tuple(p, length))
     rebuild = jit_per_process(rebuild)
 
+    if timed:
+        def call(x, t, p):
+            return drift(x, t, p)
+    else:
+        def call(x, t, p):
+            return drift(x, p)
+    call = jit_per_process(call)
+
     @callback(PLANT_SIGNATURE)
-    def plant(x, n, params, k, f):
+    def plant(x, n, t, params, k, f):
         try:
-            fx = drift(numba.carray(x, n), rebuild(numba.carray(params, k)))
+            fx = call(numba.carray(x, n), t, rebuild(numba.carray(params, k)))
         except Exception:  # noqa: BLE001 - whatever the user's function raises
             return 1
         for j in range(n):

@@ -146,7 +146,8 @@ def check_drift(table: _Table, plant: PlantSpec) -> None:
     drift = plant.drift
     _every_parameter_read(table, plant, misspelt_only=True)
     try:
-        value = drift.call(np.array(plant.x0), parameters(plant.params))
+        at_t0 = (0.0,) if drift.takes_time() else ()  # drift(x, t, params) at t = 0
+        value = drift.call(np.array(plant.x0), *at_t0, parameters(plant.params))
     except UserCodeError as exc:
         table.fail("function", str(exc))
     except Exception as exc:  # noqa: BLE001 - whatever the user's function raises
@@ -186,7 +187,7 @@ def _every_parameter_read(table: _Table, plant: PlantSpec, *, misspelt_only: boo
     """
     assert plant.drift is not None
     drift, names = plant.drift, tuple(name for name, _ in plant.params)
-    read = parameters_read(drift.source, drift.function, names)
+    read = parameters_read(drift.source, drift.function, names, argument=-1)  # the last
     unread = [] if read is None else [name for name in names if name not in read]
     if not unread:
         return

@@ -1,14 +1,15 @@
 """A user's Python module named by a study file: its text, and its function compiled by Numba.
 
-A study may name a plant's drift ``drift(x, params)`` or a reference ``xd(t)`` in a Python
-module beside it (``module = "plants/lorenz.py"``, ``function = "drift"``), written in plain
-numpy. :func:`read_module` reads its text when the study is loaded: the text is part of the
-study's hash, so a changed module is a changed study (and the results folder's guard refuses
-it). :class:`UserFunction` holds the text, not the function, so it travels to any worker as
-plain data; :meth:`UserFunction.compiled` executes the text and compiles the function with
-Numba once per process (every plain function of the module is compiled with it, so that the
-named one may call helpers defined beside it); :func:`parameters` makes a plant's ``params``
-the named tuple its drift reads (``params.rho``).
+A study may name a plant's drift ``drift(x, params)`` (or ``drift(x, t, params)``) or a
+reference ``xd(t)`` in a Python module beside it (``module = "plants/lorenz.py"``,
+``function = "drift"``), written in plain numpy. :func:`read_module` reads its text when the
+study is loaded: the text is part of the study's hash, so a changed module is a changed
+study (and the results folder's guard refuses it). :class:`UserFunction` holds the text, not
+the function, so it travels to any worker as plain data; :meth:`UserFunction.compiled`
+executes the text and compiles the function with Numba once per process (every plain
+function of the module is compiled with it, so that the named one may call helpers defined
+beside it); :func:`parameters` makes a plant's ``params`` the named tuple its drift reads
+(``params.rho``).
 
 Errors are :class:`UserCodeError`, one line that names the file and the line: the module
 cannot be read, imports a module or reads a file that its hash would not see (the hash is
@@ -67,6 +68,13 @@ class UserFunction:
         if key not in _COMPILED:
             _COMPILED[key] = _compile(self)
         return _COMPILED[key]
+
+    def takes_time(self) -> bool:
+        """Whether the function takes ``(x, t, params)``, not ``(x, params)``: a
+        time-varying plant (:func:`~resnet_mc.kernels.user_plant.takes_time`)."""
+        import inspect
+
+        return len(inspect.signature(self.compiled().py_func).parameters) == 3
 
     def call(self, *args: Any) -> Any:
         """Call the compiled function; Numba's compile errors become :class:`UserCodeError`."""

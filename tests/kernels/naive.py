@@ -380,6 +380,13 @@ class NaiveTrace(NamedTuple):
     theta: np.ndarray       # (steps, P)
 
 
+def _takes_time(function) -> bool:
+    """A drift ``f(x, t)`` (a time-varying plant) rather than ``f(x)``."""
+    import inspect
+
+    return len(inspect.signature(function).parameters) == 2
+
+
 def reference_trajectory(omega: np.ndarray, t: float):
     """``x_d = 0.5 + sin(omega t)``, ``xd_dot = omega cos(omega t)``."""
     omega = np.asarray(omega, dtype=float)
@@ -405,7 +412,8 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
     theta, ``||x|| > 1e6`` or ``||theta|| > 1e6``) stops the run with every metric ``+inf``
     except ``steps`` (including the diverging step) and ``t_end = steps dt``.
 
-    A scenario (docs/scenarios.md) replaces parts of it: ``drift(x)`` is f(x) in place of
+    A scenario (docs/scenarios.md) replaces parts of it: ``drift(x)`` (or ``drift(x, t)``,
+    a time-varying plant, called at t_i) is f(x) in place of
     ``A y(x)``; ``reference(t)`` gives ``(x_d, xd_dot)`` in place of the sinusoid of omega;
     ``disturbance`` (n_steps, n) is added, ``x += dt (f + u + d_i)``; with ``noise``
     (n_steps, n) the controller sees ``x_hat = x + v_i`` and ``e_hat = x_hat - x_d``:
@@ -439,7 +447,7 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
             e_hat = x_hat - x_d
             phi = forward(net, x_hat, theta)
             u = xd_dot - phi - sigma_e * e_hat - sigma_s * np.sign(e_hat)
-            f = np.asarray(drift(x), dtype=float)
+            f = np.asarray(drift(x, t) if _takes_time(drift) else drift(x), dtype=float)
             f_tilde = f - phi
             theta_dot = gamma * phi_prime_t_e(net, x_hat, theta, e_hat, gradient_layout)
             if adaptation == "e-mod":

@@ -138,8 +138,8 @@ def _call(callback, x, params) -> np.ndarray:
     x = np.ascontiguousarray(x, dtype=np.float64)
     p = np.ascontiguousarray(params, dtype=np.float64)
     f = np.zeros_like(x)
-    status = callback.ctypes(x.ctypes.data_as(pointer), x.size, p.ctypes.data_as(pointer),
-                             p.size, f.ctypes.data_as(pointer))
+    status = callback.ctypes(x.ctypes.data_as(pointer), x.size, 0.0,
+                             p.ctypes.data_as(pointer), p.size, f.ctypes.data_as(pointer))
     assert status == 0
     return f
 
@@ -214,3 +214,29 @@ def test_an_idle_lane_never_calls_the_plant():
            for m in ("batched", "per-run")]
     assert not got[0].diverged[0] and got[0].steps[0] == 400
     assert got[0].cost.tobytes() == got[1].cost.tobytes()
+
+
+@njit
+def _forced(x, t, params):
+    return np.array([-params[0] * x[0] + np.cos(3.0 * t), -x[1] + t])
+
+
+def test_a_time_varying_plant_is_called_at_t_i_in_both_kernels():
+    """drift(x, t, params) (told apart from drift(x, params) by its signature) is called at
+    t_i = i·dt: both kernels agree bit for bit, and with the naive loop that calls f(x, t_i);
+    6 runs in 4 lanes, so lanes at different steps each get their own t."""
+    layout = network_layout("shallow", 2, width=2)
+    theta0 = np.linspace(-0.2, 0.2, 6 * layout.n_weights).reshape(6, layout.n_weights)
+    net = naive.describe("shallow", 2, width=2)
+    got = {m: _user_run(_forced, np.array([0.7]), theta0, m) for m in ("batched", "per-run")}
+    for name in RunMetrics._fields:
+        assert getattr(got["batched"], name).tobytes() == getattr(got["per-run"], name).tobytes()
+    for row, th in enumerate(theta0):
+        ref = naive.simulate(net, None, np.array([0.2, -0.1]), np.ones(2), th, dt=1e-3,
+                             n_steps=400, sigma_e=3.0, sigma_s=1.0, gamma=2.0,
+                             drift=lambda x, t: np.array([-0.7 * x[0] + np.cos(3.0 * t),
+                                                          -x[1] + t]))
+        assert not ref.diverged
+        for name in ("cost", "e_rms", "f_tilde_rms", "u_rms", "e_final"):
+            np.testing.assert_allclose(getattr(got["batched"], name)[row], getattr(ref, name),
+                                       rtol=NAIVE_RTOL)
