@@ -13,12 +13,12 @@ from pathlib import Path
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.claims import Claim, write_claims
-from resnet_mc.pipeline.report.html_page import write_page
 from resnet_mc.pipeline.report.outcome import Report, ReportError
+from resnet_mc.pipeline.report.page.html import write_page
 from resnet_mc.pipeline.report.selection import read_frame
 from resnet_mc.pipeline.report.swap import swapped_in
-from resnet_mc.pipeline.report.sweep_report import build_sweep_report
-from resnet_mc.pipeline.report.table1_report import build_table1_report
+from resnet_mc.pipeline.report.sweep.report import build_sweep_report
+from resnet_mc.pipeline.report.table1.report import build_table1_report
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import Study
 

@@ -12,8 +12,9 @@ from rich.table import Table
 
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES, PAPER_METRICS, TABLE_METRICS
 from resnet_mc.pipeline.report.outcome import Report
-from resnet_mc.pipeline.report.render import fmt, has_paper
-from resnet_mc.pipeline.report.sweep import BAND, show, symbol
+from resnet_mc.pipeline.report.page.cells import fmt
+from resnet_mc.pipeline.report.sweep.grid import BAND, show, symbol
+from resnet_mc.pipeline.report.table1.tables import has_paper
 
 
 def rich_table1(report: Report) -> Table:

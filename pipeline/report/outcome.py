@@ -45,7 +45,7 @@ class Report:
     files: list[Path] = field(default_factory=list)
     robustness: tuple[pd.DataFrame, pd.DataFrame] | None = None
     #: A swept study's (table, improvement spread, divergence spread); see
-    #: :mod:`~resnet_mc.pipeline.report.sweep`.
+    #: :mod:`~resnet_mc.pipeline.report.sweep.grid`.
     sensitivity: tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame] | None = None
 
     @property
@@ -54,7 +54,7 @@ class Report:
 
     @property
     def html(self) -> Path:
-        """``index.html``, the page (:mod:`~resnet_mc.pipeline.report.html_page`)."""
+        """``index.html``, the page (:mod:`~resnet_mc.pipeline.report.page.html`)."""
         return self.folder / "index.html"
 
     def moved_to(self, folder: Path) -> Report:

@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from resnet_mc.pipeline.report.best_of_n import best_of_n_curve, shown_n
 from resnet_mc.pipeline.report.reference import paper_runs
+from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_curve, shown_n
 
 from .conftest import check_figures
 
@@ -156,7 +156,7 @@ def test_the_sentences_say_from_which_n_the_resnet_leads():
     its best of N is the lower only from some N on, and the sentence says from which."""
     import tomllib
 
-    from resnet_mc.pipeline.report.best_of_n import best_of_n_claims, best_of_n_table
+    from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_claims, best_of_n_table
     from resnet_mc.pipeline.study import parse_study
 
     from .test_tables import STUDY
@@ -195,7 +195,7 @@ def test_a_best_j_run_of_higher_error_reads_above():
     single run's expected, the sentence says "above" (it said "-0.4 % below")."""
     import tomllib
 
-    from resnet_mc.pipeline.report.best_of_n import best_of_n_claims, best_of_n_table
+    from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_claims, best_of_n_table
     from resnet_mc.pipeline.study import parse_study
 
     from .test_tables import STUDY
@@ -224,7 +224,7 @@ def _two_plants(runs: int = 40):
     architecture; on plant 1 the fully-connected net diverged in every run."""
     import tomllib
 
-    from resnet_mc.pipeline.report.best_of_n import best_of_n_table
+    from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_table
     from resnet_mc.pipeline.study import parse_study
 
     from .test_tables import STUDY
@@ -260,7 +260,7 @@ def test_the_figure_draws_every_plant_draw_and_the_caption_says_what_is_drawn():
     (here 50: within all 80 runs of an architecture, beyond one plant draw's 40) is
     neither marked nor said to be (the report said "the dotted line marks the paper's N"
     and drew only the first plant draw)."""
-    from resnet_mc.pipeline.report.best_of_n import best_of_n_caption, best_of_n_figure
+    from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_caption, best_of_n_figure
 
     study, curve = _two_plants()
     caption = best_of_n_caption(study, 50, curve)
@@ -356,7 +356,7 @@ def test_the_curve_is_the_same_number_whatever_the_host():
     host's): the curve equals, bit for bit, a transcription in Python floats with every sum
     in the same fixed order; its runs in another order give the same bytes; and it is as
     close to the correctly rounded sums (math.fsum) as a pairwise sum is."""
-    from resnet_mc.pipeline.report.best_of_n import pairwise_sum
+    from resnet_mc.pipeline.report.table1.best_of_n import pairwise_sum
 
     rng = np.random.default_rng(13)
     m = 700

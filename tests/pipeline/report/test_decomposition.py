@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from resnet_mc.pipeline.report.decomposition_report import decomposition_report
+from resnet_mc.pipeline.report.decomposition.report import decomposition_report
 from resnet_mc.pipeline.report.selection import read_frame
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import load_study

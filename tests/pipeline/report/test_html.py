@@ -19,8 +19,8 @@ import pytest
 
 from resnet_mc.pipeline.report import figures
 from resnet_mc.pipeline.report.checks import Check, check_lines
-from resnet_mc.pipeline.report.html_page import report_page
-from resnet_mc.pipeline.report.md_html import markdown_html
+from resnet_mc.pipeline.report.page.html import report_page
+from resnet_mc.pipeline.report.page.markdown import markdown_html
 from resnet_mc.pipeline.report.swap import swapped_in
 
 from .conftest import invoke

@@ -20,8 +20,8 @@ import pandas as pd
 import pytest
 
 from resnet_mc.pipeline.report.selection import read_frame
-from resnet_mc.pipeline.report.sweep import improvement_spread, sensitivity_table
-from resnet_mc.pipeline.report.sweep_markdown import sensitivity_markdown
+from resnet_mc.pipeline.report.sweep.grid import improvement_spread, sensitivity_table
+from resnet_mc.pipeline.report.sweep.markdown import sensitivity_markdown
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import load_study
 
@@ -276,7 +276,7 @@ def test_the_shipped_ablation_shuffled_has_the_same_pairs(seed):
     puts the frozen networks first, which is where table order used to decide."""
     import tomllib
 
-    from resnet_mc.pipeline.report.decomposition import roles
+    from resnet_mc.pipeline.report.decomposition.steps import roles
     from resnet_mc.pipeline.report.reference import study_reference
     from resnet_mc.pipeline.report.statistics import paper_decrease, versus
     from resnet_mc.pipeline.study import parse_study

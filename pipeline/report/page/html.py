@@ -18,8 +18,8 @@ from html import escape
 from pathlib import Path
 
 from resnet_mc.pipeline.report.checks import Check
-from resnet_mc.pipeline.report.md_html import Heading, markdown_html
 from resnet_mc.pipeline.report.outcome import Report
+from resnet_mc.pipeline.report.page.markdown import Heading, markdown_html
 
 _CSS = """\
 body { font: 15px/1.5 system-ui, -apple-system, "Segoe UI", sans-serif; color: #1f2328;

@@ -11,10 +11,10 @@ from typing import Any
 import pandas as pd
 
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
-from resnet_mc.pipeline.report.render import fmt, fmt_ci, md_table
+from resnet_mc.pipeline.report.page.cells import fmt, fmt_ci, md_table
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.statistics import versus
-from resnet_mc.pipeline.report.sweep import (
+from resnet_mc.pipeline.report.sweep.grid import (
     BAND,
     BEST_OF_N,
     BOTH_DIVERGED,

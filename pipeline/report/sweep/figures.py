@@ -26,7 +26,7 @@ from resnet_mc.pipeline.report.metrics import METRIC_NAMES
 from resnet_mc.pipeline.report.reference import Reference
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.statistics import versus
-from resnet_mc.pipeline.report.sweep import BAND, METRICS, show, symbol
+from resnet_mc.pipeline.report.sweep.grid import BAND, METRICS, show, symbol
 from resnet_mc.pipeline.study import Study
 
 

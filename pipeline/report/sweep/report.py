@@ -15,13 +15,15 @@ import pandas as pd
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import check_lines, sweep_checks
-from resnet_mc.pipeline.report.decomposition_report import decomposition_report
+from resnet_mc.pipeline.report.decomposition.report import decomposition_report
 from resnet_mc.pipeline.report.outcome import Report, stored_outcomes
+from resnet_mc.pipeline.report.page.cells import write_csv
 from resnet_mc.pipeline.report.reference import REFERENCE_FILE, study_reference
-from resnet_mc.pipeline.report.render import write_csv
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.statistics import versus
-from resnet_mc.pipeline.report.sweep import (
+from resnet_mc.pipeline.report.sweep.claim import claim_lines
+from resnet_mc.pipeline.report.sweep.figures import sensitivity_figures
+from resnet_mc.pipeline.report.sweep.grid import (
     BEST_OF_N,
     counted,
     divergence_spread,
@@ -31,9 +33,7 @@ from resnet_mc.pipeline.report.sweep import (
     show,
     symbol,
 )
-from resnet_mc.pipeline.report.sweep_claim import claim_lines
-from resnet_mc.pipeline.report.sweep_figures import sensitivity_figures
-from resnet_mc.pipeline.report.sweep_markdown import (
+from resnet_mc.pipeline.report.sweep.markdown import (
     claim_heading,
     sensitivity_markdown,
     spread_markdown,

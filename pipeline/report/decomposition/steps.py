@@ -31,7 +31,7 @@ import pandas as pd
 
 from resnet_mc.pipeline.report.selection import BestRun, labels, table1
 from resnet_mc.pipeline.report.statistics import distribution_summary
-from resnet_mc.pipeline.report.sweep import BAND, STATISTICS, point_rows
+from resnet_mc.pipeline.report.sweep.grid import BAND, STATISTICS, point_rows
 from resnet_mc.pipeline.study import Study
 
 #: The metrics decomposed (‖e_rms‖ first: the sentences and the figure are of it).

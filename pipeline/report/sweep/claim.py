@@ -21,8 +21,8 @@ import pandas as pd
 from resnet_mc.pipeline.report.claims import TOLERANCE, Claim
 from resnet_mc.pipeline.report.reference import NO_REFERENCE, Reference
 from resnet_mc.pipeline.report.selection import labels
-from resnet_mc.pipeline.report.sentences import interval_level, roles_of
-from resnet_mc.pipeline.report.sweep import BAND, point_text, show, symbol
+from resnet_mc.pipeline.report.sweep.grid import BAND, point_text, show, symbol
+from resnet_mc.pipeline.report.table1.sentences import interval_level, roles_of
 from resnet_mc.pipeline.study import GridPoint, Study
 
 

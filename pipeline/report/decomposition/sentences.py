@@ -20,9 +20,9 @@ from typing import Any
 import pandas as pd
 
 from resnet_mc.pipeline.report.claims import Claim
-from resnet_mc.pipeline.report.decomposition import STEPS, Roles
+from resnet_mc.pipeline.report.decomposition.steps import STEPS, Roles
 from resnet_mc.pipeline.report.reference import Reference
-from resnet_mc.pipeline.report.sweep import BAND, point_text, show
+from resnet_mc.pipeline.report.sweep.grid import BAND, point_text, show
 from resnet_mc.pipeline.study import GridPoint, Study
 
 #: How the sentences and tables name a statistic's runs.

@@ -1,15 +1,14 @@
-"""Table I, the distributions and robustness over plants as Markdown, LaTeX and CSV.
+"""Table I, the distributions and robustness over plants as Markdown and LaTeX.
 
 Plain functions of the rows (:class:`~resnet_mc.pipeline.report.selection.BestRun`) and of the
-frames of :mod:`~resnet_mc.pipeline.report.statistics`; a number is written by :func:`fmt`
-(“—” for NaN, “diverged” for +inf), a CSV at full precision (:func:`write_csv`).
+frames of :mod:`~resnet_mc.pipeline.report.statistics`; each number is written by
+:func:`~resnet_mc.pipeline.report.page.cells.fmt`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from pathlib import Path
 
 import pandas as pd
 
@@ -23,35 +22,11 @@ from resnet_mc.pipeline.report.metrics import (
     TABLE_METRICS,
     TEX_NAMES,
 )
+from resnet_mc.pipeline.report.page.cells import fmt, fmt_ci, md_table
 from resnet_mc.pipeline.report.reference import Reference
 from resnet_mc.pipeline.report.selection import BestRun, labels
 from resnet_mc.pipeline.report.uncertainty import UNCERTAINTY_NOTE
 from resnet_mc.pipeline.study import Study
-
-
-def fmt(value: float, digits: int = 3) -> str:
-    """A number for a table: ``digits`` decimals, “—” for NaN, “diverged” for +inf."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "—"
-    if math.isinf(value):
-        return "diverged" if value > 0 else "−∞"
-    return f"{value:.{digits}f}"
-
-
-def fmt_ci(value: float, low: float, high: float, digits: int = 3) -> str:
-    """A value and its interval, ``0.311 [0.309, 0.313]`` (:func:`fmt` each); the value alone
-    where the interval is NaN, or where the value and the interval are all “diverged”."""
-    if any(v is None or math.isnan(v) for v in (low, high)) or math.isinf(low) and low == value:
-        return fmt(value, digits)
-    return f"{fmt(value, digits)} [{fmt(low, digits)}, {fmt(high, digits)}]"
-
-
-def md_table(header: Sequence[str], body: Sequence[Sequence[str]],
-              right: Sequence[bool]) -> str:
-    lines = ["| " + " | ".join(header) + " |",
-             "|" + "|".join("---:" if r else "---" for r in right) + "|"]
-    lines += ["| " + " | ".join(cells) + " |" for cells in body]
-    return "\n".join(lines)
 
 
 def has_paper(rows: Sequence[BestRun]) -> bool:
@@ -287,9 +262,3 @@ def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.Da
                  md_table(header, body, [False, False, False] + [True] * 8), ""]
     text += [f"- {line}" for line in lines] + ["", f"_{UNCERTAINTY_NOTE}_", ""]
     return "\n".join(text)
-
-
-def write_csv(frame: pd.DataFrame, path: Path) -> Path:
-    """A CSV with every float at full precision (it reads back to the same numbers)."""
-    frame.to_csv(path, index=False, float_format=None)
-    return path

@@ -18,10 +18,10 @@ from pathlib import Path
 import pandas as pd
 
 from resnet_mc.pipeline import storage
-from resnet_mc.pipeline.report.best_of_n import best_of_n_claims, best_of_n_table
 from resnet_mc.pipeline.report.checks import FigureRun, check_lines, figure_run
 from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE, SUMMARY_METRICS
 from resnet_mc.pipeline.report.outcome import Report, stored_outcomes
+from resnet_mc.pipeline.report.page.cells import write_csv
 from resnet_mc.pipeline.report.reference import (
     NO_REFERENCE,
     REFERENCE_FILE,
@@ -29,25 +29,25 @@ from resnet_mc.pipeline.report.reference import (
     load_reference,
     paper_runs,
 )
-from resnet_mc.pipeline.report.render import (
+from resnet_mc.pipeline.report.selection import table1
+from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, robustness
+from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_claims, best_of_n_table
+from resnet_mc.pipeline.report.table1.figures import table1_figures
+from resnet_mc.pipeline.report.table1.sentences import comparison_claims, robustness_claims
+from resnet_mc.pipeline.report.table1.tables import (
     has_paper,
     robustness_markdown,
     summary_markdown,
     table1_frame,
     table1_markdown,
     table1_tex,
-    write_csv,
 )
-from resnet_mc.pipeline.report.selection import table1
-from resnet_mc.pipeline.report.sentences import comparison_claims, robustness_claims
-from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, robustness
-from resnet_mc.pipeline.report.table1_figures import table1_figures
+from resnet_mc.pipeline.report.table1.weights_from import rerun_best_weights
 from resnet_mc.pipeline.report.uncertainty import (
     UNCERTAINTY_NOTE,
     comparison_intervals,
     median_intervals,
 )
-from resnet_mc.pipeline.report.weights_from import rerun_best_weights
 from resnet_mc.pipeline.study import Study
 
 

@@ -18,13 +18,13 @@ import pandas as pd
 
 from resnet_mc.pipeline import trace
 from resnet_mc.pipeline.report import figures
-from resnet_mc.pipeline.report.best_of_n import best_of_n_caption, best_of_n_figure
 from resnet_mc.pipeline.report.checks import FigureRun
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
 from resnet_mc.pipeline.report.reference import Reference, paper_runs
 from resnet_mc.pipeline.report.selection import BestRun, labels, plant_keys, resnet_of
 from resnet_mc.pipeline.report.statistics import comparison_pair
-from resnet_mc.pipeline.report.weights_from import Rerun
+from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_caption, best_of_n_figure
+from resnet_mc.pipeline.report.table1.weights_from import Rerun
 from resnet_mc.pipeline.study import Study
 
 

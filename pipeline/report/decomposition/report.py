@@ -17,7 +17,16 @@ from typing import Any
 
 import pandas as pd
 
-from resnet_mc.pipeline.report.decomposition import (
+from resnet_mc.pipeline.report.decomposition.figures import decomposition_figure
+from resnet_mc.pipeline.report.decomposition.sentences import (
+    RUNS,
+    decomposition_sentences,
+    fine_band,
+    fine_percent,
+    percent,
+    share_text,
+)
+from resnet_mc.pipeline.report.decomposition.steps import (
     METRICS,
     ROLES,
     STEP_NAMES,
@@ -27,20 +36,11 @@ from resnet_mc.pipeline.report.decomposition import (
     decomposition_table,
     roles,
 )
-from resnet_mc.pipeline.report.decomposition_figures import decomposition_figure
-from resnet_mc.pipeline.report.decomposition_sentences import (
-    RUNS,
-    decomposition_sentences,
-    fine_band,
-    fine_percent,
-    percent,
-    share_text,
-)
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
+from resnet_mc.pipeline.report.page.cells import fmt, md_table, write_csv
 from resnet_mc.pipeline.report.reference import study_reference
-from resnet_mc.pipeline.report.render import fmt, md_table, write_csv
 from resnet_mc.pipeline.report.selection import labels
-from resnet_mc.pipeline.report.sweep import BAND, STATISTICS, show, symbol
+from resnet_mc.pipeline.report.sweep.grid import BAND, STATISTICS, show, symbol
 from resnet_mc.pipeline.study import Study
 
 

@@ -19,10 +19,10 @@ import pandas as pd
 from matplotlib.axes import Axes
 
 from resnet_mc.pipeline.report import figures
-from resnet_mc.pipeline.report.decomposition import NEVER, STEP_NAMES, STEPS
+from resnet_mc.pipeline.report.decomposition.steps import NEVER, STEP_NAMES, STEPS
 from resnet_mc.pipeline.report.figures import RC, Style, new_figure
 from resnet_mc.pipeline.report.reference import Reference
-from resnet_mc.pipeline.report.sweep import BAND, point_text, show, symbol
+from resnet_mc.pipeline.report.sweep.grid import BAND, point_text, show, symbol
 from resnet_mc.pipeline.study import Study
 
 #: Each step's look: the style of the architecture it ends at, and a hatch.
