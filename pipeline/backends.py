@@ -7,7 +7,10 @@ from the surrounding ``joblib.parallel_config`` entered here. Workers only simul
 return a batch's metrics; the driver (``mc run``) alone writes Parquet, so workers need no
 access to the results folder.
 
-- ``loky`` (default): local worker processes, reused from batch to batch.
+- ``loky`` (default): local worker processes, reused from batch to batch. Without
+  ``--jobs``, one per core, or none where the study's estimated work is too small for them
+  to pay off (:func:`~.planning.default_jobs`): the batches then run in ``mc run`` itself,
+  which starts computing at once.
 - ``dask``: joblib's Dask backend on a ``distributed.Client``, connected to a running
   scheduler (``--scheduler tcp://host:8786``) or to a ``distributed.LocalCluster`` of worker
   *processes*, one thread each, started for the run. A subclass lets a batch that the
@@ -108,7 +111,8 @@ def require(backend: str) -> ModuleType:
 @contextmanager
 def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None = None,
                 ray_address: str | None = None,
-                note: Callable[[str], None] | None = None) -> Iterator[Workers]:
+                note: Callable[[str], None] | None = None,
+                work_s: float | None = None) -> Iterator[Workers]:
     """Make ``backend`` the joblib backend of the block; start a local cluster if needed.
 
     Parameters
@@ -125,6 +129,10 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
     note : callable, optional
         Told, in a sentence for the user, of a helper process of the pool that was lost and
         replaced while the run went on (``backend="loky"``).
+    work_s : float, optional
+        The run's estimated work on one core (:func:`~.planning.estimated_work_s`): without
+        ``jobs``, the loky backend then starts :func:`~.planning.default_jobs` workers (none
+        below :data:`~.planning.SERIAL_WORK_S`) instead of one per core.
 
     Yields
     ------
@@ -145,7 +153,7 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
         raise BackendError(f"--ray-address is the address of a Ray cluster; it needs "
                            f"--backend ray, not --backend {backend}")
     if backend == "loky":
-        with _loky(jobs, note) as workers:
+        with _loky(jobs, note, work_s) as workers:
             yield workers
     elif backend == "dask":
         with _dask(jobs, scheduler) as workers:
@@ -198,12 +206,23 @@ def _stop_pool() -> None:
     get_reusable_executor(reuse=True).shutdown(wait=False, kill_workers=True)
 
 
-def _loky_count(jobs: int | None) -> int:
+def _loky_count(jobs: int | None, work_s: float | None = None) -> int:
     if jobs:
         return jobs
     import joblib
 
-    return joblib.cpu_count()
+    from resnet_mc.pipeline.planning import default_jobs
+
+    cores = joblib.cpu_count()
+    return cores if work_s is None else default_jobs(work_s, cores)
+
+
+def _loky_description(count: int, jobs: int | None, work_s: float | None) -> str:
+    if count > 1 or jobs:
+        return f"{count} local worker process{'es' if count > 1 else ''} (loky)"
+    why = "" if work_s is None else \
+        f" (about {work_s:.1f} s of work: too little for worker processes; --jobs sets them)"
+    return f"this process{why}"
 
 
 def _loky_config() -> dict[str, Any]:
@@ -234,14 +253,15 @@ def start_worker(parent: int) -> None:
 
 
 @contextmanager
-def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Workers]:
+def _loky(jobs: int | None, note: Callable[[str], None] | None,
+          work_s: float | None = None) -> Iterator[Workers]:
     import joblib
     from joblib.externals.loky.process_executor import TerminatedWorkerError
 
     from resnet_mc.pipeline import loky_tracker
 
     loky_tracker.install()
-    count = _loky_count(jobs)
+    count = _loky_count(jobs, work_s)
     shown = warnings.showwarning
 
     def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
@@ -258,7 +278,7 @@ def _loky(jobs: int | None, note: Callable[[str], None] | None) -> Iterator[Work
         with joblib.parallel_config(**_loky_config()):
             if count > 1:
                 started = _start_pool(count)
-            yield Workers(count, f"{count} local worker processes (loky)",
+            yield Workers(count, _loky_description(count, jobs, work_s),
                           (TerminatedWorkerError,))
     finally:
         warnings.showwarning = shown

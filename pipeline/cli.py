@@ -48,7 +48,7 @@ ResultsOpt = Annotated[Path, typer.Option("--results", help="Results root; the s
 def run(
     study_file: StudyArg,
     jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, max=4096,
-                                             show_default="all cores",
+                                             show_default="all cores; none for a small study",
                                              help="Worker processes.")] = None,
     seeds: Annotated[str | None, typer.Option("--seeds", metavar="A:B",
                                               help="Run only seeds A..B-1 of the study.")] = None,
@@ -81,6 +81,10 @@ def run(
     ray_address: Annotated[str | None, typer.Option(
         "--ray-address", metavar="ADDRESS", show_default="a local instance",
         help="Running Ray cluster to use, e.g. host:6379 (--backend ray).")] = None,
+    part: Annotated[str | None, typer.Option(
+        "--part", metavar="K/N", show_default=False,
+        help="Run only part K of N (0 <= K < N) of the study's runs, beside the other parts "
+             "on the same --results folder (a Slurm array: docs/clusters.md).")] = None,
 ) -> None:
     """Run every missing (architecture, seed) pair of a study; resumes where it stopped."""
     # Before numpy's import: OpenBLAS starts a thread per core there, each spinning ≈ 0.1 CPU-s
@@ -91,7 +95,8 @@ def run(
 
     command(study_file, jobs=jobs, seeds=seeds, arch=arch, results=results,
             batch_size=batch_size, quiet=quiet, force_new=force_new, repair=repair,
-            compact=compact, backend=backend, scheduler=scheduler, ray_address=ray_address)
+            compact=compact, backend=backend, scheduler=scheduler, ray_address=ray_address,
+            part=part)
 
 
 @app.command()
@@ -123,6 +128,28 @@ def report(
 
 
 @app.command()
+def compare(
+    study_a: Annotated[Path, typer.Argument(metavar="A", show_default=False,
+                                            help="Study file (TOML) of study A, the base.")],
+    study_b: Annotated[Path, typer.Argument(metavar="B", show_default=False,
+                                            help="Study file (TOML) of study B, compared "
+                                                 "with A (B − A).")],
+    output: Annotated[Path | None, typer.Option(
+        "--output", "-o", metavar="FOLDER", show_default="RESULTS/compare/<A>-vs-<B>",
+        help="Where to write the comparison (a new or empty folder, or an earlier "
+             "comparison, which it replaces).")] = None,
+    results: ResultsOpt = Path("results"),
+) -> None:
+    """Two studies' shared architectures side by side: medians, differences, P(lower).
+
+    Writes index.md, index.html, comparison.csv, settings.csv and claims.json.
+    """
+    from resnet_mc.pipeline.commands.compare import compare as command
+
+    command(study_a, study_b, output=output, results=results)
+
+
+@app.command()
 def trace(
     study_file: StudyArg,
     arch: Annotated[str, typer.Option("--arch", metavar="NAME", show_default=False,
@@ -132,6 +159,9 @@ def trace(
     plant_seed: Annotated[int | None, typer.Option(
         "--plant-seed", metavar="P", min=0, show_default="the study's plant",
         help="Plant seed (needed when the study has several).")] = None,
+    at: Annotated[list[str] | None, typer.Option(
+        "--at", metavar="KEY=VALUE", show_default=False,
+        help="Grid point of a swept study: each swept setting's value (repeatable).")] = None,
     output: Annotated[Path | None, typer.Option(
         "--output", "-o", metavar="FILE.parquet",
         show_default="RESULTS/<study>/traces/<arch>-seed<S>.parquet",
@@ -147,7 +177,7 @@ def trace(
     from resnet_mc.pipeline.commands.trace import trace as command
 
     command(study_file, arch=arch, seed=seed, plant_seed=plant_seed, output=output,
-            results=results, record_every=record_every, weights=weights)
+            results=results, record_every=record_every, weights=weights, at=at or ())
 
 
 @app.command()

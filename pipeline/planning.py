@@ -5,6 +5,8 @@ backend can ship it); :func:`plan` cuts the missing runs of a selection (seeds,
 architectures) into tasks, ordered so that a partial run covers every grid point and
 architecture alike; :func:`completed_by` says which architectures a plan leaves complete
 (``mc run`` then compacts their folders). :mod:`.runner` runs the tasks.
+:func:`estimated_work_s` and :func:`default_jobs` decide how many workers ``mc run`` starts
+when ``--jobs`` is not given: none for a study too small for them to pay off.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from resnet_mc.kernels.layout import network_layout
 from resnet_mc.kernels.vocabulary import DEFAULT_LANES
 from resnet_mc.pipeline.randomness import Plant
 from resnet_mc.pipeline.study import (
@@ -32,6 +35,20 @@ if TYPE_CHECKING:  # storage imports pyarrow, which a worker unpickling a BatchT
 #: 2.5 s for 128 paper-ResNet runs of 10 s at dt = 1e-3): big enough to amortise a task's
 #: overhead, small enough that progress moves often and an interrupted run loses little.
 MAX_AUTO_BATCH = 4 * DEFAULT_LANES
+
+#: One core's work (seconds, :func:`estimated_work_s`) below which ``mc run`` without
+#: ``--jobs`` runs its batches in its own process: worker processes cost about a CPU-second
+#: each to start (spawn, imports, Numba's target and the cached kernels), spent on cores the
+#: parent and the other worker want, so below this they lose more than they gain
+#: (``make bench``'s jobs table, docs/speed.md).
+SERIAL_WORK_S = 3.0
+#: Seconds per Euler step of one run, batched: per flop of the step (the forward and the
+#: reverse pass and update, 6 per weight; the plant's A·y(x), 12 n²; the rest, 30 n), and a
+#: fixed part (the lanes' bookkeeping), from the batched ResNet's 1.45 µs per step on an
+#: AVX2 core (docs/speed.md). A user's plant function adds its call to every step.
+STEP_S_PER_FLOP = 1.0e-10
+STEP_S_FIXED = 1.0e-7
+STEP_S_USER_PLANT = 1.0e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,3 +129,28 @@ def completed_by(study: Study, tasks: Sequence[BatchTask], done: set[RunKey]) ->
     for task in tasks:
         left[task.architecture.name] -= len(task.seeds)
     return [name for name in names if left[name] == 0]
+
+
+def estimated_work_s(study: Study, *, seeds: range, architectures: Sequence[str]) -> float:
+    """Seconds one core would take to run the selection, from each run's Euler steps and its
+    network's size (:data:`STEP_S_PER_FLOP`); an upper bound where runs diverge early or
+    are stored already."""
+    total = 0.0
+    draws = study.plant.n_draws * len(seeds)
+    for point in study.grid_points():
+        sub = point.study
+        n, steps = sub.plant.n, sub.simulation.n_steps
+        per_step = STEP_S_FIXED + (STEP_S_USER_PLANT if sub.plant.kind == "python" else 0.0)
+        for name in architectures:
+            arch = sub.architecture(name)
+            weights = network_layout(arch.kind, n, **arch.layout_args()).n_weights
+            flops = 6 * weights + 12 * n * n + 30 * n
+            total += draws * steps * (per_step + flops * STEP_S_PER_FLOP)
+    return total
+
+
+def default_jobs(work_s: float, cores: int) -> int:
+    """Workers for ``mc run`` without ``--jobs``: 1 (the batches run in ``mc run``'s own
+    process, no worker starts) below :data:`SERIAL_WORK_S` of estimated work, else one per
+    core."""
+    return 1 if work_s < SERIAL_WORK_S else max(1, cores)

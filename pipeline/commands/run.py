@@ -18,7 +18,7 @@ from typing import NoReturn
 
 import typer
 
-from resnet_mc.pipeline import backends, progress, runner, storage, work
+from resnet_mc.pipeline import backends, planning, progress, runner, storage, work
 from resnet_mc.pipeline.commands.common import (
     EXIT_INTERRUPTED,
     EXIT_WORKER_LOST,
@@ -64,8 +64,11 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
             # Nothing to run: no backend, no worker (it would start only to be ended).
             summary = runner.run_study(study, folder, jobs=1, **options)
         else:
+            work_s = planning.estimated_work_s(study, seeds=seed_range,
+                                               architectures=selected)
             with backends.use_backend(backend, jobs=jobs, scheduler=scheduler,
-                                      ray_address=ray_address, note=note) as workers:
+                                      ray_address=ray_address, note=note,
+                                      work_s=work_s) as workers:
                 if not quiet:
                     say(f"{study.name}: {workers.description}", error=True)
                 try:
