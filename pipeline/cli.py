@@ -81,10 +81,6 @@ def run(
     ray_address: Annotated[str | None, typer.Option(
         "--ray-address", metavar="ADDRESS", show_default="a local instance",
         help="Running Ray cluster to use, e.g. host:6379 (--backend ray).")] = None,
-    part: Annotated[str | None, typer.Option(
-        "--part", metavar="K/N", show_default=False,
-        help="Run only part K of N (0 <= K < N) of the study's runs, beside the other parts "
-             "on the same --results folder (a Slurm array: docs/clusters.md).")] = None,
 ) -> None:
     """Run every missing (architecture, seed) pair of a study; resumes where it stopped."""
     # Before numpy's import: OpenBLAS starts a thread per core there, each spinning ≈ 0.1 CPU-s
@@ -95,8 +91,7 @@ def run(
 
     command(study_file, jobs=jobs, seeds=seeds, arch=arch, results=results,
             batch_size=batch_size, quiet=quiet, force_new=force_new, repair=repair,
-            compact=compact, backend=backend, scheduler=scheduler, ray_address=ray_address,
-            part=part)
+            compact=compact, backend=backend, scheduler=scheduler, ray_address=ray_address)
 
 
 @app.command()
@@ -128,28 +123,6 @@ def report(
 
 
 @app.command()
-def compare(
-    study_a: Annotated[Path, typer.Argument(metavar="A", show_default=False,
-                                            help="Study file (TOML) of study A, the base.")],
-    study_b: Annotated[Path, typer.Argument(metavar="B", show_default=False,
-                                            help="Study file (TOML) of study B, compared "
-                                                 "with A (B − A).")],
-    output: Annotated[Path | None, typer.Option(
-        "--output", "-o", metavar="FOLDER", show_default="RESULTS/compare/<A>-vs-<B>",
-        help="Where to write the comparison (a new or empty folder, or an earlier "
-             "comparison, which it replaces).")] = None,
-    results: ResultsOpt = Path("results"),
-) -> None:
-    """Two studies' shared architectures side by side: medians, differences, P(lower).
-
-    Writes index.md, index.html, comparison.csv, settings.csv and claims.json.
-    """
-    from resnet_mc.pipeline.commands.compare import compare as command
-
-    command(study_a, study_b, output=output, results=results)
-
-
-@app.command()
 def trace(
     study_file: StudyArg,
     arch: Annotated[str, typer.Option("--arch", metavar="NAME", show_default=False,
@@ -159,9 +132,6 @@ def trace(
     plant_seed: Annotated[int | None, typer.Option(
         "--plant-seed", metavar="P", min=0, show_default="the study's plant",
         help="Plant seed (needed when the study has several).")] = None,
-    at: Annotated[list[str] | None, typer.Option(
-        "--at", metavar="KEY=VALUE", show_default=False,
-        help="Grid point of a swept study: each swept setting's value (repeatable).")] = None,
     output: Annotated[Path | None, typer.Option(
         "--output", "-o", metavar="FILE.parquet",
         show_default="RESULTS/<study>/traces/<arch>-seed<S>.parquet",
@@ -177,7 +147,7 @@ def trace(
     from resnet_mc.pipeline.commands.trace import trace as command
 
     command(study_file, arch=arch, seed=seed, plant_seed=plant_seed, output=output,
-            results=results, record_every=record_every, weights=weights, at=at or ())
+            results=results, record_every=record_every, weights=weights)
 
 
 @app.command()
