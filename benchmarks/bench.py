@@ -4,8 +4,11 @@ Run ``make bench`` (or ``.venv/bin/python benchmarks/bench.py``; about 17 minute
 cores); ``--quick`` (``make bench BENCH_ARGS=--quick``) is a smoke pass of about a minute
 whose numbers mean nothing. It prints a report of markdown tables and writes it to
 ``benchmarks/results/latest.md`` and ``latest.json`` (``--out`` for another folder).
-``--only kernels|compile|mc|first-batch|scenarios|table1|reads`` and ``--arch NAME`` narrow
-it down while tuning a kernel.
+``--only kernels|compile|mc|first-batch|scenarios|table1|reads|first-result|jobs|lanes`` and
+``--arch NAME`` narrow it down while tuning a kernel; the last three are issue 29's
+(``suite.first_result``, ``suite.jobs``, ``suite.lanes``: a first result cold and warm, the
+default ``--jobs`` against 1 and 2, the lane sweep of the batched ResNet beside the host's
+vector width and DGEMM rate), each figure beside its target in its own table.
 
 To compare with an earlier commit, give a checkout of it::
 
@@ -145,7 +148,13 @@ from suite.anatomy import measure_anatomy
 from suite.compilation import CompileBench, CompileResult, compile_targets
 from suite.config import FULL, PAPER_ARCHITECTURES, QUICK, Config, Controller, log
 from suite.first_batch import measure_first_batch
+from suite.first_result import markdown as first_result_markdown
+from suite.first_result import measure_first_result
+from suite.jobs import markdown as jobs_markdown
+from suite.jobs import measure_jobs
 from suite.kernels import measure_kernels
+from suite.lanes import markdown as lanes_markdown
+from suite.lanes import measure_lanes
 from suite.machine import (
     load_average,
     machine_info,
@@ -162,9 +171,10 @@ from suite.table1 import measure_table1, paper_study_dt
 from suite.targets import theta_bytes, theta_lanes
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
-SECTIONS = ("kernels", "compile", "mc", "first-batch", "scenarios", "table1", "reads")
+SECTIONS = ("kernels", "compile", "mc", "first-batch", "scenarios", "table1", "reads",
+            "first-result", "jobs", "lanes")
 #: The sections that time a ``--baseline`` checkout beside this one.
-BASELINE_SECTIONS = ("scenarios", "first-batch", "mc")
+BASELINE_SECTIONS = ("scenarios", "first-batch", "mc", "first-result", "jobs", "lanes")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -255,6 +265,15 @@ def run(argv: Sequence[str] | None = None,
     study_dt = paper_study_dt()
     table1 = measure_table1(config, study_dt) if "table1" in sections else []
     reads = measure_reads(config) if "reads" in sections else None
+    # Issue 29's sections, each a table of its own with its targets.
+    extra: list[tuple[str, Any, Callable[[Any], str]]] = []
+    if "lanes" in sections:
+        extra.append(("lanes", measure_lanes(config, dgemm, args.baseline), lanes_markdown))
+    if "first-result" in sections:
+        extra.append(("first_result", measure_first_result(config, args.baseline),
+                      first_result_markdown))
+    if "jobs" in sections:
+        extra.append(("jobs", measure_jobs(config, args.baseline), jobs_markdown))
     machine["load_after"] = load_average()
 
     report = Report(config, controller, peak, dgemm, machine, kernels, compiled, mc, study_dt,
@@ -265,6 +284,9 @@ def run(argv: Sequence[str] | None = None,
     if reads is not None:
         text = text.rstrip("\n") + "\n\n" + reads_markdown(reads)
         as_json["reads"] = asdict(reads)
+    for key, found, render in extra:
+        text = text.rstrip("\n") + "\n\n" + render(found)
+        as_json[key] = asdict(found)
     emit(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "latest.md").write_text(text)

@@ -21,6 +21,7 @@ import os
 import subprocess
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,13 +48,18 @@ class FirstBatch:
 
     seconds: float
     cpu_s: dict[str, float] | None
+    total_s: float = 0.0
 
 
-def time_first_batch(study: Path, results: Path, jobs: int, timeout_s: float = 300.0,
-                     package: Path | None = None) -> FirstBatch:
+def time_first_batch(study: Path, results: Path, jobs: int | None, timeout_s: float = 300.0,
+                     package: Path | None = None, extra: Sequence[str] = (),
+                     env_extra: dict[str, str] | None = None) -> FirstBatch:
     """Seconds from the start of ``mc run STUDY --jobs JOBS --results RESULTS`` to its first
     finished batch file, and its tree's CPU then; the command then runs to its end.
-    ``package``: the baseline's ``mc`` (:func:`.environment.mc_invocation`).
+    ``package``: the baseline's ``mc`` (:func:`.environment.mc_invocation`); ``jobs`` None:
+    no ``--jobs`` (mc's default); ``extra``: more options (``--seeds 0:1``); ``env_extra``:
+    variables set for the command (``NUMBA_CACHE_DIR``). ``total_s`` is the whole command's
+    wall time.
 
     Raises
     ------
@@ -61,8 +67,11 @@ def time_first_batch(study: Path, results: Path, jobs: int, timeout_s: float = 3
         The command failed, or ended (or ran ``timeout_s``) without writing a batch file.
     """
     runs = storage.ResultsDir.of(results, load_study(study).name)
+    before = len(storage.batch_files(runs))  # a resumed run's files are not its first
     command, env = mc_invocation(package)
-    cmd = [*command, "run", str(study), "--jobs", str(jobs), "--results", str(results)]
+    env = {**env, **(env_extra or {})}
+    cmd = [*command, "run", str(study), *([] if jobs is None else ["--jobs", str(jobs)]),
+           "--results", str(results), *extra]
     with tempfile.TemporaryFile("w+") as out:
         start = time.perf_counter()
         proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=out,
@@ -71,7 +80,7 @@ def time_first_batch(study: Path, results: Path, jobs: int, timeout_s: float = 3
         try:
             while seen is None:
                 finished = proc.poll() is not None  # before the look: a last look after exit
-                if storage.batch_files(runs):
+                if len(storage.batch_files(runs)) > before:
                     seen = time.perf_counter() - start
                     cpu = None if finished else tree_cpu_s(proc.pid)
                 elif finished or time.perf_counter() - start > timeout_s:
@@ -82,12 +91,13 @@ def time_first_batch(study: Path, results: Path, jobs: int, timeout_s: float = 3
             if seen is None and proc.poll() is None:
                 proc.kill()
             proc.wait()
+            total = time.perf_counter() - start
         out.seek(0)
         output = out.read()
     if proc.returncode != 0 or seen is None:
         what = "wrote no batch file" if seen is None else f"failed ({proc.returncode})"
         raise RuntimeError(f"{' '.join(cmd)} {what}:\n{output}")
-    return FirstBatch(seen, cpu)
+    return FirstBatch(seen, cpu, total)
 
 
 def usable_cores() -> int:

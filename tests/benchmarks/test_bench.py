@@ -186,7 +186,8 @@ def test_runs_as_a_script_from_any_folder(tmp_path):
     proc = subprocess.run([sys.executable, str(BENCH), "--help"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert "--only {kernels,compile,mc,first-batch,scenarios,table1,reads}" in proc.stdout
+    assert ("--only {kernels,compile,mc,first-batch,scenarios,table1,reads,first-result,jobs,"
+            "lanes}") in proc.stdout
     assert "--baseline CHECKOUT" in proc.stdout
 
 
@@ -199,11 +200,11 @@ def test_baseline_must_be_a_checkout_and_needs_a_section_that_uses_it(bench_impo
     assert "not a checkout of resnet-mc (no kernels or pipeline folder)" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         bench.parse_args(["--only", "kernels", "--baseline", str(ROOT)])
-    assert ("used by the scenarios, first-batch, mc sections: add one of them to --only"
-            in capsys.readouterr().err)
+    assert ("used by the scenarios, first-batch, mc, first-result, jobs, lanes sections: add "
+            "one of them to --only" in capsys.readouterr().err)
     args = bench.parse_args(["--only", "scenarios", "--baseline", str(ROOT / "benchmarks" / "..")])
     assert args.baseline == ROOT
-    for section in ("first-batch", "mc"):
+    for section in ("first-batch", "mc", "first-result", "jobs", "lanes"):
         assert bench.parse_args(["--only", section, "--baseline", str(ROOT)]).baseline == ROOT
 
 
@@ -261,3 +262,28 @@ def test_quick_reads_section_times_every_reader_before_and_after_compaction(quic
     assert len(rows) == 1 + len(reads["before_s"])
     for row in rows[1:]:
         assert row[0] in reads["before_s"] and row[3].endswith("×"), row
+
+
+def test_quick_report_has_issue_29s_first_result_jobs_and_lanes(quick_run):
+    """Issue 29's sections: the first result's steps, the jobs table (quick: smoke at 32
+    runs, which the default runs in mc's own process), the lanes table with the host."""
+    _, markdown, report = quick_run
+    found = tables(markdown)
+    first = section(found, "First result")
+    assert first[0] == ["step", "first batch s", "command s", "new cache entries", "target"]
+    assert [row[0] for row in first[1:]] == [
+        "cold, `--seeds 0:1` (empty cache)", "… then the whole study (63 seeds more)",
+        "warm, `--seeds 0:1`, fresh results"]
+    assert first[2][4] == "0 new entries"  # seeds 0:1 then the rest compile nothing
+    assert all(NUMBER.match(cell) for row in first[1:] for cell in row[1:4]), first
+    assert set(report["first_result"]["steps"]) == {"cold", "whole", "warm"}
+    jobs = section(found, "Jobs")
+    assert jobs[0][:5] == ["study", "runs", "--jobs 1 s", "--jobs 2 s", "default s"]
+    assert jobs[1][:2] == ["smoke", "32"] and jobs[1][5] == "mc's process"
+    assert all(NUMBER.match(cell) for cell in jobs[1][2:5]), jobs[1]
+    lanes = section(found, "Lanes")
+    assert lanes[0][:2] == ["batched ResNet", "ms/run"]
+    assert [row[0] for row in lanes[1:]] == ["L = 32"]  # quick: the default L only
+    assert NUMBER.match(lanes[1][1]) and lanes[1][4].endswith(" %")
+    assert report["lanes"]["width_bits"] in (128, 256, 512)
+    assert "one-thread DGEMM" in markdown and "widest f64 vector" in markdown
