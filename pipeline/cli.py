@@ -123,6 +123,28 @@ def report(
 
 
 @app.command()
+def compare(
+    study_a: Annotated[Path, typer.Argument(metavar="A", show_default=False,
+                                            help="Study file (TOML) of study A, the base.")],
+    study_b: Annotated[Path, typer.Argument(metavar="B", show_default=False,
+                                            help="Study file (TOML) of study B, compared "
+                                                 "with A (B − A).")],
+    output: Annotated[Path | None, typer.Option(
+        "--output", "-o", metavar="FOLDER", show_default="RESULTS/compare/<A>-vs-<B>",
+        help="Where to write the comparison (a new or empty folder, or an earlier "
+             "comparison, which it replaces).")] = None,
+    results: ResultsOpt = Path("results"),
+) -> None:
+    """Two studies' shared architectures side by side: medians, differences, P(lower).
+
+    Writes index.md, index.html, comparison.csv, settings.csv and claims.json.
+    """
+    from resnet_mc.pipeline.commands.compare import compare as command
+
+    command(study_a, study_b, output=output, results=results)
+
+
+@app.command()
 def trace(
     study_file: StudyArg,
     arch: Annotated[str, typer.Option("--arch", metavar="NAME", show_default=False,
