@@ -154,6 +154,9 @@ def trace(
     plant_seed: Annotated[int | None, typer.Option(
         "--plant-seed", metavar="P", min=0, show_default="the study's plant",
         help="Plant seed (needed when the study has several).")] = None,
+    at: Annotated[list[str] | None, typer.Option(
+        "--at", metavar="KEY=VALUE", show_default=False,
+        help="Grid point of a swept study: each swept setting's value (repeatable).")] = None,
     output: Annotated[Path | None, typer.Option(
         "--output", "-o", metavar="FILE.parquet",
         show_default="RESULTS/<study>/traces/<arch>-seed<S>.parquet",
@@ -169,7 +172,7 @@ def trace(
     from resnet_mc.pipeline.commands.trace import trace as command
 
     command(study_file, arch=arch, seed=seed, plant_seed=plant_seed, output=output,
-            results=results, record_every=record_every, weights=weights)
+            results=results, record_every=record_every, weights=weights, at=at or ())
 
 
 @app.command()

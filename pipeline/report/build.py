@@ -1,9 +1,9 @@
 """``mc report``'s entry point: :func:`build_report` checks that a study's runs are stored
 and are of this version of the study, then writes the Table I report of a plain study
-(:mod:`~.table1_report`) or the sensitivity report of a swept one (:mod:`~.sweep_report`),
-the records of its sentences, ``claims.json`` (:mod:`~.claims`), and its page,
-``index.html`` (:mod:`~.html_page`), into a new folder that then takes the
-place of ``<results>/<study>/report/`` whole (:mod:`~.swap`).
+(:mod:`~.table1.report`) or the sensitivity report of a swept one (:mod:`~.sweep.report`),
+the records of its sentences, ``claims.json`` (:mod:`~.claims`), a page per run it names
+(``runs/``, :mod:`~.runs`) and its page, ``index.html`` (:mod:`~.page.html`), into a new
+folder that then takes the place of ``<results>/<study>/report/`` whole (:mod:`~.swap`).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.claims import Claim, write_claims
 from resnet_mc.pipeline.report.outcome import Report, ReportError
 from resnet_mc.pipeline.report.page.html import write_page
+from resnet_mc.pipeline.report.runs.write import write_run_pages
 from resnet_mc.pipeline.report.selection import read_frame
 from resnet_mc.pipeline.report.swap import swapped_in
 from resnet_mc.pipeline.report.sweep.report import build_sweep_report
@@ -76,6 +77,9 @@ def build_report(study: Study, results_root: Path, *, weights_from: str | None =
         # the records of every sentence of the report, beside index.md
         claims = [c for c in made.comparison if isinstance(c, Claim)] + made.more_claims
         made.files.append(write_claims(claims, staging / "claims.json"))
+        # a page per run the tables and claims name (runs/), each re-simulated
+        made.files += write_run_pages(study, frame, staging, rows=made.rows,
+                                      results_root=results_root, status=say)
         say("writing index.html")
         made.files.append(write_page(made))
     return made.moved_to(folder)
