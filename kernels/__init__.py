@@ -33,6 +33,8 @@ _HOMES: dict[str, str] = {
     "ESCAPE_NORM": "closed_loop",
     "METRIC_FIELDS": "closed_loop",
     "PLANT_NONFINITE": "closed_loop",
+    "GAIN_SINGULAR": "closed_loop",
+    "ROBUST_TERMS": "vocabulary",
     "GRADIENT_LAYOUTS": "layout",
     "NETWORK_KINDS": "layout",
     "WEIGHTLESS_KINDS": "layout",
@@ -60,6 +62,7 @@ __all__ = [
     "ADAPTATION_LAWS",
     "DEFAULT_LANES",
     "ESCAPE_NORM",
+    "GAIN_SINGULAR",
     "GRADIENT_LAYOUTS",
     "METHODS",
     "METRIC_FIELDS",
@@ -67,6 +70,7 @@ __all__ = [
     "NetworkLayout",
     "PLANT_NONFINITE",
     "PlantRaised",
+    "ROBUST_TERMS",
     "RunMetrics",
     "Scenario",
     "Trace",
@@ -83,7 +87,12 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time __getattr__ loads them
-    from resnet_mc.kernels.closed_loop import ESCAPE_NORM, METRIC_FIELDS, PLANT_NONFINITE
+    from resnet_mc.kernels.closed_loop import (
+        ESCAPE_NORM,
+        GAIN_SINGULAR,
+        METRIC_FIELDS,
+        PLANT_NONFINITE,
+    )
     from resnet_mc.kernels.layout import (
         GRADIENT_LAYOUTS,
         NETWORK_KINDS,
@@ -102,7 +111,12 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time __getattr__ lo
         simulate_trace,
     )
     from resnet_mc.kernels.user_plant import PlantRaised
-    from resnet_mc.kernels.vocabulary import ACTIVATIONS, ADAPTATION_LAWS, DEFAULT_LANES
+    from resnet_mc.kernels.vocabulary import (
+        ACTIVATIONS,
+        ADAPTATION_LAWS,
+        DEFAULT_LANES,
+        ROBUST_TERMS,
+    )
 
 
 def __getattr__(name: str) -> Any:

@@ -137,7 +137,7 @@ def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES, variant: Va
     the first process, a :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too (the
     user's plant is an argument, :mod:`~resnet_mc.kernels.user_plant`).
     """
-    key = (int(n), int(width), int(lanes), *(int(v) for v in variant))
+    key = (int(n), int(width), int(lanes), *(int(v) for v in variant[:5]))  # batched_variant
     if key not in _KERNELS:
         _KERNELS[key] = _make_batch_kernel(*key)
     return _KERNELS[key]

@@ -25,6 +25,19 @@ completed before it), ``t_end = i·dt`` (the t the plant was called at), every o
 :func:`~resnet_mc.kernels.simulate.simulate`). The paper's plant A·y(x) is finite for
 every finite x below the escape threshold, and is not checked.
 
+Beyond the paper (per-run kernel only, :func:`~resnet_mc.kernels.scenario.batched_variant`):
+
+- robust term: σ_s ρ(e) in place of σ_s sgn(e), ρ(e) = clip(e/ε, −1, 1) (``sat``) or
+  tanh(e/ε) (``tanh``), elementwise, ε = ``robust_width`` (a boundary layer, Remark on
+  chattering; sgn is the limit ε → 0);
+- projection (``adaptation`` 3, the authors' ``proj.m``): Λ = γ Φ′ᵀe (eq:adaptation_law),
+  θ̂̇ = Λ if ‖θ̂‖² < θ̄² or θ̂ᵀΛ ≤ 0, else Λ − θ̂ (θ̂ᵀΛ / ‖θ̂‖²); θ̂ ← θ̂ + dt θ̂̇;
+- input gain: ẋ = f(x, t) + g(x, t) u + d; the paper's control law (eq:u) gives v, and
+  u = g(x̂, t)⁻¹ v (:func:`solve_gain`, Gaussian elimination with partial pivoting, no
+  inverse formed); the plant steps with g at its true x, x ← x + dt (f + g u + d); J and
+  ‖u_rms‖ are of u. A g that is singular (a pivot at most n·ε_mach·max|g_ij|) or not finite
+  stops the run as a plant failure does, code :data:`GAIN_SINGULAR`.
+
 A :class:`~resnet_mc.kernels.scenario.Scenario` may replace the plant, the reference, add a
 disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module); the
 kernel is then built for its :class:`~resnet_mc.kernels.scenario.Variant`
@@ -44,12 +57,15 @@ from resnet_mc.kernels.network import forward_kernel, max_width, reverse_kernel
 from resnet_mc.kernels.plant import drift_kernel
 from resnet_mc.kernels.scenario import (
     PAPER,
+    ROBUST_SAT,
+    ROBUST_TANH,
     RUN_DISTURBANCE,
     SHARED_DISTURBANCE,
     TABLE_REFERENCE,
     USER_PLANT,
     Variant,
 )
+from resnet_mc.kernels.vocabulary import GAIN_SINGULAR
 
 #: Column order of the metrics array every closed-loop kernel writes.
 METRIC_FIELDS: tuple[str, ...] = (
@@ -62,8 +78,12 @@ N_METRICS = len(METRIC_FIELDS)
 ESCAPE_NORM = 1e6
 
 #: ``plant_fault`` codes: a user's plant returned a non-finite f(x) while x was finite, or
-#: its function raised (the C callback returns non-zero).
+#: its function raised (the C callback returns non-zero), or its input gain g(x, t) was
+#: singular or not finite.
 PLANT_NONFINITE, PLANT_RAISED = 1, 2
+#: The adaptation code of the projection law (ADAPTATION_LAWS.index("projection")).
+PROJECTION = 3
+_EPS = 2.220446049250313e-16
 
 
 @jit
@@ -111,6 +131,92 @@ def plant_fault(status, f):
 
 
 @jit
+def robust_term(e, robust, width):
+    """ρ(e) of the control law: sgn(e) (the paper's), clip(e/ε, −1, 1) or tanh(e/ε)."""
+    if robust == ROBUST_SAT:
+        return min(max(e / width, -1.0), 1.0)
+    if robust == ROBUST_TANH:
+        return math.tanh(e / width)
+    return sgn(e)
+
+
+@jit
+def solve_gain(a, b, n):
+    """u = g⁻¹ v in place: ``a`` (n·n, g row by row) is overwritten by its elimination and
+    ``b`` (n, v) by u. Gaussian elimination with partial pivoting, allocation-free.
+
+    Returns 0, or :data:`GAIN_SINGULAR` where an entry of g is not finite or a pivot is at
+    most n·ε_mach·max|g_ij| (g singular to working precision); ``b`` is then not u.
+    """
+    big = 0.0
+    for k in range(n * n):
+        if not math.isfinite(a[k]):
+            return GAIN_SINGULAR
+        big = max(big, abs(a[k]))
+    tol = n * _EPS * big
+    for c in range(n):
+        p = c
+        best = abs(a[c * n + c])
+        for r in range(c + 1, n):
+            if abs(a[r * n + c]) > best:
+                best = abs(a[r * n + c])
+                p = r
+        if not best > tol:
+            return GAIN_SINGULAR
+        if p != c:
+            for k in range(c, n):
+                tmp = a[c * n + k]
+                a[c * n + k] = a[p * n + k]
+                a[p * n + k] = tmp
+            tmp = b[c]
+            b[c] = b[p]
+            b[p] = tmp
+        pivot = a[c * n + c]
+        for r in range(c + 1, n):
+            m = a[r * n + c] / pivot
+            for k in range(c + 1, n):
+                a[r * n + k] -= m * a[c * n + k]
+            b[r] -= m * b[c]
+    for c in range(n - 1, -1, -1):
+        s = b[c]
+        for k in range(c + 1, n):
+            s -= a[c * n + k] * b[k]
+        b[c] = s / a[c * n + c]
+    return 0
+
+
+@jit
+def gain_at(gain, x, n, t, params, g, lu, v, u):
+    """g = g(x, t) (n·n) through its C callback; u = g⁻¹ v with ``lu`` (n·n) as scratch.
+    Returns the ``plant_fault`` code (0: u written)."""
+    if gain(x.ctypes, n, t, params.ctypes, params.shape[0], g.ctypes) != 0:
+        return PLANT_RAISED
+    for k in range(n * n):
+        lu[k] = g[k]
+    for j in range(n):
+        u[j] = v[j]
+    return solve_gain(lu, u, n)
+
+
+@jit
+def project(theta, lam, theta_bar_sq, dt):
+    """θ̂ ← θ̂ + dt θ̂̇ of the projection law (the authors' ``proj.m``): θ̂̇ = Λ if
+    ‖θ̂‖² < θ̄² or θ̂ᵀΛ ≤ 0, else Λ − θ̂ (θ̂ᵀΛ / ‖θ̂‖²)."""
+    tl = 0.0
+    tt = 0.0
+    for k in range(theta.shape[0]):
+        tl += theta[k] * lam[k]
+        tt += theta[k] * theta[k]
+    if tt < theta_bar_sq or tl <= 0.0:
+        for k in range(theta.shape[0]):
+            theta[k] += dt * lam[k]
+    else:
+        c = tl / tt
+        for k in range(theta.shape[0]):
+            theta[k] += dt * (lam[k] - theta[k] * c)
+
+
+@jit
 def write_finished(metrics, row, n_steps, dt, q_ee_r_uu, ee, ff, uu, e_final, tail):
     """Fill ``metrics[row]`` for a run that reached t_final."""
     metrics[row, 0] = q_ee_r_uu * dt
@@ -141,23 +247,27 @@ def per_run_kernel_for(variant: Variant = PAPER):
 
 
 def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbance: int,  # noqa: C901
-                         noise: int):
+                         noise: int, robust: int, input_gain: int):
     @jit
     def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
                    act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                   gradient_layout, q, r, record_every, weight_indices, rec_t, rec_norms, rec_e,
-                   rec_x, rec_xd, rec_w, metrics, scenario):
+                   gradient_layout, q, r, robust_width, theta_bar, record_every,
+                   weight_indices, rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, rec_inputs,
+                   metrics, scenario):
         """Every row of ``theta0`` (B, P), one run after the other, one step at a time.
 
         Writes run b's metrics into ``metrics[b]`` (columns :data:`METRIC_FIELDS`). With
         ``record_every = k > 0`` step i of each run is recorded when ``i % k == 0`` into
         ``rec_t[i // k]``, ``rec_norms[i // k] = (‖e‖, ‖f̃‖, ‖u‖)``, ``rec_e``, ``rec_x``,
-        ``rec_xd`` (n each) and ``rec_w = θ̂[weight_indices]`` (meant for B = 1). Returns the
-        number of samples recorded of the last run. ``adaptation``: 0 gradient, 1 e-mod,
-        2 σ-mod; ``gradient_layout``: 0 consistent, 1 authors-code; ``scenario``: the arrays
-        of :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says,
+        ``rec_xd`` (n each), ``rec_w = θ̂[weight_indices]`` and ``rec_inputs[i // k] =
+        (u, v, d)`` (3 × n; v = u without an input gain, d = 0 without a disturbance)
+        (meant for B = 1). Returns the number of samples recorded of the last run.
+        ``adaptation``: 0 gradient, 1 e-mod, 2 σ-mod, 3 projection onto ‖θ̂‖ ≤ ``theta_bar``;
+        ``robust_width`` ε of a boundary-layer robust term; ``gradient_layout``: 0
+        consistent, 1 authors-code; ``scenario``: the arrays of
+        :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says,
         and for a user's plant its C callback after them, then a (B, n) array that receives
-        the x of a run whose plant failed.
+        the x of a run whose plant failed, then an input gain's C callback.
         """
         params, xd_given, xd_dot_given = scenario[0], scenario[1], scenario[2]
         d_shared, d_runs, noise_runs = scenario[3], scenario[4], scenario[5]
@@ -173,6 +283,12 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         y = np.zeros(6 * n)
         e = np.zeros(n)
         u = np.zeros(n)
+        v = np.zeros(n)  # the paper's control law; u = v without an input gain
+        gu = np.zeros(n)  # g(x, t) u, the input as the plant receives it
+        g_seen = np.zeros(n * n)  # g(x̂, t), the controller's
+        g_true = np.zeros(n * n)  # g(x, t), the plant's (under measurement noise)
+        g_lu = np.zeros(n * n)
+        lam = np.zeros(n_weights)  # Λ = γ Φ′ᵀ ê of the projection law
         xd = np.zeros(n)
         xd_dot = np.zeros(n)
         x_seen = np.zeros(n)  # x̂ = x + v under measurement noise
@@ -181,6 +297,7 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         g_z = np.zeros(width)
         g_h = np.zeros(width)
         step = dt * gamma
+        theta_bar_sq = theta_bar * theta_bar
         n_rec = 0
         for row in range(theta0.shape[0]):
             x = x0.copy()
@@ -232,12 +349,43 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                     drift_kernel(A, x, y, f)
                 uu = 0.0
                 ff = 0.0
-                for j in range(n):
-                    ej = e_seen[j] if noise else e[j]
-                    u[j] = xd_dot[j] - phi[j] - sigma_e * ej - sigma_s * sgn(ej)
-                    uu += u[j] * u[j]
-                    ft = f[j] - phi[j]
-                    ff += ft * ft
+                if input_gain:
+                    for j in range(n):
+                        ej = e_seen[j] if noise else e[j]
+                        v[j] = xd_dot[j] - phi[j] - sigma_e * ej \
+                            - sigma_s * robust_term(ej, robust, robust_width)
+                        ft = f[j] - phi[j]
+                        ff += ft * ft
+                    # u = g(x̂, t)⁻¹ v; the plant receives g(x, t) u
+                    fault = gain_at(scenario[8], x_seen if noise else x, n, t, params, g_seen,
+                                    g_lu, v, u)
+                    if fault == 0 and noise:
+                        if scenario[8](x.ctypes, n, t, params.ctypes, params.shape[0],
+                                       g_true.ctypes) != 0:
+                            fault = PLANT_RAISED
+                        else:
+                            fault = plant_fault(0, g_true)
+                            fault = GAIN_SINGULAR if fault != 0 else 0
+                    if fault != 0:
+                        write_plant_fault(metrics, row, i, dt, fault)
+                        for j in range(n):
+                            scenario[7][row, j] = x[j]
+                        diverged = True
+                        break
+                    for j in range(n):
+                        uu += u[j] * u[j]
+                        acc = 0.0
+                        for k in range(n):
+                            acc += (g_true[j * n + k] if noise else g_seen[j * n + k]) * u[k]
+                        gu[j] = acc
+                else:
+                    for j in range(n):
+                        ej = e_seen[j] if noise else e[j]
+                        u[j] = xd_dot[j] - phi[j] - sigma_e * ej \
+                            - sigma_s * robust_term(ej, robust, robust_width)
+                        uu += u[j] * u[j]
+                        ft = f[j] - phi[j]
+                        ff += ft * ft
                 cost += q * ee + r * uu
                 ee_sum += ee
                 ff_sum += ff
@@ -253,6 +401,12 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                         rec_e[n_rec, j] = e[j]
                         rec_x[n_rec, j] = x[j]
                         rec_xd[n_rec, j] = xd[j]
+                        rec_inputs[n_rec, 0, j] = u[j]
+                        rec_inputs[n_rec, 1, j] = v[j] if input_gain else u[j]
+                        if disturbance == SHARED_DISTURBANCE:
+                            rec_inputs[n_rec, 2, j] = d_shared[i, j]
+                        elif disturbance == RUN_DISTURBANCE:
+                            rec_inputs[n_rec, 2, j] = d_runs[row, i, j]
                     for k in range(weight_indices.shape[0]):
                         rec_w[n_rec, k] = theta[weight_indices[k]]
                     n_rec += 1
@@ -262,18 +416,24 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                     decay = 1.0 - dt * sigma_theta
                 else:
                     decay = 1.0
-                if n_weights > 0 and (step != 0.0 or adaptation != 0):  # γ = 0: θ̂ = θ̂(0)
+                if n_weights > 0 and adaptation == PROJECTION:  # Λ = γ Φ′ᵀê, then proj
+                    reverse_kernel(e_seen if noise else e, theta, layout_arrays, shortcut,
+                                   activation, layer_inputs, layer_slopes, gradient_layout,
+                                   0.0, gamma, g_out, g_z, g_h, lam)
+                    project(theta, lam, theta_bar_sq, dt)
+                elif n_weights > 0 and (step != 0.0 or adaptation != 0):  # γ = 0: θ̂ = θ̂(0)
                     reverse_kernel(e_seen if noise else e, theta, layout_arrays, shortcut,
                                    activation, layer_inputs, layer_slopes, gradient_layout,
                                    decay, step, g_out, g_z, g_h, theta)
                 xx = 0.0
                 for j in range(n):
+                    uj = gu[j] if input_gain else u[j]
                     if disturbance == SHARED_DISTURBANCE:
-                        x[j] += dt * (f[j] + u[j] + d_shared[i, j])
+                        x[j] += dt * (f[j] + uj + d_shared[i, j])
                     elif disturbance == RUN_DISTURBANCE:
-                        x[j] += dt * (f[j] + u[j] + d_runs[row, i, j])
+                        x[j] += dt * (f[j] + uj + d_runs[row, i, j])
                     else:
-                        x[j] += dt * (f[j] + u[j])
+                        x[j] += dt * (f[j] + uj)
                     xx += x[j] * x[j]
                 tt = 0.0
                 for k in range(n_weights):
@@ -297,4 +457,3 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         return n_rec
 
     return run_kernel
-

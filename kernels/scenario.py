@@ -10,6 +10,9 @@ tanh networks. A :class:`Scenario` replaces any part of it, as arrays and a func
   (N + 1, n) (ω is unused);
 - ``disturbance``: d(t_i) added to the input, ẋ = f(x) + u + d, i = 0 … N − 1: one table
   (N, n) for every run, or one per run (B, N, n);
+- ``input_gain``: with a user's ``drift``, a Numba-compiled ``gain(x, params)`` (or
+  ``gain(x, t, params)``) returning g(x, t) (n, n): the plant is ẋ = f(x, t) + g(x, t) u + d,
+  the controller applies u = g(x̂, t)⁻¹ v to the paper's v (eq:u) by a linear solve;
 - ``measurement_noise``: v_i (B, N, n), the controller sees x̂ = x + v and ê = x̂ − x_d in
   place of x and e: u = ẋ_d − Φ(x̂) − σ_e ê − σ_s sgn(ê), θ̂̇ = γ Φ′(x̂)ᵀ ê (and ‖ê‖ in the
   e-modification). The metrics stay those of the true state: J, ‖e_rms‖, e_tail_max and
@@ -35,6 +38,9 @@ BASIS_PLANT, USER_PLANT = 0, 1
 SINUSOID_REFERENCE, TABLE_REFERENCE = 0, 1
 #: Variant.disturbance: none, one table for all runs, or one per run.
 NO_DISTURBANCE, SHARED_DISTURBANCE, RUN_DISTURBANCE = 0, 1, 2
+#: Variant.robust: ρ(e) = sgn(e) (the paper's), clip(e/ε, −1, 1), tanh(e/ε)
+#: (:data:`~resnet_mc.kernels.vocabulary.ROBUST_TERMS`).
+ROBUST_SGN, ROBUST_SAT, ROBUST_TANH = 0, 1, 2
 
 
 class Scenario(NamedTuple):
@@ -52,6 +58,9 @@ class Scenario(NamedTuple):
         d(t_i), (n_steps, n) for every run or (B, n_steps, n) one per run; None: d = 0.
     measurement_noise : ndarray or None
         v_i, (B, n_steps, n); None: the controller sees x.
+    input_gain : Numba dispatcher or None
+        ``gain(x, params) -> (n, n)`` or ``gain(x, t, params)``, with ``drift`` and its
+        ``params``; None: g = I (ẋ = f + u + d).
     """
 
     drift: Any = None
@@ -59,26 +68,40 @@ class Scenario(NamedTuple):
     reference: tuple[np.ndarray, np.ndarray] | None = None
     disturbance: np.ndarray | None = None
     measurement_noise: np.ndarray | None = None
+    input_gain: Any = None
 
 
 class Variant(NamedTuple):
-    """The compile-time choices of one closed-loop kernel (codes, see the module constants)."""
+    """The compile-time choices of one closed-loop kernel (codes, see the module constants).
+
+    ``robust`` and ``input_gain`` exist in the per-run kernel alone
+    (:func:`batched_variant`): a variant with either runs one run at a time.
+    """
 
     activation: int = 0
     plant: int = BASIS_PLANT
     reference: int = SINUSOID_REFERENCE
     disturbance: int = NO_DISTURBANCE
     noise: bool = False
+    robust: int = ROBUST_SGN
+    input_gain: bool = False
+
+
+def batched_variant(variant: Variant) -> bool:
+    """Whether the batched kernel holds ``variant``: the paper's robust term sgn(e) and no
+    input gain (the boundary layers and u = g⁻¹v are the per-run kernel's)."""
+    return variant.robust == ROBUST_SGN and not variant.input_gain
 
 
 #: The paper's closed loop: every kernel built for it is the code it was before scenarios.
 PAPER = Variant()
 
 
-def variant_of(activation: int, scenario: Scenario | None) -> Variant:
-    """The :class:`Variant` of a network's activation code and a scenario (None: the paper's)."""
+def variant_of(activation: int, scenario: Scenario | None, robust: int = ROBUST_SGN) -> Variant:
+    """The :class:`Variant` of a network's activation code, a scenario (None: the paper's)
+    and the robust term's code."""
     if scenario is None:
-        return Variant(activation=activation)
+        return Variant(activation=activation, robust=robust)
     disturbance = (NO_DISTURBANCE if scenario.disturbance is None
                    else SHARED_DISTURBANCE if scenario.disturbance.ndim == 2 else RUN_DISTURBANCE)
     return Variant(
@@ -87,6 +110,8 @@ def variant_of(activation: int, scenario: Scenario | None) -> Variant:
         reference=SINUSOID_REFERENCE if scenario.reference is None else TABLE_REFERENCE,
         disturbance=disturbance,
         noise=scenario.measurement_noise is not None,
+        robust=robust,
+        input_gain=scenario.input_gain is not None,
     )
 
 
@@ -148,6 +173,11 @@ def checked_scenario(scenario: Scenario | None, *, n: int, runs: int,
     if drift is not None and not hasattr(drift, "py_func"):
         raise ValueError("scenario.drift must be a Numba-compiled function "
                          f"(numba.njit(drift)), got {drift!r}")
+    gain = scenario.input_gain
+    if gain is not None and (drift is None or not hasattr(gain, "py_func")):
+        raise ValueError("scenario.input_gain must be a Numba-compiled function "
+                         "(numba.njit(gain)) beside a scenario.drift, got "
+                         f"{gain!r} with drift {drift!r}")
     if isinstance(params, tuple):
         if not all(isinstance(v, float) for v in params):
             raise ValueError(f"scenario.params as a tuple must hold floats, got {params!r}")
@@ -170,4 +200,4 @@ def checked_scenario(scenario: Scenario | None, *, n: int, runs: int,
     noise = scenario.measurement_noise
     if noise is not None:
         noise = _table("scenario.measurement_noise", noise, ((runs, n_steps, n),))
-    return Scenario(drift, params, reference, disturbance, noise)
+    return Scenario(drift, params, reference, disturbance, noise, gain)

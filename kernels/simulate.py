@@ -7,6 +7,10 @@ kernel of their :class:`~resnet_mc.kernels.scenario.Variant`
 (:func:`~resnet_mc.kernels.batched.batch_kernel_for`,
 :func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`); a user's plant goes to them as
 its C callback (:func:`~resnet_mc.kernels.user_plant.plant_callback`).
+
+The batched kernel holds the paper's controller (ρ = sgn, no input gain, the gradient law
+and its modifications); a boundary-layer robust term, the projection law or an input gain
+runs in the per-run kernel whatever ``method`` says (same equations, one run at a time).
 """
 
 from __future__ import annotations
@@ -26,13 +30,14 @@ from resnet_mc.kernels.closed_loop import (
 from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
 from resnet_mc.kernels.scenario import (
     Scenario,
+    batched_variant,
     checked_scenario,
     finite_array,
     scenario_arrays,
     variant_of,
 )
-from resnet_mc.kernels.user_plant import PlantRaised, plant_callback, raised_at
-from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS, DEFAULT_LANES
+from resnet_mc.kernels.user_plant import PlantRaised, gain_callback, plant_callback, raised_at
+from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS, DEFAULT_LANES, ROBUST_TERMS
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
 
@@ -50,7 +55,9 @@ class RunMetrics(NamedTuple):
     steps: np.ndarray
     diverged: np.ndarray
     #: 0, or :data:`~resnet_mc.kernels.closed_loop.PLANT_NONFINITE`: a user's plant
-    #: returned a non-finite f(x) at t_end, x finite (the run stopped there, not diverged).
+    #: returned a non-finite f(x) at t_end, x finite (the run stopped there, not diverged);
+    #: :data:`~resnet_mc.kernels.closed_loop.GAIN_SINGULAR`: its input gain g(x̂, t_end)
+    #: was singular or not finite.
     plant_fault: np.ndarray
 
     @classmethod
@@ -75,6 +82,11 @@ class Trace(NamedTuple):
     weights: np.ndarray
     weight_indices: np.ndarray
     metrics: RunMetrics
+    #: The plant's input u, the paper's control law v (u = g(x̂, t)⁻¹ v with an input gain,
+    #: else v = u) and the disturbance d (0 without one), each (samples, n).
+    u: np.ndarray | None = None
+    v: np.ndarray | None = None
+    d: np.ndarray | None = None
 
 
 class _Controller(NamedTuple):
@@ -88,6 +100,13 @@ class _Controller(NamedTuple):
     gradient_layout: int
     q: float
     r: float
+    robust_width: float = 0.0
+    theta_bar: float = 0.0
+
+    @property
+    def paper(self) -> tuple:
+        """The arguments the batched kernel takes (it has no robust width, no θ̄)."""
+        return tuple(self)[:10]
 
 
 def _finite(name: str, value: float, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -102,7 +121,14 @@ def _finite(name: str, value: float, *, positive: bool = False, nonneg: bool = F
 
 
 def _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                gradient_layout, q, r) -> _Controller:
+                gradient_layout, q, r, robust="sgn", robust_width=0.0,
+                theta_bar=0.0) -> _Controller:
+    if robust not in ROBUST_TERMS:
+        raise ValueError(f"robust must be one of {', '.join(ROBUST_TERMS)}; got {robust!r}")
+    if robust != "sgn":
+        _finite("robust_width", robust_width, positive=True)
+    if adaptation == "projection":
+        _finite("theta_bar", theta_bar, positive=True)
     if adaptation not in ADAPTATION_LAWS:
         raise ValueError(
             f"adaptation must be one of {', '.join(ADAPTATION_LAWS)}; got {adaptation!r}"
@@ -120,6 +146,8 @@ def _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
         gradient_layout=gradient_layout_code(gradient_layout),
         q=_finite("q", q),
         r=_finite("r", r),
+        robust_width=_finite("robust_width", robust_width),
+        theta_bar=_finite("theta_bar", theta_bar),
     )
 
 
@@ -196,6 +224,9 @@ def simulate(
     method: str = "batched",
     lanes: int = DEFAULT_LANES,
     scenario: Scenario | None = None,
+    robust: str = "sgn",
+    robust_width: float = 0.0,
+    theta_bar: float = 0.0,
 ) -> RunMetrics:
     """Simulate Monte Carlo runs of the closed loop on one plant.
 
@@ -213,7 +244,7 @@ def simulate(
         Euler step and number of steps (T = n_steps · dt).
     sigma_e, sigma_s, gamma : float
         Feedback gain, sliding-mode gain (0 turns it off) and adaptation gain Γ = γI.
-    adaptation : {"gradient", "e-mod", "sigma-mod"}
+    adaptation : {"gradient", "e-mod", "sigma-mod", "projection"}
     sigma_theta : float
         Modification gain σ_θ (ignored by ``"gradient"``).
     gradient_layout : {"consistent", "authors-code"}
@@ -221,13 +252,20 @@ def simulate(
         Cost weights, Q = qI and R = rI.
     method : {"batched", "per-run"}
         The SIMD kernel over runs (fast; the pipeline's) or one run at a time (reference).
-        They give the same numbers.
+        They give the same numbers. A robust term other than sgn, the projection law or an
+        input gain run in the per-run kernel either way.
     lanes : int
         Runs advanced together by the batched kernel.
     scenario : Scenario, optional
         A plant, reference, disturbance or measurement noise other than the paper's
         (:mod:`~resnet_mc.kernels.scenario`; per-run arrays have one row per run of
         ``theta0``). Default: the paper's closed loop.
+    robust : {"sgn", "sat", "tanh"}
+        ρ(e) of the control law: sgn(e) (the paper's), clip(e/ε, −1, 1) or tanh(e/ε).
+    robust_width : float
+        ε > 0 of ``"sat"`` and ``"tanh"`` (ignored by ``"sgn"``).
+    theta_bar : float
+        θ̄ > 0, the radius of the projection law (ignored by the other laws).
 
     Returns
     -------
@@ -245,7 +283,7 @@ def simulate(
         exception); a ``ValueError``.
     """
     ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                      gradient_layout, q, r)
+                      gradient_layout, q, r, robust, robust_width, theta_bar)
     theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
     if theta0.ndim == 1:
         theta0 = theta0[None, :]
@@ -263,13 +301,14 @@ def simulate(
     metrics = np.zeros((theta0.shape[0], N_METRICS))
     if theta0.shape[0] == 0:
         return RunMetrics.from_array(metrics)
-    variant = variant_of(layout.activation_code, scenario)
+    variant = variant_of(layout.activation_code, scenario, ROBUST_TERMS.index(robust))
     arrays = _kernel_scenario(scenario, theta0.shape[0], layout.n)
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
+    if method == "batched" and batched_variant(variant) and adaptation != "projection":
         kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes), variant)
-        kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl, metrics, arrays)
+        kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl.paper, metrics, arrays)
     else:
         per_run_kernel_for(variant)(
             A, x0, omega, theta0, *_layout_args(layout), *ctl, 0, np.zeros(0, dtype=np.int64),
@@ -284,7 +323,10 @@ def _kernel_scenario(scenario: Scenario | None, runs: int, n: int) -> tuple:
     arrays = scenario_arrays(scenario)
     if scenario is None or scenario.drift is None:
         return arrays
-    return (*arrays, plant_callback(scenario.drift, scenario.params), np.zeros((runs, n)))
+    plant = (*arrays, plant_callback(scenario.drift, scenario.params), np.zeros((runs, n)))
+    if scenario.input_gain is None:
+        return plant
+    return (*plant, gain_callback(scenario.input_gain, scenario.params))
 
 
 def _raise_for_plant(metrics: np.ndarray, scenario: Scenario | None, arrays: tuple) -> None:
@@ -296,14 +338,18 @@ def _raise_for_plant(metrics: np.ndarray, scenario: Scenario | None, arrays: tup
         row = int(raised[0])
         x = arrays[7][row].copy()
         t = float(metrics[row, METRIC_FIELDS.index("t_end")])
-        raise PlantRaised(row, t, x, raised_at(scenario.drift, scenario.params, x, t))
+        error = raised_at(scenario.drift, scenario.params, x, t)
+        if error is None and scenario.input_gain is not None:  # it was g(x, t) that raised
+            error = raised_at(scenario.input_gain, scenario.params, x, t)
+        raise PlantRaised(row, t, x, error)
 
 
 def _recording(samples: int, n: int, weights: int) -> tuple[np.ndarray, ...]:
     """The per-run kernel's recording arrays: ``rec_t, rec_norms, rec_e, rec_x, rec_xd,
-    rec_w`` for ``samples`` samples of ``n`` states and ``weights`` weights."""
+    rec_w, rec_inputs`` for ``samples`` samples of ``n`` states and ``weights`` weights."""
     return (np.zeros(samples), np.zeros((samples, 3)), np.zeros((samples, n)),
-            np.zeros((samples, n)), np.zeros((samples, n)), np.zeros((samples, weights)))
+            np.zeros((samples, n)), np.zeros((samples, n)), np.zeros((samples, weights)),
+            np.zeros((samples, 3, n)))
 
 
 def simulate_trace(
@@ -326,17 +372,20 @@ def simulate_trace(
     record_every: int = 1,
     weight_indices: np.ndarray | None = None,
     scenario: Scenario | None = None,
+    robust: str = "sgn",
+    robust_width: float = 0.0,
+    theta_bar: float = 0.0,
 ) -> Trace:
     """Re-simulate one run with its time series recorded (for figures and ``mc trace``).
 
     Samples steps i = 0, k, 2k, … (k = ``record_every``) before each update: t, ‖e‖,
-    ‖f̃‖, ‖u‖, e, x, x_d and θ̂[weight_indices] (default: the first ten weights, or all of
-    them if there are fewer). A diverged run's series stops at the last step it took.
-    Same arguments as :func:`simulate` for one run (a scenario's per-run arrays have one
-    row); the core is jit-compiled.
+    ‖f̃‖, ‖u‖, e, x, x_d, θ̂[weight_indices] (default: the first ten weights, or all of
+    them if there are fewer), and the inputs u, v and d. A diverged run's series stops at
+    the last step it took. Same arguments as :func:`simulate` for one run (a scenario's
+    per-run arrays have one row); the core is jit-compiled.
     """
     ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                      gradient_layout, q, r)
+                      gradient_layout, q, r, robust, robust_width, theta_bar)
     scenario = checked_scenario(scenario, n=layout.n, runs=1, n_steps=ctl.n_steps)
     A, x0, omega = _plant(layout, A, x0, omega, scenario)
     theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
@@ -355,9 +404,10 @@ def simulate_trace(
         raise ValueError(f"weight_indices must be indices into the {layout.n_weights} weights")
     k = int(record_every)
     recording = _recording((ctl.n_steps + k - 1) // k, layout.n, weight_indices.shape[0])
-    rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w = recording
+    rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, rec_inputs = recording
     metrics = np.zeros((1, N_METRICS))
-    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario))
+    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario,
+                                           ROBUST_TERMS.index(robust)))
     arrays = _kernel_scenario(scenario, 1, layout.n)
     got = kernel(A, x0, omega, theta0[None, :], *_layout_args(layout), *ctl, k, weight_indices,
                  *recording, metrics, arrays)
@@ -373,4 +423,7 @@ def simulate_trace(
         weights=rec_w[:got],
         weight_indices=weight_indices,
         metrics=RunMetrics.from_array(metrics),
+        u=rec_inputs[:got, 0].copy(),
+        v=rec_inputs[:got, 1].copy(),
+        d=rec_inputs[:got, 2].copy(),
     )

@@ -96,6 +96,18 @@ def raised_at(drift: Any, params: np.ndarray | tuple | None, x: np.ndarray,
     return None
 
 
+def gain_callback(gain: Any, params: np.ndarray | tuple | None) -> Any:
+    """The C callback of :data:`PLANT_SIGNATURE` that calls an input gain ``gain(x, params)``
+    (or ``gain(x, t, params)``) and writes its n × n array row by row into f[:n·n] (NaN
+    where it is not n × n, which the kernels then refuse as they refuse a non-finite g).
+    Built once per (gain, kind of params) and process, as :func:`plant_callback`."""
+    kind = (type(params), len(params)) if isinstance(params, tuple) else (np.ndarray, 0)
+    key = (gain, *kind, "gain")
+    if key not in _CALLBACKS:
+        _CALLBACKS[key] = _make_callback(gain, *kind, takes_time(gain), matrix=True)
+    return _CALLBACKS[key]
+
+
 def plant_callback(drift: Any, params: np.ndarray | tuple | None) -> Any:
     """The C callback of :data:`PLANT_SIGNATURE` that calls ``drift(x, params)``.
 
@@ -121,7 +133,8 @@ def plant_callback(drift: Any, params: np.ndarray | tuple | None) -> Any:
     return _CALLBACKS[key]
 
 
-def _make_callback(drift: Any, params_class: type, length: int, timed: bool) -> Any:
+def _make_callback(drift: Any, params_class: type, length: int, timed: bool,
+                   matrix: bool = False) -> Any:
     if params_class is np.ndarray:
         def rebuild(p):
             return p
@@ -140,6 +153,21 @@ def _make_callback(drift: Any, params_class: type, length: int, timed: bool) -> 
         def call(x, t, p):
             return drift(x, p)
     call = jit_per_process(call)
+
+    if matrix:
+        @callback(PLANT_SIGNATURE)
+        def gain(x, n, t, params, k, g):
+            try:
+                gx = call(numba.carray(x, n), t, rebuild(numba.carray(params, k)))
+            except Exception:  # noqa: BLE001 - whatever the user's function raises
+                return 1
+            square = gx.shape[0] == n and gx.shape[1] == n
+            for i in range(n):
+                for j in range(n):
+                    g[i * n + j] = gx[i, j] if square else np.nan
+            return 0
+
+        return gain
 
     @callback(PLANT_SIGNATURE)
     def plant(x, n, t, params, k, f):

@@ -397,7 +397,8 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
              sigma_e: float, sigma_s: float, gamma: float, adaptation: str = "gradient",
              sigma_theta: float = 0.0, gradient_layout: str = "consistent",
              q: float = 1.0, r: float = 0.01, record: bool = False, drift=None,
-             reference=None, disturbance=None, noise=None):
+             reference=None, disturbance=None, noise=None, robust: str = "sgn",
+             robust_width: float = 0.0, theta_bar: float = 0.0, input_gain=None):
     """One Euler closed-loop run, exactly as the contract's "Closed loop" section.
 
     Step ``i`` (``t_i = i dt``): ``e = x - x_d``; ``u = xd_dot - Phi - sigma_e e
@@ -421,11 +422,19 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
     ``theta_dot = gamma Phi'(x_hat)^T e_hat`` (``||e_hat||`` in the e-modification), while the
     metrics are those of the true ``e = x - x_d`` and ``f~ = f(x) - Phi(x_hat)``.
 
+    Beyond the paper (issue 28): ``robust`` replaces ``sgn(e_hat)`` by ``clip(e_hat / eps,
+    -1, 1)`` ("sat") or ``tanh(e_hat / eps)`` ("tanh"), ``eps = robust_width``;
+    ``adaptation = "projection"`` (the authors' proj.m): ``Lambda = gamma Phi'^T e_hat``,
+    ``theta_dot = Lambda`` if ``||theta||^2 < theta_bar^2`` or ``theta . Lambda <= 0``, else
+    ``Lambda - theta (theta . Lambda) / ||theta||^2``; ``input_gain(x, t)`` (n, n): the
+    control law gives ``v``, the plant gets ``u = solve(g(x_hat, t), v)`` and steps
+    ``x += dt (f + g(x, t) u + d)``, J and the RMS of u are of u.
+
     Returns
     -------
     NaiveMetrics, or (NaiveMetrics, NaiveTrace) when ``record``.
     """
-    if adaptation not in ("gradient", "e-mod", "sigma-mod"):
+    if adaptation not in ("gradient", "e-mod", "sigma-mod", "projection"):
         raise ValueError(f"unknown adaptation {adaptation!r}")
     x = np.array(x0, dtype=float)
     theta = np.array(theta0, dtype=float)
@@ -446,10 +455,16 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
             x_hat = x if noise is None else x + noise[i]
             e_hat = x_hat - x_d
             phi = forward(net, x_hat, theta)
-            u = xd_dot - phi - sigma_e * e_hat - sigma_s * np.sign(e_hat)
+            rho = {"sgn": np.sign, "sat": lambda z: np.clip(z / robust_width, -1.0, 1.0),
+                   "tanh": lambda z: np.tanh(z / robust_width)}[robust](e_hat)
+            v = xd_dot - phi - sigma_e * e_hat - sigma_s * rho
+            u = v if input_gain is None else np.linalg.solve(input_gain(x_hat, t), v)
             f = np.asarray(drift(x, t) if _takes_time(drift) else drift(x), dtype=float)
             f_tilde = f - phi
             theta_dot = gamma * phi_prime_t_e(net, x_hat, theta, e_hat, gradient_layout)
+            if adaptation == "projection" and not (theta @ theta < theta_bar ** 2
+                                                   or theta @ theta_dot <= 0.0):
+                theta_dot = theta_dot - theta * ((theta @ theta_dot) / (theta @ theta))
             if adaptation == "e-mod":
                 theta_dot = theta_dot - sigma_theta * np.linalg.norm(e_hat) * theta
             elif adaptation == "sigma-mod":
@@ -465,7 +480,8 @@ def simulate(net: NaiveNet, A, x0, omega, theta0, *, dt: float, n_steps: int,
             u2 += float(u @ u)
             if 2 * i >= n_steps:
                 tail_max = max(tail_max, float(np.sqrt(ee)))
-            x = x + dt * (f + u) if disturbance is None else x + dt * (f + u + disturbance[i])
+            gu = u if input_gain is None else input_gain(x, t) @ u
+            x = x + dt * (f + gu) if disturbance is None else x + dt * (f + gu + disturbance[i])
             theta = theta + dt * theta_dot
             steps = i + 1
             if (not np.all(np.isfinite(x)) or not np.all(np.isfinite(theta))
