@@ -34,7 +34,7 @@ from rich.text import Text
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.storage import ResultsDir
-from resnet_mc.pipeline.study import Study, scenario_columns
+from resnet_mc.pipeline.study import Study
 
 #: A run's ``status``: it reached t_final; its state or weights escaped (``diverged``);
 #: a user's plant returned a non-finite f(x) while x was finite (the run stopped at t_end).
@@ -197,7 +197,7 @@ def study_status(study: Study, results: ResultsDir) -> list[ArchitectureStatus]:
         another schema version; the message names the file.
     """
     columns = [*study.grid_columns, "architecture", "status"]
-    table = storage.read_runs(results, columns, scenario_columns(study.grid_columns))
+    table = storage.read_runs(results, columns, study.extra_columns)
     *keys, (status, statuses) = (encoded(table.column(c)) for c in columns)
     sizes = [len(values) for _, values in keys]
     # One number per (grid point, architecture) cell, and each cell's runs.

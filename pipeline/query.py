@@ -38,7 +38,7 @@ import pyarrow.csv as pcsv
 import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage import ResultsDir, check_study, read_runs
-from resnet_mc.pipeline.study import Study, scenario_columns
+from resnet_mc.pipeline.study import Study
 
 #: The suffixes :func:`save` writes.
 FORMATS = (".csv", ".parquet")
@@ -91,7 +91,7 @@ def query(results: ResultsDir, study: Study, sql: str) -> pa.Table:
     """
     check_study(results, study, batches=False)
     # check_study: the folder's scenario columns are the study's, if it has runs.
-    runs = read_runs(results, scenario=scenario_columns(study.grid_columns))
+    runs = read_runs(results, scenario=study.extra_columns)
     if runs.num_rows == 0:
         raise QueryError(f"no runs of {study.name} are stored in {results.runs}; run them "
                          f"first: mc run {study.path or study.name}")

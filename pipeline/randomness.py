@@ -20,6 +20,14 @@ purpose has its own stream, a :class:`numpy.random.SeedSequence` of the seed wit
   disturbance, d_i = (σ / √dt)·w_i, and ``v = rng.standard_normal((N, n))`` for the
   measurement noise, v_i = σ_v·v_i (N = t_final / dt steps).
 
+- **Drawn parameters of a Python plant** of draw ``plant_seed`` (a ``params`` entry or
+  ``x0`` given as a distribution): the plant stream again,
+  ``rng = numpy.random.default_rng(numpy.random.SeedSequence(plant_seed, spawn_key=(0,)))``,
+  then one draw per distribution entry of ``params`` in the order the study file lists them
+  (``rng.uniform(lo, hi)``, ``rng.normal(mean, sd)``, ``rng.lognormal(mu, sigma)``), then,
+  where x0 is drawn, ``x0 = rng.uniform(lo, hi)`` with the two arrays of its bounds
+  (:func:`draw_parameters`). A Python plant has no A, so the stream is its alone.
+
 (Before results schema 3 both used ``default_rng(seed)`` directly, so run ``s``'s first
 weights were an affine image of plant ``s``'s ``A``: the Monte Carlo runs were not
 independent of the plant draw.)
@@ -106,6 +114,43 @@ def draw_plant(plant_seed: int, n: int, bound: float = PAPER_BOUND,
     x0 = rng.uniform(0.0, 2.0, n)
     omega = rng.uniform(0.0, omega_max, n)
     return Plant(A=A, x0=x0, omega=omega)
+
+
+#: ``[plant] params`` distributions: name -> how one value is drawn from ``rng`` and (a, b).
+DISTRIBUTIONS: dict[str, Any] = {
+    "uniform": lambda rng, a, b: rng.uniform(a, b),
+    "normal": lambda rng, a, b: rng.normal(a, b),
+    "lognormal": lambda rng, a, b: rng.lognormal(a, b),
+}
+
+
+def draw_parameters(plant_seed: int, distributions: Sequence[tuple[str, float, float]],
+                    x0_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
+                    ) -> tuple[list[float], np.ndarray | None]:
+    """The drawn parameters of a Python plant's draw ``plant_seed`` (see the module's text).
+
+    Parameters
+    ----------
+    plant_seed : int
+        Seed of the plant stream, ``stream(plant_seed, PLANT_STREAM)``.
+    distributions : sequence of (kind, a, b)
+        The distribution entries of ``params`` in the study file's order: ``kind`` one of
+        :data:`DISTRIBUTIONS`, (a, b) its [lo, hi], [mean, sd] or [mu, sigma].
+    x0_bounds : (lo, hi), optional
+        The bounds of a drawn x0 (n each), drawn after every parameter.
+
+    Returns
+    -------
+    (list of float, ndarray or None)
+        One value per distribution, in order, and x0 (shape (n,)) or None.
+    """
+    rng = stream(plant_seed, PLANT_STREAM)
+    values = [float(DISTRIBUTIONS[kind](rng, a, b)) for kind, a, b in distributions]
+    x0 = None
+    if x0_bounds is not None:
+        lo, hi = (np.asarray(bound, dtype=np.float64) for bound in x0_bounds)
+        x0 = np.asarray(rng.uniform(lo, hi), dtype=np.float64)
+    return values, x0
 
 
 def initial_weights(seeds: Sequence[int], n_weights: int, weight_init: float) -> np.ndarray:

@@ -42,7 +42,8 @@ from resnet_mc.pipeline.planning import BatchTask, completed_by, plan
 from resnet_mc.pipeline.progress import DIVERGED, OK, PLANT_NONFINITE, Reporter, encoded
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.storage.batches import check_writable
-from resnet_mc.pipeline.study import Study, scenario_columns
+from resnet_mc.pipeline.study import Study
+from resnet_mc.pipeline.study.distributions import drawn_values
 from resnet_mc.pipeline.work import BatchResult, PlantFailed, run_batch
 
 
@@ -100,7 +101,10 @@ def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
         "created_at": repeat(storage.now_utc()),
         **{key: np.full(size, value, dtype=np.float64)  # a swept scenario setting
            for key, value in study.grid_points()[task.point].values
-           if key in scenario_columns(study.grid_columns)},
+           if key in study.extra_columns},
+        **{key: np.full(size, value, dtype=np.float64)  # a drawn plant parameter, x0_i
+           for key, value in drawn_values(study.grid_points()[task.point].study.plant,
+                                          task.plant).items()},
     }
 
 
@@ -285,7 +289,7 @@ def all_stored(study: Study, results: ResultsDir, *, seeds: range,
         return False
     try:
         table = storage.read_runs(results, ["architecture", "seed"],
-                                  scenario_columns(study.grid_columns))
+                                  study.extra_columns)
     except storage.StorageError:
         return False
     wanted = (study.sweep.n_points * len(architectures) * len(study.plant.plant_seeds())
@@ -326,7 +330,7 @@ def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: r
     storage.write_manifest(results, study)
     leftovers = storage.remove_temporary_files(results)
     keys = storage.key_columns(study)
-    stored = storage.read_runs(results, [*keys, "status"], scenario_columns(study.grid_columns))
+    stored = storage.read_runs(results, [*keys, "status"], study.extra_columns)
     done = set(zip(*(stored.column(c).to_pylist() for c in keys), strict=True))
     tasks = plan(study, seeds=seeds, architectures=names, done=done,
                  batch_size=batch_size, jobs=jobs)
@@ -362,7 +366,7 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
         for result in batches:
             point = study.grid_points()[result.task.point].study
             table = storage.make_table(batch_columns(study, result), point,
-                                       scenario_columns(study.grid_columns))
+                                       study.extra_columns)
             try:
                 storage.write_batch(results, result.task.architecture.name, table)
             except OSError as exc:  # write_batch leaves no partial file

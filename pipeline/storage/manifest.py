@@ -35,7 +35,7 @@ from resnet_mc.pipeline.storage.schema import (
     StorageError,
     StudyChanged,
 )
-from resnet_mc.pipeline.study import Study, describe_changes, scenario_columns
+from resnet_mc.pipeline.study import Study, describe_changes
 
 
 def read_manifest(results: ResultsDir) -> dict[str, Any] | None:
@@ -137,7 +137,7 @@ def check_study(results: ResultsDir, study: Study, *, batches: bool = True) -> i
             "Runs of different settings are never mixed: rename the study (name = ...), "
             "use another --results folder, or pass --force-new to move the old runs aside."
         )
-    swept, stored = scenario_columns(study.grid_columns), stored_scenario(manifest)
+    swept, stored = study.extra_columns, stored_scenario(manifest)
     if swept != stored and batch_files(results):
         raise StudyChanged(
             f"{study.path} sweeps {_settings(swept)}; the runs stored in {results.root} "
@@ -163,7 +163,7 @@ def write_manifest(results: ResultsDir, study: Study) -> None:
     """
     old = read_manifest(results)
     if (old is not None and old.get("hash") == study.hash
-            and stored_scenario(old) == scenario_columns(study.grid_columns)):
+            and stored_scenario(old) == study.extra_columns):
         return
     results.root.mkdir(parents=True, exist_ok=True)
     manifest = {
@@ -173,7 +173,7 @@ def write_manifest(results: ResultsDir, study: Study) -> None:
         "canonical": study.canonical(),
         "points": [{"hash": point.hash, "values": point.as_dict()}
                    for point in study.grid_points()],
-        "scenario_columns": list(scenario_columns(study.grid_columns)),
+        "scenario_columns": list(study.extra_columns),
         "toml": study.text,
         "source": study.path,
         "version": package_version(),

@@ -97,9 +97,11 @@ _SCENARIO_AFTER = "r"
 
 
 def row_schema(scenario: Sequence[str] = ()) -> pa.Schema:
-    """:data:`SCHEMA` of a study that sweeps the scenario settings ``scenario``
-    (:func:`resnet_mc.pipeline.study.scenario_columns`): one float64 column each, in that
-    order, after the other settings. ``SCHEMA`` itself for every other study."""
+    """:data:`SCHEMA` of a study with the extra columns ``scenario``
+    (:attr:`resnet_mc.pipeline.study.Study.extra_columns`: the scenario settings it sweeps
+    and the values its Python plant draws per plant seed, ``param_<name>`` and ``x0_<i>``):
+    one float64 column each, in that order, after the other settings. ``SCHEMA`` itself for
+    every other study, so that no schema version changes for them."""
     if not scenario:
         return SCHEMA
     at = SCHEMA.get_field_index(_SCENARIO_AFTER) + 1

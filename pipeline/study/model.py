@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
+from resnet_mc.pipeline.study.distributions import Distribution, UniformBox, drawn_columns
 from resnet_mc.pipeline.study.roles import Roles
 from resnet_mc.pipeline.study.settings import (
     Architecture,
@@ -34,7 +35,7 @@ from resnet_mc.pipeline.study.settings import (
     ScenarioSpec,
     Simulation,
 )
-from resnet_mc.pipeline.study.sweep import PARAMS_PREFIX, Sweep, sweep_home
+from resnet_mc.pipeline.study.sweep import PARAMS_PREFIX, Sweep, scenario_columns, sweep_home
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,15 @@ class Study:
         one group per grid point and architecture.
         """
         return self.sweep.keys
+
+    @cached_property
+    def extra_columns(self) -> tuple[str, ...]:
+        """The float64 columns its rows have beyond :data:`~.storage.SCHEMA`, sorted by name:
+        each swept scenario setting (:func:`~.sweep.scenario_columns`) and each drawn value
+        of a Python plant, ``param_<name>`` and ``x0_<i>``
+        (:func:`~.distributions.drawn_columns`). Empty for every other study, whose rows keep
+        the schema they always had."""
+        return tuple(sorted((*scenario_columns(self.grid_columns), *drawn_columns(self.plant))))
 
     @cached_property
     def _grid_points(self) -> tuple[GridPoint, ...]:
@@ -233,9 +243,15 @@ def _plant_canonical(plant: PlantSpec) -> dict[str, Any]:
     entry: dict[str, Any] = {"n": plant.n}
     if plant.kind == "python":
         assert plant.drift is not None and plant.x0 is not None
-        return {**entry, "kind": "python", "module": plant.drift.path,
-                "function": plant.drift.function, "sha256": plant.drift.sha256,
-                "params": dict(plant.params), "x0": list(plant.x0)}
+        entry = {**entry, "kind": "python", "module": plant.drift.path,
+                 "function": plant.drift.function, "sha256": plant.drift.sha256,
+                 "params": {name: _drawn_canonical(value) for name, value in plant.params},
+                 "x0": _drawn_canonical(plant.x0)}
+        if plant.seed_list is not None:  # a plant that draws: its plant seeds
+            entry["seed_list"] = list(plant.seed_list)
+        elif plant.seeds is not None:
+            entry["seeds"] = list(plant.seeds)
+        return entry
     if plant.seed_list is not None:
         entry["seed_list"] = list(plant.seed_list)
     elif plant.seeds is not None:
@@ -246,6 +262,13 @@ def _plant_canonical(plant: PlantSpec) -> dict[str, Any]:
     if plant.kind == "random-basis" and plant.bound != PlantSpec.bound:
         entry["bound"] = plant.bound
     return entry
+
+
+def _drawn_canonical(value: Any) -> Any:
+    """A number, an x0 as a list, a distribution as written (``{"uniform": [lo, hi]}``)."""
+    if isinstance(value, Distribution | UniformBox):
+        return value.canonical()
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _scenario_canonical(settings: Reference | Disturbance) -> dict[str, Any]:

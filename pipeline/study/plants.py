@@ -11,7 +11,11 @@ the :class:`~resnet_mc.pipeline.study.settings.PlantSpec` of its ``kind``:
   ``params`` a table of numbers, ``x0`` the initial state. The module's text is read here
   (it is part of the hash); :func:`check_drift` compiles the function with Numba and calls
   it once on x0, at each grid point (``params`` may be swept), and refuses a key of
-  ``params`` the function never reads (:class:`UnreadParameter`).
+  ``params`` the function never reads (:class:`UnreadParameter`). Entries of ``params``
+  and ``x0`` may be distributions (:mod:`~resnet_mc.pipeline.study.distributions`), drawn
+  per plant seed: such a plant takes ``seed`` (or ``sweep.plant_seed``) as a random-basis
+  plant does, a plant without one takes none, and :func:`check_drift` calls the drift at
+  every plant seed's draw.
 """
 
 from __future__ import annotations
@@ -19,13 +23,17 @@ from __future__ import annotations
 import hashlib
 import json
 import keyword
+import math
 import re
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from resnet_mc.pipeline.randomness import Plant
+from resnet_mc.pipeline.study import distributions
+from resnet_mc.pipeline.study.distributions import Distribution, UniformBox
 from resnet_mc.pipeline.study.errors import StudyError, _describe
 from resnet_mc.pipeline.study.limits import MAX_N
 from resnet_mc.pipeline.study.settings import PLANT_KINDS, PlantSpec
@@ -37,7 +45,7 @@ from resnet_mc.pipeline.study.user_source import parameters_read
 _KIND_KEYS = {
     "random-basis": ("seed", "n", "bound"),
     "file": ("file", "n"),
-    "python": ("module", "function", "params", "x0", "n"),
+    "python": ("module", "function", "params", "x0", "n", "seed"),
 }
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -93,22 +101,52 @@ def _kind(table: _Table) -> str:
 
 
 def _python_plant(table: _Table, base: Path, swept: Any) -> PlantSpec:
-    """A plant of a Python module: its text read, x0 and params checked (not yet compiled)."""
-    if swept is not None:
-        table.fail("module", "sweep.plant_seed draws plants of the random basis; a python "
-                             "plant is one given plant: remove one of the two")
+    """A plant of a Python module: its text read, x0 and params checked (not yet compiled);
+    its plant seeds where it draws a parameter or x0."""
     module = table.string("module", example='"plants/lorenz.py"')
     function = table.string("function", "drift", example='"drift"')
     try:
         drift = read_module(base, module, function)
     except UserCodeError as exc:
         table.fail("module", str(exc))
-    x0 = _vector(table, "x0", example="[1.0, 1.0, 1.0]")
+    raw_x0 = table.data.get("x0")
+    x0: tuple[float, ...] | UniformBox = (
+        distributions.initial_state(table, raw_x0) if isinstance(raw_x0, dict)
+        else _vector(table, "x0", example="[1.0, 1.0, 1.0]"))
     n = _n(table, len(x0))
     if n != len(x0):
         table.fail("n", f"plant.n = {n} does not fit x0, which has {len(x0)} entries; remove "
                         f"plant.n or set it to {len(x0)}")
-    return PlantSpec(n=n, kind="python", drift=drift, params=_params(table), x0=x0)
+    plant = PlantSpec(n=n, kind="python", drift=drift, params=_params(table), x0=x0)
+    seeds, seed_list = _python_seeds(table, plant, swept)
+    return replace(plant, seeds=seeds, seed_list=seed_list)
+
+
+def _python_seeds(table: _Table, plant: PlantSpec, swept: Any
+                  ) -> tuple[tuple[int, int] | None, tuple[int, ...] | None]:
+    """The plant seeds of a Python plant: those of ``seed`` or ``sweep.plant_seed`` where it
+    draws a parameter or x0 (required then), none where it draws nothing (refused then)."""
+    if not distributions.is_drawn(plant):
+        if swept is not None:
+            table.fail("module", "sweep.plant_seed draws plants, and this python plant draws "
+                                 "nothing (no params entry or x0 is a distribution): remove "
+                                 "sweep.plant_seed, or make a parameter a distribution, e.g. "
+                                 "params.k = { uniform = [0.5, 1.5] }")
+        if table.has("seed"):
+            table.fail("seed", "this python plant draws nothing (no params entry or x0 is a "
+                               "distribution), so a plant seed would change no run: remove "
+                               "plant.seed, or make a parameter a distribution, e.g. "
+                               "params.k = { uniform = [0.5, 1.5] }")
+        return None, None
+    if swept is not None:
+        return swept
+    if not table.has("seed"):
+        drawn = next((f"params.{name}" for name, value in plant.params
+                      if isinstance(value, Distribution)), "x0")
+        table.fail("seed", f"missing; required: plant.{drawn} is a distribution, drawn once per "
+                           "plant seed: give the plant seeds, e.g. seed = [0, 20] (20 plants) "
+                           "or seed = 0 (one)")
+    return table.seed_range("seed", count_means_range=False, example="[0, 20]"), None
 
 
 def _vector(table: _Table, name: str, *, example: str) -> tuple[float, ...]:
@@ -126,8 +164,9 @@ def _vector(table: _Table, name: str, *, example: str) -> tuple[float, ...]:
     return tuple(inner.number(str(i)) for i in range(len(value)))
 
 
-def _params(table: _Table) -> tuple[tuple[str, float], ...]:
-    """``params``: a table of numbers whose keys are Python names (``params.rho``)."""
+def _params(table: _Table) -> tuple[tuple[str, float | Distribution], ...]:
+    """``params``: a table of numbers (or distributions, :func:`.distributions.parameter`)
+    whose keys are Python names (``params.rho``)."""
     raw = table.data.get("params", {})
     if not isinstance(raw, dict):
         table.fail("params", f"must be a table of numbers, e.g. params = {{rho = 28.0}}; got "
@@ -137,10 +176,41 @@ def _params(table: _Table) -> tuple[tuple[str, float], ...]:
             table.fail(f"params.{name}", "is not a Python name; drift reads each parameter as "
                                          "params.<name>: use letters, digits and _")
     inner = _Table(raw, table.path("params"), table.file, tuple(raw))
-    return tuple((name, inner.number(name)) for name in raw)
+    return tuple((name, distributions.parameter(inner, name, value))
+                 for name, value in raw.items())
 
 
 def check_drift(table: _Table, plant: PlantSpec) -> None:
+    """Compile a Python plant's drift and call it on x0: a finite array of shape (n,).
+
+    A plant that draws parameters or x0 is checked at each plant seed's draw; an error then
+    names the seed and the drawn values (a key the drift never reads is an error of the key,
+    whatever the draw).
+    """
+    if not distributions.is_drawn(plant):
+        _check_drift_at(table, plant)
+        return
+    for plant_seed in plant.plant_seeds():
+        instance = plant.plant(plant_seed)
+        values = distributions.drawn_values(plant, instance)
+        shown = ", ".join(f"{name} = {value!r}" for name, value in values.items())
+        infinite = [name for name, value in values.items() if not math.isfinite(value)]
+        if infinite:
+            key = infinite[0].removeprefix(distributions.PARAM_COLUMN)
+            table.fail("x0" if key.startswith(distributions.X0_COLUMN) else f"params.{key}",
+                       f"plant seed {plant_seed} draws {shown}: a drawn value must be finite; "
+                       "narrow the distribution")
+        try:
+            _check_drift_at(table, replace(plant, params=instance.params,
+                                           x0=tuple(float(v) for v in instance.x0)))
+        except UnreadParameter:
+            raise
+        except StudyError as exc:
+            raise StudyError(exc.file, exc.key, f"{exc.message} (plant seed {plant_seed}, "
+                                                f"which draws {shown})") from None
+
+
+def _check_drift_at(table: _Table, plant: PlantSpec) -> None:
     """Compile a Python plant's drift and call it once on x0: a finite array of shape (n,)."""
     assert plant.drift is not None and plant.x0 is not None
     drift = plant.drift

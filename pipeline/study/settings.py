@@ -11,6 +11,7 @@ tuples are the keys each table of a study file may hold.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -79,7 +80,8 @@ class PlantSpec:
     the same as ``plant.seed = [first, last_exclusive]``). A random-basis plant draws A from
     U(0, ``bound``) and its reference frequencies from U(0, ``omega_max``); ``omega``, where
     the study gives them, replaces the drawn (or the file's) frequencies. A Python plant is
-    ``drift`` with ``params`` from ``x0``.
+    ``drift`` with ``params`` from ``x0``; an entry of ``params``, or ``x0``, may be a
+    distribution (:mod:`~resnet_mc.pipeline.study.distributions`), drawn per plant seed.
     """
 
     n: int
@@ -93,8 +95,8 @@ class PlantSpec:
     omega_max: float = PAPER_OMEGA_MAX
     omega: tuple[float, ...] | None = None
     drift: UserFunction | None = None
-    params: tuple[tuple[str, float], ...] = ()
-    x0: tuple[float, ...] | None = None
+    params: tuple[tuple[str, Any], ...] = ()
+    x0: Any = None
 
     def plant_seeds(self) -> list[int | None]:
         """The plant seeds of the study (``[None]`` for a plant from a file)."""
@@ -114,8 +116,10 @@ class PlantSpec:
         omega = None if self.omega is None else np.array(self.omega)
         if self.kind == "python":
             assert self.x0 is not None
-            return Plant(A=None, x0=np.array(self.x0), omega=omega, drift=self.drift,
-                         params=self.params)
+            from resnet_mc.pipeline.study.distributions import drawn
+
+            params, x0 = drawn(self.params, self.x0, plant_seed)  # as given, or drawn
+            return Plant(A=None, x0=x0, omega=omega, drift=self.drift, params=params)
         if plant_seed is None:
             assert self.data is not None
             return self.data if omega is None else replace(self.data, omega=omega)
