@@ -81,6 +81,10 @@ def run(
     ray_address: Annotated[str | None, typer.Option(
         "--ray-address", metavar="ADDRESS", show_default="a local instance",
         help="Running Ray cluster to use, e.g. host:6379 (--backend ray).")] = None,
+    part: Annotated[str | None, typer.Option(
+        "--part", metavar="K/N", show_default=False,
+        help="Run only part K of N (0 <= K < N) of the study's runs, beside the other parts "
+             "on the same --results folder (a Slurm array: docs/clusters.md).")] = None,
 ) -> None:
     """Run every missing (architecture, seed) pair of a study; resumes where it stopped."""
     # Before numpy's import: OpenBLAS starts a thread per core there, each spinning ≈ 0.1 CPU-s
@@ -91,7 +95,8 @@ def run(
 
     command(study_file, jobs=jobs, seeds=seeds, arch=arch, results=results,
             batch_size=batch_size, quiet=quiet, force_new=force_new, repair=repair,
-            compact=compact, backend=backend, scheduler=scheduler, ray_address=ray_address)
+            compact=compact, backend=backend, scheduler=scheduler, ray_address=ray_address,
+            part=part)
 
 
 @app.command()

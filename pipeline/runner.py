@@ -18,9 +18,10 @@ A folder it cannot write is refused before anything runs (:class:`NotWritable`);
 cannot write (a full disk) stops the run, keeping every batch written before
 (``RunSummary.write_error``). A user's function that raised in a batch
 (:class:`~.work.PlantFailed`) stops it too, keeping the batches written before; a folder
-this run made and stored nothing in is removed again. :func:`all_stored` tells, reading
-what ``mc status`` reads, whether a selection has anything left to run, so that ``mc run``
-of a complete study starts no worker.
+this run made and stored nothing in is removed again. One part of a study
+(``mc run --part K/N``) runs in :mod:`.part_runner`, with this module's batch loop.
+:func:`all_stored` tells, reading what ``mc status`` reads, whether a selection has anything
+left to run, so that ``mc run`` of a complete study starts no worker.
 """
 
 from __future__ import annotations
@@ -225,7 +226,7 @@ def run_study(study: Study, results: ResultsDir, *, jobs: int, seeds: range | No
                     reporter=reporter, note=note, compacting=compacting, stale=stale)
     except PlantFailed:
         if made and summary.runs == 0:
-            _remove_unused(results)
+            storage.remove_if_unused(results)
         raise
     return summary
 
@@ -258,26 +259,6 @@ def _run_locked(study: Study, results: ResultsDir, summary: RunSummary, *, seeds
                 summary.compact_error = exc
             except KeyboardInterrupt:  # as safe: each step leaves every run stored once
                 summary.interrupted = summary.compact_interrupted = True
-
-
-def _remove_unused(results: ResultsDir) -> None:
-    """Remove the folder a run made, where it holds nothing but its manifest, its lock file
-    and empty folders (a plant that raised in the first batch): no trace of a run that
-    stored nothing. Anything else in it, and it stays as it is."""
-    root = results.root
-    known = {results.lock_file, root / "study.json"}
-    paths = sorted(root.rglob("*"), key=lambda q: len(q.parts), reverse=True)
-    if any(not q.is_dir() and q not in known for q in paths):
-        return
-    try:
-        for q in paths:
-            if q.is_dir():
-                q.rmdir()
-            else:
-                q.unlink()
-        root.rmdir()
-    except OSError:  # something appeared meanwhile: leave the rest
-        pass
 
 
 def all_stored(study: Study, results: ResultsDir, *, seeds: range,
@@ -352,8 +333,9 @@ def _stored_statuses(stored: pa.Table, names: Sequence[str], seeds: range) -> tu
 
 
 def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summary: RunSummary,
-               *, jobs: int, reporter: Reporter | None) -> None:
-    """Run ``tasks`` and write each finished batch; stop at Ctrl-C or a batch not written."""
+               *, jobs: int, reporter: Reporter | None, tag: str | None = None) -> None:
+    """Run ``tasks`` and write each finished batch (its file name tagged ``tag``: a part's,
+    :mod:`.part_runner`); stop at Ctrl-C or a batch not written."""
     if reporter:
         reporter.start(summary.selected, summary.stored_before, summary.stored_diverged,
                        summary.stored_nonfinite)
@@ -368,7 +350,7 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
             table = storage.make_table(batch_columns(study, result), point,
                                        study.extra_columns)
             try:
-                storage.write_batch(results, result.task.architecture.name, table)
+                storage.write_batch(results, result.task.architecture.name, table, tag)
             except OSError as exc:  # write_batch leaves no partial file
                 summary.write_error = exc
                 break

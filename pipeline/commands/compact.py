@@ -1,8 +1,10 @@
 """``mc compact STUDY``: rewrite a study's many small batch files into few large ones.
 
-Takes the study's lock (as ``mc run`` does, so that the two never write at once) and calls
-:func:`resnet_mc.pipeline.storage.compact`, which a kill may interrupt anywhere without
-losing or doubling a run; the same command then finishes what it left.
+Holds the study's lock shared (refused while a plain ``mc run`` writes, so that the two never
+write at once; beside parts of the study, ``mc run --part``, it runs) and the step lock, and
+calls :func:`resnet_mc.pipeline.storage.compact`, which leaves the files of running parts as
+they are and which a kill may interrupt anywhere without losing or doubling a run; the same
+command then finishes what it left.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def compact(study_file: Path, *, results: Path) -> None:
         say(f"{study.name}: nothing to compact ({folder.root} holds no runs)")
         return
     try:
-        with storage.lock(folder):
+        with storage.shared_lock(folder), storage.step_lock(folder):
             summary = storage.compact(folder, study)
     except storage.StorageError as exc:
         fail(str(exc))

@@ -13,6 +13,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from resnet_mc.pipeline import part_runner
 from resnet_mc.pipeline import report as reporting
 from resnet_mc.pipeline.commands.common import (
     EXIT_CHECK_FAILED,
@@ -28,7 +29,9 @@ from resnet_mc.pipeline.commands.common import (
 def report(study_file: Path, *, results: Path, weights_from: str | None) -> None:
     """The body of ``mc report``; the options are those of :func:`resnet_mc.pipeline.cli.report`."""
     study = load(study_file)
-    results_folder(results, study)
+    incomplete = part_runner.missing_parts_note(study, results_folder(results, study))
+    if incomplete:  # a study run in parts (mc run --part K/N) whose parts have not all ended
+        say(f"note: {incomplete}", error=True)
     try:
         with err.status("report", spinner="dots") as spinner:
             made = reporting.build_report(

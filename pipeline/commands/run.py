@@ -6,7 +6,8 @@ or a batch file that could not be written (1; every batch written before is kept
 command runs the rest), a user's plant or reference function that raised (2: the one line
 of :class:`~resnet_mc.pipeline.work.PlantFailed`, the batches written before kept), or
 refused at start (2, nothing run). The architectures it leaves complete are compacted first
-(``--no-compact``: not). A selection whose runs are all stored starts no worker.
+(``--no-compact``: not). A selection whose runs are all stored starts no worker. ``--part
+K/N`` runs one part of the study (:mod:`.part`).
 """
 
 from __future__ import annotations
@@ -36,8 +37,16 @@ from resnet_mc.pipeline.study import Study
 
 def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str] | None,
         results: Path, batch_size: int | None, quiet: bool, force_new: bool, repair: bool,
-        compact: bool, backend: str, scheduler: str | None, ray_address: str | None) -> None:
+        compact: bool, backend: str, scheduler: str | None, ray_address: str | None,
+        part: str | None = None) -> None:
     """The body of ``mc run``; the options are those of :func:`resnet_mc.pipeline.cli.run`."""
+    if part is not None:  # one part of the study, beside the others
+        from resnet_mc.pipeline.commands.part import run_part
+
+        return run_part(study_file, part=part, jobs=jobs, seeds=seeds, arch=arch,
+                        results=results, batch_size=batch_size, quiet=quiet,
+                        force_new=force_new, repair=repair, compact=compact, backend=backend,
+                        scheduler=scheduler, ray_address=ray_address)
     study = load(study_file)
     seed_range = study.monte_carlo.seed_range() if seeds is None else _seeds(seeds, study)
     for name in arch or []:
@@ -86,7 +95,8 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
     _summarise(study, folder, summary)
 
 
-def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSummary) -> None:
+def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSummary, *,
+               label: str | None = None) -> None:
     if summary.moved_aside:
         say(f"moved the old runs aside to {summary.moved_aside}")
     if summary.quarantined:
@@ -101,9 +111,10 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
     rate = summary.runs / summary.wall_s if summary.wall_s > 0 else 0.0
     nonfinite = (f", {summary.nonfinite} stopped at a non-finite plant f(x)"
                  if summary.nonfinite else "")
-    line = (f"{study.name}: {summary.runs} runs ({summary.diverged} diverged{nonfinite}) in "
-            f"{summary.wall_s:.1f} s, {rate:.1f} runs/s; {summary.stored_before} of "
-            f"{summary.selected} were already stored; results in {folder.runs}")
+    line = (f"{label or study.name}: {summary.runs} runs ({summary.diverged} diverged"
+            f"{nonfinite}) in {summary.wall_s:.1f} s, {rate:.1f} runs/s; "
+            f"{summary.stored_before} of {summary.selected} were already stored; results in "
+            f"{folder.runs}")
     if summary.write_error is not None:
         exc = summary.write_error
         where = f" ({exc.filename})" if exc.filename else ""

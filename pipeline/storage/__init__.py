@@ -8,24 +8,28 @@ Layout of one study's results folder::
                                          the architecture is the folder's, not a column)
         superseded/<stamp>-<hash>/       old runs and manifest moved aside by --force-new
         quarantine/<stamp>/              damaged batch files moved aside by --repair
-        .lock                            held by the one ``mc run`` writing here (its pid)
+        .lock                            the study lock: held by the one plain ``mc run``
+                                         writing here (its pid), shared by parts
+        .parts/K-of-N.lock, steps.lock   the parts' locks (:mod:`.locks`)
 
-Only the parent process writes, and only whole files: a batch is written to a hidden
-temporary file in the same folder, flushed to disk and renamed into place, so a reader (and
-resume) sees a batch completely or not at all. Readers skip names starting with ``.``.
+Only the parent processes (one ``mc run``, or one per part) write, and only whole files: a
+batch is written to a hidden temporary file in the same folder, flushed to disk and renamed
+into place, so a reader (and resume) sees a batch completely or not at all. Readers skip
+names starting with ``.``.
 
 :mod:`.schema` holds the schema, its version, run keys, errors and :class:`ResultsDir`;
 :mod:`.provenance` the version and time stamps of stored rows; :mod:`.batches` writes and
 lists the batch files; :mod:`.integrity` checks them (readable, of this schema and study, no
 run twice); :mod:`.reading` reads rows back through those checks; :mod:`.quarantine` moves
-damaged files aside (``--repair``); :mod:`.manifest` holds the manifest, the study guard
-and the lock; :mod:`.compaction` rewrites a folder's many small batch files into few large
-ones. Callers use the names re-exported here (``storage.read_runs``, ...).
+damaged files aside (``--repair``); :mod:`.manifest` holds the manifest and the study guard,
+:mod:`.locks` the locks; :mod:`.compaction` rewrites a folder's many small batch files into
+few large ones. Callers use the names re-exported here (``storage.read_runs``, ...).
 """
 
 from resnet_mc.pipeline.storage.batches import (
     batch_files,
     make_table,
+    remove_if_unused,
     remove_temporary_files,
     write_batch,
 )
@@ -40,16 +44,29 @@ from resnet_mc.pipeline.storage.integrity import (
     Inspection,
     inspect_batches,
 )
-from resnet_mc.pipeline.storage.manifest import (
+from resnet_mc.pipeline.storage.locks import (
+    Holder,
+    Part,
+    PartLock,
+    PartState,
     Writer,
-    check_study,
+    check_parts,
     lock,
+    part_lock,
+    part_states,
+    running_parts,
+    running_writer,
+    shared_lock,
+    stale_writer,
+    step_lock,
+    tag_of,
+)
+from resnet_mc.pipeline.storage.manifest import (
+    check_study,
     move_aside,
     read_manifest,
     recorded_points,
     recorded_scenario,
-    running_writer,
-    stale_writer,
     stored_points,
     stored_scenario,
     write_manifest,
@@ -101,8 +118,12 @@ __all__ = [
     "CompactionSummary",
     "Damage",
     "DamagedBatches",
+    "Holder",
     "DamagedManifest",
     "Inspection",
+    "Part",
+    "PartLock",
+    "PartState",
     "Quarantined",
     "ResultsDir",
     "RunKey",
@@ -111,6 +132,7 @@ __all__ = [
     "StudyChanged",
     "Writer",
     "batch_files",
+    "check_parts",
     "check_study",
     "compact",
     "file_schema",
@@ -122,20 +144,27 @@ __all__ = [
     "move_aside",
     "now_utc",
     "package_version",
+    "part_lock",
+    "part_states",
     "plan_compaction",
     "quarantine_damaged",
     "read_manifest",
     "read_runs",
     "recorded_points",
     "recorded_scenario",
+    "remove_if_unused",
     "remove_temporary_files",
     "row_schema",
     "row_table",
+    "running_parts",
     "running_writer",
+    "shared_lock",
     "stale_writer",
+    "step_lock",
     "stored_keys",
     "stored_points",
     "stored_scenario",
+    "tag_of",
     "write_batch",
     "write_manifest",
 ]

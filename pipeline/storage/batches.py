@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Container, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from resnet_mc.pipeline.storage.locks import tag_of
 from resnet_mc.pipeline.storage.schema import (
     META_SCHEMA_VERSION,
     META_STUDY_HASH,
@@ -65,17 +66,21 @@ def make_table(columns: Mapping[str, Any], study: Study,
     return pa.Table.from_arrays(arrays, schema=schema.with_metadata(metadata))
 
 
-def write_batch(results: ResultsDir, architecture: str, table: pa.Table) -> Path:
+def write_batch(results: ResultsDir, architecture: str, table: pa.Table,
+                tag: str | None = None) -> Path:
     """Write one batch as a new Parquet file of ``architecture``, atomically.
 
     The table (in :data:`SCHEMA`) goes, as :func:`.schema.file_table` stores it, to a hidden
     temporary file in the destination folder, is flushed to disk and renamed to
-    ``part-<first seed>-<last seed>-<random>.parquet``. Returns the new path.
+    ``part-<first seed>-<last seed>-<random>.parquet`` (``...-<random>-<tag>.parquet`` for
+    a part's batch, :func:`.locks.tag_of`). Returns the new path.
     """
     folder = results.partition(architecture)
     folder.mkdir(parents=True, exist_ok=True)
     seeds = pc.min_max(table.column("seed")).as_py()
     name = f"part-{seeds['min']:06d}-{seeds['max']:06d}-{uuid.uuid4().hex[:8]}"
+    if tag is not None:
+        name += f"-{tag}"
     temporary = folder / f".{name}.tmp"
     final = folder / f"{name}.parquet"
     try:
@@ -129,11 +134,44 @@ def batch_files(results: ResultsDir, architecture: str | None = None) -> list[Pa
     return sorted(p for p in root.rglob("*.parquet") if not p.name.startswith("."))
 
 
-def remove_temporary_files(results: ResultsDir) -> int:
-    """Delete leftovers of batches whose writer was killed (call under :func:`.manifest.lock`)."""
+def remove_temporary_files(results: ResultsDir, only: str | None = None,
+                           spare: Container[str] = ()) -> int:
+    """Delete leftovers of batches (and compactions) whose writer was killed.
+
+    Call under the study lock (:mod:`.locks`). ``only``: delete only the temporary files of
+    the part of that tag (a part restarted, beside running parts); ``spare``: leave those of
+    the parts of these tags (running ones: their batches are being written).
+    """
     if not results.runs.is_dir():
         return 0
-    leftovers = list(results.runs.rglob(".*.tmp"))
+    leftovers = [path for path in results.runs.rglob(".*.tmp")
+                 if (only is None or _tag(path) == only) and _tag(path) not in spare]
     for path in leftovers:
         path.unlink(missing_ok=True)
     return len(leftovers)
+
+
+def _tag(path: Path) -> str | None:
+    """The part tag in a batch or temporary file's name (``k2of4``), if any."""
+    part = tag_of(path)
+    return None if part is None else part.tag
+
+
+def remove_if_unused(results: ResultsDir) -> None:
+    """Remove the folder a run made, where it holds nothing but its manifest, its lock file
+    and empty folders (a plant that raised in the first batch): no trace of a run that
+    stored nothing. Anything else in it, and it stays as it is."""
+    root = results.root
+    known = {results.lock_file, root / "study.json"}
+    paths = sorted(root.rglob("*"), key=lambda q: len(q.parts), reverse=True)
+    if any(not q.is_dir() and q not in known for q in paths):
+        return
+    try:
+        for q in paths:
+            if q.is_dir():
+                q.rmdir()
+            else:
+                q.unlink()
+        root.rmdir()
+    except OSError:  # something appeared meanwhile: leave the rest
+        pass

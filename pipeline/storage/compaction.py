@@ -17,7 +17,10 @@ changes a file in place, :func:`.integrity.inspect_batches` reads a consistent s
 the folder however many merges run during one read.
 
 A compaction first finishes what a killed one left (its temporary files, superseded files),
-so running it again after a kill always ends in the same folder. Files of
+so running it again after a kill always ends in the same folder. Beside parts of the study
+still running (``mc compact`` while ``mc run --part`` runs), it leaves their batch and
+temporary files alone (:func:`.locks.tag_of`, :func:`.locks.running_parts`): it neither
+moves nor deletes a running part's files; the part that completes the study compacts them. Files of
 :data:`FILE_ROWS` rows or more stay as they are, so a study that grows is compacted by
 rewriting its new batch files and the one compacted file not yet full.
 """
@@ -37,6 +40,7 @@ import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage.batches import fsync_dir, remove_temporary_files
 from resnet_mc.pipeline.storage.integrity import Inspection, inspect_batches
+from resnet_mc.pipeline.storage.locks import Part, running_parts, tag_of
 from resnet_mc.pipeline.storage.manifest import (
     check_study,
     read_manifest,
@@ -101,6 +105,9 @@ class CompactionSummary:
     rows: int
     #: Superseded files a killed compaction had left and this one removed.
     superseded: int
+    #: Batch files of parts still running, left as they are, and those parts.
+    running_files: int = 0
+    running: tuple[str, ...] = ()
 
     def __str__(self) -> str:
         if self.files_before == 0:
@@ -111,6 +118,9 @@ class CompactionSummary:
         if self.superseded:
             done += (f"; removed {self.superseded} file(s) an interrupted compaction had "
                      "already compacted")
+        if self.running:
+            done += (f"; left the {self.running_files} batch file(s) of the parts still "
+                     f"running ({', '.join(self.running)}) as they are")
         return done
 
 
@@ -126,17 +136,24 @@ class Compaction:
     metadata: dict[bytes, bytes]
     #: The columns of the folder's files (with the study's swept scenario columns).
     schema: pa.Schema
+    #: The parts running when it was planned, and their files it leaves as they are.
+    running: tuple[Part, ...] = ()
+    running_files: int = 0
 
     @property
     def summary(self) -> CompactionSummary:
         return CompactionSummary(files_before=sum(len(m.sources) for m in self.merges),
                                  files_after=len(self.merges),
                                  rows=sum(m.rows for m in self.merges),
-                                 superseded=len(self.leftovers))
+                                 superseded=len(self.leftovers),
+                                 running_files=self.running_files,
+                                 running=tuple(map(str, self.running)))
 
     def steps(self) -> list[Step]:
         """Every change, in the order that keeps each run stored exactly once."""
-        steps = [Step("remove temporary files", lambda: remove_temporary_files(self.results))]
+        spare = {part.tag for part in self.running}
+        steps = [Step("remove temporary files",
+                      lambda: remove_temporary_files(self.results, spare=spare))]
         steps += [Step(f"remove superseded {path}", lambda p=path: p.unlink(missing_ok=True))
                   for path in self.leftovers]
         steps += [Step(f"sync {folder}", lambda f=folder: fsync_dir(f))
@@ -155,9 +172,11 @@ def compact(results: ResultsDir, study: Study, architectures: Iterable[str] | No
             starting: Callable[[CompactionSummary], None] | None = None) -> CompactionSummary:
     """Rewrite the small batch files of every architecture's folder into few large ones.
 
-    Call under :func:`.manifest.lock` (as ``mc run`` and ``mc compact`` do). Compacting a
-    compacted folder changes nothing. ``architectures`` (names) limits it to their folders;
-    what a killed compaction left is finished in every folder. ``starting`` is told what it
+    Call under the study lock: exclusive (``mc run``), or shared with the step lock
+    (``mc compact``, the part that completes a study; :mod:`.locks`). Compacting a
+    compacted folder changes nothing; the files of parts running meanwhile stay as they
+    are. ``architectures`` (names) limits it to their folders; what a killed compaction left
+    is finished in every folder. ``starting`` is told what it
     will do before it rewrites any file (a compaction of 10⁶ rows takes seconds).
 
     Raises
@@ -182,6 +201,8 @@ def plan_compaction(results: ResultsDir, study: Study,
     Raises as :func:`compact` does.
     """
     check_study(results, study, batches=False)
+    # Listed before the files are: a part that starts later writes only files not listed.
+    running = tuple(sorted(running_parts(results)))
     manifest = read_manifest(results)
     metadata = {} if manifest is None else {
         META_STUDY_TOML: manifest["toml"].encode(), META_STUDY_HASH: manifest["hash"].encode(),
@@ -191,17 +212,21 @@ def plan_compaction(results: ResultsDir, study: Study,
     inspection = inspect_batches(results, points, ["seed"], scenario)
     inspection.intact()
     folders = None if architectures is None else {results.partition(a) for a in architectures}
-    return Compaction(results, tuple(inspection.superseded), _merges(inspection, folders),
-                      metadata, file_schema(scenario))
+    busy = [path for path in inspection.paths if tag_of(path) in running]
+    leftovers = tuple(path for path in inspection.superseded if tag_of(path) not in running)
+    return Compaction(results, leftovers, _merges(inspection, folders, set(busy)),
+                      metadata, file_schema(scenario), running, len(busy))
 
 
-def _merges(inspection: Inspection, only: set[Path] | None) -> tuple[Merge, ...]:
+def _merges(inspection: Inspection, only: set[Path] | None,
+            busy: set[Path]) -> tuple[Merge, ...]:
     """Each architecture folder's (of ``only``, if given) files below :data:`FILE_ROWS`
-    rows, packed in file order into merges of at most :data:`FILE_ROWS` rows; a merge of one
-    file would change nothing."""
+    rows, but the ``busy`` ones, packed in file order into merges of at most
+    :data:`FILE_ROWS` rows; a merge of one file would change nothing."""
     folders: dict[Path, list[tuple[Path, pa.Table]]] = {}
     for path, table in zip(inspection.paths, inspection.tables, strict=True):
-        if table.num_rows < FILE_ROWS and (only is None or path.parent in only):
+        if (table.num_rows < FILE_ROWS and (only is None or path.parent in only)
+                and path not in busy):
             folders.setdefault(path.parent, []).append((path, table))
     merges = []
     for folder, files in folders.items():

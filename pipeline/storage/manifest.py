@@ -1,26 +1,20 @@
-"""Who owns a results folder: the study manifest, the guard against mixed settings, the lock.
+"""Who owns a results folder: the study manifest and the guard against mixed settings.
 
 ``study.json`` records the study whose runs the folder holds (canonical settings, hash,
 grid points, TOML text, :data:`~resnet_mc.pipeline.storage.schema.SCHEMA_VERSION`).
 :func:`check_study` refuses a study that would mix its runs with another version's, and a
 folder with damaged batch files (:mod:`.integrity`); :func:`move_aside` clears the folder
-for ``--force-new``. :func:`lock` keeps a second ``mc run`` out while one writes (it is
-refused at once, with the running one's process id), and :func:`running_writer` tells a
-reader (``mc status``) whether one is writing.
+for ``--force-new``. Who may write meanwhile is :mod:`.locks`'.
 """
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import shutil
-import time
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from resnet_mc.pipeline.storage.batches import batch_files, fsync_dir
 from resnet_mc.pipeline.storage.integrity import inspect_batches
@@ -32,7 +26,6 @@ from resnet_mc.pipeline.storage.schema import (
     DamagedManifest,
     ResultsDir,
     SchemaChanged,
-    StorageError,
     StudyChanged,
 )
 from resnet_mc.pipeline.study import Study, describe_changes
@@ -211,95 +204,3 @@ def move_aside(results: ResultsDir) -> Path | None:
         if path.exists():
             shutil.move(str(path), str(target / path.name))
     return target
-
-
-#: How long a second ``mc run`` tries for the lock before it is refused: a reader asking
-#: whether a writer runs (:func:`running_writer`) holds the lock for an instant.
-LOCK_PATIENCE_S = 1.0
-
-
-@dataclass(frozen=True)
-class Writer:
-    """The ``mc run`` that holds a results folder's lock."""
-
-    #: Its process id; ``None`` in the instant before it has written it.
-    pid: int | None
-
-    def __str__(self) -> str:
-        return "pid unknown" if self.pid is None else f"pid {self.pid}"
-
-
-@contextmanager
-def lock(results: ResultsDir) -> Iterator[None]:
-    """Hold the folder's write lock, so that two ``mc run`` never write the same study.
-
-    The lock file (an ``fcntl.flock``, freed by the system when its holder dies) holds the
-    holder's process id while it is held.
-
-    Raises
-    ------
-    StorageError
-        Another process holds it; the message names its process id.
-    """
-    results.root.mkdir(parents=True, exist_ok=True)
-    # Opened without truncating: the process id in it is the holder's, until we hold it.
-    with open(results.lock_file, "a+") as handle:
-        deadline = time.monotonic() + LOCK_PATIENCE_S
-        while not _try_lock(handle, fcntl.LOCK_EX):
-            if time.monotonic() >= deadline:
-                raise StorageError(f"another mc run ({Writer(_pid(handle))}) is writing to "
-                                   f"{results.root}; wait for it to finish (or stop it) and "
-                                   "run again")
-            time.sleep(0.05)
-        handle.truncate(0)
-        handle.write(f"{os.getpid()}\n")
-        handle.flush()
-        try:
-            yield
-        finally:
-            handle.truncate(0)
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-def running_writer(results: ResultsDir) -> Writer | None:
-    """The ``mc run`` writing to ``results`` now, or ``None``; creates and changes nothing."""
-    try:
-        handle = open(results.lock_file)
-    except FileNotFoundError:
-        return None
-    with handle:
-        # Shared, so that two readers never block each other; a writer starting meanwhile
-        # retries (LOCK_PATIENCE_S).
-        if not _try_lock(handle, fcntl.LOCK_SH):
-            return Writer(_pid(handle))
-        fcntl.flock(handle, fcntl.LOCK_UN)
-    return None
-
-
-def stale_writer(results: ResultsDir) -> int | None:
-    """The process id of an earlier ``mc run`` that died holding the folder's lock.
-
-    :func:`lock` empties the lock file before it lets go, so a free lock whose file
-    still holds a process id was held by a process that was killed.
-    """
-    if running_writer(results) is not None:
-        return None  # a live writer: storage.lock refuses this run
-    try:
-        text = results.lock_file.read_text().strip()
-    except (OSError, UnicodeDecodeError):
-        return None
-    return int(text) if text.isdecimal() else None
-
-
-def _try_lock(handle: IO[str], mode: int) -> bool:
-    try:
-        fcntl.flock(handle, mode | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return False
-    return True
-
-
-def _pid(handle: IO[str]) -> int | None:
-    handle.seek(0)
-    text = handle.read().strip()
-    return int(text) if text.isdigit() else None
