@@ -39,7 +39,9 @@ from resnet_mc.pipeline.study import Study
 #: A run's ``status``: it reached t_final; its state or weights escaped (``diverged``);
 #: a user's plant returned a non-finite f(x) while x was finite (the run stopped at t_end).
 OK, DIVERGED, PLANT_NONFINITE = "ok", "diverged", "plant_nonfinite"
-STATUSES: tuple[str, ...] = (OK, DIVERGED, PLANT_NONFINITE)
+#: A user's plant's input gain g(x̂, t) was singular or not finite (the run stopped at t_end).
+GAIN_SINGULAR = "gain_singular"
+STATUSES: tuple[str, ...] = (OK, DIVERGED, PLANT_NONFINITE, GAIN_SINGULAR)
 
 
 class Reporter(Protocol):

@@ -83,6 +83,8 @@ class Plant:
     omega: np.ndarray | None = field(repr=False)
     drift: Any = None
     params: tuple[tuple[str, float], ...] = ()
+    #: A Python plant's input gain g (a UserFunction of the drift's module), or None: g = I.
+    input_gain: Any = None
 
     @property
     def n(self) -> int:

@@ -38,9 +38,17 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from resnet_mc.kernels.vocabulary import GAIN_SINGULAR as GAIN_SINGULAR_CODE
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.planning import BatchTask, completed_by, plan
-from resnet_mc.pipeline.progress import DIVERGED, OK, PLANT_NONFINITE, Reporter, encoded
+from resnet_mc.pipeline.progress import (
+    DIVERGED,
+    GAIN_SINGULAR,
+    OK,
+    PLANT_NONFINITE,
+    Reporter,
+    encoded,
+)
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.storage.batches import check_writable
 from resnet_mc.pipeline.study import Study
@@ -111,8 +119,10 @@ def batch_columns(study: Study, result: BatchResult) -> dict[str, Any]:
 
 def run_statuses(metrics: dict[str, np.ndarray]) -> np.ndarray:
     """Each run's ``status`` (:data:`~.progress.STATUSES`) from the kernels' metrics."""
+    fault = np.asarray(metrics["plant_fault"])
     return np.where(np.asarray(metrics["diverged"], dtype=bool), DIVERGED,
-                    np.where(np.asarray(metrics["plant_fault"]) != 0, PLANT_NONFINITE, OK))
+                    np.where(fault == GAIN_SINGULAR_CODE, GAIN_SINGULAR,
+                             np.where(fault != 0, PLANT_NONFINITE, OK)))
 
 
 # ------------------------------------------------------------------------------------------
@@ -141,6 +151,8 @@ class RunSummary:
     diverged: int = 0
     #: Runs of this command whose plant returned a non-finite f(x) (status plant_nonfinite).
     nonfinite: int = 0
+    #: Runs of this command stopped at a singular input gain (status gain_singular).
+    singular: int = 0
     wall_s: float = 0.0
     interrupted: bool = False
     moved_aside: str | None = None
@@ -360,6 +372,7 @@ def _run_tasks(study: Study, results: ResultsDir, tasks: list[BatchTask], summar
             summary.runs += table.num_rows
             summary.diverged += diverged
             summary.nonfinite += nonfinite
+            summary.singular += int(np.count_nonzero(statuses == GAIN_SINGULAR))
             if reporter:
                 reporter.advance(table.num_rows, diverged, nonfinite)
     except KeyboardInterrupt:

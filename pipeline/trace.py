@@ -127,6 +127,8 @@ def resimulate(study: Study, architecture: str, seed: int, plant_seed: int | Non
         gradient_layout=controller.gradient_layout, q=study.cost.q, r=study.cost.r,
         record_every=record_every,
         weight_indices=spread_weight_indices(layout.n_weights, weights), scenario=scenario,
+        robust=controller.robust, robust_width=controller.robust_width,
+        theta_bar=controller.theta_bar,
     )
 
 
@@ -145,11 +147,15 @@ def same_cost(stored: float, resimulated: float) -> bool:
     return relative_difference(stored, resimulated) <= COST_RTOL
 
 
-def trace_columns(n: int, weight_indices: np.ndarray) -> list[str]:
-    """Column names of a trace table: t, the three norms, e_i, x_i, x_d_i, theta_k."""
+def trace_columns(n: int, weight_indices: np.ndarray, disturbed: bool = False) -> list[str]:
+    """Column names of a trace table: t, the three norms, e_i, x_i, x_d_i, theta_k, then the
+    plant's input u_i, the control law's v_i (u = g⁻¹ v with an input gain, else v = u) and,
+    where the study has a disturbance, d_i."""
     return (["t", "e_norm", "f_tilde_norm", "u_norm"]
             + [f"e_{i}" for i in range(n)] + [f"x_{i}" for i in range(n)]
-            + [f"x_d_{i}" for i in range(n)] + [f"theta_{k}" for k in weight_indices])
+            + [f"x_d_{i}" for i in range(n)] + [f"theta_{k}" for k in weight_indices]
+            + [f"u_{i}" for i in range(n)] + [f"v_{i}" for i in range(n)]
+            + ([f"d_{i}" for i in range(n)] if disturbed else []))
 
 
 def trace_table(study: Study, architecture: str, seed: int, plant_seed: int | None,
@@ -160,9 +166,11 @@ def trace_table(study: Study, architecture: str, seed: int, plant_seed: int | No
     (key ``resnet_mc.trace``, JSON) holds the study, its hash, the run and its metrics.
     """
     n = study.plant.n
+    disturbed = study.disturbance.kind != "none"
     data = [trace.t, trace.e_norm, trace.f_tilde_norm, trace.u_norm,
-            *trace.e.T, *trace.x.T, *trace.x_d.T, *trace.weights.T]
-    names = trace_columns(n, trace.weight_indices)
+            *trace.e.T, *trace.x.T, *trace.x_d.T, *trace.weights.T, *trace.u.T, *trace.v.T,
+            *(trace.d.T if disturbed else ())]
+    names = trace_columns(n, trace.weight_indices, disturbed)
     metrics = {k: (v[0].item() if hasattr(v[0], "item") else v[0])
                for k, v in trace.metrics._asdict().items()}
     meta = {

@@ -91,6 +91,8 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
             adaptation=controller.adaptation, sigma_theta=controller.sigma_theta,
             gradient_layout=controller.gradient_layout,
             q=task.cost.q, r=task.cost.r, method="batched", scenario=scenario,
+            robust=controller.robust, robust_width=controller.robust_width,
+            theta_bar=controller.theta_bar,
         )
     except UserCodeError as exc:  # the reference's xd raised, or returned a bad value
         raise PlantFailed(f"{exc}; {_which_batch(task)}") from None

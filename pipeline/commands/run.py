@@ -111,6 +111,8 @@ def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSumm
     rate = summary.runs / summary.wall_s if summary.wall_s > 0 else 0.0
     nonfinite = (f", {summary.nonfinite} stopped at a non-finite plant f(x)"
                  if summary.nonfinite else "")
+    if summary.singular:  # status gain_singular
+        nonfinite += f", {summary.singular} stopped at a singular input gain g(x, t)"
     line = (f"{label or study.name}: {summary.runs} runs ({summary.diverged} diverged"
             f"{nonfinite}) in {summary.wall_s:.1f} s, {rate:.1f} runs/s; "
             f"{summary.stored_before} of {summary.selected} were already stored; results in "

@@ -16,6 +16,7 @@ from typing import Any
 import typer
 from rich.markup import escape
 
+from resnet_mc.kernels.vocabulary import GAIN_SINGULAR
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline import trace as tracing
 from resnet_mc.pipeline.commands.common import (
@@ -81,6 +82,8 @@ def trace(study_file: Path, *, arch: str, seed: int, plant_seed: int | None,
         fail(f"cannot write {output}: {exc}")
     m = recording.metrics
     status = (f"diverged at t = {m.t_end[0]:.4g} s" if m.diverged[0]
+              else f"stopped at t = {m.t_end[0]:.4g} s: the input gain g(x, t) was singular "
+                   "or not finite (gain_singular)" if m.plant_fault[0] == GAIN_SINGULAR
               else f"stopped at t = {m.t_end[0]:.4g} s: the plant returned a non-finite f(x) "
                    "(plant_nonfinite)" if m.plant_fault[0]
               else f"J = {m.cost[0]:.6g}, ‖e_rms‖ = {m.e_rms[0]:.4g}")

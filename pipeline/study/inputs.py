@@ -6,10 +6,12 @@ arguments of :func:`resnet_mc.kernels.simulate` (and ``simulate_trace``) for the
 runs ``seeds``. The paper's scenario gives no ``Scenario`` at all (None): the kernels then
 run exactly the code and arithmetic they always did. Otherwise:
 
-- a Python plant's drift, compiled once per process, and its params as a named tuple;
+- a Python plant's drift (and its input gain g), compiled once per process, and its params
+  as a named tuple;
 - the reference as tables at t_i = i·dt: the sinusoid's (``kernels.sinusoid_tables``) or the
   Python function's (:func:`reference_tables`, cached per process);
-- the disturbance: the sinusoid a·sin(2π f t) as one table for all runs, white noise as
+- the disturbance: the sinusoid A_i sin(2π f_i t + φ_i) or a Python d(t, params)
+  (:func:`disturbance_table`, params the plant's) as one table for all runs, white noise as
   (σ/√dt)·w with each run's draws w, the measurement noise as σ_v·v
   (:func:`resnet_mc.pipeline.randomness.noise_draws`: each seed's own stream).
 
@@ -64,16 +66,22 @@ def kernel_inputs(plant: Plant, scenario: ScenarioSpec, simulation: Simulation,
     if not scenario.reference.is_paper:
         reference = reference_tables(scenario.reference, _key(plant.omega), n, dt, n_steps)
     disturbance, noise = _disturbance(scenario.disturbance, seeds, n, dt, n_steps)
+    if scenario.disturbance.kind == "python":
+        disturbance = disturbance_table(scenario.disturbance.function, plant.params, n, dt,
+                                        n_steps)
     if plant.drift is None and reference is None and disturbance is None and noise is None:
         return KernelInputs(plant.A, plant.x0, plant.omega, None)
     from resnet_mc import kernels
 
-    drift = params = None
+    drift = params = gain = None
     if plant.drift is not None:
         drift, params = plant.drift.compiled(), parameters(plant.params)
+    if getattr(plant, "input_gain", None) is not None:
+        gain = plant.input_gain.compiled()
     return KernelInputs(plant.A, plant.x0, plant.omega,
                         kernels.Scenario(drift=drift, params=params, reference=reference,
-                                         disturbance=disturbance, measurement_noise=noise))
+                                         disturbance=disturbance, measurement_noise=noise,
+                                         input_gain=gain))
 
 
 def _key(omega: np.ndarray | None) -> tuple[float, ...] | None:
@@ -121,6 +129,39 @@ def reference_tables(reference: Reference, omega: tuple[float, ...] | None, n: i
     return xd, xd_dot
 
 
+@functools.lru_cache(maxsize=16)
+def disturbance_table(function: Any, params: tuple[tuple[str, float], ...], n: int, dt: float,
+                      n_steps: int) -> np.ndarray:
+    """d(t_i, params) for i = 0 … n_steps − 1, shape (n_steps, n) (cached): a Python
+    disturbance ``function`` (a UserFunction) with the plant's ``params``.
+
+    Raises
+    ------
+    UserCodeError
+        A function that does not compile, raises, or returns other than a finite array of
+        shape (n,) (the message names the first such t).
+    """
+    table = np.empty((n_steps, n))
+    call = f"{function.function}(t, params) of {function.path}"
+    named = parameters(params)
+    for i in range(n_steps):
+        t = i * dt
+        try:
+            value = function.call(t, named)
+        except UserCodeError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - whatever the user's function raises
+            raise UserCodeError(f"{call} raised {type(exc).__name__} at t = {t!r}: "
+                                f"{exc}") from None
+        if not (isinstance(value, np.ndarray) and value.shape == (n,)):
+            raise UserCodeError(f"{call} must return an array of shape ({n},), one entry per "
+                                f"state; got {_shape_of(value)} at t = {t!r}")
+        if not np.isfinite(value).all():
+            raise UserCodeError(f"{call} must be finite; at t = {t!r} it is {value.tolist()}")
+        table[i] = value
+    return table
+
+
 def _shape_of(value: Any) -> str:
     if isinstance(value, tuple):
         return "(" + ", ".join(_shape_of(v) for v in value) + ")"
@@ -136,11 +177,13 @@ def _disturbance(disturbance: Disturbance, seeds: Sequence[int], n: int, dt: flo
     measured = disturbance.measurement_noise > 0.0
     w, v = noise_draws(seeds, n_steps, n, white=white, measurement=measured)
     d = None if w is None else (disturbance.intensity / math.sqrt(dt)) * w
-    if disturbance.kind == "sinusoid" and disturbance.amplitude > 0.0:
+    if disturbance.kind == "sinusoid" and np.any(np.asarray(disturbance.amplitude) > 0.0):
         from resnet_mc import kernels
 
-        values, _ = kernels.sinusoid_tables(0.0, disturbance.amplitude,
-                                            np.full(n, 2.0 * math.pi * disturbance.frequency),
-                                            0.0, dt=dt, n_steps=n_steps)
+        f = disturbance.frequency  # ω_i = 2π f_i, each as the one number of before
+        omega = (np.full(n, 2.0 * math.pi * f) if not isinstance(f, tuple)
+                 else np.array([2.0 * math.pi * fi for fi in f]))
+        values, _ = kernels.sinusoid_tables(0.0, disturbance.amplitude, omega,
+                                            disturbance.phase, dt=dt, n_steps=n_steps)
         d = values[:n_steps]
     return d, None if v is None else disturbance.measurement_noise * v

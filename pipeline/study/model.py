@@ -27,6 +27,7 @@ from resnet_mc.pipeline.study.distributions import Distribution, UniformBox, dra
 from resnet_mc.pipeline.study.roles import Roles
 from resnet_mc.pipeline.study.settings import (
     Architecture,
+    Controller,
     Cost,
     Disturbance,
     MonteCarlo,
@@ -197,10 +198,12 @@ class Study:
         form (and hash) is what it was before sweeps existed.
         """
         plant = _plant_canonical(self.plant)
+        if self.plant.input_gain is not None:  # ẋ = f + g u: the gain function by name
+            plant["input_gain"] = self.plant.input_gain.function
         architectures = []
         for arch in self.architectures:
             entry: dict[str, Any] = {"name": arch.name, "kind": arch.kind, **arch.layout_args()}
-            entry["controller"] = asdict(arch.controller)
+            entry["controller"] = _controller_canonical(arch.controller)
             architectures.append(entry)
         canonical = {
             "name": self.name,
@@ -223,7 +226,7 @@ class Study:
                 table, name = sweep_home(key)
                 if table == "controller":
                     for entry in architectures:
-                        del entry["controller"][name]
+                        entry["controller"].pop(name, None)
                 elif name.startswith(PARAMS_PREFIX):
                     del canonical["plant"]["params"][name[len(PARAMS_PREFIX):]]
                 else:  # a setting left at its default (plant.bound) is not written
@@ -271,11 +274,23 @@ def _drawn_canonical(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
 
 
+def _controller_canonical(controller: Controller) -> dict[str, Any]:
+    """A controller's entry: every field, but the robust term and the projection radius only
+    where they are not the paper's (sgn, 0.0), so that older studies keep their hash."""
+    entry = asdict(controller)
+    for name in ("robust", "robust_width", "theta_bar"):
+        if entry[name] == Controller.__dataclass_fields__[name].default:
+            del entry[name]
+    return entry
+
+
 def _scenario_canonical(settings: Reference | Disturbance) -> dict[str, Any]:
     """A reference's or disturbance's entry: every field, a module by its path, function and
     the SHA-256 of its text."""
     entry: dict[str, Any] = {}
     for name, value in vars(settings).items():
+        if isinstance(settings, Disturbance) and name == "phase" and value == 0.0:
+            continue  # no phase, as before phases: older studies keep their hash
         if name == "function":
             if value is not None:
                 entry.update(module=value.path, function=value.function, sha256=value.sha256)

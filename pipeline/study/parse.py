@@ -24,6 +24,7 @@ from resnet_mc.kernels.vocabulary import (
     ADAPTATION_LAWS,
     GRADIENT_LAYOUTS,
     NETWORK_KINDS,
+    ROBUST_TERMS,
     WEIGHTLESS_KINDS,
 )
 from resnet_mc.pipeline.study.errors import StudyError, _describe
@@ -34,12 +35,13 @@ from resnet_mc.pipeline.study.limits import (
     MAX_WEIGHTS,
 )
 from resnet_mc.pipeline.study.model import Study
-from resnet_mc.pipeline.study.plants import _plant, check_drift
+from resnet_mc.pipeline.study.plants import _plant, check_drift, check_input_gain
 from resnet_mc.pipeline.study.roles import REPORT_KEYS, resolve_roles
 from resnet_mc.pipeline.study.scenario import (
     _activation,
     _disturbance,
     _reference,
+    check_disturbance,
     check_reference,
 )
 from resnet_mc.pipeline.study.settings import (
@@ -175,12 +177,15 @@ def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: st
         plant = _plant(plant_table, base, plant_seeds)
     if plant.kind == "python":
         check_drift(plant_table, plant)
+        check_input_gain(plant_table, plant)
     simulation = _simulation(table("simulation"))
     reference_table = table("reference", required=False)
     reference = _reference(reference_table, plant, base)
     check_reference(reference_table, reference, plant.n, simulation)
     plant = replace(plant, omega_max=reference.omega_max, omega=reference.omega)
-    disturbance = _disturbance(table("disturbance", required=False), plant.n, simulation)
+    disturbance_table = table("disturbance", required=False)
+    disturbance = _disturbance(disturbance_table, plant.n, simulation, base)
+    check_disturbance(disturbance_table, disturbance, plant, simulation)
     controller = _controller(table("controller"), None)
     cost_table = table("cost", required=False)
     cost = Cost(q=cost_table.number("q", Cost.q, minimum=0.0),
@@ -231,17 +236,44 @@ def _controller(table: _Table, base: Controller | None) -> Controller:
                                  example="1.0"),
         gradient_layout=table.string("gradient_layout", default("gradient_layout"),
                                      choices=GRADIENT_LAYOUTS, example='"consistent"'),
+        **_robust_and_projection(table, default),
     )
-    if controller.adaptation == "gradient" and controller.sigma_theta != 0.0:
-        table.fail("sigma_theta", f"is {controller.sigma_theta!r} but adaptation = \"gradient\" "
-                                  "does not use it; set adaptation = \"e-mod\" or "
-                                  "\"sigma-mod\", or sigma_theta = 0.0")
+    if controller.adaptation in ("gradient", "projection") and controller.sigma_theta != 0.0:
+        table.fail("sigma_theta", f"is {controller.sigma_theta!r} but adaptation = "
+                                  f"\"{controller.adaptation}\" does not use it; set "
+                                  "adaptation = \"e-mod\" or \"sigma-mod\", or "
+                                  "sigma_theta = 0.0")
     if controller.gamma == 0.0 and controller.adaptation != "gradient":
         table.fail("gamma", f"is 0.0 (a frozen network) but adaptation = "
                             f"\"{controller.adaptation}\" would still shrink the weights "
                             "every step; a frozen network has adaptation = \"gradient\" "
                             "(or set gamma > 0)")
     return controller
+
+
+def _robust_and_projection(table: _Table, default: Any) -> dict[str, Any]:
+    """``robust`` and its ``robust_width`` ε, and the ``theta_bar`` θ̄ of the projection law.
+
+    Each number is required (> 0) where its setting uses it and refused where none does; one
+    inherited from ``[controller]`` by an architecture that does not use it is dropped.
+    """
+    robust = table.string("robust", default("robust"), choices=ROBUST_TERMS, example='"sat"')
+    adaptation = table.string("adaptation", default("adaptation"), choices=ADAPTATION_LAWS)
+    values: dict[str, Any] = {"robust": robust}
+    for key, used, example in (("robust_width", robust != "sgn", "0.05"),
+                               ("theta_bar", adaptation == "projection", "10.0")):
+        if used:
+            values[key] = table.number(key, default(key) or _REQUIRED, positive=True,
+                                       example=example)
+        elif table.has(key):
+            whose = ('robust = "sgn" has no boundary layer: set robust = "sat" or "tanh", or '
+                     if key == "robust_width" else
+                     f'adaptation = "{adaptation}" does not use it: set adaptation = '
+                     '"projection", or ')
+            table.fail(key, f"is {table.data[key]!r} but {whose}remove {key}")
+        else:
+            values[key] = 0.0
+    return values
 
 
 def _architectures(top: _Table, controller: Controller, n: int) -> tuple[Architecture, ...]:

@@ -38,14 +38,19 @@ from resnet_mc.pipeline.study.errors import StudyError, _describe
 from resnet_mc.pipeline.study.limits import MAX_N
 from resnet_mc.pipeline.study.settings import PLANT_KINDS, PlantSpec
 from resnet_mc.pipeline.study.toml_table import _REQUIRED, _Table
-from resnet_mc.pipeline.study.user_code import UserCodeError, parameters, read_module
+from resnet_mc.pipeline.study.user_code import (
+    UserCodeError,
+    UserFunction,
+    parameters,
+    read_module,
+)
 from resnet_mc.pipeline.study.user_source import parameters_read
 
 #: The keys of each plant kind (besides ``kind``).
 _KIND_KEYS = {
     "random-basis": ("seed", "n", "bound"),
     "file": ("file", "n"),
-    "python": ("module", "function", "params", "x0", "n", "seed"),
+    "python": ("module", "function", "params", "x0", "n", "input_gain", "seed"),
 }
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -117,7 +122,8 @@ def _python_plant(table: _Table, base: Path, swept: Any) -> PlantSpec:
     if n != len(x0):
         table.fail("n", f"plant.n = {n} does not fit x0, which has {len(x0)} entries; remove "
                         f"plant.n or set it to {len(x0)}")
-    plant = PlantSpec(n=n, kind="python", drift=drift, params=_params(table), x0=x0)
+    plant = PlantSpec(n=n, kind="python", drift=drift,
+                      input_gain=_input_gain(table, base, module), params=_params(table), x0=x0)
     seeds, seed_list = _python_seeds(table, plant, swept)
     return replace(plant, seeds=seeds, seed_list=seed_list)
 
@@ -178,6 +184,48 @@ def _params(table: _Table) -> tuple[tuple[str, float | Distribution], ...]:
     inner = _Table(raw, table.path("params"), table.file, tuple(raw))
     return tuple((name, distributions.parameter(inner, name, value))
                  for name, value in raw.items())
+
+
+def _input_gain(table: _Table, base: Path, module: str) -> UserFunction | None:
+    """``input_gain``: the name of a function of the plant's module, g(x, t, params) or
+    g(x, params) (:func:`check_input_gain` calls it at x0)."""
+    if not table.has("input_gain"):
+        return None
+    name = table.string("input_gain", example='"g"')
+    try:
+        return read_module(base, module, name)
+    except UserCodeError as exc:
+        table.fail("input_gain", str(exc))
+
+
+def check_input_gain(table: _Table, plant: PlantSpec) -> None:
+    """Compile a Python plant's input gain and call it at x0 (its first plant draw's), t = 0:
+    a finite, invertible n × n array, so that no run stops at its first step."""
+    gain = plant.input_gain
+    if gain is None:
+        return
+    first = plant.plant(plant.plant_seeds()[0])
+    try:
+        timed = gain.takes_time()
+        value = gain.call(np.array(first.x0), *((0.0,) if timed else ()),
+                          parameters(first.params))
+    except UserCodeError as exc:
+        table.fail("input_gain", str(exc))
+    except Exception as exc:  # noqa: BLE001 - whatever the user's function raises
+        table.fail("input_gain", f"{gain.function}(x0, params) of {gain.path} raised "
+                                 f"{type(exc).__name__}: {exc}")
+    call = f"{gain.function}(x0{', t' if timed else ''}, params) of {gain.path}"
+    n = plant.n
+    if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu" \
+            or value.shape != (n, n):
+        got = f"shape {value.shape}" if isinstance(value, np.ndarray) else type(value).__name__
+        table.fail("input_gain", f"{call} must return an n x n array of numbers (n = {n}, "
+                                 f"one input per state); got {got}")
+    if not np.isfinite(value).all():
+        table.fail("input_gain", f"{call} must be finite; got {value.tolist()}")
+    if np.linalg.matrix_rank(value) < n:
+        table.fail("input_gain", f"{call} is singular at x0 ({value.tolist()}): u = g^-1 v "
+                                 "needs a plant fully actuated along its runs")
 
 
 def check_drift(table: _Table, plant: PlantSpec) -> None:
@@ -258,6 +306,10 @@ def _every_parameter_read(table: _Table, plant: PlantSpec, *, misspelt_only: boo
     assert plant.drift is not None
     drift, names = plant.drift, tuple(name for name, _ in plant.params)
     read = parameters_read(drift.source, drift.function, names, argument=-1)  # the last
+    gain = plant.input_gain
+    if read is not None and gain is not None:  # a key its input gain reads is read too
+        by_gain = parameters_read(gain.source, gain.function, names, argument=-1)
+        read = None if by_gain is None else read | by_gain
     unread = [] if read is None else [name for name in names if name not in read]
     if not unread:
         return

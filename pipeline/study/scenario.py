@@ -22,13 +22,13 @@ from resnet_mc.pipeline.study.settings import (
     Reference,
     Simulation,
 )
-from resnet_mc.pipeline.study.toml_table import _Table
+from resnet_mc.pipeline.study.toml_table import _REQUIRED, _Table
 from resnet_mc.pipeline.study.user_code import UserCodeError, read_module
 
 _SINUSOID_KEYS = ("offset", "amplitude", "phase", "omega_max", "omega")
 #: The keys of each disturbance kind (besides kind and measurement_noise).
-_DISTURBANCE_KEYS = {"none": (), "sinusoid": ("amplitude", "frequency"),
-                     "white": ("intensity",)}
+_DISTURBANCE_KEYS = {"none": (), "sinusoid": ("amplitude", "frequency", "phase"),
+                     "white": ("intensity",), "python": ("module", "function")}
 
 
 def _reference(table: _Table, plant: PlantSpec, base: Path) -> Reference:
@@ -98,19 +98,32 @@ def check_reference(table: _Table, reference: Reference, n: int,
         table.fail("function", str(exc))
 
 
-def _disturbance(table: _Table, n: int, simulation: Simulation) -> Disturbance:
+def _disturbance(table: _Table, n: int, simulation: Simulation,
+                 base: Path | None = None) -> Disturbance:
     kind = table.string("kind", "none", choices=DISTURBANCE_KINDS, example='"white"')
-    for key in ("amplitude", "frequency", "intensity"):
+    for key in ("amplitude", "frequency", "intensity", "phase", "module", "function"):
         if table.has(key) and key not in _DISTURBANCE_KEYS[kind]:
             takes = ", ".join(_DISTURBANCE_KEYS[kind]) or "no settings but measurement_noise"
             table.fail(key, f'is not a setting of kind = "{kind}" (it takes {takes})')
     sinusoid, white = kind == "sinusoid", kind == "white"
+    function = None
+    if kind == "python":
+        module = table.string("module", example='"plants/forcing.py"')
+        try:
+            function = read_module(base or Path("."), module,
+                                   table.string("function", "d", example='"d"'))
+        except UserCodeError as exc:
+            table.fail("module", str(exc))
     disturbance = Disturbance(
         kind=kind,
-        amplitude=table.number("amplitude", minimum=0.0, example="1.0") if sinusoid else 0.0,
-        frequency=table.number("frequency", minimum=0.0, example="0.5") if sinusoid else 0.0,
+        amplitude=(_number_or_vector(table, "amplitude", _REQUIRED, n, minimum=0.0)
+                   if sinusoid else 0.0),
+        frequency=(_number_or_vector(table, "frequency", _REQUIRED, n, minimum=0.0)
+                   if sinusoid else 0.0),
         intensity=table.number("intensity", minimum=0.0, example="0.1") if white else 0.0,
         measurement_noise=table.number("measurement_noise", 0.0, minimum=0.0, example="0.01"),
+        phase=_number_or_vector(table, "phase", 0.0, n) if sinusoid else 0.0,
+        function=function,
     )
     values = n * simulation.n_steps
     for key, drawn in (("intensity", white), ("measurement_noise",
@@ -120,6 +133,22 @@ def _disturbance(table: _Table, n: int, simulation: Simulation) -> Disturbance:
                             f"numbers per run; at most {MAX_NOISE_VALUES} (each batch holds "
                             "its runs' draws): use a larger dt or a shorter t_final")
     return disturbance
+
+
+def check_disturbance(table: _Table, disturbance: Disturbance, plant: PlantSpec,
+                      simulation: Simulation) -> None:
+    """A Python disturbance compiles, and d(t, params) is a finite array (n,) at every step
+    (params those of the plant's first draw)."""
+    if disturbance.kind != "python":
+        return
+    from resnet_mc.pipeline.study.inputs import disturbance_table
+
+    first = plant.plant(plant.plant_seeds()[0])
+    try:
+        disturbance_table(disturbance.function, first.params, plant.n, simulation.dt,
+                          simulation.n_steps)
+    except UserCodeError as exc:
+        table.fail("function", str(exc))
 
 
 def _activation(table: _Table, kind: str, weightless: bool, choices: tuple[str, ...]) -> str:

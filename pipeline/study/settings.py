@@ -22,13 +22,19 @@ from resnet_mc.pipeline.study.user_code import UserFunction
 PLANT_KINDS: tuple[str, ...] = ("random-basis", "file", "python")
 #: ``[reference] kind``: c + a sin(ω t + φ), or a function ``xd(t) -> (x_d, ẋ_d)``.
 REFERENCE_KINDS: tuple[str, ...] = ("sinusoid", "python")
-#: ``[disturbance] kind``: d = 0, a sinusoid, or Gaussian white noise.
-DISTURBANCE_KINDS: tuple[str, ...] = ("none", "sinusoid", "white")
+#: ``[disturbance] kind``: d = 0, a sinusoid, Gaussian white noise, or a function
+#: ``d(t, params) -> (n,)`` of a module.
+DISTURBANCE_KINDS: tuple[str, ...] = ("none", "sinusoid", "white", "python")
 
 
 @dataclass(frozen=True)
 class Controller:
-    """Gains and adaptation law of the controller u = ẋ_d − Φ − σ_e e − σ_s sgn(e)."""
+    """Gains and adaptation law of the controller u = ẋ_d − Φ − σ_e e − σ_s ρ(e).
+
+    ``robust`` names ρ: the paper's ``"sgn"``, or a boundary layer of width ``robust_width``
+    ε, ``"sat"`` (clip(e/ε, −1, 1)) or ``"tanh"`` (tanh(e/ε)); ``theta_bar`` θ̄ is the
+    radius of ``adaptation = "projection"``. Each is 0.0 where unused.
+    """
 
     sigma_e: float
     sigma_s: float
@@ -36,6 +42,9 @@ class Controller:
     adaptation: str = "gradient"
     sigma_theta: float = 0.0
     gradient_layout: str = "consistent"
+    robust: str = "sgn"
+    robust_width: float = 0.0
+    theta_bar: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -95,6 +104,8 @@ class PlantSpec:
     omega_max: float = PAPER_OMEGA_MAX
     omega: tuple[float, ...] | None = None
     drift: UserFunction | None = None
+    #: ``g(x, t, params)`` (or ``g(x, params)``) of the drift's module: ẋ = f + g u + d.
+    input_gain: UserFunction | None = None
     params: tuple[tuple[str, Any], ...] = ()
     x0: Any = None
 
@@ -119,7 +130,8 @@ class PlantSpec:
             from resnet_mc.pipeline.study.distributions import drawn
 
             params, x0 = drawn(self.params, self.x0, plant_seed)  # as given, or drawn
-            return Plant(A=None, x0=x0, omega=omega, drift=self.drift, params=params)
+            return Plant(A=None, x0=x0, omega=omega, input_gain=self.input_gain,
+                         drift=self.drift, params=params)
         if plant_seed is None:
             assert self.data is not None
             return self.data if omega is None else replace(self.data, omega=omega)
@@ -186,18 +198,23 @@ class Reference:
 class Disturbance:
     """The input disturbance d in ẋ = f(x) + u + d and the measurement noise.
 
-    ``kind`` ``"none"``; ``"sinusoid"``: d_i(t) = amplitude·sin(2π·frequency·t) on every
-    state (frequency in Hz); ``"white"``: Gaussian white noise of intensity σ, per step
+    ``kind`` ``"none"``; ``"sinusoid"``: d_i(t) = A_i sin(2π f_i t + φ_i), ``amplitude``
+    A, ``frequency`` f (Hz) and ``phase`` φ (rad) each a number (every state) or one per
+    state; ``"python"``: ``function`` d(t, params) -> (n,) of a module, ``params`` the
+    plant's (an empty named tuple for a plant without);
+    ``"white"``: Gaussian white noise of intensity σ, per step
     d_i ~ N(0, σ²/dt). ``measurement_noise`` σ_v: the controller sees x + v, v ~ N(0, σ_v²)
     per step and state. The random draws are each run's own (``SeedSequence(seed,
     spawn_key=(2,))``, :mod:`~resnet_mc.pipeline.randomness`).
     """
 
     kind: str = "none"
-    amplitude: float = 0.0
-    frequency: float = 0.0
+    amplitude: float | tuple[float, ...] = 0.0
+    frequency: float | tuple[float, ...] = 0.0
     intensity: float = 0.0
     measurement_noise: float = 0.0
+    phase: float | tuple[float, ...] = 0.0
+    function: UserFunction | None = None
 
 
 @dataclass(frozen=True)
@@ -217,12 +234,14 @@ _CONTROLLER_KEYS = tuple(f.name for f in fields(Controller))
 _ARCH_KEYS = ("name", "kind", "blocks", "hidden_layers", "width", "activation",
               *_CONTROLLER_KEYS)
 _TABLE_KEYS = {
-    "plant": ("kind", "seed", "file", "n", "bound", "module", "function", "params", "x0"),
+    "plant": ("kind", "seed", "file", "n", "bound", "module", "function", "params", "x0",
+              "input_gain"),
     "simulation": ("t_final", "dt"),
     "controller": _CONTROLLER_KEYS,
     "cost": ("q", "r"),
     "monte_carlo": ("seeds", "weight_init"),
     "reference": ("kind", "offset", "amplitude", "phase", "omega_max", "omega", "module",
                   "function"),
-    "disturbance": ("kind", "amplitude", "frequency", "intensity", "measurement_noise"),
+    "disturbance": ("kind", "amplitude", "frequency", "intensity", "measurement_noise",
+                    "phase", "module", "function"),
 }

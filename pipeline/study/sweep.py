@@ -30,7 +30,8 @@ from resnet_mc.pipeline.study.toml_table import _Table
 #: The settings a ``[sweep]`` may vary, by the name they have in ``[sweep]`` (which is also
 #: their column in the result rows) -> (their table, their key in it).
 SWEEPABLE: dict[str, tuple[str, str]] = {
-    **{f.name: ("controller", f.name) for f in fields(Controller)},
+    **{f.name: ("controller", f.name) for f in fields(Controller)
+       if f.name not in ("robust", "robust_width", "theta_bar")},
     "q": ("cost", "q"),
     "r": ("cost", "r"),
     "dt": ("simulation", "dt"),
@@ -58,6 +59,8 @@ SCENARIO_SWEEPABLE: dict[str, tuple[str, str]] = {
     "disturbance_frequency": ("disturbance", "frequency"),
     "disturbance_intensity": ("disturbance", "intensity"),
     "measurement_noise": ("disturbance", "measurement_noise"),
+    "robust_width": ("controller", "robust_width"),
+    "theta_bar": ("controller", "theta_bar"),
 }
 #: A Python plant's parameter ``rho`` is swept as ``params.rho`` (``[sweep.params] rho = …``).
 PARAMS_PREFIX = "params."
@@ -140,6 +143,9 @@ _NOT_SWEEPABLE = {
     "x0": "the initial state is part of a given plant; make one study per initial state",
     "omega": "given frequencies are one reference; sweep omega_max (drawn frequencies) or "
              "make one study per set of frequencies",
+    "robust": "a robust term is a kind of controller; give each its own [[architecture]] "
+              "(robust = \"sat\" there) and sweep its width as robust_width",
+    "input_gain": "an input gain is one plant; make one study per gain function",
 }
 #: The bare name of a setting that a [sweep] may vary by its table and key.
 _BARE = {home: name for name, home in SCENARIO_SWEEPABLE.items()} | {("plant", "seed"):

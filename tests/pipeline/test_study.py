@@ -99,7 +99,9 @@ def test_study_files_take_exactly_the_kernels_vocabulary(tmp_path, key, vocabula
     """Every name the kernels know loads; another is refused with the kernels' list."""
     for name in vocabulary:
         text = TINY_STUDY.replace("[controller]\n", f'[controller]\n{key} = "{name}"\n')
-        if key == "adaptation" and name != "gradient":
+        if key == "adaptation" and name == "projection":
+            text = text.replace("[controller]\n", "[controller]\ntheta_bar = 1.0\n")
+        elif key == "adaptation" and name != "gradient":
             text = text.replace("[controller]\n", "[controller]\nsigma_theta = 0.5\n")
         controller = load_study(_study(tmp_path, text)).architectures[0].controller
         assert getattr(controller, key) == name
