@@ -147,7 +147,7 @@ def build_comparison(a: Study, b: Study, results_root: Path,
             title=f"{a.name} vs {b.name}",
             studies=[{"name": s.name, "path": s.path, "hash": s.hash, "runs": len(f)}
                      for s, f in zip((a, b), frames, strict=True)],
-            claims=claims, table=side_by_side(frame, names, several),
+            claims=claims, tables=side_by_side(frame, names, several),
             settings=settings_table(diff, names), not_compared=not_compared,
             files=[(CSV, "the side-by-side table at full precision, with every interval's "
                     "method, level and n (docs/compare.md)"),
@@ -165,11 +165,16 @@ def _not_compared(a: Study, b: Study, stored: list[set[str]], shared: list[str],
                   plants: list[set[int]], common: list[int]) -> list[str]:
     """What of either study is left out, and why, one line each."""
     lines = []
+    names = [{x.name for x in s.architectures} for s in (a, b)]
+    both = names[0] & names[1]
     for study, own in ((a, stored[0]), (b, stored[1])):
-        alone = [x.name for x in study.architectures if x.name not in shared]
+        alone = [x.name for x in study.architectures if x.name not in both]
         if alone:
-            why = [name if name in own else f"{name} (no runs stored)" for name in alone]
-            lines.append(f"Architectures of {study.name} only: {', '.join(why)}.")
+            lines.append(f"Architectures of {study.name} only: {', '.join(alone)}.")
+        unstored = [x.name for x in study.architectures if x.name in both and x.name not in own]
+        if unstored:
+            lines.append(f"Architectures of both with no runs of {study.name} stored: "
+                         f"{', '.join(unstored)}.")
     for study, keys in ((a, plants[0]), (b, plants[1])):
         alone = sorted(keys - set(common))
         if alone:

@@ -45,26 +45,31 @@ def _with_interval(rec: dict, prefix: str, signed: bool = False) -> str:
             f"{sig(high, signed=signed)}]{mark}")
 
 
-def side_by_side(frame: pd.DataFrame, names: tuple[str, str], several_plants: bool) -> str:
-    """The table of :func:`~.numbers.comparison_frame`, one row per architecture, plant draw
-    and metric."""
+def _lead(rec: dict, several_plants: bool) -> list[str]:
+    return [rec["architecture"], *([str(rec["plant_seed"])] if several_plants else []),
+            METRIC_NAMES[rec["metric"]]]
+
+
+def side_by_side(frame: pd.DataFrame, names: tuple[str, str], several_plants: bool
+                 ) -> tuple[str, str]:
+    """The two tables of :func:`~.numbers.comparison_frame`, one row per architecture,
+    plant draw and metric: the medians of A and B (with their runs), and B against A."""
     a, b = names
-    header = ["architecture", *(["plant"] if several_plants else []), "metric",
-              "runs A / B", f"median A ({a})", f"median B ({b})", "B − A",
-              "B vs A (% of A)", "P(B lower)"]
-    body = []
-    for rec in frame.to_dict("records"):
-        body.append([
-            rec["architecture"],
-            *([str(rec["plant_seed"])] if several_plants else []),
-            METRIC_NAMES[rec["metric"]],
-            f"{rec['runs_a']} / {rec['runs_b']}",
-            _with_interval(rec, "median_a"), _with_interval(rec, "median_b"),
-            _with_interval(rec, "difference", signed=True),
-            _with_interval(rec, "relative_pct", signed=True),
-            f"{rec['p_b_lower']:.3f}"])
-    right = [False, *([True] if several_plants else []), False, *[True] * 6]
-    return md_table(header, body, right)
+    lead = ["architecture", *(["plant"] if several_plants else []), "metric"]
+    left = [False, *([True] if several_plants else []), False]
+    records = frame.to_dict("records")
+    medians = md_table(
+        [*lead, "runs A", f"median A ({a})", "runs B", f"median B ({b})"],
+        [[*_lead(r, several_plants), str(r["runs_a"]), _with_interval(r, "median_a"),
+          str(r["runs_b"]), _with_interval(r, "median_b")] for r in records],
+        [*left, True, True, True, True])
+    versus = md_table(
+        [*lead, "B − A", "B vs A (% of A)", "P(B lower)"],
+        [[*_lead(r, several_plants), _with_interval(r, "difference", signed=True),
+          _with_interval(r, "relative_pct", signed=True), f"{r['p_b_lower']:.3f}"]
+         for r in records],
+        [*left, True, True, True])
+    return medians, versus
 
 
 def settings_table(diff: Sequence[SettingDiff], names: tuple[str, str]) -> str:
@@ -99,7 +104,7 @@ def method_note(names: tuple[str, str]) -> str:
 
 
 def comparison_markdown(*, title: str, studies: Sequence[dict], claims: Sequence[Claim],
-                        table: str, settings: str, not_compared: Sequence[str],
+                        tables: tuple[str, str], settings: str, not_compared: Sequence[str],
                         files: Sequence[tuple[str, str]], names: tuple[str, str]) -> str:
     """``index.md``; ``studies`` (A, B) each with ``path``, ``name``, ``hash``, ``runs``."""
     lines = [f"# {title}", ""]
@@ -109,10 +114,16 @@ def comparison_markdown(*, title: str, studies: Sequence[dict], claims: Sequence
     lines += ["", "B − A throughout; a relative change is of A's value (base A).", "",
               "## What the data support", ""]
     lines += [f"- {c.text}" for c in claims] or ["- Nothing to state."]
-    lines += ["", "## Side by side", "", table, "", "## Settings that differ", "", settings,
-              ""]
+    lines += ["", "## Side by side", "", "The median run of each study, with its interval:", "",
+              tables[0], "", "## B against A", "",
+              "The difference of the medians, the same in % of A's, and the chance that a run "
+              "of B has the lower value than a run of A:", "", tables[1], "",
+              "## Settings that differ", "", settings, ""]
     if not_compared:
         lines += ["## Not compared", "", *[f"- {line}" for line in not_compared], ""]
-    lines += ["## How the numbers are made", "", method_note(names), "", "## Files", ""]
+    # folded: the definitions are docs/compare.md's; the page shows them on a click
+    lines += ["## How the numbers are made", "", "<details>",
+              "<summary>Medians, intervals, B − A, % of A, P(B lower), settings</summary>", "",
+              method_note(names), "", "</details>", "", "## Files", ""]
     lines += [f"- [{name}]({name}): {what}" for name, what in files]
     return "\n".join(lines) + "\n"

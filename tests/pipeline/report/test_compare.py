@@ -16,6 +16,7 @@ import pytest
 from scipy import stats
 
 from resnet_mc.pipeline.report.claims import from_record, render
+from tests.pipeline.test_cli_startup import start
 
 from .conftest import PLANTS_STUDY, STUDIES, invoke, run_ok
 
@@ -253,11 +254,14 @@ class _Page(HTMLParser):
 
 def test_page_parses_and_its_links_resolve(compared):
     page = _Page()
-    page.feed((compared / "index.html").read_text(encoding="utf-8"))
-    assert page.h2 == ["What the data support", "Side by side", "Settings that differ",
-                       "Not compared", "How the numbers are made", "Files"]
-    # every cell of both tables: 12 rows of 8 (one plant: no plant column), 5 settings of 3
-    assert page.cells == 12 * 8 + 5 * 3
+    html = (compared / "index.html").read_text(encoding="utf-8")
+    page.feed(html)
+    assert page.h2 == ["What the data support", "Side by side", "B against A",
+                       "Settings that differ", "Not compared", "How the numbers are made",
+                       "Files"]
+    # every cell of the tables, in full without the script: 12 rows of 6 (the medians; one
+    # plant: no plant column) and of 5 (B against A), 5 settings of 3
+    assert page.cells == 12 * 6 + 12 * 5 + 5 * 3
     assert page.links
     for href in page.links:
         if href.startswith("#"):
@@ -384,3 +388,40 @@ def test_no_shared_architecture_is_refused(pair, tmp_path):
         f"error: {a} and {lonely} share no architecture with stored runs (by name): smoke has "
         "fully-connected, none, resnet, shallow-8; lonely has fc-2, resnet-2, shallow-2"]
     assert not (results / "compare" / "smoke-vs-lonely").exists()
+
+
+def test_help_loads_no_heavy_package():
+    # the command's body (pandas, scipy, the report) is imported only when it runs
+    printed, loaded = start(["compare", "--help"])
+    assert loaded == [] and any("B − A" in line for line in printed)
+
+
+def test_an_architecture_stored_in_one_study_only_is_named(pair, tmp_path):
+    """A study run for its ResNet only: its other networks are named, not compared."""
+    a, _, results = pair
+    b = tmp_path / "partial.toml"
+    b.write_text(SMOKE_B.replace('name = "smoke-b"', 'name = "partial"')
+                 .replace("seeds = 7", "seeds = 6"))
+    run_ok("run", b, "--results", results, "--jobs", "1", "--quiet", "--arch", "resnet")
+    done = invoke("compare", a, b, "--results", results)
+    assert done.returncode == 0, done.stderr
+    folder = results / "compare" / "smoke-vs-partial"
+    assert set(pd.read_csv(folder / "comparison.csv")["architecture"]) == {"resnet"}
+    page = (folder / "index.md").read_text()
+    assert "- Architectures of smoke only: none." in page
+    assert ("- Architectures of both with no runs of partial stored: shallow-8, "
+            "fully-connected." in page)  # in its file's order
+
+
+def test_no_shared_plant_draw_is_refused(plant_pair, tmp_path):
+    a, _, results = plant_pair
+    far = tmp_path / "far.toml"
+    far.write_text(PLANTS_STUDY.replace('name = "plants"', 'name = "far"')
+                   .replace("seed = [3, 6]", "seed = [7, 9]").replace("seeds = 4", "seeds = 2"))
+    run_ok("run", far, "--results", results, "--jobs", "1", "--quiet", "--arch", "none")
+    done = invoke("compare", a, far, "--results", results)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"error: {a} and {far} share no plant draw: plants has plant seeds 3, 4, 5; far has "
+        "7, 8"]
+    assert not (results / "compare" / "plants-vs-far").exists()
