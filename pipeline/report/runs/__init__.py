@@ -1,4 +1,4 @@
-"""A page per named run (``report/runs/``): the best-J, median and worst runs a report's
+"""A page per named run (``report/runs/``): the best-J and median runs a report's
 tables and claims name, each with its seeds, settings, stored metrics, a figure from a
 re-simulation and the ``mc trace`` command that reproduces it. Where a page lives is
 :func:`~.names.run_page` alone, so that every link to it is written the same way; which
@@ -12,12 +12,11 @@ from resnet_mc.pipeline.report.runs.named import (
     LONGEST,
     MAX_PAGES,
     MEDIAN,
-    WORST,
     NamedRun,
     NamedRuns,
     named_runs,
 )
 from resnet_mc.pipeline.report.runs.names import RUNS_FOLDER, run_page
 
-__all__ = ["BEST", "LONGEST", "MAX_PAGES", "MEDIAN", "RUNS_FOLDER", "WORST", "NamedRun",
+__all__ = ["BEST", "LONGEST", "MAX_PAGES", "MEDIAN", "RUNS_FOLDER", "NamedRun",
            "NamedRuns", "named_runs", "run_page"]

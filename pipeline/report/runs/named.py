@@ -6,12 +6,13 @@ plant draw, architecture) the runs are ranked by J, a run that did not finish co
 +inf and, among those, the longest-lasting first; ties go to the lowest seed. So rank 1 is
 Table I's best-J run (:func:`~resnet_mc.pipeline.report.selection.select_best`) or, where
 every run diverged, the longest-lasting run its figures show; the median run is rank
-⌈n/2⌉, the observed median of ``summary.csv``'s ``cost_p50``; the worst run is rank n.
+⌈n/2⌉, the run of ``summary.csv``'s ``cost_p50`` (the median J). No table names a worst run,
+so none has a page.
 
 What a report names (at most :data:`MAX_PAGES`):
 
 - a plain study: on its first plant draw (the one its figures show), each architecture's
-  best-J, median and worst run; on every other plant draw, the subject's best-J run; the
+  best-J and median run; on every other plant draw, the subject's best-J run; the
   run of another study's best weights (``--weights-from``) where this study stores it;
 - a swept study: at every grid point, on its first plant draw, each architecture's best-J
   run (``best_seed`` of ``sensitivity.csv``).
@@ -35,8 +36,8 @@ from resnet_mc.pipeline.study import Study
 MAX_PAGES = 50
 
 #: The roles a named run can have, in the order a page lists them.
-BEST, LONGEST, MEDIAN, WORST = "best J", "longest-lasting", "median J", "worst J"
-ROLES = (BEST, LONGEST, MEDIAN, WORST)
+BEST, LONGEST, MEDIAN = "best J", "longest-lasting", "median J"
+ROLES = (BEST, LONGEST, MEDIAN)
 
 Point = tuple[tuple[str, Any], ...]
 
@@ -127,8 +128,7 @@ def named_runs(study: Study, frame: pd.DataFrame, rows: Sequence[BestRun] = ()) 
                 ranked = _ranked(frame, arch.name, plant)
                 if not len(ranked):
                     continue
-                for priority, rank in ((0, 0), (2, math.ceil(len(ranked) / 2) - 1),
-                                       (3, len(ranked) - 1)):
+                for priority, rank in ((0, 0), (2, math.ceil(len(ranked) / 2) - 1)):
                     if plant != plants[0] and rank:
                         continue
                     wanted.append((priority if plant == plants[0] else 1,
@@ -161,8 +161,7 @@ def _named(study: Study, ranked: pd.DataFrame, rank: int, point: Point,
     row = ranked.iloc[rank]
     finished = row["status"] == "ok" and math.isfinite(float(row["cost"]))
     roles = tuple(role for role, at in ((BEST if finished else LONGEST, 0),
-                                        (MEDIAN, math.ceil(len(ranked) / 2) - 1),
-                                        (WORST, len(ranked) - 1)) if at == rank)
+                                        (MEDIAN, math.ceil(len(ranked) / 2) - 1)) if at == rank)
     plant = None if pd.isna(row["plant_seed"]) else int(row["plant_seed"])
     seed = int(row["seed"])
     return NamedRun(str(row["architecture"]), seed, plant, point, roles,
@@ -201,5 +200,5 @@ def _point(point: Mapping[str, Any] | Point | None) -> Point:
     return tuple(point.items()) if isinstance(point, Mapping) else tuple(point)
 
 
-__all__ = ["BEST", "LONGEST", "MAX_PAGES", "MEDIAN", "ROLES", "WORST", "NamedRun",
+__all__ = ["BEST", "LONGEST", "MAX_PAGES", "MEDIAN", "ROLES", "NamedRun",
            "NamedRuns", "named_runs"]

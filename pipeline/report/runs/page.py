@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from resnet_mc.pipeline.commands.trace import value_text
-from resnet_mc.pipeline.report.runs.named import BEST, LONGEST, MEDIAN, WORST, NamedRun
+from resnet_mc.pipeline.report.runs.named import BEST, LONGEST, MEDIAN, NamedRun
 from resnet_mc.pipeline.study import Study
 
 _CSS = """\
@@ -73,7 +73,7 @@ def trace_command(study: Study, run: NamedRun, results_root: Path | None) -> str
 def role_text(run: NamedRun, label: str) -> str:
     """Why the report names the run: ``the best-J run of ResNet (rank 1 of 200 by J)``."""
     words = {BEST: "best-J run", LONGEST: "longest-lasting run (every run diverged)",
-             MEDIAN: "median run by J", WORST: "worst run by J"}
+             MEDIAN: "median run by J (the median J of summary.md)"}
     parts = [words.get(role, role) for role in run.roles]
     ranks = " and ".join(str(r) for r in run.ranks)
     return (f"the {' and the '.join(parts)} of {label} (rank {ranks} of {run.runs} runs by J, "

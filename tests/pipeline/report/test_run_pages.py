@@ -67,7 +67,7 @@ def parse(path: Path) -> _Page:
 def naive_named(frame: pd.DataFrame, plants: list[int], archs: list[str],
                 subject: str) -> set[tuple[str, int, int, str]]:
     """The runs the report must name, from the rows alone: on the first plant draw each
-    architecture's rank 1, ⌈n/2⌉ and n by J (a run that did not finish last, the
+    architecture's rank 1 and ⌈n/2⌉ by J (a run that did not finish last, the
     longest-lasting first, then the lowest seed); on the others the subject's rank 1."""
     named = set()
     for plant in plants:
@@ -77,8 +77,7 @@ def naive_named(frame: pd.DataFrame, plants: list[int], archs: list[str],
             runs["j"] = runs["cost"].where(ok, math.inf)
             runs["late"] = (-runs["t_end"]).where(~ok, 0.0)
             ranked = runs.sort_values(["j", "late", "seed"]).reset_index(drop=True)
-            ranks = {0} if plant != plants[0] else {0, math.ceil(len(ranked) / 2) - 1,
-                                                    len(ranked) - 1}
+            ranks = {0} if plant != plants[0] else {0, math.ceil(len(ranked) / 2) - 1}
             named |= {(arch, int(ranked["seed"][r]), plant, f"-plant{plant}") for r in ranks}
     return named
 
@@ -239,7 +238,7 @@ def test_a_sweep_names_each_grid_points_best_runs(sweep):
 def test_a_sweep_pages_command_traces_its_grid_point(sweep, tmp_path):
     _, results = sweep
     folder = results / "tiny-sweep" / "report" / "runs"
-    for name in ("resnet", "none"):  # a finished run and, at sigma_e = 0.8, a diverged one
+    for name in ("resnet", "none"):  # the subject and the baseline, at the weak gain
         (path,) = folder.glob(f"{name}-seed*-plant22-sigma_e=0.8.html")
         words = command_of(parse(path))
         assert words[words.index("--at") + 1] == "sigma_e=0.8"
