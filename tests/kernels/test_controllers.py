@@ -44,9 +44,9 @@ def _assert_metrics(got: RunMetrics, row: int, ref: naive.NaiveMetrics, rtol: fl
 
 @pytest.fixture(scope="module")
 def paper_case():
-    layout = network_layout("shallow", 3, width=4)
-    net = naive.describe("shallow", 3, width=4)
-    problem = make_problem(3, 11)
+    layout = network_layout("shallow", 4, width=6)  # the paper-bits tests' batched shape
+    net = naive.describe("shallow", 4, width=6)
+    problem = make_problem(4, 11)
     theta0 = np.stack([random_theta(layout.n_weights, s, 0.5) for s in range(3)])
     return layout, net, problem, theta0
 
