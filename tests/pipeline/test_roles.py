@@ -17,6 +17,8 @@ STUDIES = Path(__file__).resolve().parents[2] / "studies"
 HASHES_AT_AA21ADC = {
     "ablation": "37dec7d01396bf15",
     "authors-code": "5e585de8e6e5b13d",
+    "duffing": "07d7013aa1971329",  # issue 28's examples, after aa21adc: their hashes as made
+    "harvested-predator-prey": "dae2407794eb07e7",
     "init-scale": "3d3acfa68dec9545",
     "lorenz": "db8a6c05e5edebf6",
     "paper-emod": "9392e3c58f403b20",
@@ -99,7 +101,8 @@ def test_defaults_do_not_depend_on_table_order(tmp_path):
 def test_shipped_paper_studies_declare_their_reference():
     declared = {p.stem: load_study(p).roles.reference for p in sorted(STUDIES.glob("*.toml"))}
     assert declared == {
-        "ablation": "paper-table1", "authors-code": None, "init-scale": "paper-table1",
+        "ablation": "paper-table1", "authors-code": None, "duffing": None,
+        "harvested-predator-prey": None, "init-scale": "paper-table1",
         "lorenz": None, "paper-emod": "paper-emod", "paper-table1": "paper-table1",
         "robustness": "robustness", "sensitivity": "paper-table1", "smoke": None,
         "van-der-pol": None}

@@ -57,6 +57,7 @@ def test_shipped_studies_load():
 SHIPPED_HASHES = {
     "ablation.toml": "37dec7d01396bf15",
     "authors-code.toml": "5e585de8e6e5b13d",
+    "duffing.toml": "07d7013aa1971329",
     "harvested-predator-prey.toml": "dae2407794eb07e7",
     "init-scale.toml": "3d3acfa68dec9545",
     "lorenz.toml": "db8a6c05e5edebf6",
@@ -74,6 +75,7 @@ SHIPPED_HASHES = {
 SHIPPED_POINT_HASHES = {
     "ablation.toml": "b7ddfd98021ac2b9",
     "authors-code.toml": "21871a0c6b914662",
+    "duffing.toml": "6502d2388ec47c8f",
     "harvested-predator-prey.toml": "2647b836d72d77ce",
     "init-scale.toml": "40048f795904431f",
     "lorenz.toml": "120702657296ec2e",
