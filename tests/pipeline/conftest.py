@@ -100,8 +100,10 @@ def mc_command() -> list[str]:
 
 
 def run_mc(*args: str | Path, cwd: Path | None = None,
-           timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    """Run ``mc ARGS`` to completion and capture its output."""
+           timeout: float = 900) -> subprocess.CompletedProcess[str]:
+    """Run ``mc ARGS`` to completion and capture its output. The time-out only ends a hung
+    command: under load (two test processes on two busy cores) a first compile took over
+    the 120 s it was."""
     return subprocess.run([*mc_command(), *map(str, args)], capture_output=True, text=True,
                           cwd=cwd, timeout=timeout, env=_env())
 
