@@ -13,6 +13,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import NullFormatter
 
 from resnet_mc.kernels import Trace
 from resnet_mc.pipeline.report import figures
@@ -56,6 +57,7 @@ def run_figure(trace: Trace, title: str, t_final: float, diverged_at: float | No
                 ax.plot(t, values[key][::step], color=style.color, linestyle=style.linestyle,
                         label=label)
             ax.set_yscale("log")
+            ax.yaxis.set_minor_formatter(NullFormatter())  # 2×10¹, 3×10¹, … crowd a panel
             if diverged_at is not None:
                 ax.axvline(diverged_at, color="#222222", linestyle=(0, (1, 1.5)),
                            linewidth=1.0, label=f"diverged, t = {diverged_at:.4g} s")
@@ -74,6 +76,7 @@ def save_run_figure(fig, svg: Path) -> bytes:
     with plt.rc_context(figures.RC):
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", dpi=PAGE_DPI)
+        fig.set_layout_engine("none")  # laid out once: the SVG keeps the PNG's layout
         fig.savefig(svg, format="svg", metadata={"Date": None})
     png = io.BytesIO()
     figures.write_png(buffer.getvalue(), png)

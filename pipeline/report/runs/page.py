@@ -71,13 +71,17 @@ def trace_command(study: Study, run: NamedRun, results_root: Path | None) -> str
 
 
 def role_text(run: NamedRun, label: str) -> str:
-    """Why the report names the run: ``the best-J run of ResNet (rank 1 of 200 by J)``."""
-    words = {BEST: "best-J run", LONGEST: "longest-lasting run (every run diverged)",
-             MEDIAN: "median run by J (the median J of summary.md)"}
-    parts = [words.get(role, role) for role in run.roles]
+    """Why the report names the run: ``the best-J run of ResNet (Table I); rank 1 of 200
+    runs by J (…)``."""
+    words = {BEST: f"the best-J run of {label}" + ("" if run.point else " (Table I)"),
+             LONGEST: f"the longest-lasting run of {label}, every run of which diverged"
+                      + ("" if run.point else " (Table I)"),
+             MEDIAN: f"the median-J run of {label} (the median J of summary.md)"}
+    parts = [words.get(role, f"{label}, {role} (Table I)") for role in run.roles]
     ranks = " and ".join(str(r) for r in run.ranks)
-    return (f"the {' and the '.join(parts)} of {label} (rank {ranks} of {run.runs} runs by J, "
-            "a run that did not finish counting as +inf, the longest-lasting first)")
+    return (f"{' and '.join(parts)}; rank {ranks} of its {run.runs} runs by J (a run that did "
+            "not finish counts as +inf, the longest-lasting of those first; ties to the "
+            "lowest seed)")
 
 
 def run_html(study: Study, run: NamedRun, label: str, *, command: str, png: bytes,
