@@ -14,7 +14,7 @@ from pathlib import Path
 
 import typer
 
-from resnet_mc.pipeline import backends, part_runner, progress, storage
+from resnet_mc.pipeline import backends, part_runner, progress, storage, work
 from resnet_mc.pipeline.commands.common import (
     EXIT_INTERRUPTED,
     err,
@@ -75,6 +75,9 @@ def run_part(study_file: Path, *, part: str, jobs: int | None, seeds: str | None
                     _worker_lost(exc)
     except (backends.BackendError, storage.StorageError) as exc:
         fail(str(exc))
+    except work.PlantFailed as exc:
+        fail(f"{exc}. The batches written before are kept; fix the function and run the same "
+             "command again")
     except KeyboardInterrupt:  # while a cluster starts or stops: nothing was lost
         say("interrupted", error=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None

@@ -21,8 +21,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from resnet_mc.pipeline import storage
+from resnet_mc.pipeline import part_runner, storage
 from resnet_mc.pipeline.storage import ResultsDir
+from resnet_mc.pipeline.study import load_study
 
 from .conftest import TINY_STUDY, rows, run_mc
 
@@ -167,6 +168,9 @@ def test_two_parts_killed_mid_way_and_started_again_lose_and_double_nothing(refe
     for k, missing, total in ((1, 3, 4), (3, 2, 5)):
         assert re.search(rf"│ {k}/4 +│ +{total - missing} │ +{missing} │ +{total} │ free: "
                          rf"killed \(pid {procs[k].pid} on ", status), status
+    note = part_runner.missing_parts_note(load_study(study), ResultsDir.of(results, "tiny"))
+    assert note is not None and note.startswith("tiny is incomplete: parts 1/4 (3 of 4 runs), "
+                                                "3/4 (2 of 5 runs) have runs missing"), note
     again = [finish(start_part(study, results, f"{k}/4")) for k in (1, 3)]
     for d, k, runs, tmp in zip(again, (1, 3), (3, 2), (1, 0), strict=True):
         assert d.returncode == 0, d.stderr
