@@ -193,6 +193,11 @@ def test_drawn_values_are_float64_columns_of_the_rows(tmp_path):
     # and resuming runs nothing: the drawn plants are the stored ones
     again = run_mc("run", path, "--results", results, "--jobs", "1", "--quiet")
     assert again.returncode == 0 and "6 of 6 were already stored" in again.stdout, again.stdout
+    # other bounds are another study: the results folder's guard refuses it, rows untouched
+    path.write_text(_edit(("uniform = [0.5, 1.5]", "uniform = [0.5, 1.6]")))
+    refused = run_mc("run", path, "--results", results, "--quiet")
+    assert refused.returncode == 2 and "plant.params.a" in refused.stderr, refused.stderr
+    pd.testing.assert_frame_equal(rows(results, "uncertain"), frame, check_exact=True)
 
 
 def test_a_fixed_parameter_is_swept_over_the_same_draws(tmp_path):
