@@ -3,18 +3,25 @@ distributions over seeds and plants, sized and styled to be read in print.
 
 Every figure has the same size (:data:`FIGSIZE` at :data:`DPI`, so a PNG is exactly
 :func:`pixel_size`) and is saved as PNG (a palette of :data:`PALETTE_COLOURS`, so that
-a committed figure stays small) and PDF by :func:`save`. Lines differ in colour
-(Okabe-Ito, safe for colour-blind readers) *and* in dash pattern, so a grey-scale print
-still tells them apart. The functions take plain data (traces, arrays) and return a
-figure; which runs to draw is decided by :mod:`~.table1_figures`, and the curves against a
-swept setting are in :mod:`~.sweep_figures`.
+a committed figure stays small), PDF and SVG by :func:`save`, each the same bytes when
+made again. Lines differ in colour (Okabe-Ito, safe for colour-blind readers) *and* in
+dash pattern, so a grey-scale print still tells them apart; three colours are kept for
+meanings and used by no architecture: :data:`PAPER` (what the paper says: its values,
+settings and N, in black), :data:`PAPER_BAND` (its settings as a pale band) and
+:data:`DIVERGED` (grey, hatched: diverged). Every family of curves has a key entry, and a
+key holds at most :data:`MAX_KEY` entries (:func:`key` groups the rest). The functions
+take plain data (traces, arrays) and return a figure; which runs to draw is decided by
+:mod:`~.table1.figures`, and the curves against a swept setting are in
+:mod:`~.sweep.figures`.
 """
 
 from __future__ import annotations
 
+import importlib
 import io
 import math
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,9 +32,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.legend import Legend  # noqa: E402
+from matplotlib.legend_handler import HandlerTuple  # noqa: E402
 from PIL import Image, PngImagePlugin  # noqa: E402
 
-from resnet_mc.kernels import Trace  # noqa: E402
 from resnet_mc.pipeline.study import Study  # noqa: E402
 
 #: Size of every figure, inches (width, height), and its PNG resolution.
@@ -53,6 +61,8 @@ RC = {
     "savefig.dpi": DPI,
     "pdf.fonttype": 42,
     "svg.fonttype": "none",
+    # the ids of an SVG's clip paths and glyphs are hashes salted with this, else random
+    "svg.hashsalt": "resnet-mc",
 }
 
 
@@ -67,12 +77,20 @@ class Style:
 
 _BLUE, _VERMILLION, _GREEN, _PURPLE, _ORANGE, _SKY, _YELLOW = (
     "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#B8A000")
+#: What the paper says (its values, settings, N, bounds): black lines, labelled in place.
+PAPER = Style("#000000", (0, (5, 2)), "")
+#: The paper's settings as a band behind a figure's bars or points (a pale amber, not grey).
+PAPER_BAND = "#F7E6A8"
+#: Diverged: a grey used by nothing else, with a hatch (cells, bars and words about it).
+DIVERGED = "#9A9A9A"
+DIVERGED_HATCH = "xxx"
+
 _KIND_STYLES = {
     "resnet": [Style(_BLUE, "-", "o"), Style(_SKY, (0, (5, 1.5)), "D")],
     "fully-connected": [Style(_VERMILLION, "--", "s"), Style(_ORANGE, (0, (1, 1)), "v")],
     "shallow": [Style(_GREEN, "-.", "^"), Style(_PURPLE, (0, (1, 1.2)), "v"),
                 Style(_YELLOW, (0, (3, 1, 1, 1, 1, 1)), "P")],
-    "identity": [Style("#222222", (0, (4, 1, 1, 1)), "*")],
+    "identity": [Style("#8C510A", (0, (4, 1, 1, 1)), "*")],  # brown: black is the paper's
     "none": [Style("#555555", (0, (2, 2)), "x")],
 }
 
@@ -94,6 +112,35 @@ def styles(study: Study) -> dict[str, Style]:
 
 
 
+#: At most this many entries in a figure's key: :func:`key` groups the rest.
+MAX_KEY = 6
+
+
+def key(target, entries: Sequence[tuple[object, str, str]], **kwargs) -> Legend:
+    """A key (``target.legend``: a figure's or an axes') of (handle, label, group) entries.
+
+    While there are more than :data:`MAX_KEY`, the entries of the first group with several
+    (a non-empty ``group``, e.g. an architecture's kind) become one, their handles side by
+    side and their labels joined by " / " in the same order. Extra ``kwargs`` go to
+    ``legend``.
+    """
+    rows = [([h], [lab], g) for h, lab, g in entries]
+    while len(rows) > MAX_KEY:
+        groups = [g for _, _, g in rows if g]
+        merge = next((g for g in dict.fromkeys(groups) if groups.count(g) > 1), None)
+        if merge is None:
+            break
+        members = [r for r in rows if r[2] == merge]
+        first = rows.index(members[0])
+        rows = [r for r in rows if r[2] != merge]
+        rows.insert(first, ([h for m in members for h in m[0]],
+                            [lab for m in members for lab in m[1]], merge))
+    handles = [h[0] if len(h) == 1 else tuple(h) for h, _, _ in rows]
+    labels = [" / ".join(lab) for _, lab, _ in rows]
+    kwargs.setdefault("handler_map", {tuple: HandlerTuple(ndivide=None, pad=0.3)})
+    return target.legend(handles, labels, **kwargs)
+
+
 #: The style of a second run of the same architecture (e.g. the e-mod study's own best run).
 SECOND_RUN = Style(_ORANGE, (0, (5, 2)), "D")
 
@@ -111,108 +158,23 @@ def new_figure(rows: int = 1, cols: int = 1, **kwargs) -> tuple[Figure, np.ndarr
     return fig, axes
 
 
-def _thin(*arrays: np.ndarray) -> list[np.ndarray]:
-    step = max(1, math.ceil(len(arrays[0]) / MAX_POINTS))
+def thin(*arrays: np.ndarray) -> list[np.ndarray]:
+    """The arrays (one series' columns) thinned evenly to at most :data:`MAX_POINTS`."""
+    step = max(1, math.ceil(len(arrays[0]) / MAX_POINTS)) if len(arrays[0]) else 1
     return [a[::step] for a in arrays]
 
 
-@dataclass(frozen=True)
-class Series:
-    """One re-simulated run in a time-series figure.
+_thin = thin
 
-    ``diverged_at`` is set for a run that diverged: it is drawn up to that time, a vertical
-    line marks the time, and the y-axis is scaled to the finished runs (a diverged run's
-    values grow without bound and leave the plot).
-    """
-
-    label: str
-    style: Style
-    trace: Trace
-    diverged_at: float | None = None
+#: Names this module had before the time-series figures got their own (:mod:`~.timeseries`).
+_MOVED = {"Series": "timeseries", "errors_figure": "timeseries", "weights_figure": "timeseries"}
 
 
-def _finished_top(series: Sequence[Series], values) -> float | None:
-    """1.05 x the largest value of the finished runs (None if every run diverged)."""
-    tops = [float(np.max(values(s))) for s in series if s.diverged_at is None and len(s.trace.t)]
-    return 1.05 * max(tops) if tops else None
-
-
-def _mark_divergence(ax, s: Series, *, label: bool) -> None:
-    ax.axvline(s.diverged_at, color=s.style.color, linestyle=(0, (1, 1.5)), linewidth=1.0,
-               label=f"diverged at t = {s.diverged_at:.3g} s" if label else None)
-
-
-def errors_figure(series: Sequence[Series], title: str, *,
-                  bounds: Sequence[tuple[float, float, str, Style]] = (),
-                  t_final: float | None = None) -> Figure:
-    """‖e(t)‖ above ‖f̃(t)‖ for each run (the paper's error plots).
-
-    ``bounds`` are horizontal marks on the ‖e‖ panel: (value, t_from, label, style), drawn
-    from ``t_from`` to the end of the horizon (e.g. an ultimate bound over t ≥ T/2).
-    """
-    with plt.rc_context(RC):
-        fig, axes = new_figure(2, 1, sharex=True)
-        top, bottom = axes[0, 0], axes[1, 0]
-        t_end = t_final or max((float(s.trace.t[-1]) for s in series if len(s.trace.t)),
-                               default=1.0)
-        for s in series:
-            t, e, f = _thin(s.trace.t, s.trace.e_norm, s.trace.f_tilde_norm)
-            kw = {"color": s.style.color, "linestyle": s.style.linestyle, "label": s.label}
-            top.plot(t, e, **kw)
-            bottom.plot(t, f, **kw)
-            if s.diverged_at is not None:
-                _mark_divergence(top, s, label=True)
-                _mark_divergence(bottom, s, label=False)
-        for value, t_from, label, style in bounds:
-            top.hlines(value, t_from, t_end, colors=style.color,
-                       linestyles=style.linestyle, linewidth=1.2, label=label)
-        for ax, values in ((top, lambda s: s.trace.e_norm),
-                           (bottom, lambda s: s.trace.f_tilde_norm)):
-            limit = _finished_top(series, values)
-            if limit is None:
-                ax.set_yscale("log")
-            else:
-                ax.set_ylim(0, max([limit] + [1.1 * b[0] for b in bounds if ax is top]))
-        top.set_ylabel(r"$\|e(t)\|$")
-        bottom.set_ylabel(r"$\|\tilde f(t)\|$")
-        bottom.set_xlabel("time $t$ (s)")
-        bottom.set_xlim(0, t_end)
-        top.legend(loc="upper right", frameon=True, framealpha=0.9)
-        top.set_title(title)
-    return fig
-
-
-def weights_figure(panels: Sequence[Series], title: str, *,
-                   t_final: float | None = None) -> Figure:
-    """Recorded weight estimates over time, one panel per run, a common y-axis.
-
-    The y-axis is scaled to the finished runs; a diverged run is drawn up to its
-    divergence, marked by a vertical line.
-    """
-    with plt.rc_context(RC):
-        fig, axes = new_figure(len(panels), 1, sharex=True, sharey=True)
-        colours = plt.get_cmap("viridis")
-        for ax, s in zip(axes[:, 0], panels, strict=True):
-            count = s.trace.weights.shape[1]
-            for j in range(count):
-                t, w = _thin(s.trace.t, s.trace.weights[:, j])
-                ax.plot(t, w, color=colours(j / max(count - 1, 1)), linewidth=1.1)
-            if s.diverged_at is not None:
-                _mark_divergence(ax, s, label=True)
-                ax.legend(loc="upper right", fontsize=8)
-            ax.set_ylabel(r"$\hat\theta_k(t)$")
-            ax.set_title(s.label, loc="left", fontsize=10)
-        finished = [s.trace.weights for s in panels
-                    if s.diverged_at is None and s.trace.weights.size]
-        if finished:
-            low = min(float(w.min()) for w in finished)
-            high = max(float(w.max()) for w in finished)
-            pad = 0.05 * (high - low or 1.0)
-            axes[0, 0].set_ylim(low - pad, high + pad)
-        axes[-1, 0].set_xlabel("time $t$ (s)")
-        axes[-1, 0].set_xlim(0, t_final)
-        fig.suptitle(title, fontsize=11)
-    return fig
+def __getattr__(name: str):
+    if name in _MOVED:
+        return getattr(importlib.import_module(f"resnet_mc.pipeline.report.{_MOVED[name]}"),
+                       name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -321,7 +283,7 @@ def robustness_figure(plant_seeds: Sequence[int],
                             marker="x", markersize=7, color=g.style.color)
             ax.axhline(0.0, color="black", linewidth=0.8)
             if paper is not None:
-                ax.axhline(paper, color="#555555", linestyle="--", linewidth=1.0,
+                ax.axhline(paper, color=PAPER.color, linestyle=PAPER.linestyle, linewidth=1.0,
                            label="the paper (one plant, vs fully-connected)")
             ax.set_ylabel(ylabel)
         handles, labels = axes[0, 0].get_legend_handles_labels()
@@ -342,17 +304,74 @@ def robustness_figure(plant_seeds: Sequence[int],
 PALETTE_COLOURS = 256
 
 
-def save(fig: Figure, folder: Path, stem: str) -> list[Path]:
-    """Write ``fig`` as ``stem.png`` (palette, optimised: :func:`write_png`) and
-    ``stem.pdf`` in ``folder``; return both paths."""
+#: The files :func:`save` writes, in this order: the PNG (committed, shown by the pages), the
+#: PDF (print) and the SVG (papers).
+FORMATS = ("png", "pdf", "svg")
+
+#: An SVG is uncompressed text, about 16 bytes a point of a line that matplotlib cannot
+#: simplify (noise), so a long run's curves could make a file of megabytes (the PDF
+#: compresses them and keeps them vectors): an SVG that would be larger than this is saved
+#: again with the lines and collections of each axes of more than :data:`RASTER_POINTS`
+#: points drawn as an image at :data:`DPI` (the text, ticks, key and axes stay vectors).
+SVG_LIMIT = 1_000_000
+RASTER_POINTS = 5_000
+
+
+def save(fig: Figure, folder: Path, stem: str, *,
+         formats: Sequence[str] = FORMATS) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` (palette, optimised: :func:`write_png`), ``stem.pdf``
+    and ``stem.svg`` in ``folder`` (or only the ``formats`` asked for, in the order of
+    :data:`FORMATS`); return the paths, the PNG first. Each file is the same bytes when the
+    same figure is saved again (no dates; the SVG's ids salted by ``svg.hashsalt``)."""
+    unknown = sorted(set(formats) - set(FORMATS))
+    if unknown:
+        raise ValueError(f"save: unknown formats {unknown}; use some of {FORMATS}")
     folder.mkdir(parents=True, exist_ok=True)
-    png, pdf = folder / f"{stem}.png", folder / f"{stem}.pdf"
+    paths = []
     with plt.rc_context(RC):
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=DPI)
-        fig.savefig(pdf, dpi=DPI, metadata=_metadata(".pdf"))
-    write_png(buffer.getvalue(), png)
-    return [png, pdf]
+        for suffix in (f for f in FORMATS if f in formats):
+            path = folder / f"{stem}.{suffix}"
+            if suffix == "png":
+                buffer = io.BytesIO()
+                fig.savefig(buffer, format="png", dpi=DPI)
+                write_png(buffer.getvalue(), path)
+            elif suffix == "svg":
+                buffer = io.BytesIO()
+                fig.savefig(buffer, format="svg", dpi=DPI, metadata=_metadata(".svg"))
+                if buffer.tell() > SVG_LIMIT:  # the dense curves as an image
+                    buffer = io.BytesIO()
+                    with _rasterized(fig):
+                        fig.savefig(buffer, format="svg", dpi=DPI, metadata=_metadata(".svg"))
+                path.write_bytes(buffer.getvalue())
+            else:
+                fig.savefig(path, dpi=DPI, metadata=_metadata(f".{suffix}"))
+            paths.append(path)
+    return paths
+
+
+@contextmanager
+def _rasterized(fig: Figure):
+    """While saved, the lines and collections of every axes holding more than
+    :data:`RASTER_POINTS` points are drawn as an image at :data:`DPI`."""
+    dense = []
+    for ax in fig.axes:
+        artists = [a for a in (*ax.get_lines(), *ax.collections) if not a.get_rasterized()]
+        if sum(map(_points, artists)) > RASTER_POINTS:
+            dense += artists
+    for artist in dense:
+        artist.set_rasterized(True)
+    try:
+        yield
+    finally:
+        for artist in dense:
+            artist.set_rasterized(False)
+
+
+def _points(artist) -> int:
+    if hasattr(artist, "get_xydata"):
+        return len(artist.get_xydata())
+    paths = artist.get_paths() if hasattr(artist, "get_paths") else []
+    return sum(len(p.vertices) for p in paths)
 
 
 def write_png(rendered: bytes, path: Path) -> Path:
@@ -373,4 +392,6 @@ def _metadata(suffix: str) -> dict[str, str | None]:
     # No creation dates: the same report gives the same files.
     if suffix == ".pdf":
         return {"Creator": "resnet-mc", "Producer": None, "CreationDate": None}
+    if suffix == ".svg":
+        return {"Creator": "resnet-mc", "Date": None}
     return {"Software": "resnet-mc"}

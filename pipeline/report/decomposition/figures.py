@@ -29,8 +29,10 @@ from resnet_mc.pipeline.study import Study
 _LOOKS = {"feedback": (figures.style_for("identity"), "//"),
           "weights": (figures.style_for("resnet", 1), ".."),
           "learning": (figures.style_for("resnet"), "")}
-#: The look of the draws where nothing ends the divergence (the ResNet diverged too).
-_NEVER_LOOK = (Style("#FFFFFF", "-", "x"), "xxx")
+#: The look of the draws where nothing ends the divergence (the ResNet diverged too): the
+#: report's grey of "diverged", which nothing else in the figure uses (the paper's settings
+#: are a pale amber band).
+_NEVER_LOOK = (Style(figures.DIVERGED, "-", "x"), figures.DIVERGED_HATCH)
 #: The shares drawn, in percent; a whisker beyond is cut at the frame.
 _YLIM = (-100.0, 200.0)
 STEM = "decomposition-e_rms"
@@ -55,13 +57,13 @@ def _endings_panel(ax: Axes, spread: pd.DataFrame, x: np.ndarray) -> None:
             style, hatch = _LOOKS.get(ending, _NEVER_LOOK)
             counts = rows[f"ended_{ending}"].fillna(0).to_numpy(dtype=float)
             ax.bar(x + offset, counts, width, bottom=bottom, color=style.color, alpha=0.85,
-                   hatch=hatch, edgecolor="#555555" if ending == NEVER else "white",
+                   hatch=hatch, edgecolor="white",
                    linewidth=0.5, label=(f"{STEP_NAMES[ending]} ends it" if ending in STEPS
                                          else "nothing ends it (ResNet diverged)"))
             for i in np.flatnonzero(counts):
                 ax.text(x[i] + offset, bottom[i] + counts[i] / 2, f"{counts[i]:.0f}",
                         ha="center", va="center", fontsize=6.5,
-                        color="black" if ending in ("weights", NEVER) else "white")
+                        color="black" if ending == "weights" else "white")
             bottom += counts
     draws = float(np.nanmax(spread["draws"].to_numpy(dtype=float)))
     ax.set_ylim(0, draws * 1.05)
@@ -105,9 +107,11 @@ def decomposition_figure(study: Study, spread: pd.DataFrame, reference: Referenc
             for i, split in enumerate(rows["draws_split"].to_numpy(dtype=float)):
                 if not split:  # no plant draw to split: say so (and why) where the bars would be
                     ax.text(x[i], 5, "diverged" if every[i] else "not split",
-                            ha="center", fontsize=7, rotation=90)
+                            ha="center", fontsize=7, rotation=90,
+                            color=figures.DIVERGED if every[i] else "black",
+                            fontweight="bold" if every[i] else "normal")
             ax.axhline(0.0, color="black", linewidth=0.8)
-            ax.axhline(100.0, color="#555555", linestyle=(0, (1, 2)), linewidth=0.9)
+            ax.axhline(100.0, color="black", linestyle=(0, (1, 2)), linewidth=0.9)
             ax.set_ylabel("share, %")
             ax.grid(axis="x", visible=False)  # categories: a vertical line would cut the bars
             ax.set_title(f"{title}: median share over plant draws, whiskers {BAND[0]}–"
@@ -115,12 +119,12 @@ def decomposition_figure(study: Study, spread: pd.DataFrame, reference: Referenc
         for ax in axes[:2, 0]:
             ax.set_ylim(max(_YLIM[0], min(lows) - 5), min(_YLIM[1], max(highs) + 5))
             for i in paper:
-                ax.axvspan(x[i] - 0.45, x[i] + 0.45, color="#DDDDDD", zorder=0,
+                ax.axvspan(x[i] - 0.45, x[i] + 0.45, color=figures.PAPER_BAND, zorder=0,
                            label="the paper's settings" if i == paper[0] else None)
         if ended:
             _endings_panel(axes[2, 0], spread, x)
             for i in paper:
-                axes[2, 0].axvspan(x[i] - 0.45, x[i] + 0.45, color="#DDDDDD", zorder=0)
+                axes[2, 0].axvspan(x[i] - 0.45, x[i] + 0.45, color=figures.PAPER_BAND, zorder=0)
         notes = rows["draws_split"].astype("Int64").astype(str) + "/" + \
             rows["draws"].astype("Int64").astype(str)
         bottom = axes[-1, 0]
@@ -149,7 +153,7 @@ def decomposition_figure(study: Study, spread: pd.DataFrame, reference: Referenc
                    ". At the bottom, where the comparator diverged (no decrease to split): on "
                    "how many plant draws each step is the first to end the divergence (its "
                    "end the first run to finish: identity, the frozen or the adaptive ResNet; "
-                   "crossed: none, the ResNet diverged too), at the best-J runs left and the "
+                   "grey, crossed: none, the ResNet diverged too), at the best-J runs left and the "
                    "median runs right" if ended else "")
-               + ("; shaded: the paper's settings." if paper else "."))
+               + ("; the pale amber band: the paper's settings." if paper else "."))
     return STEM, caption, figures.save(fig, folder, STEM)

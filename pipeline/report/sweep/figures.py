@@ -45,12 +45,16 @@ class SweepLine:
     open_markers: bool = False
     linestyle: str | tuple | None = None
     whiskers: bool = False
+    #: Lines of one group (e.g. an architecture's kind) share a key entry where the key
+    #: would have more than :data:`~.figures.MAX_KEY` (:func:`~.figures.key`).
+    group: str = ""
 
 
 @dataclass(frozen=True)
 class SweepPanel:
     """One panel of :func:`sweep_figure`: its curves, horizontal reference lines
-    ((value, label, style); a label starting with ``_`` stays out of the legend), optionally
+    ((value, label, style), labelled in place over the line's right end; a label starting
+    with ``_`` is not written), optionally
     fixed y-limits and a title (over the panel, left: what it shows, so that the y label
     can stay short)."""
 
@@ -71,8 +75,10 @@ def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], 
     more (and no ``ticklabels`` are given: a setting that is not a number is drawn at
     positions 0, 1, ... with its values as tick labels); its ticks are the swept values,
     with ``ticknotes`` (e.g. how many plant draws each value compares) under them.
-    ``mark`` draws a vertical line at one value (the paper's setting), labelled in the
-    legend. The legend holds each label once.
+    ``mark`` draws a vertical line at one value (the paper's setting), named under its tick
+    ("(the paper's)"; in place at the top when it is not a tick): the key is for the curves, each
+    label once, grouped (:attr:`SweepLine.group`) where there would be more than
+    :data:`~.figures.MAX_KEY`.
     """
     with plt.rc_context(RC):
         fig, axes = new_figure(len(panels), 1, sharex=True)
@@ -103,11 +109,20 @@ def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], 
                                     alpha=0.10 if line.open_markers else 0.18, linewidth=0)
                 ax.plot(at, y, **kw)
             for value, label, style in panel.hlines:
-                ax.axhline(value, color=style.color, linestyle=style.linestyle, linewidth=1.0,
-                           label=label)
+                ax.axhline(value, color=style.color, linestyle=style.linestyle, linewidth=1.0)
+                if not label.startswith("_"):
+                    ax.annotate(label, (1, value), xycoords=("axes fraction", "data"),
+                                xytext=(-3, -2), textcoords="offset points", ha="right",
+                                va="top", fontsize=7.5, color=style.color,
+                                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8,
+                                      "pad": 0.5})
             if mark is not None:
-                ax.axvline(mark[0], color="#555555", linestyle=(0, (1, 2)), linewidth=1.0,
-                           label=mark[1])
+                ax.axvline(mark[0], color=figures.PAPER.color, linestyle=(0, (1, 2)),
+                           linewidth=1.0)
+                if ax is axes[0, 0] and not np.isin(mark[0], xs):
+                    ax.annotate(mark[1], (mark[0], 1), xycoords=("data", "axes fraction"),
+                                xytext=(3, -3), textcoords="offset points", ha="left",
+                                va="top", fontsize=7.5, color=figures.PAPER.color)
             if panel.ylim is not None:
                 ax.set_ylim(*panel.ylim)
             ax.set_ylabel(panel.ylabel)
@@ -121,23 +136,23 @@ def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], 
                      else [f"{v:g}" for v in xs])
             if ticknotes is not None:
                 names = [f"{name}\n{note}" for name, note in zip(names, ticknotes, strict=True)]
+            if mark is not None and np.isin(mark[0], xs):  # the mark named under its value
+                i = int(np.flatnonzero(xs == mark[0])[0])
+                names[i] += "\n(the paper's)"
             bottom.set_xticks(xs, names)
             bottom.minorticks_off()
             if ticklabels is not None:  # categories: room for the first and last label
                 bottom.set_xlim(xs.min() - 0.5, xs.max() + 0.5)
         bottom.set_xlabel(xlabel)
-        handles, texts = [], []
-        for ax in axes[:, 0]:
+        entries, texts = [], set()
+        for ax, panel in zip(axes[:, 0], panels, strict=True):
+            groups = {line.label: line.group for line in panel.lines}
             for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
                 if lab not in texts:
-                    handles.append(h)
-                    texts.append(lab)
-        if mark is not None:  # the mark last, after the curves
-            i = texts.index(mark[1])
-            handles.append(handles.pop(i))
-            texts.append(texts.pop(i))
-        fig.legend(handles, texts, loc="outside lower center", ncols=1 if len(texts) < 5
-                   else 2, frameon=False, fontsize=8)
+                    texts.add(lab)
+                    entries.append((h, lab, groups.get(lab, "")))
+        figures.key(fig, entries, loc="outside lower center",
+                    ncols=1 if len(entries) < 5 else 2, frameon=False, fontsize=8)
         fig.suptitle(title, fontsize=11)
     return fig
 
@@ -220,23 +235,24 @@ def sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.DataF
                         lines.append(SweepLine(
                             f"vs {names[other]}, best-J (median, {band})", styles[other],
                             decrease(best, "median_pct"), decrease(best, low),
-                            decrease(best, high), linestyle="-"))
+                            decrease(best, high), linestyle="-", group=other))
                         lines.append(SweepLine(
                             f"vs {names[other]}, median runs (median, {band})",
                             styles[other], decrease(median, "median_pct"),
                             decrease(median, low), decrease(median, high), open_markers=True,
-                            linestyle=(0, (1, 1.5))))
+                            linestyle=(0, (1, 1.5)), group=other))
                         notes = [f"{int(c)}/{n_plants}"
                                  for c in series(best, "plants_compared")]
                     else:
                         lines.append(SweepLine(
                             f"vs {names[other]}, best-J (median)", styles[other],
-                            decrease(best, "median_pct")))
+                            decrease(best, "median_pct"),
+                            group=study.architecture(other).kind))
                 hlines = [(0.0, "_zero", Style("#000000", "-"))]
                 claim = reference.improvement.get(metric)
                 if claim is not None and dense is not None:
-                    hlines.append((claim, "the paper's decrease (one plant draw)",
-                                   Style("#555555", "--")))
+                    hlines.append((claim, f"the paper's decrease, {claim:g} % (one plant draw)",
+                                   figures.PAPER))
                 panels.append(SweepPanel(
                     "decrease, %", lines, hlines,
                     title=f"{METRIC_NAMES[metric]}: the ResNet's decrease"))
@@ -265,10 +281,10 @@ def sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.DataF
                 names[arch.name], styles[arch.name], pct,
                 [100 * v for v in series(sel, "plant_share_p" + str(BAND[0]))],
                 [100 * v for v in series(sel, "plant_share_p" + str(BAND[1]))],
-                whiskers=True))
+                whiskers=True, group=arch.kind))
             plant_lines.append(SweepLine(
                 names[arch.name], styles[arch.name],
-                [100 * v for v in series(sel, "share_plants_all_diverged")]))
+                [100 * v for v in series(sel, "share_plants_all_diverged")], group=arch.kind))
         stem = _stem("diverged", key, label)
         made.append((stem,
                      f"Divergence against {sym}{at}: above, the share of each architecture's "

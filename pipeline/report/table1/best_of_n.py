@@ -286,7 +286,7 @@ def best_of_n_figure(study: Study, curve: pd.DataFrame, paper_n: int, title: str
             bottom.plot(n, c["expected_e_rms_of_best"].to_numpy()[at], **kw)
         if plan.paper_marked:
             for ax in (top, bottom):
-                ax.axvline(paper_n, color="#555555", linestyle=(0, (1, 2)), linewidth=1.0,
+                ax.axvline(paper_n, color=figures.PAPER.color, linestyle=(0, (1, 2)), linewidth=1.0,
                            label=f"the paper's N = {paper_n:,}" if ax is top else None)
         bottom.set_xscale("log")
         bottom.set_xlim(1, 1.25 * plan.largest)  # room for the mark at N = all runs

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from resnet_mc.pipeline import trace
-from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report import figures, timeseries
 from resnet_mc.pipeline.report.checks import FigureRun
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
 from resnet_mc.pipeline.report.reference import Reference, paper_runs
@@ -41,49 +41,62 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
 
     t_final = study.simulation.t_final
 
-    def series(name: str) -> figures.Series:
+    def series(name: str) -> timeseries.Series:
         run = traces[name]
         if run.diverged_at is None:
-            return figures.Series(f"{names[name]} (seed {run.seed})", styles[name], run.trace)
-        return figures.Series(f"{names[name]} (seed {run.seed}, the longest of its "
-                              f"{best[name].runs} runs, all diverged)", styles[name], run.trace,
-                              diverged_at=run.diverged_at)
+            return timeseries.Series(f"{names[name]} (seed {run.seed})", styles[name], run.trace)
+        return timeseries.Series(f"{names[name]} (seed {run.seed}, the longest-lasting of "
+                                 f"its {best[name].runs} runs, all diverged)", styles[name],
+                                 run.trace, diverged_at=run.diverged_at)
 
     def add(stem: str, caption: str, fig) -> None:
         made.append((stem, caption, figures.save(fig, folder, stem)))
 
     how = ("best-J runs; an architecture whose every run diverged is shown by its "
-           "longest-lasting run, up to its divergence (the y-axis fits the finished runs)")
+           "longest-lasting run, up to its divergence")
+
+    def log(names_: Sequence[str]) -> str:
+        """What the errors figure does where a run diverged (timeseries.errors_figure)."""
+        if all(traces[n].diverged_at is None for n in names_):
+            return ""
+        return ("; on a logarithmic y-axis over the whole horizon (left) and up to the "
+                "divergence (right), where a cross marks it")
+
+    def zoom(names_: Sequence[str]) -> str:
+        if all(traces[n].diverged_at is None for n in names_):
+            return ""
+        return "; a diverged run's panel spans the time up to just after its divergence"
+
     pair = comparison_pair(study)
     if pair is not None and all(n in traces for n in pair):
         add("fig1-errors",
-            f"‖e(t)‖ and ‖f̃(t)‖ of the ResNet and the fully-connected DNN, {how} "
+            f"‖e(t)‖ and ‖f̃(t)‖ of the ResNet and the fully-connected DNN, {how}{log(pair)} "
             "(the paper's error plots).",
-            figures.errors_figure([series(n) for n in pair],
-                                  f"Tracking and approximation errors{where}", t_final=t_final))
+            timeseries.errors_figure([series(n) for n in pair],
+                                     f"Tracking and approximation errors{where}", t_final=t_final))
         shown = traces[pair[0]].trace
         add("fig2-weights",
             "Ten weight estimates of each network over time, spread evenly over its weights "
             f"(flat indices {', '.join(map(str, shown.weight_indices))} of "
-            f"{trace.layout_of(study, study.architecture(pair[0])).n_weights}); {how} "
+            f"{trace.layout_of(study, study.architecture(pair[0])).n_weights}); {how}{zoom(pair)} "
             "(the paper's weight plot).",
-            figures.weights_figure([series(n) for n in pair], f"Weight estimates{where}",
-                                   t_final=t_final))
+            timeseries.weights_figure([series(n) for n in pair], f"Weight estimates{where}",
+                                      t_final=t_final))
     resnet = resnet_of(study)
     shallow = [a.name for a in study.architectures if a.kind == "shallow"]
     drawn = [n for n in ([resnet.name] if resnet else []) + shallow if n in traces]
     if resnet is not None and shallow and len(drawn) > 1:
         add("fig3-shallow",
-            f"‖e(t)‖ and ‖f̃(t)‖ of the ResNet and the shallow networks, {how}.",
-            figures.errors_figure([series(n) for n in drawn],
-                                  f"ResNet vs shallow networks{where}", t_final=t_final))
+            f"‖e(t)‖ and ‖f̃(t)‖ of the ResNet and the shallow networks, {how}{log(drawn)}.",
+            timeseries.errors_figure([series(n) for n in drawn],
+                                     f"ResNet vs shallow networks{where}", t_final=t_final))
     if resnet is not None and (emod is not None
                                or resnet.controller.adaptation != "gradient"):
         bound_series, bounds = [], []
         t_half = study.simulation.t_final / 2
         if emod is not None:
             row, tr, other, seed = emod.row, emod.trace, emod.study, emod.seed
-            bound_series.append(figures.Series(
+            bound_series.append(timeseries.Series(
                 f"{names[resnet.name]}, {other}'s best weights (seed {seed})",
                 styles[resnet.name], tr))
             if row.seed is not None:
@@ -92,7 +105,7 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
                                figures.Style(styles[resnet.name].color, ":")))
         own = best[resnet.name]
         if resnet.name in traces and own.seed is not None:
-            bound_series.append(figures.Series(
+            bound_series.append(timeseries.Series(
                 f"{names[resnet.name]}, best J of {study.name} (seed {own.seed})",
                 figures.SECOND_RUN, traces[resnet.name].trace))
             if emod is None or emod.row.seed != own.seed:
@@ -102,7 +115,7 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
         if reference.ultimate_bound is not None:
             bounds.append((reference.ultimate_bound, 0.0,
                            f"paper's ultimate bound {reference.ultimate_bound:g}",
-                           figures.Style("#000000", "--")))
+                           figures.Style(figures.PAPER.color, "--")))
         law = resnet.controller.adaptation
         if bound_series:
             add("fig4-emod",
@@ -112,7 +125,7 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
                 + (f": the initial weights of {emod.study}'s best ResNet run re-run under these "
                    "settings (as the paper does) and this study's own best-J run."
                    if emod is not None else "."),
-                figures.errors_figure(bound_series, f"ResNet with {law}{where}", bounds=bounds,
+                timeseries.errors_figure(bound_series, f"ResNet with {law}{where}", bounds=bounds,
                                       t_final=t_final))
     groups = []
     plants = plant_keys(frame)

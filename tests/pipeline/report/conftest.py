@@ -158,7 +158,7 @@ def plants(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess[st
 
 
 def check_figures(folder: Path, stems) -> None:
-    """Each figure ``stem`` is a non-blank PNG of the house size and a PDF beside it."""
+    """Each figure ``stem`` is a non-blank PNG of the house size, a PDF and an SVG beside it."""
     import numpy as np
     from PIL import Image
 
@@ -170,3 +170,5 @@ def check_figures(folder: Path, stems) -> None:
             assert image.format == "PNG" and image.size == figures.pixel_size(), stem
             assert len(np.unique(np.asarray(image.convert("L")))) > 10, f"{stem} looks blank"
         assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 5000, stem
+        svg = folder / f"{stem}.svg"
+        assert b"<svg" in svg.read_bytes()[:2000] and svg.stat().st_size > 5000, stem

@@ -13,7 +13,8 @@ from .conftest import invoke
 from .test_decomposition import STUDY
 
 DECOMPOSITION_FILES = ("decomposition.md", "decomposition.csv", "decomposition_spread.csv",
-                       "decomposition-e_rms.png", "decomposition-e_rms.pdf")
+                       "decomposition-e_rms.png", "decomposition-e_rms.pdf",
+                       "decomposition-e_rms.svg")
 
 
 @pytest.fixture(scope="module")

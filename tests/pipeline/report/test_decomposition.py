@@ -312,7 +312,8 @@ def test_sentences_and_markdown_say_the_numbers(made):
             assert f"### {metric}, {run}" in section
     names = [p.name for p in made.files]
     assert names == ["decomposition.md", "decomposition.csv", "decomposition_spread.csv",
-                     "decomposition-e_rms.png", "decomposition-e_rms.pdf"]
+                     "decomposition-e_rms.png", "decomposition-e_rms.pdf",
+                     "decomposition-e_rms.svg"]
     assert all(p.exists() for p in made.files)
     check_figures(folder, ["decomposition-e_rms"])
 
