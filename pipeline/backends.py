@@ -221,7 +221,8 @@ def _loky_description(count: int, jobs: int | None, work_s: float | None) -> str
     if count > 1 or jobs:
         return f"{count} local worker process{'es' if count > 1 else ''} (loky)"
     why = "" if work_s is None else \
-        f" (about {work_s:.1f} s of work: too little for worker processes; --jobs sets them)"
+        (f" (about {work_s:.2g} s of work on one core: too little for worker processes to pay "
+         "off; --jobs N starts N)")
     return f"this process{why}"
 
 

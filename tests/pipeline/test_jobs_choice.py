@@ -74,7 +74,10 @@ def test_smoke_is_run_in_process_and_table1_on_every_core():
 def test_a_small_study_without_jobs_runs_in_mc_and_gives_the_rows_of_two_workers(tmp_path):
     alone = run_mc("run", SMOKE, "--results", tmp_path / "default")
     assert alone.returncode == 0, alone.stderr
-    assert "smoke: this process (about 0.0 s of work" in alone.stderr, alone.stderr
+    first = alone.stderr.splitlines()[0]
+    assert first.startswith("smoke: this process (about 0.0"), alone.stderr
+    assert first.endswith(" s of work on one core: too little for worker processes to pay off; "
+                          "--jobs N starts N)"), first
     assert "worker processes (loky)" not in alone.stderr
     two = run_mc("run", SMOKE, "--jobs", "2", "--results", tmp_path / "two", "--quiet")
     assert two.returncode == 0, two.stderr
