@@ -24,6 +24,8 @@ def compare(study_a: Path, study_b: Path, *, output: Path | None, results: Path)
             made = build_comparison(a, b, results, output)
     except CompareError as exc:
         fail(str(exc))
+    for note in made.notes:
+        say(f"note: {note}", error=True)
     for claim in made.claims:
         say(f"- {claim.text}")
     if made.diff:

@@ -50,6 +50,8 @@ class Comparison:
     diff: list[SettingDiff]
     claims: list[Claim]
     not_compared: list[str] = field(default_factory=list)
+    #: What the reader must know about the runs read (a study still being run).
+    notes: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
 
     @property
@@ -115,6 +117,9 @@ def build_comparison(a: Study, b: Study, results_root: Path,
     folder = folder if folder is not None else default_folder(results_root, a, b)
     _check_output(folder)
     frames = (_stored(a, results_root), _stored(b, results_root))
+    notes = [f"{s.name} is still running (mc run, {writer}); this comparison is of the "
+             "batches finished so far" for s in (a, b)
+             if (writer := storage.running_writer(ResultsDir.of(results_root, s.name)))]
     stored = [set(f["architecture"]) for f in frames]
     shared = [arch.name for arch in a.architectures
               if arch.name in {x.name for x in b.architectures}
@@ -148,7 +153,7 @@ def build_comparison(a: Study, b: Study, results_root: Path,
             studies=[{"name": s.name, "path": s.path, "hash": s.hash, "runs": len(f)}
                      for s, f in zip((a, b), frames, strict=True)],
             claims=claims, tables=side_by_side(frame, names, several),
-            settings=settings_table(diff, names), not_compared=not_compared,
+            settings=settings_table(diff, names), not_compared=not_compared, notes=notes,
             files=[(CSV, "the side-by-side table at full precision, with every interval's "
                     "method, level and n (docs/compare.md)"),
                    ("settings.csv", "the settings that differ (key, A's value, B's, as JSON)"),
@@ -157,7 +162,7 @@ def build_comparison(a: Study, b: Study, results_root: Path,
         (staging / "index.md").write_text(text, encoding="utf-8")
         (staging / "index.html").write_text(report_page(staging), encoding="utf-8")
         files += [staging / "index.md", staging / "index.html"]
-    return Comparison(folder, frame, diff, claims, not_compared,
+    return Comparison(folder, frame, diff, claims, not_compared, notes,
                       [folder / p.name for p in files])
 
 

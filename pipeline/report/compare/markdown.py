@@ -105,12 +105,14 @@ def method_note(names: tuple[str, str]) -> str:
 
 def comparison_markdown(*, title: str, studies: Sequence[dict], claims: Sequence[Claim],
                         tables: tuple[str, str], settings: str, not_compared: Sequence[str],
-                        files: Sequence[tuple[str, str]], names: tuple[str, str]) -> str:
+                        files: Sequence[tuple[str, str]], names: tuple[str, str],
+                        notes: Sequence[str] = ()) -> str:
     """``index.md``; ``studies`` (A, B) each with ``path``, ``name``, ``hash``, ``runs``."""
     lines = [f"# {title}", ""]
     for side, s in zip("AB", studies, strict=True):
         lines.append(f"- **{side}**: {s['name']} (`{s['path']}`, hash `{s['hash']}`, "
                      f"{s['runs']} runs stored)")
+    lines += [f"- **Note**: {note}." for note in notes]
     lines += ["", "B − A throughout; a relative change is of A's value (base A).", "",
               "## What the data support", ""]
     lines += [f"- {c.text}" for c in claims] or ["- Nothing to state."]

@@ -425,3 +425,23 @@ def test_no_shared_plant_draw_is_refused(plant_pair, tmp_path):
         f"error: {a} and {far} share no plant draw: plants has plant seeds 3, 4, 5; far has "
         "7, 8"]
     assert not (results / "compare" / "plants-vs-far").exists()
+
+
+def test_a_study_still_running_is_noted(pair, tmp_path):
+    """A plain mc run holds the study's lock: the comparison is made and says so."""
+    import fcntl
+    import os
+
+    from resnet_mc.pipeline.storage import ResultsDir
+
+    a, b, results = pair
+    with open(ResultsDir.of(results, "smoke-b").lock_file, "a+") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        lock.write(str(os.getpid()))
+        lock.flush()
+        done = invoke("compare", a, b, "--results", results, "-o", tmp_path / "out")
+        lock.truncate(0)
+    assert done.returncode == 0, done.stderr
+    assert "note: smoke-b is still running (mc run" in done.stderr
+    assert "this comparison is of the batches finished so far." in (
+        tmp_path / "out" / "index.md").read_text()
