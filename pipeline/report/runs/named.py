@@ -16,6 +16,9 @@ What a report names (at most :data:`MAX_PAGES`):
   run of another study's best weights (``--weights-from``) where this study stores it;
 - a swept study: at every grid point, on its first plant draw, each architecture's best-J
   run (``best_seed`` of ``sensitivity.csv``).
+
+Beyond :data:`MAX_PAGES` the best-J runs are kept first (in a sweep the subject's, then the
+comparator's, then the others' in report order), the median runs last.
 """
 
 from __future__ import annotations
@@ -118,8 +121,9 @@ def named_runs(study: Study, frame: pd.DataFrame, rows: Sequence[BestRun] = ()) 
             for arch in study.architectures:
                 ranked = _ranked(frame[mask], arch.name, plants[0])
                 if len(ranked):
-                    wanted.append((0 if arch is subject else 1,
-                                   _named(study, ranked, 0, point.values, several)))
+                    priority = (0 if arch is subject else
+                                1 if arch.name == study.roles.comparator else 2)
+                    wanted.append((priority, _named(study, ranked, 0, point.values, several)))
     else:
         for plant in plants:
             for arch in study.architectures:

@@ -28,7 +28,7 @@ h2 { border-bottom: 1px solid #eaeef2; padding-bottom: .15em; margin-top: 1.6em;
 a { color: #0969da; }
 code, pre { font: 13px/1.4 ui-monospace, "SFMono-Regular", Menlo, Consolas, monospace; }
 pre { background: #f6f8fa; padding: .8em 1em; border-radius: 6px; white-space: pre-wrap;
-      word-break: break-all; }
+      overflow-wrap: anywhere; }
 div.table { overflow-x: auto; margin: 1em 0; }
 table { border-collapse: collapse; font-variant-numeric: tabular-nums; }
 th, td { border: 1px solid #d0d7de; padding: .25em .6em; text-align: left; }
@@ -39,6 +39,10 @@ img { width: 640px; max-width: 100%; height: auto; border: 1px solid #eaeef2; }
 .passed { background: #dafbe1; color: #1a7f37; }
 .failed { background: #ffebe9; color: #cf222e; }
 footer { color: #59636e; font-size: 90%; margin-top: 3em; }
+@media (max-width: 600px) {
+  body { font-size: 14px; } main { padding: 0 .8em 2em; }
+  th, td { padding: .2em .35em; overflow-wrap: anywhere; }
+}
 """
 
 #: The stored metrics a page shows first, with their names.

@@ -79,7 +79,7 @@ def _seeds(study: Study, run: NamedRun) -> list[tuple[str, str]]:
     plant = study.plant
     if run.plant_seed is None:
         source = plant.file or (plant.drift.path if plant.drift else "the study file")
-        plant_line = f"none: the plant is {source}"
+        plant_line = f"none: the plant is {source}, fixed by the study file"
     else:
         plant_line = (f"{run.plant_seed}: SeedSequence({run.plant_seed}, spawn_key=(0,)) "
                       "draws the plant")

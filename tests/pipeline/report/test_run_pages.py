@@ -326,3 +326,30 @@ def test_a_committed_run_page_names_its_seeds_and_command(path):
     assert all((file.parent / h).is_file() or (file.parent / h).resolve() ==
                (file.parent.parent / "index.html") for h in page.hrefs)
     assert file.stat().st_size <= 150 * 1024
+
+
+def test_a_report_names_at_most_fifty_runs_the_subjects_first():
+    """20 gains x 4 networks = 80 best-J runs: the 50 named are the ResNet's and the
+    fully-connected DNN's at every gain, then the shallow net's and the baseline's at the
+    first 5 gains."""
+    import tomllib
+
+    from resnet_mc.pipeline.report.runs import MAX_PAGES, named_runs
+    from resnet_mc.pipeline.study import parse_study
+
+    gains = [0.5 + k for k in range(20)]
+    text = SWEEP_STUDY.replace("sigma_e = [0.8, 5.0]", f"sigma_e = {gains}").replace(
+        "plant_seed = [22, 23]", "plant_seed = [22]")
+    study = parse_study(tomllib.loads(text), file="many.toml", text=text)
+    archs = [a.name for a in study.architectures]
+    frame = pd.DataFrame([{"architecture": a, "plant_seed": 22, "seed": s, "sigma_e": g,
+                           "status": "ok", "cost": 1.0 + s + k, "t_end": 1.0}
+                          for g in gains for k, a in enumerate(archs) for s in range(3)])
+    frame["plant_seed"] = frame["plant_seed"].astype("Int64")
+    named = named_runs(study, frame)
+    assert len(named) == MAX_PAGES == 50
+    kept = {(r.architecture, r.point[0][1]) for r in named}
+    assert all(r.seed == 0 and r.roles == ("best J",) for r in named)
+    assert kept == {(a, g) for a in ("resnet", "fully-connected") for g in gains} | {
+        (a, g) for a in ("shallow-8", "none") for g in gains[:5]}
+    assert [r.point[0][1] for r in named] == sorted(r.point[0][1] for r in named)
