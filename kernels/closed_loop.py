@@ -27,16 +27,20 @@ every finite x below the escape threshold, and is not checked.
 
 Beyond the paper (per-run kernel only, :func:`~resnet_mc.kernels.scenario.batched_variant`):
 
-- robust term: σ_s ρ(e) in place of σ_s sgn(e), ρ(e) = clip(e/ε, −1, 1) (``sat``) or
-  tanh(e/ε) (``tanh``), elementwise, ε = ``robust_width`` (a boundary layer, Remark on
-  chattering; sgn is the limit ε → 0);
+- robust term: σ_s ρ(e) in place of the sliding-mode term σ_s sgn(e) of eq:u, ρ(e) =
+  clip(e/ε, −1, 1) (``sat``) or tanh(e/ε) (``tanh``), elementwise, ε = ``robust_width``: a
+  boundary layer against sgn's chattering (sgn is the limit ε → 0; the paper's Remark
+  rem:sigma mod drops the term instead);
 - projection (``adaptation`` 3, the authors' ``proj.m``): Λ = γ Φ′ᵀe (eq:adaptation_law),
-  θ̂̇ = Λ if ‖θ̂‖² < θ̄² or θ̂ᵀΛ ≤ 0, else Λ − θ̂ (θ̂ᵀΛ / ‖θ̂‖²); θ̂ ← θ̂ + dt θ̂̇;
-- input gain: ẋ = f(x, t) + g(x, t) u + d; the paper's control law (eq:u) gives v, and
-  u = g(x̂, t)⁻¹ v (:func:`solve_gain`, Gaussian elimination with partial pivoting, no
-  inverse formed); the plant steps with g at its true x, x ← x + dt (f + g u + d); J and
-  ‖u_rms‖ are of u. A g that is singular (a pivot at most n·ε_mach·max|g_ij|) or not finite
-  stops the run as a plant failure does, code :data:`GAIN_SINGULAR`.
+  θ̂̇ = Λ if ‖θ̂‖² < θ̄² or θ̂ᵀΛ ≤ 0, else Λ − θ̂ (θ̂ᵀΛ / ‖θ̂‖²); θ̂ ← θ̂ + dt θ̂̇ (θ̄ plays
+  the part of the paper's bound θ̄ on the ideal weights, Remark rem:sigma mod);
+- input gain: ẋ = f(x, t) + g(x, t) u + d (eq: xDot with a known invertible g); the
+  paper's control law (eq:u) gives v, and u = g(x̂, t)⁻¹ v
+  (:func:`~resnet_mc.kernels.controller.solve_gain`, Gaussian elimination with partial
+  pivoting, no inverse formed); the plant steps with g at its true x,
+  x ← x + dt (f + g u + d); J and ‖u_rms‖ are of u. A g that is singular (a pivot at most
+  n·ε_mach·max|g_ij|) or not finite stops the run as a plant failure does, code
+  :data:`GAIN_SINGULAR`.
 
 A :class:`~resnet_mc.kernels.scenario.Scenario` may replace the plant, the reference, add a
 disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module); the
@@ -53,12 +57,11 @@ import math
 import numpy as np
 
 from resnet_mc.kernels._jit import jit
+from resnet_mc.kernels.controller import project, robust_term, solve_gain
 from resnet_mc.kernels.network import forward_kernel, max_width, reverse_kernel
 from resnet_mc.kernels.plant import drift_kernel
 from resnet_mc.kernels.scenario import (
     PAPER,
-    ROBUST_SAT,
-    ROBUST_TANH,
     RUN_DISTURBANCE,
     SHARED_DISTURBANCE,
     TABLE_REFERENCE,
@@ -83,7 +86,6 @@ ESCAPE_NORM = 1e6
 PLANT_NONFINITE, PLANT_RAISED = 1, 2
 #: The adaptation code of the projection law (ADAPTATION_LAWS.index("projection")).
 PROJECTION = 3
-_EPS = 2.220446049250313e-16
 
 
 @jit
@@ -131,61 +133,6 @@ def plant_fault(status, f):
 
 
 @jit
-def robust_term(e, robust, width):
-    """ρ(e) of the control law: sgn(e) (the paper's), clip(e/ε, −1, 1) or tanh(e/ε)."""
-    if robust == ROBUST_SAT:
-        return min(max(e / width, -1.0), 1.0)
-    if robust == ROBUST_TANH:
-        return math.tanh(e / width)
-    return sgn(e)
-
-
-@jit
-def solve_gain(a, b, n):
-    """u = g⁻¹ v in place: ``a`` (n·n, g row by row) is overwritten by its elimination and
-    ``b`` (n, v) by u. Gaussian elimination with partial pivoting, allocation-free.
-
-    Returns 0, or :data:`GAIN_SINGULAR` where an entry of g is not finite or a pivot is at
-    most n·ε_mach·max|g_ij| (g singular to working precision); ``b`` is then not u.
-    """
-    big = 0.0
-    for k in range(n * n):
-        if not math.isfinite(a[k]):
-            return GAIN_SINGULAR
-        big = max(big, abs(a[k]))
-    tol = n * _EPS * big
-    for c in range(n):
-        p = c
-        best = abs(a[c * n + c])
-        for r in range(c + 1, n):
-            if abs(a[r * n + c]) > best:
-                best = abs(a[r * n + c])
-                p = r
-        if not best > tol:
-            return GAIN_SINGULAR
-        if p != c:
-            for k in range(c, n):
-                tmp = a[c * n + k]
-                a[c * n + k] = a[p * n + k]
-                a[p * n + k] = tmp
-            tmp = b[c]
-            b[c] = b[p]
-            b[p] = tmp
-        pivot = a[c * n + c]
-        for r in range(c + 1, n):
-            m = a[r * n + c] / pivot
-            for k in range(c + 1, n):
-                a[r * n + k] -= m * a[c * n + k]
-            b[r] -= m * b[c]
-    for c in range(n - 1, -1, -1):
-        s = b[c]
-        for k in range(c + 1, n):
-            s -= a[c * n + k] * b[k]
-        b[c] = s / a[c * n + c]
-    return 0
-
-
-@jit
 def gain_at(gain, x, n, t, params, g, lu, v, u):
     """g = g(x, t) (n·n) through its C callback; u = g⁻¹ v with ``lu`` (n·n) as scratch.
     Returns the ``plant_fault`` code (0: u written)."""
@@ -196,24 +143,6 @@ def gain_at(gain, x, n, t, params, g, lu, v, u):
     for j in range(n):
         u[j] = v[j]
     return solve_gain(lu, u, n)
-
-
-@jit
-def project(theta, lam, theta_bar_sq, dt):
-    """θ̂ ← θ̂ + dt θ̂̇ of the projection law (the authors' ``proj.m``): θ̂̇ = Λ if
-    ‖θ̂‖² < θ̄² or θ̂ᵀΛ ≤ 0, else Λ − θ̂ (θ̂ᵀΛ / ‖θ̂‖²)."""
-    tl = 0.0
-    tt = 0.0
-    for k in range(theta.shape[0]):
-        tl += theta[k] * lam[k]
-        tt += theta[k] * theta[k]
-    if tt < theta_bar_sq or tl <= 0.0:
-        for k in range(theta.shape[0]):
-            theta[k] += dt * lam[k]
-    else:
-        c = tl / tt
-        for k in range(theta.shape[0]):
-            theta[k] += dt * (lam[k] - theta[k] * c)
 
 
 @jit

@@ -122,7 +122,8 @@ def test_every_law_and_layout_is_its_own_loop():
     theta0 = random_theta(layout.n_weights, seed=4, scale=0.3)[None, :]
     kw_sim = {**SIM, "n_steps": 100, "sigma_theta": 0.5}
     runs = {(law, grad): simulate(layout, *prob, theta0, method="per-run", adaptation=law,
-                                  gradient_layout=grad, **kw_sim)
+                                  gradient_layout=grad, **kw_sim,
+                                  theta_bar=0.1 if law == "projection" else 0.0)
             for law in ADAPTATION_LAWS for grad in GRADIENT_LAYOUTS}
     costs = {key: float(m.cost[0]) for key, m in runs.items()}
     assert len(set(costs.values())) == len(costs), costs
@@ -330,7 +331,7 @@ def test_batched_equals_per_run(net_case, B):
 
 
 @pytest.mark.parametrize("gradient_layout", list(GRADIENT_LAYOUTS))
-@pytest.mark.parametrize("adaptation", list(ADAPTATION_LAWS))
+@pytest.mark.parametrize("adaptation", [law for law in ADAPTATION_LAWS if law != "projection"])
 @pytest.mark.parametrize("net_case", BATCHED_CASES, ids=[c[0] for c in BATCHED_CASES])
 def test_batched_equals_per_run_for_every_law_and_layout(net_case, adaptation, gradient_layout):
     kind, n, kw = net_case

@@ -23,7 +23,7 @@ from resnet_mc.kernels import (
     simulate_trace,
     sinusoid_tables,
 )
-from resnet_mc.kernels.closed_loop import solve_gain
+from resnet_mc.kernels.controller import solve_gain
 
 from . import naive
 from .cases import make_problem, random_theta
