@@ -32,9 +32,9 @@ from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.parts import PartProgress, PartRuns, part_of_rows, part_progress, split
 from resnet_mc.pipeline.planning import BatchTask, plan
 from resnet_mc.pipeline.progress import DIVERGED, PLANT_NONFINITE, Reporter, encoded
-from resnet_mc.pipeline.runner import NotWritable, RunSummary, _describe_os_error, _run_tasks
+from resnet_mc.pipeline.runner import RunSummary, _run_tasks
 from resnet_mc.pipeline.storage import Part, ResultsDir
-from resnet_mc.pipeline.storage.batches import check_writable
+from resnet_mc.pipeline.storage.batches import check_writable, not_writable
 from resnet_mc.pipeline.study import Study
 
 
@@ -62,7 +62,7 @@ def run_part(study: Study, results: ResultsDir, part: Part, *, jobs: int,
         A plain ``mc run`` holds the folder, the part is running already, parts of another
         split or study run, the study changed (:class:`storage.StudyChanged`), or a batch
         file is damaged; nothing of the part was run.
-    NotWritable
+    storage.batches.NotWritable
         The folder cannot be written; nothing was run.
     """
     summary = PartSummary(part=part)
@@ -79,10 +79,7 @@ def run_part(study: Study, results: ResultsDir, part: Part, *, jobs: int,
                 leftovers = storage.remove_temporary_files(results, only=part.tag)
             tasks = _prepare(study, results, part, summary, batch_size=batch_size, jobs=jobs)
         except OSError as exc:
-            why = _describe_os_error(exc, results.root)
-            raise NotWritable(f"cannot write to {results.root} ({why}); nothing was run. Make "
-                              "the folder writable (or make room on its disk), or use another "
-                              "--results folder") from exc
+            raise not_writable(exc, results.root) from exc
         if note and (mine.previous is not None or leftovers):
             note(_stale_note(part, mine.previous, leftovers))
         _run_tasks(study, results, tasks, summary, jobs=jobs, reporter=reporter, tag=part.tag)

@@ -32,7 +32,6 @@ import warnings
 from collections.abc import Callable, Generator, Iterable, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -50,7 +49,8 @@ from resnet_mc.pipeline.progress import (
     encoded,
 )
 from resnet_mc.pipeline.storage import ResultsDir
-from resnet_mc.pipeline.storage.batches import check_writable
+from resnet_mc.pipeline.storage.batches import NotWritable as NotWritable  # runner's name too
+from resnet_mc.pipeline.storage.batches import check_writable, not_writable
 from resnet_mc.pipeline.study import Study
 from resnet_mc.pipeline.study.distributions import drawn_values
 from resnet_mc.pipeline.work import BatchResult, PlantFailed, run_batch
@@ -128,10 +128,6 @@ def run_statuses(metrics: dict[str, np.ndarray]) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 # orchestration
 # ------------------------------------------------------------------------------------------
-
-
-class NotWritable(storage.StorageError):
-    """The results folder cannot be written (read-only, no space): refused before any run."""
 
 
 @dataclass
@@ -257,10 +253,7 @@ def _run_locked(study: Study, results: ResultsDir, summary: RunSummary, *, seeds
                 study, results, summary, seeds=seeds, names=names, batch_size=batch_size,
                 jobs=jobs, force_new=force_new, repair=repair)
         except OSError as exc:
-            why = _describe_os_error(exc, results.root)
-            raise NotWritable(f"cannot write to {results.root} ({why}); nothing was run. Make "
-                              "the folder writable (or make room on its disk), or use another "
-                              "--results folder") from exc
+            raise not_writable(exc, results.root) from exc
         if note and (stale is not None or leftovers):
             note(_stale_note(stale, leftovers))
         _run_tasks(study, results, tasks, summary, jobs=jobs, reporter=reporter)
@@ -393,10 +386,3 @@ def _stale_note(pid: int | None, leftovers: int) -> str:
     files = f"; its {leftovers} unfinished temporary file(s) were removed" if leftovers else ""
     return (f"{who} ended without finishing (it was killed){files}; every batch it wrote is "
             "kept, and this run runs the rest")
-
-
-def _describe_os_error(exc: OSError, folder: Path) -> str:
-    what = exc.strerror or str(exc)
-    if exc.filename is None or Path(exc.filename) == folder:
-        return what
-    return f"{what}: {exc.filename}"

@@ -25,6 +25,7 @@ from resnet_mc.pipeline.storage.schema import (
     META_STUDY_TOML,
     SCHEMA_VERSION,
     ResultsDir,
+    StorageError,
     file_table,
     row_schema,
 )
@@ -175,3 +176,16 @@ def remove_if_unused(results: ResultsDir) -> None:
         root.rmdir()
     except OSError:  # something appeared meanwhile: leave the rest
         pass
+
+
+class NotWritable(StorageError):
+    """The results folder cannot be written (read-only, no space): refused before any run."""
+
+
+def not_writable(exc: OSError, folder: Path) -> NotWritable:
+    """The refusal of a run that found ``folder`` not writable (``exc``: what writing raised)."""
+    what = exc.strerror or str(exc)
+    if exc.filename is not None and Path(exc.filename) != folder:
+        what = f"{what}: {exc.filename}"
+    return NotWritable(f"cannot write to {folder} ({what}); nothing was run. Make the folder "
+                       "writable (or make room on its disk), or use another --results folder")
