@@ -105,9 +105,19 @@ def sweep_checks(study: Study, table: pd.DataFrame) -> list[Check]:
     return checks
 
 
+def _shown(check: Check, value: float) -> str:
+    """A J as stored, every digit (the check is bit for bit); a time of divergence, a whole
+    number of steps, as the time it is (``0.414 s``, not ``0.41400000000000003``), every
+    digit where the two times differ."""
+    if check.quantity == "J":
+        return repr(value)
+    return f"{value!r} s" if check.stored != check.resimulated else f"{value:.10g} s"
+
+
 def check_lines(checks: list[Check]) -> list[str]:
     """One markdown bullet per re-simulation check (stored vs re-simulated), then a blank."""
-    return [f"- {c.what}: stored {c.quantity} {c.stored!r}, re-simulated {c.resimulated!r}: "
+    return [f"- {c.what}: stored {c.quantity} {_shown(c, c.stored)}, re-simulated "
+            f"{_shown(c, c.resimulated)}: "
             + ("same" if c.relative_difference == 0 else
                f"relative difference {c.relative_difference:.2e}")
             + ("" if c.passed else " **MISMATCH**") for c in checks] + [""]

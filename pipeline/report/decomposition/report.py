@@ -29,7 +29,6 @@ from resnet_mc.pipeline.report.decomposition.sentences import (
 from resnet_mc.pipeline.report.decomposition.steps import (
     METRICS,
     ROLES,
-    STEP_NAMES,
     STEPS,
     Roles,
     decomposition_spread,
@@ -37,7 +36,7 @@ from resnet_mc.pipeline.report.decomposition.steps import (
     roles,
 )
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
-from resnet_mc.pipeline.report.page.cells import fmt, md_table, write_csv
+from resnet_mc.pipeline.report.page.cells import md_table, num, write_csv
 from resnet_mc.pipeline.report.reference import study_reference
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.sweep.grid import BAND, STATISTICS, show, symbol
@@ -57,6 +56,10 @@ class Decomposition:
     files: list[Path]
 
 
+#: A step as a column's header names it.
+SHORT_STEPS = {"feedback": "feedback", "weights": "init. weights", "learning": "learning"}
+
+
 def _helps(rec: Mapping[str, Any], step: str) -> str:
     cell = f"{rec[f'{step}_helps']} of {rec['draws']}"
     if rec[f"{step}_from_divergence"]:
@@ -66,45 +69,90 @@ def _helps(rec: Mapping[str, Any], step: str) -> str:
     return cell
 
 
-def _spread_markdown(study: Study, rows: pd.DataFrame) -> str:
-    """One row per grid point: comparator, draws split, each step's share and where it helps."""
-    keys = list(study.grid_columns)
-    header = ([symbol(k) for k in keys] or ["grid point"]) + [
-        "comparator", "split on", "decrease"] + [
-        cell for s in STEPS for cell in (f"{STEP_NAMES[s]}: share", "helps on")] + ["not split"]
+def _short(who: Roles, names: Mapping[str, str]) -> dict[str, str]:
+    """Each architecture's label as a cell names it (``FC``, ``none``, ``identity``,
+    ``frozen``, ``ResNet``)."""
+    short = {who.dense: "FC", who.baseline: "none", who.identity: "identity",
+             who.frozen: "frozen", who.resnet: "ResNet"}
+    return {names[name]: text for name, text in short.items() if name is not None}
+
+
+def _reasons(text: str, short: Mapping[str, str]) -> str:
+    """Why a draw is not split, with the architectures' short names:
+    ``6 × diverged: FC, none, identity, frozen``."""
+    if not text:
+        return "—"
+    for label, name in sorted(short.items(), key=lambda item: -len(item[0])):
+        text = text.replace(label, name)
+    return text.replace(" and ", ", ")
+
+
+def _keys(study: Study) -> list[str]:
+    return [symbol(k) for k in study.grid_columns] or ["grid point"]
+
+
+def _point(study: Study, rec: Mapping[str, Any]) -> list[str]:
+    return [show(rec[k]) for k in study.grid_columns] or ["all runs"]
+
+
+def _spread_markdown(study: Study, rows: pd.DataFrame, short: Mapping[str, str]) -> str:
+    """Per grid point: the comparator, the draws split, the decrease and each step's share
+    (median and 10–90 % over those draws)."""
+    width = len(_keys(study))
     body = []
     for rec in rows.to_dict("records"):
         vs = rec["draws_vs_baseline"]
         comparator = "none" if vs == rec["draws"] else f"FC (none on {vs})" if vs else "FC"
-        body.append(([show(rec[k]) for k in keys] or ["all runs"]) + [
+        body.append(_point(study, rec) + [
             comparator, f"{rec['draws_split']} of {rec['draws']}", share_text(rec, "total_pct"),
-            *[c for s in STEPS for c in (share_text(rec, f"share_{s}"), _helps(rec, s))],
-            rec["not_split"] or "—"])
-    return md_table(header, body, [True] * max(len(keys), 1) + [False] + [True] * 8 + [False])
+            *[share_text(rec, f"share_{s}") for s in STEPS]])
+    header = _keys(study) + ["comparator", "split on", "decrease"] + [
+        f"{SHORT_STEPS[s]}" for s in STEPS]
+    return md_table(header, body, [True] * width + [False] + [True] * 5)
+
+
+def _helps_markdown(study: Study, rows: pd.DataFrame, short: Mapping[str, str]) -> str:
+    """Per grid point: on how many draws each step lowers the norm (or ends a divergence),
+    and why the others are not split."""
+    width = len(_keys(study))
+    body = [_point(study, rec) + [_helps(rec, s) for s in STEPS]
+            + [_reasons(rec["not_split"], short)] for rec in rows.to_dict("records")]
+    return md_table(_keys(study) + [SHORT_STEPS[s] for s in STEPS] + ["not split"], body,
+                    [True] * width + [True] * 3 + [False])
 
 
 def _ended_markdown(study: Study, spread: pd.DataFrame) -> str:
     """One row per grid point and statistic of ‖e_rms‖: on how many draws the comparator
-    diverged, which step ends it on how many, and the split from identity."""
-    keys = list(study.grid_columns)
-    header = ([symbol(k) for k in keys] or ["grid point"]) + [
-        "runs", "diverged on", *[f"ended by {STEP_NAMES[s]}" for s in STEPS],
-        "by none (ResNet diverged too)", "from identity: split on",
-        "decrease, % of identity's", "learning's share", "initial weights' share"]
+    diverged and which step ends it on how many."""
+    width = len(_keys(study))
+    header = _keys(study) + ["run", "diverged on", *[SHORT_STEPS[s] for s in STEPS],
+                             "none (ResNet diverged too)"]
     body = []
     for rec in spread[spread["metric"] == "e_rms"].to_dict("records"):
         never = str(rec["ended_never"]) + (f"; no runs on {rec['ended_no_runs']}"
                                            if rec["ended_no_runs"] else "")
-        split = rec["draws_from_identity"]
-        body.append(([show(rec[k]) for k in keys] or ["all runs"]) + [
+        body.append(_point(study, rec) + [
             RUNS[rec["statistic"]].removeprefix("the "),
             f"{rec['draws_diverged']} of {rec['draws']}",
-            *[str(rec[f"ended_{s}"]) for s in STEPS], never,
-            f"{split} of {rec['ended_feedback']}" if rec["ended_feedback"] else "—",
-            share_text(rec, "from_identity_pct") if split else "—",
-            fine_band(rec, "from_identity_share_learning", where="") if split else "—",
-            fine_band(rec, "from_identity_share_weights", where="") if split else "—"])
-    return md_table(header, body, [True] * max(len(keys), 1) + [False] + [True] * 9)
+            *[str(rec[f"ended_{s}"]) for s in STEPS], never])
+    return md_table(header, body, [True] * width + [False] + [True] * 5)
+
+
+def _from_identity_markdown(study: Study, spread: pd.DataFrame) -> str:
+    """Where the comparator diverged and identity finished: the decrease from identity's
+    ‖e_rms‖ and its split into the initial weights and learning."""
+    width = len(_keys(study))
+    header = _keys(study) + ["run", "split on", "decrease", "init. weights", "learning"]
+    body = []
+    for rec in spread[(spread["metric"] == "e_rms")
+                      & (spread["draws_from_identity"] > 0)].to_dict("records"):
+        body.append(_point(study, rec) + [
+            RUNS[rec["statistic"]].removeprefix("the "),
+            f"{rec['draws_from_identity']} of {rec['ended_feedback']}",
+            share_text(rec, "from_identity_pct"),
+            fine_band(rec, "from_identity_share_weights", where=""),
+            fine_band(rec, "from_identity_share_learning", where="")])
+    return md_table(header, body, [True] * width + [False] + [True] * 4)
 
 
 def _comparators(who: Roles, names: Mapping[str, str]) -> str:
@@ -125,50 +173,64 @@ def _section(study: Study, spread: pd.DataFrame, who: Roles, sentences: Sequence
             f"learning (to {names[who.resnet]}). Share: a step's decrease over the whole "
             "decrease, given on the plant draws where every run compared finished and the "
             "ResNet's norm is lower (the three shares then sum to 100 %); per grid point the "
-            f"median (and {BAND[0]}–{BAND[1]} % range) of each share over those plant draws. "
+            f"median (and {BAND[0]}–{BAND[1]} % range) of each share over those plant draws "
+            "(columns feedback, init. weights, learning). "
             "Decrease: the whole one, in percent of the comparator's norm. Helps on: plant "
             "draws where the step lowers the norm (or ends a divergence). "
             "[Every plant draw](decomposition.md) · [CSV](decomposition.csv) · "
             "[over plant draws](decomposition_spread.csv); docs/ablation.md explains it.", ""]
     text += [f"- {line}" for line in sentences] + [""]
+    short = _short(who, names)
     if spread["draws_diverged"].any():
         text += ["### Where the comparator diverged, ‖e_rms‖", "",
                  "There is no decrease from a comparator that diverged. Per grid point: on how "
-                 "many plant draws it diverged, which step first ends the divergence (its end "
-                 "is the first run to finish: identity, the frozen ResNet, the adaptive "
-                 "ResNet, or none), and, where identity finished, the decrease from "
-                 "identity's ‖e_rms‖ to the adaptive ResNet's, **measured from the identity "
-                 "feedback, not from the comparator**, split into the initial weights and "
-                 f"learning (median and {BAND[0]}–{BAND[1]} % over those plant draws).", "",
-                 _ended_markdown(study, spread), ""]
+                 "many plant draws it diverged and which step first ends the divergence (its "
+                 "end is the first run to finish: identity, the frozen ResNet, the adaptive "
+                 "ResNet, or none):", "", _ended_markdown(study, spread), ""]
+        if (spread["draws_from_identity"] > 0).any():
+            text += ["Where identity finished: the decrease from identity's ‖e_rms‖ to the "
+                     "adaptive ResNet's, **measured from the identity feedback, not from the "
+                     "comparator**, split into the initial weights and learning (median and "
+                     f"{BAND[0]}–{BAND[1]} % over those plant draws):", "",
+                     _from_identity_markdown(study, spread), ""]
     for metric in METRICS:
         for statistic in STATISTICS:
             rows = spread[(spread["metric"] == metric) & (spread["statistic"] == statistic)]
-            text += [f"### {METRIC_NAMES[metric]}, {RUNS[statistic].removeprefix('the ')}s",
-                     "", _spread_markdown(study, rows), ""]
+            title = f"{METRIC_NAMES[metric]}, {RUNS[statistic].removeprefix('the ')}s"
+            text += [f"### {title}", "", _spread_markdown(study, rows, short), "",
+                     f"#### {title}: where each step helps", "",
+                     _helps_markdown(study, rows, short), ""]
     text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", ""]
     return text
 
 
 def _draws_markdown(study: Study, table: pd.DataFrame, who: Roles) -> str:
-    """Every plant draw's split of ‖e_rms‖."""
-    keys = list(study.grid_columns)
+    """Every plant draw's split of ‖e_rms‖: two tables, the runs' values and the split."""
     names = labels(study)
-    header = [symbol(k) for k in keys] + [
-        "plant", "runs", "comparator", "‖e_rms‖: comparator",
-        *[names[n] for n in (who.identity, who.frozen, who.resnet)], "decrease",
-        *[STEP_NAMES[s] for s in STEPS], "not split", "diverged: ended by",
-        "from identity: decrease, learning's share"]
-    body = []
+    short = _short(who, names)
+    keys = _keys(study) + ["plant", "run"]
+    width = len(keys)
+    values, split = [], []
     for rec in table[table["metric"] == "e_rms"].to_dict("records"):
+        at = _point(study, rec) + [
+            "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["statistic"]]
+        values.append(at + [short.get(names.get(rec["comparator"], ""), rec["comparator"]),
+                            *[num(rec[f"value_{r}"]) for r in ROLES]])
         shares = ["—" if rec["reason"] else percent(rec[f"share_{s}"]) for s in STEPS]
-        body.append([show(rec[k]) for k in keys] + [
-            "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["statistic"],
-            rec["comparator"], *[fmt(rec[f"value_{r}"]) for r in ROLES],
+        split.append(at + [
             f"{rec['total_pct']:.1f} %" if math.isfinite(rec["total_pct"]) else "—", *shares,
-            rec["reason"] or "—", rec["ended_by"] or "—", _from_identity_cell(rec)])
-    return md_table(header, body, [True] * (len(keys) + 1) + [False, False] + [True] * 8
-                    + [False, False, True])
+            _reasons(rec["reason"], short) if rec["reason"] else "—",
+            rec["ended_by"] or "—",
+            _from_identity_cell(rec)])
+    return "\n".join([
+        "The decrease from the comparator and each step's share of it (ended by: the step "
+        "that first ends the comparator's divergence):", "",
+        md_table(keys + ["decrease", *[SHORT_STEPS[s] for s in STEPS], "not split",
+                         "ended by", "from identity"], split,
+                 [True] * (width - 1) + [False] + [True] * 4 + [False, False, True]), "",
+        "‖e_rms‖ of each run compared (comparator: FC, or none where FC's run diverged):", "",
+        md_table(keys + ["comparator", "comparator ‖e_rms‖", "identity", "frozen", "ResNet"],
+                 values, [True] * (width - 1) + [False, False] + [True] * 4)])
 
 
 def _from_identity_cell(rec: Mapping[str, Any]) -> str:
@@ -202,7 +264,9 @@ def decomposition_report(study: Study, frame: pd.DataFrame, folder: Path
             "decrease from the comparator to the ResNet in percent of the comparator's, and "
             "each step's share of it, or why there is none. The spread over plant draws, the "
             "other norms and the figure are in index.md; every number is in "
-            "decomposition.csv.", "", _draws_markdown(study, table, who), ""]
+            "decomposition.csv. Architectures: FC the fully-connected DNN, none the robust "
+            "controller alone, identity Φ(x) = x, frozen the ResNet with γ = 0.", "",
+            _draws_markdown(study, table, who), ""]
     (folder / "decomposition.md").write_text("\n".join(page), encoding="utf-8")
     files = [folder / "decomposition.md", write_csv(table, folder / "decomposition.csv"),
              write_csv(spread, folder / "decomposition_spread.csv"), *figure[2]]

@@ -1,12 +1,20 @@
 """``index.html``: a report's one static, self-contained page, beside ``index.md``.
 
-:func:`report_page` turns ``index.md`` into HTML (:mod:`~.md_html`) and appends every
+:func:`report_page` turns ``index.md`` into HTML (:mod:`~.markdown`) and appends every
 Markdown document it links (``table1.md``, ``summary.md``, ``robustness.md``,
-``sensitivity.md``) as a section of the page, its links pointing there; every PNG is
-embedded as a ``data:`` URI, so the page reads the same copied alone, offline, with no
-server and no JavaScript. A bar on top links the sections and says whether the re-simulation
-checks passed; a check that failed is marked on its line. The CSV and LaTeX links point at
-the files beside the page (each figure's PDF is beside it too, linked from neither page).
+``sensitivity.md``, ``decomposition.md``) as a section of the page, its links pointing
+there. Each table, sentence and note is on the page once: a block an earlier part of the
+page shows is left out of a later one, and a document with nothing left is not appended (its
+links point to where its content stands). Every PNG is embedded as a ``data:`` URI; the style
+sheet and the small script that sorts and filters the tables (:mod:`~.script`) are inline,
+so the page reads the same copied alone, offline, with no server; with scripts off every
+table reads in full. A table of contents beside the text (above it on a narrow screen) links
+the sections and says whether the re-simulation checks passed; a check that failed is marked
+on its line. A cell that names a run with a page of its own links to it (:mod:`~.run_links`).
+The CSV and LaTeX links point at the files beside the page.
+
+:func:`markdown_page` / :func:`write_markdown_page` make such a page from any Markdown (e.g.
+``mc compare``'s); :func:`report_page` / :func:`write_page` are a report's.
 """
 
 from __future__ import annotations
@@ -19,38 +27,14 @@ from pathlib import Path
 
 from resnet_mc.pipeline.report.checks import Check
 from resnet_mc.pipeline.report.outcome import Report
-from resnet_mc.pipeline.report.page.markdown import Heading, markdown_html
+from resnet_mc.pipeline.report.page.markdown import CellLink, Heading, markdown_html
+from resnet_mc.pipeline.report.page.run_links import run_cell_links
+from resnet_mc.pipeline.report.page.script import SCRIPT, STYLE
 
-_CSS = """\
-body { font: 15px/1.5 system-ui, -apple-system, "Segoe UI", sans-serif; color: #1f2328;
-       margin: 0; background: #fff; }
-header { background: #f6f8fa; border-bottom: 1px solid #d0d7de; padding: .5em 1.5em; }
-header a { margin-right: 1em; white-space: nowrap; }
-header .documents { color: #59636e; margin-right: .5em; }
-main { max-width: 1200px; margin: 0 auto; padding: 0 1.5em 2em; }
-h1 { border-bottom: 1px solid #d0d7de; padding-bottom: .2em; }
-h2 { border-bottom: 1px solid #eaeef2; padding-bottom: .15em; margin-top: 1.8em; }
-a { color: #0969da; }
-code, pre { font: 13px/1.4 ui-monospace, "SFMono-Regular", Menlo, Consolas, monospace; }
-code { background: #eff1f3; padding: .1em .3em; border-radius: 4px; }
-pre { background: #f6f8fa; padding: .8em 1em; overflow-x: auto; border-radius: 6px; }
-pre code { background: none; padding: 0; }
-div.table { overflow-x: auto; margin: 1em 0; }
-table { border-collapse: collapse; font-variant-numeric: tabular-nums; }
-th, td { border: 1px solid #d0d7de; padding: .25em .6em; }
-th { background: #f6f8fa; }
-tbody tr:nth-child(even) { background: #f9fafb; }
-.right { text-align: right; }
-.center { text-align: center; }
-img { width: 900px; max-width: 100%; height: auto; border: 1px solid #eaeef2; }
-section.document { border-top: 3px double #d0d7de; margin-top: 3em; }
-p.source { color: #59636e; font-size: 90%; }
-.badge { padding: .1em .6em; border-radius: 1em; font-weight: 600; margin-right: 1em; }
-.badge.passed { background: #dafbe1; color: #1a7f37; }
-.badge.failed { background: #ffebe9; color: #cf222e; }
-li.mismatch { background: #ffebe9; color: #cf222e; }
-footer { color: #59636e; font-size: 90%; margin-top: 3em; }
-"""
+#: The footer of a report's page.
+REPORT_FOOTER = ("Tables and figures are in this page; the CSV and LaTeX files it links are "
+                 "beside it in the report folder, with each figure as a PDF too, and index.md "
+                 "holds the same report as Markdown.")
 
 _MISMATCH_ITEM = re.compile(r"<li>(?=[^\n]*<strong>MISMATCH</strong>)")
 
@@ -65,7 +49,43 @@ def write_page(report: Report) -> Path:
 
 def report_page(folder: Path, checks: Sequence[Check] = ()) -> str:
     """The page of the report in ``folder`` (its ``index.md``, the ``.md`` documents that
-    links and its PNG figures), with ``checks`` summed up in the bar on top."""
+    links and its PNG figures), with ``checks`` summed up beside the text."""
+    return markdown_page((folder / "index.md").read_text(encoding="utf-8"), folder,
+                         checks=checks, cell_link=run_cell_links(folder),
+                         footer=REPORT_FOOTER)
+
+
+def write_markdown_page(path: Path, markdown: str, *, folder: Path | None = None,
+                        checks: Sequence[Check] = (), title: str | None = None,
+                        footer: str = "") -> Path:
+    """Write :func:`markdown_page` of ``markdown`` to ``path`` (its images and documents read
+    from ``folder``, default ``path``'s folder); return ``path``."""
+    page = markdown_page(markdown, path.parent if folder is None else folder, checks=checks,
+                         title=title, footer=footer)
+    path.write_text(page, encoding="utf-8")
+    return path
+
+
+def markdown_page(markdown: str, folder: Path, *, checks: Sequence[Check] = (),
+                  title: str | None = None, footer: str = "",
+                  cell_link: CellLink | None = None) -> str:
+    """One self-contained HTML page of ``markdown`` (the reports' subset, :mod:`~.markdown`).
+
+    Parameters
+    ----------
+    markdown : str
+        The page's text; its ``# `` heading is the page's title unless ``title`` is given.
+    folder : Path
+        Where its relative images and links are: a PNG is embedded, a ``.md`` document
+        beside it (no ``/`` in the link) is appended as a section of the page (each block
+        once: what the page already shows is left out), any other link is kept as written.
+    checks : sequence of Check
+        Summed up at the top of the contents (whether they reproduce the stored runs).
+    footer : str
+        A line at the end of the page (none if empty).
+    cell_link : callable, optional
+        ``(header, row) -> href or None``: table cells that link somewhere (a run's page).
+    """
     linked: list[str] = []
 
     def image(src: str) -> str:
@@ -75,7 +95,7 @@ def report_page(folder: Path, checks: Sequence[Check] = ()) -> str:
         return src
 
     def link(href: str) -> str:
-        # A document beside index.md is shown on the page; its file name is its section's id
+        # A document beside the page is shown on it; its file name is its section's id
         # (no heading's id holds a dot).
         if href.endswith(".md") and "/" not in href and (folder / href).is_file():
             if href not in linked:
@@ -84,30 +104,39 @@ def report_page(folder: Path, checks: Sequence[Check] = ()) -> str:
         return href
 
     ids: set[str] = set()
-    index = markdown_html((folder / "index.md").read_text(encoding="utf-8"), image=image,
-                          link=link, ids=ids)
+    seen: dict[str, str] = {}
+    index = markdown_html(markdown, image=image, link=link, ids=ids, seen=seen,
+                          cell_link=cell_link)
     body = [index.html]
+    documents: list[tuple[str, str]] = []  # (name, its title) of those appended
+    moved: dict[str, str] = {}  # a document with nothing new: where its content is
     for name in linked:  # grows while the documents are converted, if one links another
         doc = markdown_html((folder / name).read_text(encoding="utf-8"), shift=1,
-                            image=image, link=link, ids=ids)
+                            image=image, link=link, ids=ids, seen=seen, cell_link=cell_link)
+        if not doc.shown:
+            moved[name] = doc.seen_at or ""
+            continue
+        heading = next((h.text for h in doc.headings), name)
+        documents.append((name, heading))
         body.append(f'<section class="document" id="{escape(name)}">\n<p class="source">From '
                     f'<a href="{escape(name)}">{escape(name)}</a></p>\n{doc.html}</section>')
     html = _MISMATCH_ITEM.sub('<li class="mismatch">', "\n".join(body))
-    title = next((h.text for h in index.headings if h.level == 1), folder.name)
+    for name, anchor in moved.items():
+        html = html.replace(f'href="#{escape(name)}"', f'href="#{escape(anchor)}"')
+    title = title or next((h.text for h in index.headings if h.level == 1), folder.name)
     return "\n".join([
         "<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f"<title>{escape(title)}</title>", f"<style>\n{_CSS}</style>", "</head>", "<body>",
-        _bar(index.headings, linked, checks), "<main>", html,
-        "<footer>Tables and figures are in this page; the CSV and LaTeX files it links are "
-        "beside it in the report folder, with each figure as a PDF too, and index.md holds "
-        "the same report as Markdown.</footer>", "</main>", "</body>", "</html>", ""])
+        f"<title>{escape(title)}</title>", f"<style>\n{STYLE}</style>", "</head>", "<body>",
+        '<div class="layout">', _contents(index.headings, documents, checks), "<main>", html,
+        *([f"<footer>{escape(footer)}</footer>"] if footer else []), "</main>", "</div>",
+        f"<script>\n{SCRIPT}</script>", "</body>", "</html>", ""])
 
 
-def _bar(headings: Sequence[Heading], documents: Sequence[str],
-         checks: Sequence[Check]) -> str:
-    """The bar on top: whether the checks passed, a link to each section of index.md and
-    to each document shown below it."""
+def _contents(headings: Sequence[Heading], documents: Sequence[tuple[str, str]],
+              checks: Sequence[Check]) -> str:
+    """The table of contents: whether the checks passed, a link to each section of the
+    page's own text and to each document shown below it."""
     parts = []
     if checks:
         failed = sum(not c.passed for c in checks)
@@ -116,9 +145,9 @@ def _bar(headings: Sequence[Heading], documents: Sequence[str],
                 else f"all {len(checks)} checks reproduce the stored runs")
         parts.append(f'<a class="badge {"failed" if failed else "passed"}" '
                      f'href="#{escape(target)}">{escape(text)}</a>')
-    parts += [f'<a href="#{escape(h.id)}">{escape(h.text)}</a>'
-              for h in headings if h.level == 2]
-    if documents:
-        parts.append('<span class="documents">Tables in full:</span>')
-        parts += [f'<a href="#{escape(name)}">{escape(name)}</a>' for name in documents]
-    return "<header><nav>\n" + "\n".join(parts) + "\n</nav></header>"
+    items = [f'<li><a href="#{escape(h.id)}">{escape(h.text)}</a></li>'
+             for h in headings if h.level == 2]
+    items += [f'<li class="document"><a href="#{escape(name)}">{escape(text)}</a></li>'
+              for name, text in documents]
+    return ('<nav class="toc" aria-label="contents">\n' + "\n".join(parts)
+            + "\n<ol>\n" + "\n".join(items) + "\n</ol>\n</nav>")

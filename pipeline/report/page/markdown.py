@@ -1,9 +1,15 @@
 """The Markdown the reports write, as HTML: :func:`markdown_html` converts exactly the subset
 of GitHub-flavoured Markdown that ``index.md`` and its tables use (ATX headings, paragraphs,
 ``-`` bullet lists, pipe tables with an alignment row, fenced code blocks; inline code,
-images, links, ``**bold**`` and ``_italic_``), escaping every piece of text. Any other line
-reads as text of a paragraph. Images and links go through functions the caller may give, so
-that a page can embed its figures and point its links at its own sections.
+images, links, ``**bold**`` and ``_italic_``; and, as GitHub shows them, a note folded in
+``<details>`` / ``<summary>…</summary>`` / ``</details>`` lines), escaping every piece of
+text. Any other line reads as text of a paragraph. Images and links go through functions the
+caller may give, so that a page can embed its figures and point its links at its own
+sections; a table cell may become a link (``cell_link``, a run's own page).
+
+A page made of several documents shows each block once: with ``seen``, a table, paragraph,
+list item or code block whose Markdown an earlier document already showed is left out, and
+a heading (or a fold) left with nothing under it goes too.
 """
 
 from __future__ import annotations
@@ -18,6 +24,11 @@ _HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*$")
 _BULLET = re.compile(r"^- (.*)$")
 _DELIMITER = re.compile(r"^\|?\s*:?-+:?\s*(\|\s*:?-+:?\s*)*\|?\s*$")
 _CELL_SPLIT = re.compile(r"(?<!\\)\|")
+_DETAILS = re.compile(r"^</?details>$")
+_SUMMARY = re.compile(r"^<summary>(.*)</summary>$")
+#: A paragraph of bold text alone labels what follows it, as a heading below ``######``.
+_LABEL = re.compile(r"^\*\*[^*]+\*\*:?$")
+_LABEL_LEVEL = 7
 _INLINE = re.compile(
     r"`(?P<code>[^`]+)`"
     r"|!\[(?P<alt>[^\]]*)\]\((?P<src>[^)\s]+)\)"
@@ -30,6 +41,8 @@ _INLINE = re.compile(
 ImageSource = Callable[[str], str]
 #: ``href -> href``: where a link points on the page.
 LinkTarget = Callable[[str], str]
+#: ``(column header, row as header -> cell) -> href or None``: a cell that links somewhere.
+CellLink = Callable[[str, dict[str, str]], str | None]
 
 
 @dataclass(frozen=True)
@@ -47,10 +60,16 @@ class Converted:
 
     html: str
     headings: list[Heading] = field(default_factory=list)
+    #: Blocks shown (not headings, not left out as already seen).
+    shown: int = 0
+    #: The id of the section where the first block left out (as seen before) stands.
+    seen_at: str | None = None
 
 
 def markdown_html(text: str, *, shift: int = 0, image: ImageSource = str,
-                  link: LinkTarget = str, ids: set[str] | None = None) -> Converted:
+                  link: LinkTarget = str, ids: set[str] | None = None,
+                  seen: dict[str, str] | None = None,
+                  cell_link: CellLink | None = None) -> Converted:
     """Convert Markdown ``text`` (the reports' subset) to HTML.
 
     Parameters
@@ -65,12 +84,29 @@ def markdown_html(text: str, *, shift: int = 0, image: ImageSource = str,
         ``href -> href`` of every link (e.g. a linked document to its section's anchor).
     ids : set of str, optional
         Heading ids already taken on the page; the new ones are added, each made unique.
+    seen : dict, optional
+        The blocks earlier documents of the page showed (their Markdown, to the id of the
+        section each stands in); a block found there is left out, the new ones are added.
+    cell_link : callable, optional
+        ``(header, row) -> href or None`` of every table body cell: the cell as a link.
     """
     taken = set() if ids is None else ids
+    shown = {} if seen is None else seen
     lines = text.splitlines()
-    out: list[str] = []
-    headings: list[Heading] = []
+    blocks: list[tuple[int, str]] = []  # (heading level or 0, html)
+    headings: list[tuple[int, Heading]] = []  # (index in blocks, heading)
     inline = _Inline(image, link)
+    section = ""
+
+    first_seen: list[str] = []
+
+    def new(key: str) -> bool:  # a block not shown before on the page
+        if seen is not None and key in shown:
+            first_seen.append(shown[key])
+            return False
+        shown.setdefault(key, section)
+        return True
+
     i = 0
     while i < len(lines):
         line = lines[i]
@@ -80,30 +116,89 @@ def markdown_html(text: str, *, shift: int = 0, image: ImageSource = str,
             end = next((j for j in range(i + 1, len(lines)) if lines[j].startswith("```")),
                        len(lines))
             lang = f' class="language-{escape(fence.group(1))}"' if fence.group(1) else ""
-            out.append(f"<pre><code{lang}>{escape(chr(10).join(lines[i + 1:end]))}</code></pre>")
+            code = chr(10).join(lines[i + 1:end])
+            if new("```" + code):
+                blocks.append((0, f"<pre><code{lang}>{escape(code)}</code></pre>"))
             i = end + 1
+        elif _DETAILS.match(line.strip()):
+            blocks.append((-1, line.strip()))  # raw, kept only around something shown
+            i += 1
+        elif summary := _SUMMARY.match(line.strip()):
+            blocks.append((-1, f"<summary>{inline(summary.group(1))}</summary>"))
+            i += 1
         elif heading := _HEADING.match(line):
             level = min(len(heading.group(1)) + shift, 6)
             plain = _plain(heading.group(2))
             anchor = _unique(_slug(plain), taken)
-            headings.append(Heading(level, anchor, plain))
-            out.append(f'<h{level} id="{anchor}">{inline(heading.group(2))}</h{level}>')
+            section = anchor
+            headings.append((len(blocks), Heading(level, anchor, plain)))
+            blocks.append((level, f'<h{level} id="{anchor}">{inline(heading.group(2))}'
+                                  f"</h{level}>"))
             i += 1
         elif _starts_table(lines, i):
             end = _block_end(lines, i + 2, lambda j: lines[j].lstrip().startswith("|"))
-            out.append(_table(lines[i], lines[i + 1], lines[i + 2:end], inline))
+            if new("\n".join(s.strip() for s in lines[i:end])):
+                blocks.append((0, _table(lines[i], lines[i + 1], lines[i + 2:end], inline,
+                                         cell_link)))
             i = end
         elif _BULLET.match(line):
             end = _block_end(lines, i, lambda j: _BULLET.match(lines[j]) is not None)
-            items = [f"<li>{inline(_BULLET.match(s).group(1))}</li>" for s in lines[i:end]]
-            out.append("<ul>\n" + "\n".join(items) + "\n</ul>")
+            items = [f"<li>{inline(_BULLET.match(s).group(1))}</li>" for s in lines[i:end]
+                     if new("- " + _BULLET.match(s).group(1))]
+            if items:
+                blocks.append((0, "<ul>\n" + "\n".join(items) + "\n</ul>"))
             i = end
         else:
             end = _block_end(lines, i + 1, lambda j: bool(lines[j].strip())
                              and not _interrupts(lines, j))
-            out.append(f"<p>{inline(' '.join(s.strip() for s in lines[i:end]))}</p>")
+            paragraph = " ".join(s.strip() for s in lines[i:end])
+            if _LABEL.match(paragraph):  # "**Notes**": a heading of what follows it
+                blocks.append((_LABEL_LEVEL, f"<p>{inline(paragraph)}</p>"))
+            elif new(paragraph):
+                blocks.append((0, f"<p>{inline(paragraph)}</p>"))
             i = end
-    return Converted("\n".join(out) + "\n", headings)
+    # alone, a document is shown whole; on a page, what it adds
+    keep = _kept(blocks) if seen is not None else [True] * len(blocks)
+    return Converted("\n".join(h for k, (_, h) in zip(keep, blocks, strict=True) if k) + "\n",
+                     [h for at, h in headings if keep[at]],
+                     sum(k and level == 0 for k, (level, _) in zip(keep, blocks, strict=True)),
+                     first_seen[0] if first_seen else None)
+
+
+def _kept(blocks: list[tuple[int, str]]) -> list[bool]:
+    """Which blocks stay: all but a heading (or a bold label) with nothing shown under it
+    (before the next heading of its level or above) and a ``<details>`` fold with nothing
+    shown inside."""
+    keep = [True] * len(blocks)
+    for at in range(len(blocks) - 1, -1, -1):  # deeper headings after it are decided first
+        level = blocks[at][0]
+        if level <= 0:
+            continue
+        j, shown = at + 1, False
+        while j < len(blocks) and not 0 < blocks[j][0] <= level and not shown:
+            shown = keep[j] and blocks[j][0] >= 0
+            j += 1
+        keep[at] = shown
+    # a fold: <details>, <summary>, …, </details>; dropped whole where it holds nothing
+    stack: list[int] = []
+    for at, (_, html) in enumerate(blocks):
+        if html == "<details>":
+            stack.append(at)
+        elif html == "</details>" and stack:
+            start = stack.pop()
+            if not any(keep[j] and blocks[j][0] >= 0 for j in range(start + 1, at)):
+                for j in range(start, at + 1):
+                    keep[j] = False
+    return keep
+
+
+def folded(summary: str, *paragraphs: str) -> list[str]:
+    """Markdown lines of a note folded under ``summary`` (``<details>``, as GitHub and the
+    page show it: closed until clicked), each paragraph in italics."""
+    lines = ["<details>", f"<summary>{summary}</summary>", ""]
+    for paragraph in paragraphs:
+        lines += [f"_{paragraph}_", ""]
+    return lines + ["</details>", ""]
 
 
 class _Inline:
@@ -131,7 +226,8 @@ class _Inline:
         return "".join(out)
 
 
-def _table(header: str, delimiter: str, body: list[str], inline: _Inline) -> str:
+def _table(header: str, delimiter: str, body: list[str], inline: _Inline,
+           cell_link: CellLink | None = None) -> str:
     names = _cells(header)
     align = []
     for spec in _cells(delimiter):
@@ -142,8 +238,13 @@ def _table(header: str, delimiter: str, body: list[str], inline: _Inline) -> str
     rows = []
     for line in body:
         cells = (_cells(line) + [""] * len(names))[:len(names)]  # as GFM: header's width
-        rows.append("<tr>" + "".join(f"<td{a}>{inline(c)}</td>"
-                                     for a, c in zip(attrs, cells, strict=False)) + "</tr>")
+        row = dict(zip(names, cells, strict=True))
+        shown = []
+        for a, name, c in zip(attrs, names, cells, strict=False):
+            href = cell_link(name, row) if cell_link is not None and c else None
+            content = inline(c) if href is None else f'<a href="{escape(href)}">{inline(c)}</a>'
+            shown.append(f"<td{a}>{content}</td>")
+        rows.append("<tr>" + "".join(shown) + "</tr>")
     return ('<div class="table"><table>\n<thead><tr>' + head + "</tr></thead>\n<tbody>\n"
             + "\n".join(rows) + "\n</tbody></table></div>")
 

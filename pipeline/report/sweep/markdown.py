@@ -11,7 +11,7 @@ from typing import Any
 import pandas as pd
 
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
-from resnet_mc.pipeline.report.page.cells import fmt, fmt_ci, md_table
+from resnet_mc.pipeline.report.page.cells import fmt, md_table, num, num_ci, pct
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.statistics import versus
 from resnet_mc.pipeline.report.sweep.grid import (
@@ -60,30 +60,40 @@ def _decrease_cell(study: Study, rec: Mapping[str, Any], statistic: str, metric:
     if outcome == COMPARED:
         column = f"decrease_{statistic}_{metric}_pct"
         if statistic == "median" and not math.isnan(rec[f"{column}_lo"]):
-            return f"{rec[column]:.1f} % [{fmt(rec[f'{column}_lo'], 1)}, " \
-                   f"{fmt(rec[f'{column}_hi'], 1)}]"
-        return f"{rec[column]:.1f} %"
+            return f"{_pct(rec[column])} % [{_pct(rec[f'{column}_lo'])}, " \
+                   f"{_pct(rec[f'{column}_hi'])}]"
+        return f"{_pct(rec[column])} %"
     other = short_name(study, rec["architecture"])
     subject = short_name(study, study.roles.subject) if study.roles.subject else "ResNet"
     return {OTHER_DIVERGED: f"{other} diverged", RESNET_DIVERGED: f"{subject} diverged",
             BOTH_DIVERGED: "both diverged", NO_RUNS: "no runs"}[outcome]
 
 
+def _pct(value: float) -> str:
+    """A decrease to one decimal (at most four significant digits); ±∞ where its run
+    diverged."""
+    return fmt(value, 1) if math.isinf(value) else pct(value, 1)
+
+
 def interval_cell(value: float, rec: Mapping[str, Any], prefix: str, digits: int = 1) -> str:
     """A median over plant draws with its interval as its method allows: ``12.3 [10.1,
     14.0]`` (95 %, order statistics), ``12.3 (range 10.1 to 14.0 over 4 plant draws)``
     (fewer than 6 draws: no level), the value alone where there is none."""
+    def show(v: float) -> str:
+        return fmt(v, digits) if not math.isfinite(v) else pct(v, digits)
+
     method = rec.get(f"{prefix}_method")
     if not isinstance(method, str):
-        return fmt(value, digits)
+        return show(value)
     low, high = rec[f"{prefix}_lo"], rec[f"{prefix}_hi"]
     if method == RANGE:
         n = int(rec[f"{prefix}_n"])
         if n == 1:
-            return fmt(value, digits)
-        return (f"{fmt(value, digits)} (range {fmt(low, digits)} to {fmt(high, digits)} over "
-                f"{counted(n, 'plant draw')})")
-    return fmt_ci(value, low, high, digits)
+            return show(value)
+        return f"{show(value)} (range {show(low)} to {show(high)}, {n} draws)"
+    if any(math.isnan(v) for v in (low, high)) or math.isinf(low) and low == value:
+        return show(value)
+    return f"{show(value)} [{show(low)}, {show(high)}]"
 
 
 def spread_markdown(study: Study, spread: pd.DataFrame, versus_name: str) -> str:
@@ -93,27 +103,64 @@ def spread_markdown(study: Study, spread: pd.DataFrame, versus_name: str) -> str
     keys = list(study.grid_columns)
     rows = spread[spread["versus"] == versus_name]
     paper = study.roles.reference is not None
+    metrics = len(set(rows["metric"])) > 1  # a column only where it changes
     subject = short_name(study, study.roles.subject) if study.roles.subject else "ResNet"
-    header = [symbol(k) for k in keys] + ["statistic", "metric", "advantage", "compared",
-                                          f"{subject} lower", "other diverged",
-                                          "median [95 % CI] or (range)", f"p{BAND[0]}",
-                                          f"p{BAND[1]}", *(["≥ paper"] if paper else []),
-                                          "P(lower), median"]
+    header = [symbol(k) for k in keys] + ["run", *(["metric"] if metrics else []),
+                                          "advantage", "compared", f"{subject} lower",
+                                          "other diverged", "median % [95 % CI]",
+                                          f"p{BAND[0]}", f"p{BAND[1]}",
+                                          *(["≥ paper"] if paper else []), "P(lower)"]
     body = []
     for rec in rows.to_dict("records"):
         at_least = (str(rec["plants_at_least_paper"]) if math.isfinite(rec["paper_pct"])
                     else "—")
         body.append([show(rec[k]) for k in keys] + [
-            rec["statistic"], METRIC_NAMES[rec["metric"]],
+            rec["statistic"], *([METRIC_NAMES[rec["metric"]]] if metrics else []),
             f"{rec['plants_advantage']} of {rec['plants']}",
             str(rec["plants_compared"]), str(rec["plants_resnet_lower"]),
             str(rec["plants_other_diverged"]),
             interval_cell(rec["median_pct"], rec, "median_pct"),
-            *[fmt(rec[c], 1) for c in (f"p{BAND[0]}_pct", f"p{BAND[1]}_pct")],
+            *[_pct(rec[c]) for c in (f"p{BAND[0]}_pct", f"p{BAND[1]}_pct")],
             *([at_least] if paper else []),
-            fmt(rec["p_resnet_lower_median"])])
-    return md_table(header, body, [True] * len(keys) + [False, False]
+            num(rec["p_resnet_lower_median"])])
+    return md_table(header, body, [True] * len(keys) + [False] * (2 if metrics else 1)
                     + [True] * (9 if paper else 8))
+
+
+def _values_markdown(study: Study, table: pd.DataFrame) -> str:
+    """Per grid point, plant draw and architecture: runs, diverged, best-J and median norms."""
+    keys = list(study.grid_columns)
+    header = [symbol(k) for k in keys] + [
+        "plant", "Architecture", "runs", "diverged", "best ‖e_rms‖", "median ‖e_rms‖",
+        "best ‖f̃_rms‖", "median ‖f̃_rms‖"]
+    body = []
+    for rec in table.to_dict("records"):
+        best = [num(rec[f"best_{m}"]) if not pd.isna(rec["best_seed"]) else
+                ("diverged" if rec["runs"] else "—") for m in METRICS]
+        median = [num_ci(rec[f"median_{m}"], rec[f"median_{m}_lo"], rec[f"median_{m}_hi"])
+                  for m in METRICS]
+        body.append([show(rec[k]) for k in keys] + [
+            "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["label"],
+            str(rec["runs"]), f"{rec['diverged']} ({100 * rec['diverged_share']:.0f} %)"
+            if rec["runs"] else "0", best[0], median[0], best[1], median[1]])
+    return md_table(header, body, [True] * (len(keys) + 1) + [False] + [True] * 6)
+
+
+def _decrease_markdown(study: Study, table: pd.DataFrame) -> str:
+    """Per grid point, plant draw and other network: the subject's decrease of each norm."""
+    keys = list(study.grid_columns)
+    header = [symbol(k) for k in keys] + [
+        "plant", "vs", "best ‖e_rms‖", "median ‖e_rms‖", "best ‖f̃_rms‖", "median ‖f̃_rms‖",
+        "P(lower ‖e_rms‖)"]
+    body = []
+    for rec in table.to_dict("records"):
+        if not rec["comparison_best"] and not rec["comparison_median"]:
+            continue  # the subject's own row
+        body.append([show(rec[k]) for k in keys] + [
+            "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["label"],
+            *[_decrease_cell(study, rec, s, m) for m in METRICS for s in STATISTICS],
+            "" if math.isnan(rec["p_resnet_lower_e_rms"]) else num(rec["p_resnet_lower_e_rms"])])
+    return md_table(header, body, [True] * (len(keys) + 1) + [False] + [True] * 5)
 
 
 def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame,
@@ -161,27 +208,11 @@ def sensitivity_markdown(study: Study, table: pd.DataFrame, spread: pd.DataFrame
         for rec in divergence.to_dict("records")]
     text += ["## Divergence", "", md_table(header, body, [True] * len(keys) + [False]
                                            + [True] * 4), ""]
-    header = [symbol(k) for k in keys] + [
-        "plant", "Architecture", "runs", "diverged", "best ‖e_rms‖", "median ‖e_rms‖",
-        "best ‖f̃_rms‖", "median ‖f̃_rms‖", "decrease best ‖e_rms‖", "decrease median ‖e_rms‖",
-        "decrease best ‖f̃_rms‖", "decrease median ‖f̃_rms‖", "P(lower ‖e_rms‖)"]
-    body = []
-    for rec in table.to_dict("records"):
-        best = [fmt(rec[f"best_{m}"]) if not pd.isna(rec["best_seed"]) else
-                ("diverged" if rec["runs"] else "—") for m in METRICS]
-        median = [fmt_ci(rec[f"median_{m}"], rec[f"median_{m}_lo"], rec[f"median_{m}_hi"])
-                  for m in METRICS]
-        body.append([show(rec[k]) for k in keys] + [
-            "—" if pd.isna(rec["plant_seed"]) else str(rec["plant_seed"]), rec["label"],
-            str(rec["runs"]), f"{rec['diverged']} ({100 * rec['diverged_share']:.0f} %)"
-            if rec["runs"] else "0",
-            best[0], median[0], best[1], median[1],
-            *[_decrease_cell(study, rec, s, m) for m in METRICS for s in STATISTICS],
-            "" if math.isnan(rec["p_resnet_lower_e_rms"]) else fmt(rec["p_resnet_lower_e_rms"])])
     text += ["## Every grid point, plant draw and architecture", "",
-             "Decrease columns: the ResNet's, from this row's architecture's norm; medians and "
-             "median decreases with their 95 % interval over the seeds. P(lower ‖e_rms‖): the "
-             "probability that a run of the ResNet has a lower ‖e_rms‖ than a run of this "
-             "row's architecture.", "",
-             md_table(header, body, [True] * (len(keys) + 1) + [False] + [True] * 11), ""]
+             "Best-J and median runs' norms, the medians with their 95 % interval over the "
+             "seeds.", "", _values_markdown(study, table), "",
+             f"The {subject}'s decrease from each other network's norm, in percent (the "
+             "medians' with their 95 % interval over the seeds); P(lower ‖e_rms‖): the "
+             f"probability that a run of the {subject} has a lower ‖e_rms‖ than a run of that "
+             "network.", "", _decrease_markdown(study, table), ""]
     return "\n".join(text)

@@ -15,9 +15,12 @@ import pandas as pd
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import check_lines, sweep_checks
+from resnet_mc.pipeline.report.claims import Claim
+from resnet_mc.pipeline.report.claims.verdict import verdict
 from resnet_mc.pipeline.report.decomposition.report import decomposition_report
 from resnet_mc.pipeline.report.outcome import Report, stored_outcomes
 from resnet_mc.pipeline.report.page.cells import write_csv
+from resnet_mc.pipeline.report.page.markdown import folded
 from resnet_mc.pipeline.report.reference import REFERENCE_FILE, study_reference
 from resnet_mc.pipeline.report.selection import labels
 from resnet_mc.pipeline.report.statistics import versus
@@ -111,6 +114,9 @@ def _sweep_coverage_notes(study: Study, table: pd.DataFrame) -> list[str]:
 
 def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
            frame: pd.DataFrame, spread: pd.DataFrame, decomposition: Sequence[str] = ()) -> str:
+    """index.md of a sweep: the verdict and the main table (the subject vs the comparator,
+    ‖e_rms‖, over the plant draws) first, then every other claim, the decomposition, the
+    figures, the checks, the files, the method notes folded, the settings; each block once."""
     study = report.study
     names = labels(study)
     subject_name = names.get(study.roles.subject or "", "ResNet")
@@ -119,38 +125,23 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
     grid = "; ".join(f"{symbol(k)} ∈ {{"
                      f"{', '.join(show(v) for v in study.sweep.values(k))}}}"
                      for k in study.grid_columns)
-    text = [f"# Report: {study.name}", "", study.description or "", "",
-            f"- study hash `{study.hash}`, a sweep of "
-            f"{counted(len(study.grid_points()), 'grid point')} ({grid}) × "
-            f"{counted(study.plant.n_draws, 'plant draw')} × "
-            f"{counted(len(study.monte_carlo.seed_range()), 'seed')} × "
-            f"{counted(len(study.architectures), 'architecture')}; "
-            f"{counted(len(frame), 'run')} stored "
-            f"({stored_outcomes(frame)}), written "
-            f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC",
-            f"- runs made by resnet-mc {', '.join(versions)}",
-            f"- report made by resnet-mc {storage.package_version()} on "
-            f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC", ""]
+    claims = [c for c in report.comparison if isinstance(c, Claim)]
+    chosen = verdict(claims, study.roles)
+    text = [f"# Report: {study.name}", "", study.description or "", ""]
     if report.notes:
         text += ["**Notes**", ""] + [f"- {n}" for n in report.notes] + [""]
-    text += ["## Tables", "",
-             "- [Sensitivity](sensitivity.md) ([CSV](sensitivity.csv)): per grid point, plant "
-             f"draw and architecture: runs, diverged share, best-J and median ‖e_rms‖ and "
-             f"‖f̃_rms‖, the {subject_name}'s decrease from each other network's (medians with "
-             f"their intervals over the seeds) and the chance that a run of the "
-             f"{subject_name} is lower",
-             "- [Over plant draws](sensitivity_spread.csv): per grid point, the spread of the "
-             "decrease over the plant draws (its median with an interval over them); "
-             "[divergence](sensitivity_divergence.csv) per grid point and architecture", "",
-             f"## {claim_heading(study)}", ""]
-    text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N}_", "",
-                                                            f"_{UNCERTAINTY_NOTE}_", ""]
+    text += ["## Verdict", ""] + [f"- {c}" for c in chosen] + [""]
     pair = versus(study)
     dense = study.roles.comparator
     if pair is not None and dense is not None and not spread.empty:
         rows = spread[(spread["versus"] == dense) & (spread["metric"] == "e_rms")]
         text += [f"## {names[pair[0]]} vs {names[dense]}, ‖e_rms‖, over plant draws", "",
-                 spread_markdown(study, rows, dense), ""]
+                 spread_markdown(study, rows, dense), "",
+                 "Every grid point, plant draw and network, and the other norms: "
+                 "[sensitivity.md](sensitivity.md).", ""]
+    rest = [c for c in report.comparison if c not in chosen]
+    if rest:
+        text += [f"## {claim_heading(study)}", ""] + [f"- {line}" for line in rest] + [""]
     text += list(decomposition)
     text += ["## Figures", ""]
     for stem, caption, _paths in figure_list:
@@ -161,9 +152,31 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
              "bit for bit (the batched kernel of mc run and the per-run kernel agree "
              "exactly).", ""]
     text += check_lines(report.checks)
+    text += ["## Files", "",
+             f"Study hash `{study.hash}`, a sweep of "
+             f"{counted(len(study.grid_points()), 'grid point')} ({grid}) × "
+             f"{counted(study.plant.n_draws, 'plant draw')} × "
+             f"{counted(len(study.monte_carlo.seed_range()), 'seed')} × "
+             f"{counted(len(study.architectures), 'architecture')}; "
+             f"{counted(len(frame), 'run')} stored ({stored_outcomes(frame)}), written "
+             f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC by "
+             f"resnet-mc {', '.join(versions)}; this report by resnet-mc "
+             f"{storage.package_version()} on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.", "",
+             "- [Sensitivity](sensitivity.md) ([CSV](sensitivity.csv)): per grid point, plant "
+             f"draw and architecture: runs, diverged share, best-J and median ‖e_rms‖ and "
+             f"‖f̃_rms‖, the {subject_name}'s decrease from each other network's (medians with "
+             f"their intervals over the seeds) and the chance that a run of the "
+             f"{subject_name} is lower",
+             "- [Over plant draws](sensitivity_spread.csv): per grid point, the spread of the "
+             "decrease over the plant draws (its median with an interval over them); "
+             "[divergence](sensitivity_divergence.csv) per grid point and architecture",
+             "- [Claims](claims.json): every sentence of the verdict and below it as a record",
+             "", "## Notes", ""]
+    text += folded("Best of N and the median run", BEST_OF_N)
+    text += folded("Intervals and P(lower)", UNCERTAINTY_NOTE)
     if study.roles.reference is not None:
-        text += [f"The paper's numbers come from `{REFERENCE_FILE}` (entry "
-                 f"`{study.roles.reference}`, the study's `[report] reference`).", ""]
+        text += folded("The paper's numbers", f"From `{REFERENCE_FILE}` (entry "
+                       f"`{study.roles.reference}`, the study's `[report] reference`).")
     text += ["## Study settings", "", f"From `{study.path}`:", "", "```toml",
              study.text.rstrip(), "```", ""]
     return "\n".join(text)

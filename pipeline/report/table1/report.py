@@ -19,9 +19,12 @@ import pandas as pd
 
 from resnet_mc.pipeline import storage
 from resnet_mc.pipeline.report.checks import FigureRun, check_lines, figure_run
+from resnet_mc.pipeline.report.claims import Claim
+from resnet_mc.pipeline.report.claims.verdict import verdict
 from resnet_mc.pipeline.report.metrics import BEST_OF_N_NOTE, SUMMARY_METRICS
 from resnet_mc.pipeline.report.outcome import Report, stored_outcomes
 from resnet_mc.pipeline.report.page.cells import write_csv
+from resnet_mc.pipeline.report.page.markdown import folded
 from resnet_mc.pipeline.report.reference import (
     NO_REFERENCE,
     REFERENCE_FILE,
@@ -37,9 +40,11 @@ from resnet_mc.pipeline.report.table1.sentences import comparison_claims, robust
 from resnet_mc.pipeline.report.table1.tables import (
     has_paper,
     robustness_markdown,
+    robustness_table,
     summary_markdown,
     table1_frame,
     table1_markdown,
+    table1_section,
     table1_tex,
 )
 from resnet_mc.pipeline.report.table1.weights_from import rerun_best_weights
@@ -127,7 +132,8 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
     figure_list = table1_figures(study, rows, frame, traces, emod, reference, improvement,
                                  curve, plant, folder)
     files += [p for _, _, paths in figure_list for p in paths]
-    report.index.write_text(_index(report, figure_list, frame, reference, best_lines),
+    report.index.write_text(_index(report, figure_list, frame, reference, best_lines,
+                                    improvement),
                             encoding="utf-8")
     files.append(report.index)
     return report
@@ -148,24 +154,49 @@ def _coverage_notes(study: Study, frame: pd.DataFrame) -> list[str]:
 
 
 def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
-           frame: pd.DataFrame, reference: Reference, best_lines: Sequence[str]) -> str:
+           frame: pd.DataFrame, reference: Reference, best_lines: Sequence[str],
+           improvement: pd.DataFrame) -> str:
+    """index.md: the verdict and the study's main table first (Table I; over several plant
+    draws, the robustness table), then every other claim, best of N, the figures, the checks,
+    the files, the method notes folded, the settings; each block once."""
     study = report.study
-    versions = sorted(set(frame["version"]))
-    created = pd.to_datetime(frame["created_at"])
     multi = len(study.plant.plant_seeds()) > 1
-    text = [f"# Report: {study.name}", "",
-            study.description or "", "",
-            f"- study hash `{study.hash}`, {len(frame)} runs stored "
-            f"({stored_outcomes(frame)}), written "
-            f"{created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC",
-            f"- runs made by resnet-mc {', '.join(versions)}",
-            f"- report made by resnet-mc {storage.package_version()} on "
-            f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC",
-            ""]
+    claims = [c for c in report.comparison if isinstance(c, Claim)]
+    chosen = verdict(claims, study.roles)
+    text = [f"# Report: {study.name}", "", study.description or "", ""]
     if report.notes:
         text += ["**Notes**", ""] + [f"- {n}" for n in report.notes] + [""]
-    text += ["## Tables", "",
-             "- [Table I](table1.md) ([CSV](table1.csv), [LaTeX](table1.tex)): "
+    text += ["## Verdict", ""] + [f"- {c}" for c in chosen] + [""]
+    if multi and report.robustness is not None:
+        archs, spread = report.robustness
+        n = len(study.plant.plant_seeds())
+        text += [f"## Over {n} plant draws", "",
+                 robustness_table(study, archs), "",
+                 "Table I of every plant draw: [table1.md](table1.md); the decrease over the "
+                 "plant draws: [robustness.md](robustness.md).", ""]
+    elif not multi:
+        text += ["## Table I", "", *table1_section(study, report.rows, improvement),
+                 "Every run's percentiles: [summary.md](summary.md).", ""]
+    rest = [c for c in report.comparison if c not in chosen]
+    if rest:
+        text += ["## What the data support", ""] + [f"- {line}" for line in rest] + [""]
+    text += ["## Best of N", "",
+             "How optimistic the best-J run of N is, and how many runs a ranking needs"
+             + (f" (plant seed {study.plant.plant_seeds()[0]})" if multi else "")
+             + ": the exact expectation over every choice of N of the stored runs (where a "
+             "bootstrap interval of a minimum would say nothing), from best_of_n.csv.", ""]
+    text += [f"- {line}" for line in best_lines] + [""]
+    text += ["## Figures", ""]
+    for stem, caption, paths in figure_list:
+        text += [f"### {stem}", "", caption, ""] + ([f"![{stem}]({stem}.png)", ""]
+                                                   if paths else [])
+    text += ["## Checks", "",
+             "Each figure's run was re-simulated with recording on from its seeds; its J (for a "
+             "diverged run: its time of divergence) must equal the stored one bit for bit "
+             "(the batched kernel of mc run and the per-run kernel agree exactly).", ""]
+    text += check_lines(report.checks)
+    text += ["## Files", ""] + _about(study, frame) + [""]
+    text += ["- [Table I](table1.md) ([CSV](table1.csv), [LaTeX](table1.tex)): "
              + ("best-J run per architecture and plant" if multi
                 else "best-J run per architecture") + (", the paper's values beside ours"
                                                        if has_paper(report.rows) else ""),
@@ -181,47 +212,24 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
                 + (" and plant" if multi else "") + ", the expected J of the best-J run of N "
                 "runs drawn from the stored ones, that run's expected ‖e_rms‖ and the "
                 "probability that all N diverged, N = 1 to all")
-    text.append("- [Claims](claims.json): every sentence of “What the data support” as a "
-                "record (what it compares, the values, the base of a percentage, the "
-                "interval and the sample behind it)")
-    text += ["", "## What the data support", ""]
-    text += [f"- {line}" for line in report.comparison] + ["", f"_{BEST_OF_N_NOTE}_", "",
-                                                            f"_{UNCERTAINTY_NOTE}_", ""]
-    text += ["## Best of N", "",
-             "How optimistic the best-J run of N is, and how many runs a ranking needs"
-             + (f" (plant seed {study.plant.plant_seeds()[0]})" if multi else "")
-             + ": the exact expectation over every choice of N of the stored runs (where a "
-             "bootstrap interval of a minimum would say nothing), from best_of_n.csv.", ""]
-    text += [f"- {line}" for line in best_lines] + [""]
-    if not multi:
-        text += ["## Table I", "", _md_tables_only(report), ""]
-    text += ["## Figures", ""]
-    for stem, caption, paths in figure_list:
-        if paths:
-            text += [f"### {stem}", "", caption, "", f"![{stem}]({stem}.png)", ""]
-        else:
-            text += [f"### {stem}", "", caption, ""]
-    text += ["## Checks", "",
-             "Each figure's run was re-simulated with recording on from its seeds; its J (for a "
-             "diverged run: its time of divergence) must equal the stored one bit for bit "
-             "(the batched kernel of mc run and the per-run kernel agree exactly).", ""]
-    text += check_lines(report.checks)
+    text.append("- [Claims](claims.json): every sentence of the verdict and of “What the data "
+                "support” as a record (what it compares, the values, the base of a "
+                "percentage, the interval and the sample behind it)")
+    text += ["", "## Notes", ""]
+    text += folded("Best of N and the median run", BEST_OF_N_NOTE)
+    text += folded("Intervals and P(lower)", UNCERTAINTY_NOTE)
     if not reference.empty:
-        text += [f"The paper's numbers come from `{REFERENCE_FILE}` "
-                 f"({reference.source}).", ""]
+        text += folded("The paper's numbers", f"From `{REFERENCE_FILE}` ({reference.source}).")
     text += ["## Study settings", "", f"From `{study.path}`:", "", "```toml",
              study.text.rstrip(), "```", ""]
     return "\n".join(text)
 
 
-def _md_tables_only(report: Report) -> str:
-    """The tables of table1.md (Table I, the ResNet's decrease), a blank line apart so that
-    each reads as its own table."""
-    md = (report.folder / "table1.md").read_text(encoding="utf-8")
-    tables: list[list[str]] = [[]]
-    for line in md.splitlines():
-        if line.startswith("|"):
-            tables[-1].append(line)
-        elif tables[-1]:
-            tables.append([])
-    return "\n\n".join("\n".join(t) for t in tables if t)
+def _about(study: Study, frame: pd.DataFrame) -> list[str]:
+    """What the report is of: the study's hash, its runs, the versions that made them."""
+    versions = sorted(set(frame["version"]))
+    created = pd.to_datetime(frame["created_at"])
+    return [f"Study hash `{study.hash}`, {len(frame)} runs stored ({stored_outcomes(frame)}), "
+            f"written {created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC by "
+            f"resnet-mc {', '.join(versions)}; this report by resnet-mc "
+            f"{storage.package_version()} on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC."]

@@ -1,8 +1,11 @@
 """Table I, the distributions and robustness over plants as Markdown and LaTeX.
 
 Plain functions of the rows (:class:`~resnet_mc.pipeline.report.selection.BestRun`) and of the
-frames of :mod:`~resnet_mc.pipeline.report.statistics`; each number is written by
-:func:`~resnet_mc.pipeline.report.page.cells.fmt`.
+frames of :mod:`~resnet_mc.pipeline.report.statistics`; each number of a Markdown table is
+written by :func:`~resnet_mc.pipeline.report.page.cells.num` (at most four significant
+digits), a row whose every run diverged as ``diverged (t ≈ 0.379 s)`` with one note under the
+table. :func:`table1_section` is Table I as ``index.md`` shows it, the same blocks as
+``table1.md``'s, so that the page shows them once.
 """
 
 from __future__ import annotations
@@ -22,7 +25,16 @@ from resnet_mc.pipeline.report.metrics import (
     TABLE_METRICS,
     TEX_NAMES,
 )
-from resnet_mc.pipeline.report.page.cells import fmt, fmt_ci, md_table
+from resnet_mc.pipeline.report.page.cells import (
+    DIVERGED_NOTE,
+    diverged_cell,
+    fmt,
+    md_table,
+    num,
+    num_ci,
+    paper_num,
+    pct,
+)
 from resnet_mc.pipeline.report.reference import Reference
 from resnet_mc.pipeline.report.selection import BestRun, labels
 from resnet_mc.pipeline.report.uncertainty import UNCERTAINTY_NOTE
@@ -37,9 +49,20 @@ def row_title(r: BestRun) -> str:
     return r.label if r.selection == "best J" else f"{r.label}, {r.selection}"
 
 
-def table1_markdown(study: Study, rows: Sequence[BestRun], reference: Reference,
-                    improvement: pd.DataFrame, comparison: Sequence[str] = ()) -> str:
-    """Table I as Markdown, with the comparison of the best runs and ``comparison`` below."""
+def row_cells(r: BestRun) -> list[str]:
+    """A Table I row's metric cells: its numbers, or why it has none (every run diverged:
+    ``diverged (t ≈ 0.379 s)`` in the J column)."""
+    if r.seed is not None:
+        return [num(r.value(m)) for m in TABLE_METRICS]
+    first = diverged_cell(r.t_diverged_median) if r.every_run_diverged else r.verdict()
+    return [first] + ["—"] * (len(TABLE_METRICS) - 1)
+
+
+def table1_section(study: Study, rows: Sequence[BestRun], improvement: pd.DataFrame
+                   ) -> list[str]:
+    """Table I's blocks, as both ``table1.md`` and ``index.md`` show them: what its columns
+    are, the table, the decrease at the best-J runs (one plant draw), the note on a
+    ``diverged`` cell where a row has one."""
     multi = len(study.plant.plant_seeds()) > 1
     paper = has_paper(rows)
     header = (["plant"] if multi else []) + ["Architecture", "runs", "diverged", "seed"] + \
@@ -49,18 +72,13 @@ def table1_markdown(study: Study, rows: Sequence[BestRun], reference: Reference,
     for r in rows:
         cells = ([str(r.plant_seed)] if multi else []) + [
             row_title(r), str(r.runs), str(r.diverged),
-            "—" if r.seed is None else str(r.seed)]
-        if r.seed is None:
-            cells += [r.verdict()] + ["—"] * (len(TABLE_METRICS) - 1)
-        else:
-            cells += [fmt(r.value(m)) for m in TABLE_METRICS]
+            "—" if r.seed is None else str(r.seed)] + row_cells(r)
         if paper:
-            cells += [fmt(r.paper.get(m, math.nan)) for m in PAPER_METRICS]
+            cells += [paper_num(r.paper.get(m, math.nan)) for m in PAPER_METRICS]
         body.append(cells)
     right = [True] * len(header)
     right[1 if multi else 0] = False
-    text = [f"# Table I: {study.name}", "",
-            "Each architecture's run of least J = Σ (q eᵀe + r uᵀu) dt over the "
+    text = ["Each architecture's run of least J = Σ (q eᵀe + r uᵀu) dt over the "
             f"{study.simulation.t_final:g} s horizon, among its finished runs (diverged runs "
             "excluded; ties in J go to the lowest seed). ‖·_rms‖: norm of the RMS over the "
             "horizon; max ‖e‖, t ≥ T/2: the largest tracking error over the second half."
@@ -70,6 +88,15 @@ def table1_markdown(study: Study, rows: Sequence[BestRun], reference: Reference,
         text += ["**ResNet vs the other networks**: decrease of each norm from theirs to the "
                  "ResNet's at the best-J runs (the paper's, where it has both runs, in "
                  "parentheses):", "", _improvement_markdown(study, improvement, "best"), ""]
+    if any(r.seed is None and r.every_run_diverged for r in rows):
+        text += [f"_{DIVERGED_NOTE}_", ""]
+    return text
+
+
+def table1_markdown(study: Study, rows: Sequence[BestRun], reference: Reference,
+                    improvement: pd.DataFrame, comparison: Sequence[str] = ()) -> str:
+    """Table I as Markdown (:func:`table1_section`), with ``comparison`` below."""
+    text = [f"# Table I: {study.name}", "", *table1_section(study, rows, improvement)]
     if comparison:
         text += ["**What the data support**", ""] + [f"- {line}" for line in comparison] + [""]
     text += [f"_{BEST_OF_N_NOTE}_", "", f"_{UNCERTAINTY_NOTE}_", ""]
@@ -97,6 +124,17 @@ def table1_frame(rows: Sequence[BestRun]) -> pd.DataFrame:
         frame.insert(frame.columns.get_loc("t_diverged_median") + 1,
                      "t_plant_nonfinite_median", [r.t_plant_nonfinite_median for r in rows])
     return frame
+
+
+def _pct1(value: float) -> str:
+    """A decrease over plant draws to one decimal; “diverged” where its run diverged."""
+    return fmt(value, 1) if not math.isfinite(value) else pct(value, 1)
+
+
+def _pct_ci(value: float, low: float, high: float) -> str:
+    if any(math.isnan(v) for v in (low, high)) or math.isinf(low) and low == value:
+        return _pct1(value)
+    return f"{_pct1(value)} [{_pct1(low)}, {_pct1(high)}]"
 
 
 def _tex_escape(text: str) -> str:
@@ -149,7 +187,7 @@ def summary_markdown(study: Study, summary: pd.DataFrame, improvement: pd.DataFr
         for rec in summary.to_dict("records"):
             body.append(([str(rec["plant_seed"])] if multi else []) + [
                 rec["label"], str(rec["runs"]), str(rec["diverged"]),
-                fmt(rec[f"{metric}_min"])] + [_percentile_cell(rec, metric, q)
+                num(rec[f"{metric}_min"])] + [_percentile_cell(rec, metric, q)
                                               for q in PERCENTILES])
         right = [True] * len(header)
         right[1 if multi else 0] = False
@@ -157,12 +195,11 @@ def summary_markdown(study: Study, summary: pd.DataFrame, improvement: pd.DataFr
     if len(improvement) and not multi:
         text += ["## ResNet vs the other networks", "",
                  "Decrease of each norm from the other network's to the ResNet's, in percent "
-                 "(negative: the ResNet's is larger), at the best-J runs and at the median "
-                 "runs; the paper's in parentheses where it has both runs. “—”: one of the two "
-                 "has no finished run (best) or its median run diverged (median).", "",
-                 "### Best-J runs", "", _improvement_markdown(study, improvement, "best"), "",
+                 "(negative: the ResNet's is larger), at the median runs, with its 95 % "
+                 "interval over the seeds in brackets (at the best-J runs: under Table I, "
+                 "[table1.md](table1.md)). “—”: the median run of one of the two "
+                 "diverged.", "",
                  "### Median runs", "",
-                 "With its 95 % interval over the seeds, in brackets.", "",
                  _improvement_markdown(study, improvement, "median"), "",
                  "### A run of the ResNet vs a run of the other", "",
                  "The probability that a run of the ResNet has the lower norm (from the ranks "
@@ -181,7 +218,7 @@ def _p_lower_markdown(study: Study, improvement: pd.DataFrame) -> str:
     for other, group in rows.groupby("versus", sort=False):
         by_metric = {rec["metric"]: rec for rec in group.to_dict("records")}
         cells = [f"vs {names.get(other, other)}"]
-        cells += [fmt(by_metric[m]["p_resnet_lower"]) for m in metrics]
+        cells += [num(by_metric[m]["p_resnet_lower"]) for m in metrics]
         rec = group.iloc[0]
         cells.append(f"{rec['runs_resnet']} × {rec['runs_other']}")
         body.append(cells)
@@ -192,8 +229,8 @@ def _p_lower_markdown(study: Study, improvement: pd.DataFrame) -> str:
 def _percentile_cell(rec: dict, metric: str, q: int) -> str:
     """A percentile of the summary; the median with its interval."""
     if q != 50:
-        return fmt(rec[f"{metric}_p{q}"])
-    return fmt_ci(rec[f"{metric}_p50"], rec[f"{metric}_p50_lo"], rec[f"{metric}_p50_hi"])
+        return num(rec[f"{metric}_p{q}"])
+    return num_ci(rec[f"{metric}_p50"], rec[f"{metric}_p50_lo"], rec[f"{metric}_p50_hi"])
 
 
 def _improvement_markdown(study: Study, improvement: pd.DataFrame, statistic: str) -> str:
@@ -208,31 +245,44 @@ def _improvement_markdown(study: Study, improvement: pd.DataFrame, statistic: st
         for metric in metrics:
             rec = by_metric[metric]
             ours = ("—" if not math.isfinite(rec["improvement_pct"])
-                    else f"{rec['improvement_pct']:.2f} %")
+                    else f"{pct(rec['improvement_pct'])} %")
             if math.isfinite(rec["improvement_pct"]) and not math.isnan(rec["improvement_lo"]):
-                ours += f" [{fmt(rec['improvement_lo'], 2)}, {fmt(rec['improvement_hi'], 2)}]"
+                ours += f" [{_end(rec['improvement_lo'])}, {_end(rec['improvement_hi'])}]"
             paper = ("" if not math.isfinite(rec["paper_pct"])
-                     else f" ({rec['paper_pct']:.2f} %)")
+                     else f" ({pct(rec['paper_pct'])} %)")
             cells.append(ours + paper)
         body.append(cells)
     return md_table(["ResNet", *[METRIC_NAMES[m] for m in metrics]], body,
                      [False] + [True] * len(metrics))
 
 
-def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.DataFrame,
-                        lines: Sequence[str]) -> str:
-    """Robustness over plant draws as Markdown."""
-    n = len(study.plant.plant_seeds())
+def _end(value: float) -> str:
+    """An end of a decrease's interval: ``39.51``, ``diverged``-free ``−∞`` / ``100``."""
+    if math.isinf(value):
+        return "−∞" if value < 0 else "∞"
+    return pct(value)
+
+
+def robustness_table(study: Study, architectures: pd.DataFrame) -> str:
+    """Per architecture over the plant draws: where it diverged in every run, where it beats
+    ``none``, its medians over the plant draws with their intervals (a Markdown table)."""
     header = ["Architecture", "plants", "all diverged", "beat none", "median best J",
               "median best ‖e_rms‖", "median of median ‖e_rms‖", "diverged runs"]
     body = [[rec["label"], str(rec["plants"]),
              f"{rec['plants_all_diverged']} ({100 * rec['share_all_diverged']:.0f} %)",
              "—" if not math.isfinite(rec["plants_beating_none"])
              else str(int(rec["plants_beating_none"])),
-             *[fmt_ci(rec[c], rec[f"{c}_lo"], rec[f"{c}_hi"])
+             *[num_ci(rec[c], rec[f"{c}_lo"], rec[f"{c}_hi"])
                for c in ("best_cost_median", "best_e_rms_median", "median_e_rms_median")],
              f"{100 * rec['diverged_share']:.1f} %"]
             for rec in architectures.to_dict("records")]
+    return md_table(header, body, [False] + [True] * 7)
+
+
+def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.DataFrame,
+                        lines: Sequence[str]) -> str:
+    """Robustness over plant draws as Markdown."""
+    n = len(study.plant.plant_seeds())
     text = [f"# Robustness over {n} plant draws: {study.name}", "",
             f"The paper's conclusion rests on one random plant (A, x0, ω). This study draws {n} "
             f"(plant seeds {study.plant.plant_seeds()[0]}..{study.plant.plant_seeds()[-1]}), "
@@ -241,7 +291,7 @@ def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.Da
             "controller alone (or it finished a run where that diverged), and medians over "
             "the plants (of the best J and ‖e_rms‖: over the plants where it finished a run), "
             "each with its 95 % interval over the plant draws in brackets.",
-            "", md_table(header, body, [False] + [True] * 7), ""]
+            "", robustness_table(study, architectures), ""]
     if len(spread):
         names = labels(study)
         header = ["vs", "statistic", "metric", "plants compared", "ResNet better",
@@ -249,9 +299,9 @@ def robustness_markdown(study: Study, architectures: pd.DataFrame, spread: pd.Da
         body = [[names.get(rec["versus"], rec["versus"]), rec["statistic"],
                  METRIC_NAMES[rec["metric"]], f"{rec['plants_defined']} of {rec['plants']}",
                  str(rec["plants_resnet_better"]),
-                 fmt_ci(rec["median"], rec["median_lo"], rec["median_hi"], 1)]
-                + [fmt(rec[k], 1) for k in ("q25", "q75", "min", "max")]
-                + ["—" if not math.isfinite(rec["paper_pct"]) else f"{rec['paper_pct']:.2f}"]
+                 _pct_ci(rec["median"], rec["median_lo"], rec["median_hi"])]
+                + [_pct1(rec[k]) for k in ("q25", "q75", "min", "max")]
+                + ["—" if not math.isfinite(rec["paper_pct"]) else pct(rec["paper_pct"])]
                 for rec in spread.to_dict("records")
                 if rec["metric"] in ("e_rms", "f_tilde_rms", "cost")]
         text += ["## Decrease of the norms from each network to the ResNet over plants, %", "",

@@ -301,9 +301,9 @@ def test_sentences_and_markdown_say_the_numbers(made):
             assert "σ_e = 0.8: not split on any plant draw" in other
         _check_divergence_sentences(list(map(str, made.sentences)), expected, statistic, run)
     # a draw that cannot be split says why, in the tables and on the page
-    assert "diverged: Fully-connected and None (no network)" in section
+    assert "diverged: FC, none" in section  # the architectures' short names (issue 27)
     if (expected["outcome_weights"] == "ends in divergence").any():  # the doctored rows
-        assert "diverged: ResNet (γ = 0)" in section and "; diverges on 1 |" in section
+        assert "diverged: frozen" in section and "; diverges on 1 |" in section
         assert "2 of 2 (1 from divergence)" in section  # learning, from the frozen one
     assert "| 0.8 | 23 | best | none | diverged |" in page
     _check_divergence_tables(section, page, expected)

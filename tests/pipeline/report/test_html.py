@@ -2,9 +2,10 @@
 
 The Markdown subset is converted on hand-written text; each report kind's page (the smoke
 study, several plants, e-mod with --weights-from, a sweep) is parsed with the stdlib's
-``html.parser`` and held to its ``index.md`` and the documents it links: every table cell,
-every figure (embedded, byte for byte), the checks. A report that fails midway (a figure
-writer made to raise, in this process) must leave the previous report as it was.
+``html.parser`` and held to its ``index.md`` and the documents it links: every table cell
+(each table once), every figure (embedded, byte for byte), the checks. A report that fails
+midway (a figure writer made to raise, in this process) must leave the previous report as it
+was.
 """
 
 from __future__ import annotations
@@ -174,7 +175,7 @@ def test_a_page_embeds_its_figures_shows_its_documents_and_marks_a_mismatch(tmp_
     assert base64.b64decode(img["src"].split(",", 1)[1]) == png
     assert page.tables == [[["a"], ["1"]]]
     assert "#table1.md" in page.links and "table1.md" in page.ids  # the document, on the page
-    assert "table1.csv" in page.links and "script" not in page.tags
+    assert "table1.csv" in page.links and "script" in page.tags  # the sorting script
     [(cls, text)] = [i for i in page.items if "none, seed 0" in i[1]]
     assert cls == "mismatch" and text.endswith("MISMATCH")
     assert [i[0] for i in page.items if "resnet, seed 1" in i[1]] == [None]
@@ -200,16 +201,22 @@ def sweep_report(tmp_path_factory) -> Path:
 
 
 def _check_page(folder: Path) -> Page:
-    """``folder``'s index.html against its index.md and the documents that links."""
+    """``folder``'s index.html against its index.md and the documents that links: every
+    table of them on the page once, whole."""
     index = (folder / "index.md").read_text()
     page = Page((folder / "index.html").read_text())
     documents = list(dict.fromkeys(re.findall(r"\]\(([\w.-]+\.md)\)", index)))
-    expected = md_tables(index)
+    expected: list[list[list[str]]] = []
+    for text in [index, *((folder / name).read_text() for name in documents)]:
+        for table in md_tables(text):
+            if table not in expected:  # shown once on the page
+                expected.append(table)
     for name in documents:
-        expected += md_tables((folder / name).read_text())
-        assert f"#{name}" in page.links and name in page.ids, name
+        # the document is a section of the page, or every link to it points where its
+        # content stands
+        assert (f"#{name}" in page.links and name in page.ids) or f"#{name}" not in page.links
     assert len(page.tables) == len(expected) > 0
-    assert page.tables == expected  # header and body cells, table by table
+    assert sorted(map(str, page.tables)) == sorted(map(str, expected))  # each once, whole
     figures_md = re.findall(r"!\[([^\]]*)\]\(([\w.-]+\.png)\)", index)
     assert len(page.images) == len(figures_md) > 0
     for img, (alt, name) in zip(page.images, figures_md, strict=True):
@@ -219,10 +226,16 @@ def _check_page(folder: Path) -> Page:
     checks = re.search(r"^## Checks\n(.*?)^## ", index, flags=re.M | re.S).group(1)
     lines = [line[2:] for line in checks.splitlines() if line.startswith("- ")]
     assert lines and all((None, line) in page.items for line in lines)
-    assert "checks" in page.ids and "script" not in page.tags
+    assert "checks" in page.ids and "script" in page.tags
     for href in page.links:  # a section of the page or a file beside it
         assert (href[1:] in page.ids) if href.startswith("#") else (folder / href).is_file()
     return page
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    """Every file of a report folder (its run pages under runs/ too), by relative path."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.mark.parametrize("name", ["smoke", "plants", "emod"])
@@ -232,7 +245,7 @@ def test_every_table1_report_has_its_page(request, name):
     _check_page(folder)
     assert done.stdout.splitlines()[-1] == (
         f"report: {folder / 'index.html'} (index.md beside it; "
-        f"{len(list(folder.iterdir()))} files in {folder})")
+        f"{len(_files(folder))} files in {folder})")
 
 
 def test_the_sensitivity_report_has_its_page(sweep_report):
@@ -267,7 +280,7 @@ def test_a_failed_report_leaves_the_previous_one_and_a_new_one_replaces_it(smoke
     shutil.copytree(results / "smoke", copy / "smoke", ignore=shutil.ignore_patterns("traces"))
     report = copy / "smoke" / "report"
     (report / "stale.png").write_bytes(b"from an earlier report")
-    before = {p.name: p.read_bytes() for p in report.iterdir()}
+    before = _files(report)
 
     def broken(*args, **kwargs):
         raise RuntimeError("planted: a figure could not be written")
@@ -276,11 +289,11 @@ def test_a_failed_report_leaves_the_previous_one_and_a_new_one_replaces_it(smoke
         patch.setattr(figures, "save", broken)
         with pytest.raises(RuntimeError, match="planted"):
             invoke("report", study, "--results", copy)
-    assert {p.name: p.read_bytes() for p in report.iterdir()} == before
+    assert _files(report) == before
     assert [p.name for p in report.parent.iterdir() if p.name.startswith("report")] == ["report"]
 
     done = invoke("report", study, "--results", copy)
     assert done.returncode == 0, done.stdout + done.stderr
     assert not (report / "stale.png").exists()
-    assert sorted(p.name for p in report.iterdir()) == sorted(set(before) - {"stale.png"})
+    assert sorted(_files(report)) == sorted(set(before) - {"stale.png"})
     assert [p.name for p in report.parent.iterdir() if p.name.startswith("report")] == ["report"]

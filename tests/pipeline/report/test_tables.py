@@ -106,7 +106,10 @@ def test_table1_rows_say_when_every_run_diverged(study, frame):
     assert math.isnan(fc0.cost)
     assert "diverged in all 3 runs" in fc0.verdict() and "0.4 s" in fc0.verdict()
     markdown = tables.table1_markdown(study, rows, tables.Reference(), pd.DataFrame())
-    assert "diverged in all 3 runs (median time of divergence 0.4 s)" in markdown
+    # the cell is short, its meaning once in a note under the table (issue 27)
+    assert "| diverged (t ≈ 0.4 s) |" in markdown
+    assert markdown.count("diverged (t ≈ x s): every run of that architecture diverged") == 1
+    assert "diverged in all 3 runs" not in markdown
     assert "diverged in all 3 runs" in tables.table1_tex(study, rows)
 
 
