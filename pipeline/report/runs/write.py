@@ -1,7 +1,8 @@
 """Writing the run pages: :func:`write_run_pages` re-simulates each run a report names
 (:func:`~.named.named_runs`) with recording on, as ``mc trace`` does
 (:func:`resnet_mc.pipeline.trace.resimulate`, in its grid point's study), checks it against
-the stored row and writes ``runs/<name>.html`` (the figure embedded) and ``runs/<name>.svg``.
+the stored row and writes ``runs/<name>.html`` (the figure embedded) and ``runs/<name>.svg``,
+and ``runs.csv``, the table of the runs with a page (:func:`runs_frame`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from resnet_mc.pipeline import trace
+from resnet_mc.pipeline.report.page.cells import write_csv
 from resnet_mc.pipeline.report.runs.figure import run_figure, save_run_figure
 from resnet_mc.pipeline.report.runs.named import NamedRun, NamedRuns, named_runs
 from resnet_mc.pipeline.report.runs.page import (
@@ -35,10 +37,30 @@ def write_run_pages(study: Study, frame: pd.DataFrame, folder: Path, *,
     """Write the page of every run the report of ``study`` names into ``folder/runs/``;
     return the paths written (pages and SVGs)."""
     named = named_runs(study, frame, rows)
-    if status is not None and len(named):
+    if not len(named):
+        return []
+    if status is not None:
         status(f"re-simulating the {len(named)} named runs for their pages")
-    return [path for run in named
-            for path in write_run_page(study, run, folder, results_root=results_root)]
+    pages = [path for run in named
+             for path in write_run_page(study, run, folder, results_root=results_root)]
+    return [write_csv(runs_frame(study, named), folder / RUNS_CSV), *pages]
+
+
+#: The table of the runs with a page, beside ``index.md``.
+RUNS_CSV = "runs.csv"
+
+
+def runs_frame(study: Study, named: NamedRuns) -> pd.DataFrame:
+    """One row per run with a page: the grid columns, ``plant_seed``, ``architecture``,
+    ``seed``, ``roles`` (``;``-joined), ``rank`` (by J, 1 the best), ``runs`` and ``page``
+    (relative to the report folder): what a table's link can look up by role."""
+    return pd.DataFrame([{**dict(r.point), "plant_seed": r.plant_seed,
+                          "architecture": r.architecture, "seed": r.seed,
+                          "roles": ";".join(r.roles), "rank": r.ranks[0], "runs": r.runs,
+                          "page": r.page} for r in named],
+                        columns=[*study.grid_columns, "plant_seed", "architecture", "seed",
+                                 "roles", "rank", "runs", "page"]).astype(
+                                     {"plant_seed": "Int64"})
 
 
 def write_run_page(study: Study, run: NamedRun, folder: Path, *,
@@ -116,4 +138,5 @@ def _text(value: object) -> str:
     return str(value)
 
 
-__all__ = ["NamedRuns", "named_runs", "write_run_page", "write_run_pages"]
+__all__ = ["RUNS_CSV", "NamedRuns", "named_runs", "runs_frame", "write_run_page",
+           "write_run_pages"]

@@ -353,3 +353,27 @@ def test_a_report_names_at_most_fifty_runs_the_subjects_first():
     assert kept == {(a, g) for a in ("resnet", "fully-connected") for g in gains} | {
         (a, g) for a in ("shallow-8", "none") for g in gains[:5]}
     assert [r.point[0][1] for r in named] == sorted(r.point[0][1] for r in named)
+
+
+def test_runs_csv_lists_each_page_with_its_roles(plants, sweep):
+    """``runs.csv`` beside ``index.md``: one row per page, what a link looks up by role."""
+    for results, name, grid in ((plants[1], "plants", []), (sweep[1], "tiny-sweep",
+                                                            ["sigma_e"])):
+        folder = results / name / "report"
+        table = pd.read_csv(folder / "runs.csv")
+        assert list(table.columns) == [*grid, "plant_seed", "architecture", "seed", "roles",
+                                       "rank", "runs", "page"]
+        assert sorted(table["page"]) == sorted(p.relative_to(folder).as_posix()
+                                               for p in folder.glob("runs/*.html"))
+        for rec in table.to_dict("records"):
+            row = stored_row(results, name, rec["architecture"], rec["seed"],
+                             rec["plant_seed"], **{k: rec[k] for k in grid})
+            finished = row["status"] == "ok"
+            roles = rec["roles"].split(";")
+            assert roles[0] == ("best J" if finished else "longest-lasting") or \
+                roles == ["median J"], rec
+            assert (rec["rank"] == 1) == (roles[0] != "median J")
+    plain = pd.read_csv(plants[1] / "plants" / "report" / "runs.csv")
+    medians = plain[plain["roles"].str.contains("median J")]
+    assert set(medians["architecture"]) == {"resnet", "fully-connected", "shallow-8", "none"}
+    assert (medians["rank"] == 2).all() and (medians["runs"] == 4).all()  # ⌈4/2⌉ of 4 seeds
