@@ -262,3 +262,20 @@ def test_part_lock_holder_names_pid_host_start(tmp_path):
         assert state.running and state.holder.pid == os.getpid() and state.holder.study == "abc"
     (state,) = storage.part_states(folder)
     assert not state.running and not state.killed  # ended: its file emptied
+
+
+def test_a_part_beside_a_plain_run_or_with_seeds_is_refused(reference, tmp_path):
+    study, _ = reference
+    results = tmp_path / "results"
+    folder = ResultsDir.of(results, "tiny")
+    with storage.lock(folder):  # what a plain mc run holds for its whole run
+        beside = run_mc("run", study, "--results", results, "--part", "0/2", *RUN)
+    assert beside.returncode == 2, beside.stderr
+    assert beside.stderr.startswith(f"error: another mc run (pid {os.getpid()}) is writing to "
+                                    f"{folder.root}, running the whole study"), beside.stderr
+    seeds = run_mc("run", study, "--results", results, "--part", "0/2", "--seeds", "0:3")
+    assert seeds.returncode == 2
+    assert seeds.stderr.strip() == ("error: --part 0/2 runs its share of every run of the "
+                                    "study; it cannot be combined with --seeds: use one or "
+                                    "the other")
+    assert not folder.runs.exists()
