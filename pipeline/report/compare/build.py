@@ -27,7 +27,7 @@ from resnet_mc.pipeline.report.compare.numbers import comparison_frame
 from resnet_mc.pipeline.report.compare.settings import SettingDiff, settings_diff
 from resnet_mc.pipeline.report.metrics import SUMMARY_METRICS
 from resnet_mc.pipeline.report.page.cells import write_csv
-from resnet_mc.pipeline.report.page.html import report_page
+from resnet_mc.pipeline.report.page.html import write_markdown_page
 from resnet_mc.pipeline.report.selection import labels, plant_keys, read_frame
 from resnet_mc.pipeline.report.swap import swapped_in
 from resnet_mc.pipeline.storage import ResultsDir
@@ -154,13 +154,15 @@ def build_comparison(a: Study, b: Study, results_root: Path,
                      for s, f in zip((a, b), frames, strict=True)],
             claims=claims, tables=side_by_side(frame, names, several),
             settings=settings_table(diff, names), not_compared=not_compared, notes=notes,
-            files=[(CSV, "the side-by-side table at full precision, with every interval's "
+            files=[(CSV, "both tables at full precision, with every interval's "
                     "method, level and n (docs/compare.md)"),
                    ("settings.csv", "the settings that differ (key, A's value, B's, as JSON)"),
                    ("claims.json", "each sentence above as a record")],
             names=names)
         (staging / "index.md").write_text(text, encoding="utf-8")
-        (staging / "index.html").write_text(report_page(staging), encoding="utf-8")
+        write_markdown_page(staging / "index.html", text, footer=(
+            f"The tables are {CSV} at full precision, beside this page with settings.csv and "
+            "claims.json; index.md holds the same page as Markdown."))
         files += [staging / "index.md", staging / "index.html"]
     return Comparison(folder, frame, diff, claims, not_compared, notes,
                       [folder / p.name for p in files])

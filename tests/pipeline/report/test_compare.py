@@ -262,6 +262,8 @@ def test_page_parses_and_its_links_resolve(compared):
     # every cell of the tables, in full without the script: 12 rows of 6 (the medians; one
     # plant: no plant column) and of 5 (B against A), 5 settings of 3
     assert page.cells == 12 * 6 + 12 * 5 + 5 * 3
+    # the page's own sorting script, its method note folded, its own footer
+    assert "<script>" in html and "<details>" in html and "LaTeX" not in html
     assert page.links
     for href in page.links:
         if href.startswith("#"):
