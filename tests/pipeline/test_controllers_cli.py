@@ -315,3 +315,54 @@ def test_a_disturbance_per_state_keeps_the_single_sinusoid_to_the_bit(tmp_path):
     table = disturbance_table(push, (("a", 0.7),), 2, dt, steps)
     np.testing.assert_allclose(table[:, 0], 0.2 * np.sin(3.0 * t[:, 0] + 1.0), rtol=1e-15)
     assert (table[:, 1] == 0.0).all()
+
+
+def test_the_harvested_predator_prey_example_is_the_numpy_euler_loop(tmp_path):
+    """studies/harvested-predator-prey.toml (its plant module as shipped, 0.5 s, 2 seeds,
+    its resnet-sat architecture and `none` under the same sat term): mc run's stored J,
+    ‖e_rms‖, ‖u_rms‖ are those of a numpy Euler loop of the Lotka–Volterra model with
+    Schaefer harvesting written from the papers, ẋ = f(x) + g(x) u + d, u = g(x)⁻¹ v, to
+    1e-12 relative without a network and to the naive tolerance with the ResNet."""
+    import shutil
+
+    from resnet_mc.pipeline.randomness import initial_weights
+
+    root = Path(__file__).parents[2] / "studies"
+    (tmp_path / "plants").mkdir()
+    shutil.copy(root / "plants" / "harvested_predator_prey.py", tmp_path / "plants")
+    text = (root / "harvested-predator-prey.toml").read_text()
+    text = text.replace("t_final = 10.0", "t_final = 0.5").replace("seeds = 100", "seeds = 2")
+    text = text.replace("gamma = 1.0\n\n[monte_carlo]",
+                        'gamma = 1.0\nrobust = "sat"\nrobust_width = 0.05\n\n[monte_carlo]')
+    head, *archs = text.split("[[architecture]]")
+    keep = [a for a in archs if 'name = "resnet-sat"' in a or 'name = "none"' in a]
+    keep = [a.replace('robust = "sat"\nrobust_width = 0.05\n', "") for a in keep]
+    text = head + "".join("[[architecture]]" + a for a in keep)
+    text = text.split("[report]")[0] + '[report]\nsubject = "resnet-sat"\n'
+    path = tmp_path / "example.toml"
+    path.write_text(text)
+    results = tmp_path / "results"
+    code, output = _invoke("run", path, "--results", results, "--quiet", "--jobs", "1")
+    assert code == 0, output
+    stored = rows(results, "harvested-predator-prey")
+    alpha, beta, gamma, delta = 2.0 / 3.0, 4.0 / 3.0, 1.0, 1.0
+    omega, dt, steps = np.array([0.5, 1.0]), 1e-3, 500
+    d = np.array([[0.1 * math.sin(2.0 * math.pi * 0.1 * (i * dt)), 0.0] for i in range(steps)])
+    for arch, kind, rtol in (("none", "none", 1e-12), ("resnet-sat", "resnet", 1e-10)):
+        kw = {} if kind == "none" else {"blocks": 10, "hidden_layers": 1, "width": 10}
+        net = naive.describe(kind, 2, **kw)
+        theta0 = initial_weights([0, 1], net.n_weights, 0.05)
+        for seed in (0, 1):
+            ref = naive.simulate(
+                net, None, np.array([1.0, 0.5]), None, theta0[seed], dt=dt, n_steps=steps,
+                sigma_e=2.0, sigma_s=2.0, gamma=1.0, robust="sat", robust_width=0.05,
+                drift=lambda x: np.array([alpha * x[0] - beta * x[0] * x[1],
+                                          delta * x[0] * x[1] - gamma * x[1]]),
+                reference=lambda t: (1.5 + 0.5 * np.sin(omega * t),
+                                     0.5 * omega * np.cos(omega * t)),
+                disturbance=d, input_gain=lambda x, t: np.diag([-x[0], -x[1]]))
+            row = stored[(stored.architecture == arch) & (stored.seed == seed)].iloc[0]
+            assert row["status"] == "ok"
+            for name in ("cost", "e_rms", "u_rms", "f_tilde_rms", "e_final"):
+                np.testing.assert_allclose(row[name], getattr(ref, name), rtol=rtol,
+                                           err_msg=f"{arch} {seed} {name}")
