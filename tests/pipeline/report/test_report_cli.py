@@ -200,8 +200,8 @@ def test_report_over_plants_with_diverged_architectures(plants):
 
 
 def test_trace_refuses_a_swept_study(smoke, tmp_path):
-    """mc trace re-simulates one grid point only from a study without a sweep (mc report
-    reports a sweep: test_sensitivity.py)."""
+    """mc trace of a swept study without --at names no grid point (--at: test_run_pages.py;
+    mc report reports a sweep: test_sensitivity.py)."""
     study_file, results, _ = smoke
     swept = tmp_path / "swept.toml"
     text = study_file.read_text().replace('name = "smoke"', 'name = "swept"')
