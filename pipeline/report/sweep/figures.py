@@ -112,10 +112,8 @@ def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], 
                 ax.axhline(value, color=style.color, linestyle=style.linestyle, linewidth=1.0)
                 if not label.startswith("_"):
                     ax.annotate(label, (1, value), xycoords=("axes fraction", "data"),
-                                xytext=(-3, -2), textcoords="offset points", ha="right",
-                                va="top", fontsize=7.5, color=style.color,
-                                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8,
-                                      "pad": 0.5})
+                                xytext=(-3, 1.5), textcoords="offset points", ha="right",
+                                va="bottom", fontsize=7.5, color=style.color)
             if mark is not None:
                 ax.axvline(mark[0], color=figures.PAPER.color, linestyle=(0, (1, 2)),
                            linewidth=1.0)
@@ -125,6 +123,10 @@ def sweep_figure(x: Sequence[float], xlabel: str, panels: Sequence[SweepPanel], 
                                 va="top", fontsize=7.5, color=figures.PAPER.color)
             if panel.ylim is not None:
                 ax.set_ylim(*panel.ylim)
+            elif any(not label.startswith("_") for _, label, _ in panel.hlines):
+                low, high = ax.get_ylim()  # room above the top reference line for its label
+                top = max(v for v, label, _ in panel.hlines if not label.startswith("_"))
+                ax.set_ylim(low, max(high, top + 0.13 * (max(high, top) - low)))
             ax.set_ylabel(panel.ylabel)
             if panel.title:
                 ax.set_title(panel.title, loc="left", fontsize=9.5)
