@@ -153,7 +153,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
              "exactly).", ""]
     text += check_lines(report.checks)
     text += ["## Files", "",
-             f"Study hash `{study.hash}`, a sweep of "
+             f"The study hash `{study.hash}`, a sweep of "
              f"{counted(len(study.grid_points()), 'grid point')} ({grid}) × "
              f"{counted(study.plant.n_draws, 'plant draw')} × "
              f"{counted(len(study.monte_carlo.seed_range()), 'seed')} × "

@@ -229,7 +229,7 @@ def _about(study: Study, frame: pd.DataFrame) -> list[str]:
     """What the report is of: the study's hash, its runs, the versions that made them."""
     versions = sorted(set(frame["version"]))
     created = pd.to_datetime(frame["created_at"])
-    return [f"Study hash `{study.hash}`, {len(frame)} runs stored ({stored_outcomes(frame)}), "
+    return [f"The study hash `{study.hash}`, {len(frame)} runs stored ({stored_outcomes(frame)}), "
             f"written {created.min():%Y-%m-%d %H:%M} to {created.max():%Y-%m-%d %H:%M} UTC by "
             f"resnet-mc {', '.join(versions)}; this report by resnet-mc "
             f"{storage.package_version()} on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC."]

@@ -16,6 +16,7 @@ import pytest
 
 from resnet_mc.pipeline import trace
 from resnet_mc.pipeline.report import SUMMARY_METRICS
+from resnet_mc.pipeline.report.page.cells import num
 from resnet_mc.pipeline.storage import ResultsDir, read_runs
 from resnet_mc.pipeline.study import load_study
 
@@ -64,8 +65,8 @@ def test_written_tables_equal_the_stored_rows(smoke):
             assert rec[metric] == least[metric], (rec["architecture"], metric)  # exactly
     markdown = (folder / "table1.md").read_text()
     resnet = written[written["architecture"] == "resnet"].iloc[0]
-    assert f"| ResNet | 8 | 0 | {resnet['seed']} | {resnet['cost']:.3f} | " \
-           f"{resnet['e_rms']:.3f} | {resnet['f_tilde_rms']:.3f} |" in markdown
+    assert f"| ResNet | 8 | 0 | {resnet['seed']} | {num(resnet['cost'])} | " \
+           f"{num(resnet['e_rms'])} | {num(resnet['f_tilde_rms'])} |" in markdown  # 4 digits
     assert "| None (no network) |" in markdown  # the baseline row
 
     summary = pd.read_csv(folder / "summary.csv")
@@ -193,7 +194,7 @@ def test_report_over_plants_with_diverged_architectures(plants):
     assert archs.loc["none", "plants"] == 3 and archs.loc["none", "plants_all_diverged"] == 2
     assert archs.loc["resnet", "plants_all_diverged"] == 0
     table1 = (folder / "table1.md").read_text()
-    assert "diverged in all 4 runs (median time of divergence" in table1
+    assert re.search(r"\| diverged \(t ≈ [0-9.]+ s\) \|", table1)  # the short cell
     index = (folder / "index.md").read_text()
     assert "diverged in every run on" in index and "MISMATCH" not in index
     assert "over 3 plant draws" in done.stdout
