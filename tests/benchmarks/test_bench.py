@@ -58,8 +58,10 @@ def section(found: dict[str, list[list[str]]], prefix: str) -> list[list[str]]:
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory) -> tuple[str, str, dict]:
     out = tmp_path_factory.mktemp("bench")
+    # The time-out only ends a hung pass: under load a quick pass's cold compile alone can
+    # take minutes.
     proc = subprocess.run([sys.executable, str(BENCH), "--quick", "--out", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+                          cwd=ROOT, capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout, (out / "latest.md").read_text(), \
         json.loads((out / "latest.json").read_text())
