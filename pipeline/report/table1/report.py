@@ -11,7 +11,7 @@ replacement, :mod:`~.swap`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -32,6 +32,7 @@ from resnet_mc.pipeline.report.reference import (
     load_reference,
     paper_runs,
 )
+from resnet_mc.pipeline.report.runs.named import LONGEST, MEDIAN, named_runs
 from resnet_mc.pipeline.report.selection import table1
 from resnet_mc.pipeline.report.statistics import distribution_summary, improvements, robustness
 from resnet_mc.pipeline.report.table1.best_of_n import best_of_n_claims, best_of_n_table
@@ -100,15 +101,29 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
         report.comparison = robustness_claims(study, *report.robustness,
                                               improvement) + report.comparison
 
+    # the runs the tables name link to their pages (runs/, written by build.py from the
+    # same selection): each median-J run from summary.md, a longest-lasting run from Table I
+    named = named_runs(study, frame, rows)
+    seeds = {r.page: r.seed for r in named}
+    median_runs, longest = {}, {}
+    for r in rows:
+        page = named.role_page(r.architecture, MEDIAN, r.plant_seed)
+        if page:
+            median_runs[(r.architecture, r.plant_seed)] = (seeds[page], page)
+        page = named.role_page(r.architecture, LONGEST, r.plant_seed)
+        if page and r.seed is None:
+            longest[(r.architecture, r.plant_seed)] = page
+
     say("writing tables")
     files = report.files
     (folder / "table1.md").write_text(
-        table1_markdown(study, rows, reference, improvement, report.comparison),
+        table1_markdown(study, rows, reference, improvement, report.comparison, longest),
         encoding="utf-8")
     (folder / "table1.tex").write_text(table1_tex(study, rows), encoding="utf-8")
     files += [folder / "table1.md", write_csv(table1_frame(rows), folder / "table1.csv"),
               folder / "table1.tex"]
-    (folder / "summary.md").write_text(summary_markdown(study, summary, improvement),
+    (folder / "summary.md").write_text(summary_markdown(study, summary, improvement,
+                                                        median_runs),
                                        encoding="utf-8")
     files += [folder / "summary.md", write_csv(summary, folder / "summary.csv")]
     if len(improvement):
@@ -133,7 +148,7 @@ def build_table1_report(study: Study, frame: pd.DataFrame, folder: Path, results
                                  curve, plant, folder)
     files += [p for _, _, paths in figure_list for p in paths]
     report.index.write_text(_index(report, figure_list, frame, reference, best_lines,
-                                    improvement),
+                                    improvement, longest),
                             encoding="utf-8")
     files.append(report.index)
     return report
@@ -155,7 +170,7 @@ def _coverage_notes(study: Study, frame: pd.DataFrame) -> list[str]:
 
 def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
            frame: pd.DataFrame, reference: Reference, best_lines: Sequence[str],
-           improvement: pd.DataFrame) -> str:
+           improvement: pd.DataFrame, longest: Mapping[tuple[str, int], str]) -> str:
     """index.md: the verdict and the study's main table first (Table I; over several plant
     draws, the robustness table), then every other claim, best of N, the figures, the checks,
     the files, the method notes folded, the settings; each block once."""
@@ -175,7 +190,7 @@ def _index(report: Report, figure_list: Sequence[tuple[str, str, list[Path]]],
                  "Table I of every plant draw: [table1.md](table1.md); the decrease over the "
                  "plant draws: [robustness.md](robustness.md).", ""]
     elif not multi:
-        text += ["## Table I", "", *table1_section(study, report.rows, improvement),
+        text += ["## Table I", "", *table1_section(study, report.rows, improvement, longest),
                  "Every run's percentiles: [summary.md](summary.md).", ""]
     rest = [c for c in report.comparison if c not in chosen]
     if rest:

@@ -11,7 +11,7 @@ table. :func:`table1_section` is Table I as ``index.md`` shows it, the same bloc
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import pandas as pd
 
@@ -49,20 +49,25 @@ def row_title(r: BestRun) -> str:
     return r.label if r.selection == "best J" else f"{r.label}, {r.selection}"
 
 
-def row_cells(r: BestRun) -> list[str]:
+def row_cells(r: BestRun, page: str | None = None) -> list[str]:
     """A Table I row's metric cells: its numbers, or why it has none (every run diverged:
-    ``diverged (t ≈ 0.379 s)`` in the J column)."""
+    ``diverged (t ≈ 0.379 s)`` in the J column, a link to the page of its longest-lasting
+    run where ``page``)."""
     if r.seed is not None:
         return [num(r.value(m)) for m in TABLE_METRICS]
     first = diverged_cell(r.t_diverged_median) if r.every_run_diverged else r.verdict()
+    if page:
+        first = f"[{first}]({page})"
     return [first] + ["—"] * (len(TABLE_METRICS) - 1)
 
 
-def table1_section(study: Study, rows: Sequence[BestRun], improvement: pd.DataFrame
-                   ) -> list[str]:
+def table1_section(study: Study, rows: Sequence[BestRun], improvement: pd.DataFrame,
+                   longest: Mapping[tuple[str, int], str] | None = None) -> list[str]:
     """Table I's blocks, as both ``table1.md`` and ``index.md`` show them: what its columns
     are, the table, the decrease at the best-J runs (one plant draw), the note on a
-    ``diverged`` cell where a row has one."""
+    ``diverged`` cell where a row has one (``longest``: (architecture, plant seed) -> the
+    page of the longest-lasting run of a row whose every run diverged, its cell's link)."""
+    longest = longest or {}
     multi = len(study.plant.plant_seeds()) > 1
     paper = has_paper(rows)
     header = (["plant"] if multi else []) + ["Architecture", "runs", "diverged", "seed"] + \
@@ -72,7 +77,8 @@ def table1_section(study: Study, rows: Sequence[BestRun], improvement: pd.DataFr
     for r in rows:
         cells = ([str(r.plant_seed)] if multi else []) + [
             row_title(r), str(r.runs), str(r.diverged),
-            "—" if r.seed is None else str(r.seed)] + row_cells(r)
+            "—" if r.seed is None else str(r.seed)] + row_cells(
+                r, longest.get((r.architecture, r.plant_seed)))
         if paper:
             cells += [paper_num(r.paper.get(m, math.nan)) for m in PAPER_METRICS]
         body.append(cells)
@@ -94,9 +100,10 @@ def table1_section(study: Study, rows: Sequence[BestRun], improvement: pd.DataFr
 
 
 def table1_markdown(study: Study, rows: Sequence[BestRun], reference: Reference,
-                    improvement: pd.DataFrame, comparison: Sequence[str] = ()) -> str:
+                    improvement: pd.DataFrame, comparison: Sequence[str] = (),
+                    longest: Mapping[tuple[str, int], str] | None = None) -> str:
     """Table I as Markdown (:func:`table1_section`), with ``comparison`` below."""
-    text = [f"# Table I: {study.name}", "", *table1_section(study, rows, improvement)]
+    text = [f"# Table I: {study.name}", "", *table1_section(study, rows, improvement, longest)]
     if comparison:
         text += ["**What the data support**", ""] + [f"- {line}" for line in comparison] + [""]
     text += [f"_{BEST_OF_N_NOTE}_", "", f"_{UNCERTAINTY_NOTE}_", ""]
@@ -172,8 +179,12 @@ def table1_tex(study: Study, rows: Sequence[BestRun]) -> str:
     return "\n".join(lines)
 
 
-def summary_markdown(study: Study, summary: pd.DataFrame, improvement: pd.DataFrame) -> str:
-    """The distribution summary as Markdown."""
+def summary_markdown(study: Study, summary: pd.DataFrame, improvement: pd.DataFrame,
+                     median_runs: Mapping[tuple[str, int], tuple[int, str]] | None = None
+                     ) -> str:
+    """The distribution summary as Markdown; ``median_runs``: (architecture, plant seed) ->
+    (seed, page) of the median-J run, the J table's last column links to it."""
+    median_runs = median_runs or {}
     multi = len(study.plant.plant_seeds()) > 1
     text = [f"# Distributions over seeds: {study.name}", "",
             "Per architecture: all stored runs; percentiles are over all runs with a diverged "
@@ -181,14 +192,19 @@ def summary_markdown(study: Study, summary: pd.DataFrame, improvement: pd.DataFr
             "or not. Values are observed runs (inverted CDF); each column is its own "
             "percentile (the p10 of J and the p10 of ‖e_rms‖ may be different runs).", ""]
     for metric in SUMMARY_METRICS:
+        linked = metric == "cost" and bool(median_runs)  # p50 of J: the median-J run
         header = (["plant"] if multi else []) + ["Architecture", "runs", "diverged", "min"] + \
-            [f"p{q} [95 % CI]" if q == 50 else f"p{q}" for q in PERCENTILES]
+            [f"p{q} [95 % CI]" if q == 50 else f"p{q}" for q in PERCENTILES] + \
+            (["median-J run"] if linked else [])
         body = []
         for rec in summary.to_dict("records"):
             body.append(([str(rec["plant_seed"])] if multi else []) + [
                 rec["label"], str(rec["runs"]), str(rec["diverged"]),
                 num(rec[f"{metric}_min"])] + [_percentile_cell(rec, metric, q)
                                               for q in PERCENTILES])
+            if linked:
+                run = median_runs.get((rec["architecture"], rec["plant_seed"]))
+                body[-1].append("—" if run is None else f"[seed {run[0]}]({run[1]})")
         right = [True] * len(header)
         right[1 if multi else 0] = False
         text += [f"## {METRIC_NAMES[metric]}", "", md_table(header, body, right), ""]

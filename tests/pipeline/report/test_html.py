@@ -200,6 +200,11 @@ def sweep_report(tmp_path_factory) -> Path:
     return results / "tiny-sweep" / "report"
 
 
+def _link_text(cell: str) -> str:
+    """A Markdown cell as the page reads it: a link (to a run's page) by its text."""
+    return re.sub(r"\[([^\]]+)\]\([^)\s]+\)", r"\1", cell)
+
+
 def _check_page(folder: Path) -> Page:
     """``folder``'s index.html against its index.md and the documents that links: every
     table of them on the page once, whole."""
@@ -209,6 +214,7 @@ def _check_page(folder: Path) -> Page:
     expected: list[list[list[str]]] = []
     for text in [index, *((folder / name).read_text() for name in documents)]:
         for table in md_tables(text):
+            table = [[_link_text(c) for c in row] for row in table]
             if table not in expected:  # shown once on the page
                 expected.append(table)
     for name in documents:

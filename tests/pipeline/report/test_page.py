@@ -217,7 +217,8 @@ def test_a_fresh_page_reads_as_the_issue_says(request, name):
         assert any(DIVERGED_CELL.fullmatch(c) for t in page.tables for r in t for c in r)
     # every row of every table is in the HTML: the page reads whole with scripts off
     rows = sum(len(t) for t in page.tables)
-    assert rows == sum(len(t) for t in _markdown_tables(folder) if t in page.tables)
+    plain = [[[_plain(c) for c in row] for row in t] for t in _markdown_tables(folder)]
+    assert rows == sum(len(t) for t in plain if t in page.tables)
     runs = [h for h in page.links if h.startswith("runs/")]
     assert all((folder / h).is_file() for h in runs)
 

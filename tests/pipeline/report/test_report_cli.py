@@ -194,7 +194,8 @@ def test_report_over_plants_with_diverged_architectures(plants):
     assert archs.loc["none", "plants"] == 3 and archs.loc["none", "plants_all_diverged"] == 2
     assert archs.loc["resnet", "plants_all_diverged"] == 0
     table1 = (folder / "table1.md").read_text()
-    assert re.search(r"\| diverged \(t ≈ [0-9.]+ s\) \|", table1)  # the short cell
+    # the short cell, a link to the page of the longest-lasting run where it has one
+    assert re.search(r"\| \[?diverged \(t ≈ [0-9.]+ s\)(\]\(runs/[^)]+\))? \|", table1)
     index = (folder / "index.md").read_text()
     assert "diverged in every run on" in index and "MISMATCH" not in index
     assert "over 3 plant draws" in done.stdout
