@@ -106,7 +106,12 @@ def test_trace_writes_the_time_series(smoke, tmp_path):
     assert table.column_names == (
         ["t", "e_norm", "f_tilde_norm", "u_norm"] + [f"e_{i}" for i in range(n)]
         + [f"x_{i}" for i in range(n)] + [f"x_d_{i}" for i in range(n)]
-        + [f"theta_{k}" for k in weights])
+        + [f"theta_{k}" for k in weights]
+        + [f"u_{i}" for i in range(n)] + [f"v_{i}" for i in range(n)])
+    # no input gain: the law's v is the plant's u, and u_norm its norm
+    u = table.to_pandas()[[f"u_{i}" for i in range(n)]].to_numpy()
+    assert np.array_equal(u, table.to_pandas()[[f"v_{i}" for i in range(n)]].to_numpy())
+    assert np.allclose(table.column("u_norm").to_numpy(), np.linalg.norm(u, axis=1))
     assert table.num_rows == study.simulation.n_steps
     frame = table.to_pandas()
     assert frame["t"].iloc[1] == pytest.approx(study.simulation.dt) and frame["t"].iloc[0] == 0
