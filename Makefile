@@ -59,8 +59,10 @@ test-lowest:
 # The paper's studies in full (10,000 seeds per architecture), the sigma_e sweep (sensitivity:
 # 7 gains x 10 plant draws x 200 seeds), the robustness study (20 plant draws x 1,000 seeds),
 # the ablation (the sensitivity grid with identity and frozen networks), the initial-weight
-# scale study and the two scenario examples (Lorenz, van der Pol: user plants), then their
-# reports (a sweep's: sensitivity.md), Table I last. A second call reuses every stored run
+# scale study, the scenario examples (Lorenz, van der Pol: user plants) and issue 28's (the
+# forced Duffing oscillator with its parameters drawn per plant; a harvested predator-prey
+# model with a state-dependent input gain), then their reports (a sweep's: sensitivity.md),
+# the comparison of paper-table1 with paper-emod (mc compare), Table I last. A second call reuses every stored run
 # (mc run only runs what is missing) and only re-reports.
 reproduce: $(STAMP)
 	$(BIN)/mc run studies/paper-table1.toml --jobs $(JOBS)
@@ -71,10 +73,15 @@ reproduce: $(STAMP)
 	$(BIN)/mc run studies/init-scale.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/lorenz.toml --jobs $(JOBS)
 	$(BIN)/mc run studies/van-der-pol.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/duffing.toml --jobs $(JOBS)
+	$(BIN)/mc run studies/harvested-predator-prey.toml --jobs $(JOBS)
 	$(MAKE) --no-print-directory report
 
-# The reports of the stored runs (results/<study>/report/), ending with Table I.
+# The reports of the stored runs (results/<study>/report/) and the shipped comparison
+# (results/compare/), ending with Table I.
 report: $(STAMP)
+	$(BIN)/mc report studies/harvested-predator-prey.toml
+	$(BIN)/mc report studies/duffing.toml
 	$(BIN)/mc report studies/van-der-pol.toml
 	$(BIN)/mc report studies/lorenz.toml
 	$(BIN)/mc report studies/init-scale.toml
@@ -82,6 +89,7 @@ report: $(STAMP)
 	$(BIN)/mc report studies/robustness.toml
 	$(BIN)/mc report studies/paper-emod.toml
 	$(BIN)/mc report studies/sensitivity.toml
+	$(BIN)/mc compare studies/paper-table1.toml studies/paper-emod.toml
 	$(BIN)/mc report studies/paper-table1.toml
 
 # Kernel and pipeline benchmarks (a few minutes; not part of `make test`): prints the tables
