@@ -55,8 +55,8 @@ def rich_table1(report: Report) -> Table:
         if r.seed is None:
             if r.every_run_diverged:
                 cells += ["diverged", f"t={r.t_diverged_median:.3g}"]
-            elif r.all_diverged:  # some stopped at a non-finite plant f(x)
-                cells += ["unfinished", f"{r.plant_nonfinite} plant f(x) non-finite"]
+            elif r.all_diverged:  # some stopped at a plant fault
+                cells += ["unfinished", f"{r.plant_nonfinite + r.gain_singular} plant faults"]
             else:
                 cells += ["no runs", ""]
             cells += [""] * (len(TABLE_METRICS) - 2)

@@ -17,13 +17,16 @@ from resnet_mc.pipeline.study import Study
 
 def stored_outcomes(frame: pd.DataFrame) -> str:
     """``96 diverged``, and ``, 3 stopped at a non-finite plant f(x) (plant_nonfinite)``
-    where a Python plant returned NaN or ±inf: the runs of ``frame`` that did not finish,
-    counted by their status."""
+    where a Python plant returned NaN or ±inf (``, 2 stopped at a singular input gain
+    (gain_singular)`` where g(x, t) could not be inverted): the runs of ``frame`` that did
+    not finish, counted by their status."""
     status = frame["status"]
     nonfinite = int((status == "plant_nonfinite").sum())
+    singular = int((status == "gain_singular").sum())
     return f"{int((status == 'diverged').sum())} diverged" + (
         f", {nonfinite} stopped at a non-finite plant f(x) (plant_nonfinite)" if nonfinite
-        else "")
+        else "") + (
+        f", {singular} stopped at a singular input gain (gain_singular)" if singular else "")
 
 
 class ReportError(ValueError):

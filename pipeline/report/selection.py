@@ -108,6 +108,8 @@ class BestRun:
     seed: int | None = None
     #: Runs stopped by a Python plant's non-finite f(x) (status plant_nonfinite).
     plant_nonfinite: int = 0
+    #: Runs stopped at a singular or non-finite input gain g(x, t) (status gain_singular).
+    gain_singular: int = 0
     cost: float = math.nan
     e_rms: float = math.nan
     f_tilde_rms: float = math.nan
@@ -116,30 +118,33 @@ class BestRun:
     t_diverged_median: float = math.nan
     #: The median t at which a run stopped at a non-finite plant f(x) (NaN: none did).
     t_plant_nonfinite_median: float = math.nan
+    #: The median t at which a run stopped at a singular input gain (NaN: none did).
+    t_gain_singular_median: float = math.nan
     selection: str = "best J"
     source: str = "stored"
     paper: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def finished(self) -> int:
-        return self.runs - self.diverged - self.plant_nonfinite
+        return self.runs - self.diverged - self.plant_nonfinite - self.gain_singular
 
     @property
     def all_diverged(self) -> bool:
-        """No run finished: every run diverged or stopped at a non-finite plant f(x)."""
+        """No run finished: every run diverged or stopped at a plant fault (a non-finite
+        f(x), a singular input gain)."""
         return self.runs > 0 and self.seed is None and self.finished == 0
 
     @property
     def every_run_diverged(self) -> bool:
-        """Every run diverged (none stopped at a non-finite plant f(x))."""
+        """Every run diverged (none stopped at a plant fault)."""
         return self.all_diverged and self.diverged == self.runs
 
     def value(self, metric: str) -> float:
         return float(getattr(self, metric))
 
     def status(self) -> str:
-        """``best``, ``all diverged``, ``none finished`` (some runs stopped at a non-finite
-        plant f(x), the others diverged) or ``no runs``."""
+        """``best``, ``all diverged``, ``none finished`` (some runs stopped at a plant fault,
+        the others diverged) or ``no runs``."""
         if self.seed is not None:
             return "best"
         if self.all_diverged:
@@ -152,8 +157,13 @@ class BestRun:
             return (f"diverged in all {self.runs} runs (median time of divergence "
                     f"{self.t_diverged_median:.3g} s)")
         if self.all_diverged:
-            parts = [f"{self.plant_nonfinite} stopped at a non-finite plant f(x) (median t "
-                     f"{self.t_plant_nonfinite_median:.3g} s)"]
+            parts = []
+            if self.plant_nonfinite:
+                parts.append(f"{self.plant_nonfinite} stopped at a non-finite plant f(x) "
+                             f"(median t {self.t_plant_nonfinite_median:.3g} s)")
+            if self.gain_singular:
+                parts.append(f"{self.gain_singular} stopped at a singular input gain g(x, t) "
+                             f"(median t {self.t_gain_singular_median:.3g} s)")
             if self.diverged:
                 parts.append(f"{self.diverged} diverged (median t "
                              f"{self.t_diverged_median:.3g} s)")
@@ -179,12 +189,12 @@ def table1(study: Study, frame: pd.DataFrame, reference: Reference = NO_REFERENC
             diverged = 0 if runs is None else int((runs["status"] == "diverged").sum())
             t_div = (float(runs.loc[runs["status"] == "diverged", "t_end"].median())
                      if diverged else math.nan)
-            faults = 0 if runs is None else int((runs["status"] == "plant_nonfinite").sum())
-            t_fault = (float(runs.loc[runs["status"] == "plant_nonfinite", "t_end"].median())
-                       if faults else math.nan)
+            faults, t_fault = _stopped(runs, "plant_nonfinite")
+            singular, t_singular = _stopped(runs, "gain_singular")
             row = BestRun(arch.name, names[arch.name], arch.kind, plant_value(plant), n_runs,
                           diverged, t_diverged_median=t_div, plant_nonfinite=faults,
-                          t_plant_nonfinite_median=t_fault,
+                          t_plant_nonfinite_median=t_fault, gain_singular=singular,
+                          t_gain_singular_median=t_singular,
                           paper=dict(reference.values.get(arch.name, {})))
             hit = best_by.get((plant, arch.name))
             if hit is not None:
@@ -192,6 +202,15 @@ def table1(study: Study, frame: pd.DataFrame, reference: Reference = NO_REFERENC
                               **{m: float(getattr(hit, m)) for m in TABLE_METRICS})
             rows.append(row)
     return rows
+
+
+def _stopped(runs: pd.DataFrame | None, status: str) -> tuple[int, float]:
+    """How many of ``runs`` have ``status``, and their median t_end (NaN: none)."""
+    if runs is None:
+        return 0, math.nan
+    hit = runs["status"] == status
+    count = int(hit.sum())
+    return count, (float(runs.loc[hit, "t_end"].median()) if count else math.nan)
 
 
 def study_plants(study: Study) -> list[int]:

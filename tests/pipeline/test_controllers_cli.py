@@ -12,10 +12,12 @@ a given reference, a shared disturbance, the sat term), so the suite compiles it
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
@@ -23,6 +25,7 @@ from resnet_mc.pipeline.study import load_study
 from resnet_mc.pipeline.study.inputs import _disturbance, disturbance_table
 from resnet_mc.pipeline.study.settings import Disturbance
 from resnet_mc.pipeline.study.user_code import read_module
+from tests.pipeline.report.claims_naive import problems
 
 from .conftest import TINY_STUDY, rows
 from .test_bad_input import _invoke, _message, _snapshot
@@ -210,6 +213,20 @@ def test_a_singular_gain_stops_its_runs_with_status_gain_singular(tmp_path):
     stored = rows(results, "gain")
     assert set(stored["status"]) == {"gain_singular"}
     assert (stored["t_end"] == 100 * 1e-3).all() and (stored["steps"] == 100).all()
+
+    # the report counts them apart from divergence, in Table I and in a claim of their own
+    code, output = _invoke("report", path, "--results", results)
+    assert code == 0, output
+    report = results / "gain" / "report"
+    table = pd.read_csv(report / "table1.csv")
+    assert (table["gain_singular"] == table["runs"]).all() and (table["diverged"] == 0).all()
+    assert np.allclose(table["t_gain_singular_median"], 0.1)
+    claims = [c for c in json.loads((report / "claims.json").read_text())
+              if c.get("counts") == "gain-singular"]
+    assert len(claims) == len(table) and all(c["value"] == c["n"] for c in claims)
+    assert "stopped at a singular or non-finite input gain g(x, t)" in claims[0]["text"]
+    assert "stopped at a singular input gain" in (report / "index.md").read_text()
+    assert problems(report) == []
 
 
 def test_new_settings_are_in_the_hash_only_where_they_are_not_the_papers(tmp_path):

@@ -141,6 +141,11 @@ def _count(c: Claim) -> str:
                 f"non-finite plant f(x) (status plant_nonfinite, median t "
                 f"{c.subject_value:.3g} s): the plant returned NaN or ±inf at a finite state, a "
                 "fault of the plant function, not a divergence.")
+    if c.counts == "gain-singular":
+        return (f"{_where(c)}{c.subject_label}: {k} of its {plural(n, 'run')} stopped at a "
+                f"singular or non-finite input gain g(x, t) (status gain_singular, median t "
+                f"{c.subject_value:.3g} s): u = g⁻¹ v has no solution there, a plant that is "
+                "not fully actuated along the run, not a divergence.")
     if c.counts in ("below", "tie") and c.unit == "run":
         what = ("below" if c.counts == "below" else "equal to")
         tol = (f"by more than a relative {c.tolerance:g}" if c.counts == "below"

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from resnet_mc.kernels.vocabulary import GAIN_SINGULAR
 from resnet_mc.pipeline import trace
 from resnet_mc.pipeline.report.page.cells import write_csv
 from resnet_mc.pipeline.report.runs.figure import run_figure, save_run_figure
@@ -73,8 +74,9 @@ def write_run_page(study: Study, run: NamedRun, folder: Path, *,
                                  record_every=max(1, steps // SAMPLES), weights=None)
     m = recording.metrics
     metrics = {k: v[0].item() for k, v in m._asdict().items()}
-    metrics["status"] = ("diverged" if m.diverged[0] else "plant_nonfinite" if m.plant_fault[0]
-                         else "ok")
+    metrics["status"] = ("diverged" if m.diverged[0]
+                         else "gain_singular" if m.plant_fault[0] == GAIN_SINGULAR
+                         else "plant_nonfinite" if m.plant_fault[0] else "ok")
     stored_cost, stored_end = float(run.row["cost"]), float(run.row["t_end"])
     reproduced = (trace.same_cost(stored_cost, metrics["cost"])
                   and trace.same_cost(stored_end, metrics["t_end"])

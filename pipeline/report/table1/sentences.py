@@ -83,6 +83,10 @@ def comparison_claims(study: Study, rows: Sequence[BestRun], summary: pd.DataFra
             claims.append(Claim("count", **base, subject=r.architecture, subject_label=r.label,
                                 counts="plant-nonfinite", value=r.plant_nonfinite, n=r.runs,
                                 subject_value=float(r.t_plant_nonfinite_median), unit="run"))
+        if r.gain_singular:  # the input gain could not be inverted: not a divergence either
+            claims.append(Claim("count", **base, subject=r.architecture, subject_label=r.label,
+                                counts="gain-singular", value=r.gain_singular, n=r.runs,
+                                subject_value=float(r.t_gain_singular_median), unit="run"))
     for r in by_name.values():
         if r.runs and r.every_run_diverged and r.architecture != who.baseline:
             claims.append(_diverged(r, by_name.get(who.baseline), base))

@@ -130,6 +130,12 @@ def table1_frame(rows: Sequence[BestRun]) -> pd.DataFrame:
         frame.insert(at, "plant_nonfinite", [r.plant_nonfinite for r in rows])
         frame.insert(frame.columns.get_loc("t_diverged_median") + 1,
                      "t_plant_nonfinite_median", [r.t_plant_nonfinite_median for r in rows])
+    if any(r.gain_singular for r in rows):  # a singular input gain: counted apart too
+        at = frame.columns.get_loc("diverged") + 1 + ("plant_nonfinite" in frame.columns)
+        frame.insert(at, "gain_singular", [r.gain_singular for r in rows])
+        frame.insert(frame.columns.get_loc("t_diverged_median") + 1
+                     + ("t_plant_nonfinite_median" in frame.columns),
+                     "t_gain_singular_median", [r.t_gain_singular_median for r in rows])
     return frame
 
 

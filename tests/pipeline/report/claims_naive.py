@@ -222,7 +222,8 @@ def _count(rec: dict, csv: dict) -> list[str]:
     table = table[table["selection"] == "best J"]
     if counts == "finished":
         r = table[table["architecture"] == rec["subject"]].iloc[0]
-        if (r["runs"] - r["diverged"] - r.get("plant_nonfinite", 0), r["runs"]) != (k, n):
+        stopped = r.get("plant_nonfinite", 0) + r.get("gain_singular", 0)
+        if (r["runs"] - r["diverged"] - stopped, r["runs"]) != (k, n):
             bad.append("not the table's finished runs")
     elif counts == "plant-nonfinite":
         r = table[table["architecture"] == rec["subject"]].iloc[0]
@@ -230,6 +231,12 @@ def _count(rec: dict, csv: dict) -> list[str]:
             bad.append("not the table's runs stopped at a non-finite plant")
         if not _close(r["t_plant_nonfinite_median"], rec["subject_value"]):
             bad.append("not the table's median t of a non-finite plant")
+    elif counts == "gain-singular":
+        r = table[table["architecture"] == rec["subject"]].iloc[0]
+        if (r["gain_singular"], r["runs"]) != (k, n):
+            bad.append("not the table's runs stopped at a singular input gain")
+        if not _close(r["t_gain_singular_median"], rec["subject_value"]):
+            bad.append("not the table's median t of a singular input gain")
     elif counts in ("below", "tie"):
         r = table[table["architecture"] == rec["subject"]].iloc[0]
         if r["runs"] != n or (r["runs"] - r["diverged"]) < k:
