@@ -95,8 +95,19 @@ report: $(STAMP)
 # Kernel and pipeline benchmarks (a few minutes; not part of `make test`): prints the tables
 # and writes benchmarks/results/latest.md and latest.json. BENCH_ARGS=--quick: a smoke pass;
 # BENCH_ARGS="--baseline ../old" (a git worktree of an earlier commit): before / after.
+# After bench.py: issue 28's controller variants (the paper's kernels before and after: give
+# BASELINE=../old, the same worktree as --baseline) and issue 30's parts (1, 2 and 4 parts of
+# one study beside one mc run --jobs 2, and the driver's time per batch), each also written
+# to benchmarks/results/. BENCH_ARGS=--quick makes both a smoke pass too.
+QUICK := $(findstring --quick,$(BENCH_ARGS))
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench.py $(BENCH_ARGS)
+	$(BIN)/python benchmarks/bench.py $(BENCH_ARGS) $(if $(BASELINE),--baseline $(BASELINE))
+	$(BIN)/python benchmarks/variants.py $(if $(BASELINE),--baseline $(BASELINE)) \
+		$(if $(QUICK),--repeats 1) > benchmarks/results/variants.md
+	cat benchmarks/results/variants.md
+	$(BIN)/python benchmarks/parts.py $(if $(QUICK),--quick,--t-final 20 --batch-size 8) \
+		> benchmarks/results/parts.md
+	cat benchmarks/results/parts.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check kernels pipeline tests benchmarks
