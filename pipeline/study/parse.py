@@ -175,16 +175,17 @@ def _point(top: _Table, values: Mapping[str, Any], plant: PlantSpec, *, name: st
     plant_table = table("plant")
     if any(sweep_home(key)[0] == "plant" for key in values):
         plant = _plant(plant_table, base, plant_seeds)
-    if plant.kind == "python":
-        check_drift(plant_table, plant)
-        check_input_gain(plant_table, plant)
     simulation = _simulation(table("simulation"))
+    disturbance_table = table("disturbance", required=False)
+    disturbance = _disturbance(disturbance_table, plant.n, simulation, base)
+    if plant.kind == "python":  # a key of params its Python disturbance reads is read
+        readers = (disturbance.function,) if disturbance.function is not None else ()
+        check_drift(plant_table, plant, readers)
+        check_input_gain(plant_table, plant)
     reference_table = table("reference", required=False)
     reference = _reference(reference_table, plant, base)
     check_reference(reference_table, reference, plant.n, simulation)
     plant = replace(plant, omega_max=reference.omega_max, omega=reference.omega)
-    disturbance_table = table("disturbance", required=False)
-    disturbance = _disturbance(disturbance_table, plant.n, simulation, base)
     check_disturbance(disturbance_table, disturbance, plant, simulation)
     controller = _controller(table("controller"), None)
     cost_table = table("cost", required=False)

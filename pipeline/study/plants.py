@@ -228,15 +228,17 @@ def check_input_gain(table: _Table, plant: PlantSpec) -> None:
                                  "needs a plant fully actuated along its runs")
 
 
-def check_drift(table: _Table, plant: PlantSpec) -> None:
+def check_drift(table: _Table, plant: PlantSpec, readers: tuple[UserFunction, ...] = ()
+                ) -> None:
     """Compile a Python plant's drift and call it on x0: a finite array of shape (n,).
 
     A plant that draws parameters or x0 is checked at each plant seed's draw; an error then
     names the seed and the drawn values (a key the drift never reads is an error of the key,
-    whatever the draw).
+    whatever the draw). ``readers``: other functions given the plant's ``params`` as their
+    last argument (a Python disturbance d(t, params)); a key one of them reads is read.
     """
     if not distributions.is_drawn(plant):
-        _check_drift_at(table, plant)
+        _check_drift_at(table, plant, readers)
         return
     for plant_seed in plant.plant_seeds():
         instance = plant.plant(plant_seed)
@@ -250,7 +252,7 @@ def check_drift(table: _Table, plant: PlantSpec) -> None:
                        "narrow the distribution")
         try:
             _check_drift_at(table, replace(plant, params=instance.params,
-                                           x0=tuple(float(v) for v in instance.x0)))
+                                           x0=tuple(float(v) for v in instance.x0)), readers)
         except UnreadParameter:
             raise
         except StudyError as exc:
@@ -258,11 +260,12 @@ def check_drift(table: _Table, plant: PlantSpec) -> None:
                                                 f"which draws {shown})") from None
 
 
-def _check_drift_at(table: _Table, plant: PlantSpec) -> None:
+def _check_drift_at(table: _Table, plant: PlantSpec,
+                    readers: tuple[UserFunction, ...] = ()) -> None:
     """Compile a Python plant's drift and call it once on x0: a finite array of shape (n,)."""
     assert plant.drift is not None and plant.x0 is not None
     drift = plant.drift
-    _every_parameter_read(table, plant, misspelt_only=True)
+    _every_parameter_read(table, plant, readers, misspelt_only=True)
     try:
         at_t0 = (0.0,) if drift.takes_time() else ()  # drift(x, t, params) at t = 0
         value = drift.call(np.array(plant.x0), *at_t0, parameters(plant.params))
@@ -280,7 +283,7 @@ def _check_drift_at(table: _Table, plant: PlantSpec) -> None:
                                f"shape of x0; got shape {value.shape}")
     if not np.isfinite(value).all():
         table.fail("function", f"{call} must be finite; got {value.tolist()}")
-    _every_parameter_read(table, plant, misspelt_only=False)
+    _every_parameter_read(table, plant, readers, misspelt_only=False)
 
 
 class UnreadParameter(StudyError):
@@ -295,7 +298,8 @@ class UnreadParameter(StudyError):
         self.name = name
 
 
-def _every_parameter_read(table: _Table, plant: PlantSpec, *, misspelt_only: bool) -> None:
+def _every_parameter_read(table: _Table, plant: PlantSpec, readers: tuple[UserFunction, ...],
+                          *, misspelt_only: bool) -> None:
     """Refuse a key of ``params`` that the drift never reads (it would change no run).
 
     What counts as reading a key is :func:`~.user_source.parameters_read`'s; where it cannot
@@ -306,10 +310,11 @@ def _every_parameter_read(table: _Table, plant: PlantSpec, *, misspelt_only: boo
     assert plant.drift is not None
     drift, names = plant.drift, tuple(name for name, _ in plant.params)
     read = parameters_read(drift.source, drift.function, names, argument=-1)  # the last
-    gain = plant.input_gain
-    if read is not None and gain is not None:  # a key its input gain reads is read too
-        by_gain = parameters_read(gain.source, gain.function, names, argument=-1)
-        read = None if by_gain is None else read | by_gain
+    # a key its input gain or its Python disturbance reads is read too
+    for reader in (plant.input_gain, *readers):
+        if read is not None and reader is not None:
+            by_reader = parameters_read(reader.source, reader.function, names, argument=-1)
+            read = None if by_reader is None else read | by_reader
     unread = [] if read is None else [name for name in names if name not in read]
     if not unread:
         return

@@ -139,8 +139,8 @@ def edit(*replacements: tuple[str, str], text: str = STUDY) -> str:
     return text
 
 
-def write(folder: Path, text: str, name: str = "s.toml") -> Path:
-    (folder / "p.py").write_text(MODULE)
+def write(folder: Path, text: str, name: str = "s.toml", module: str = MODULE) -> Path:
+    (folder / "p.py").write_text(module)
     path = folder / name
     path.write_text(text)
     return path
@@ -383,3 +383,22 @@ def test_the_harvested_predator_prey_example_is_the_numpy_euler_loop(tmp_path):
             for name in ("cost", "e_rms", "u_rms", "f_tilde_rms", "e_final"):
                 np.testing.assert_allclose(row[name], getattr(ref, name), rtol=rtol,
                                            err_msg=f"{arch} {seed} {name}")
+
+
+def test_a_key_of_params_its_python_disturbance_reads_is_read(tmp_path):
+    """params.k read by d(t, params) alone is a key of the plant's params that a run uses, so
+    it is not refused as unread (it was: only the drift and the gain were read); a key that
+    neither reads still is, by name."""
+    module = MODULE + "\n\ndef kick(t, params):\n    return np.array([params.k * t, 0.0])\n"
+    text = edit(("params = { a = 0.7 }", "params = { a = 0.7, k = 0.25 }"),
+                ('kind = "sinusoid"\namplitude = [0.2, 0.0]\nfrequency = 0.477464829275686\n'
+                 "phase = [1.0, 0.0]", 'kind = "python"\nmodule = "p.py"\nfunction = "kick"'))
+    study = load_study(write(tmp_path, text, "kick.toml", module))
+    assert dict(study.plant.params) == {"a": 0.7, "k": 0.25}
+    assert study.disturbance.function.function == "kick"
+    unread = text.replace("params = { a = 0.7, k = 0.25 }", "params = { a = 0.7, k = 0.25, "
+                                                             "z = 1.0 }")
+    code, output = _invoke("run", write(tmp_path, unread, "unread.toml", module),
+                           "--results", tmp_path / "results")
+    assert code == 2 and "params.z" in _message(output), output
+    assert not (tmp_path / "results").exists()
