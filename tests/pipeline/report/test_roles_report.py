@@ -183,9 +183,12 @@ def test_a_cell_names_the_network_that_diverged(reports):
     page = sensitivity_markdown(study, table, spread, table.iloc[:0], [])
     rows = [line for line in page.splitlines()
             if line.startswith("| 2 | 22 | ResNet (γ = 0) |")]
-    assert len(rows) == 1, rows
-    assert rows[0].count("ResNet (γ = 0) diverged") == 4  # best and median, both norms
-    assert "| ResNet diverged" not in rows[0]
+    # the wide table is split in two (its runs and values, then its comparisons): one row each
+    assert len(rows) == 2, rows
+    compared = [row for row in rows if "diverged |" in row and "(100 %)" not in row]
+    assert len(compared) == 1, rows
+    assert compared[0].count("ResNet (γ = 0) diverged") == 4  # best and median, both norms
+    assert not any("| ResNet diverged" in row for row in rows)
 
 
 USER_STUDY = """\
