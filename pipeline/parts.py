@@ -4,9 +4,10 @@
 a contiguous range of Monte Carlo seeds per part, so that every run is in exactly one part.
 Each part gets ⌊S/N⌋ or ⌈S/N⌉ of each cell's S seeds; the cells' remainders go, cell by cell
 from the dearest, to the parts with the least expected cost so far (ties: the lower K). The
-expected cost of a run (:func:`run_cost`) is an integer, its Euler steps times the flops of
-one step, so the split is a function of the study alone: every process of an array computes
-the same one, on any machine. Parts are balanced to within about one run's cost.
+expected cost of a run (:func:`~resnet_mc.pipeline.planning.run_flops`, the model ``mc run``
+picks its workers by) is an integer, its Euler steps times the flops of one step, so the
+split is a function of the study alone: every process of an array computes the same one, on
+any machine. Parts are balanced to within about one run's cost.
 
 :class:`PartRuns` tells the planner (:func:`.planning.plan`) which runs are not the part's
 (they count as done), and :func:`part_of_rows` which part each stored row belongs to, for
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from resnet_mc.pipeline.planning import run_flops
 from resnet_mc.pipeline.storage import Part, RunKey
 from resnet_mc.pipeline.study import Study
 
@@ -60,26 +62,6 @@ class Split:
         return {cell: c for c, cell in enumerate(self.cells)}
 
 
-#: The work of one Euler step besides its flops (the lanes' bookkeeping; a user's plant
-#: function's call), in flops: the step-time model of docs/speed.md, 0.1 ns per flop.
-STEP_FIXED_FLOPS = 1000
-USER_PLANT_FLOPS = 1000
-
-
-def run_cost(study: Study, point: int, architecture: str) -> int:
-    """Expected cost of one run, in flops: Euler steps × (6 per weight for the forward and
-    reverse pass and the update, 12 n² for the plant's A·y(x), 30 n for the rest, and
-    :data:`STEP_FIXED_FLOPS`)."""
-    from resnet_mc.kernels.layout import network_layout  # numpy only, no Numba
-
-    settings = study.grid_points()[point].study
-    arch = settings.architecture(architecture)
-    n = settings.plant.n
-    weights = int(network_layout(arch.kind, n, **arch.layout_args()).n_weights)
-    fixed = STEP_FIXED_FLOPS + (USER_PLANT_FLOPS if settings.plant.kind == "python" else 0)
-    return settings.simulation.n_steps * (6 * weights + 12 * n * n + 30 * n + fixed)
-
-
 def split(study: Study, n: int) -> Split:
     """The study's runs in ``n`` parts, balanced by expected cost (see the module's text)."""
     seeds = study.monte_carlo.seed_range()
@@ -90,7 +72,7 @@ def split(study: Study, n: int) -> Split:
         for plant_seed in study.plant.plant_seeds():
             for name in names:
                 cells.append((*values, name, plant_seed))
-                costs.append(run_cost(study, point.index, name))
+                costs.append(run_flops(point.study, name))
     cost = np.asarray(costs, dtype=np.int64)
     base, extra = divmod(len(seeds), n)
     sizes = np.full((len(cells), n), base, dtype=np.int64)

@@ -42,13 +42,13 @@ MAX_AUTO_BATCH = 4 * DEFAULT_LANES
 #: parent and the other worker want, so below this they lose more than they gain
 #: (``make bench``'s jobs table, docs/speed.md).
 SERIAL_WORK_S = 3.0
-#: Seconds per Euler step of one run, batched: per flop of the step (the forward and the
-#: reverse pass and update, 6 per weight; the plant's A·y(x), 12 n²; the rest, 30 n), and a
-#: fixed part (the lanes' bookkeeping), from the batched ResNet's 1.45 µs per step on an
-#: AVX2 core (docs/speed.md). A user's plant function adds its call to every step.
+#: Seconds per flop of an Euler step of one run, batched: from the batched ResNet's 1.45 µs
+#: per step on an AVX2 core (docs/speed.md).
 STEP_S_PER_FLOP = 1.0e-10
-STEP_S_FIXED = 1.0e-7
-STEP_S_USER_PLANT = 1.0e-7
+#: The work of a step besides its flops (the lanes' bookkeeping), and a user's plant
+#: function's call, in flops at that rate (0.1 µs each).
+STEP_FIXED_FLOPS = 1000
+USER_PLANT_FLOPS = 1000
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,22 +131,27 @@ def completed_by(study: Study, tasks: Sequence[BatchTask], done: set[RunKey]) ->
     return [name for name in names if left[name] == 0]
 
 
+def run_flops(settings: Study, architecture: str) -> int:
+    """The expected cost of one run of ``architecture`` in ``settings`` (one grid point's
+    study), in flops: Euler steps × (6 per weight for the forward and reverse pass and the
+    update, 12 n² for the plant's A·y(x), 30 n for the rest, :data:`STEP_FIXED_FLOPS`, and
+    :data:`USER_PLANT_FLOPS` for a user's plant). An integer, so that a split by it
+    (:mod:`~resnet_mc.pipeline.parts`) is the same on every host."""
+    n = settings.plant.n
+    arch = settings.architecture(architecture)
+    weights = int(network_layout(arch.kind, n, **arch.layout_args()).n_weights)
+    fixed = STEP_FIXED_FLOPS + (USER_PLANT_FLOPS if settings.plant.kind == "python" else 0)
+    return settings.simulation.n_steps * (6 * weights + 12 * n * n + 30 * n + fixed)
+
+
 def estimated_work_s(study: Study, *, seeds: range, architectures: Sequence[str]) -> float:
-    """Seconds one core would take to run the selection, from each run's Euler steps and its
-    network's size (:data:`STEP_S_PER_FLOP`); an upper bound where runs diverge early or
-    are stored already."""
-    total = 0.0
+    """Seconds one core would take to run the selection, from each run's :func:`run_flops`
+    (:data:`STEP_S_PER_FLOP`); an upper bound where runs diverge early or are stored
+    already."""
     draws = study.plant.n_draws * len(seeds)
-    for point in study.grid_points():
-        sub = point.study
-        n, steps = sub.plant.n, sub.simulation.n_steps
-        per_step = STEP_S_FIXED + (STEP_S_USER_PLANT if sub.plant.kind == "python" else 0.0)
-        for name in architectures:
-            arch = sub.architecture(name)
-            weights = network_layout(arch.kind, n, **arch.layout_args()).n_weights
-            flops = 6 * weights + 12 * n * n + 30 * n
-            total += draws * steps * (per_step + flops * STEP_S_PER_FLOP)
-    return total
+    flops = sum(run_flops(point.study, name)
+                for point in study.grid_points() for name in architectures)
+    return draws * flops * STEP_S_PER_FLOP
 
 
 def default_jobs(work_s: float, cores: int) -> int:

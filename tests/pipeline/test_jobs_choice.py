@@ -82,4 +82,4 @@ def test_a_small_study_without_jobs_runs_in_mc_and_gives_the_rows_of_two_workers
     two = run_mc("run", SMOKE, "--jobs", "2", "--results", tmp_path / "two", "--quiet")
     assert two.returncode == 0, two.stderr
     pd.testing.assert_frame_equal(rows(tmp_path / "default", "smoke"),
-                                  rows(tmp_path / "two", "smoke"))
+                                  rows(tmp_path / "two", "smoke"), check_exact=True)
