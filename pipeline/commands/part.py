@@ -12,18 +12,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import typer
-
-from resnet_mc.pipeline import backends, part_runner, progress, storage, work
+from resnet_mc.pipeline import backends, part_runner, progress, storage
 from resnet_mc.pipeline.commands.common import (
-    EXIT_INTERRUPTED,
     err,
     fail,
     load,
     results_folder,
     say,
 )
-from resnet_mc.pipeline.commands.run import _interrupt_on_sigterm, _summarise, _worker_lost
+from resnet_mc.pipeline.commands.run import (
+    _interrupt_on_sigterm,
+    _summarise,
+    _worker_lost,
+    ending_in_one_line,
+)
 from resnet_mc.pipeline.study import Study
 
 
@@ -60,7 +62,7 @@ def run_part(study_file: Path, *, part: str, jobs: int | None, seeds: str | None
 
     options = {"batch_size": batch_size, "compact": compact, "reporter": reporter,
                "note": note, "compacting": compacting}
-    try:
+    with ending_in_one_line():
         if part_runner.part_stored(study, folder, which):
             summary = part_runner.run_part(study, folder, which, jobs=1, **options)
         else:
@@ -73,14 +75,6 @@ def run_part(study_file: Path, *, part: str, jobs: int | None, seeds: str | None
                                                    **options)
                 except workers.lost as exc:
                     _worker_lost(exc)
-    except (backends.BackendError, storage.StorageError) as exc:
-        fail(str(exc))
-    except work.PlantFailed as exc:
-        fail(f"{exc}. The batches written before are kept; fix the function and run the same "
-             "command again")
-    except KeyboardInterrupt:  # while a cluster starts or stops: nothing was lost
-        say("interrupted", error=True)
-        raise typer.Exit(EXIT_INTERRUPTED) from None
     _summarise(study, folder, summary, label=f"{study.name} part {which}")
     _study_line(study, summary)
 

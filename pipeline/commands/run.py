@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import re
 import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import NoReturn
 
@@ -67,7 +69,7 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
     options = {"seeds": seed_range, "architectures": selected, "batch_size": batch_size,
                "force_new": force_new, "repair": repair, "compact": compact,
                "reporter": reporter, "note": note, "compacting": compacting}
-    try:
+    with ending_in_one_line():
         if not (force_new or repair) and runner.all_stored(study, folder, seeds=seed_range,
                                                             architectures=selected):
             # Nothing to run: no backend, no worker (it would start only to be ended).
@@ -84,15 +86,24 @@ def run(study_file: Path, *, jobs: int | None, seeds: str | None, arch: list[str
                     summary = runner.run_study(study, folder, jobs=workers.count, **options)
                 except workers.lost as exc:
                     _worker_lost(exc)
+    _summarise(study, folder, summary)
+
+
+@contextmanager
+def ending_in_one_line() -> Iterator[None]:
+    """How a run that stops early ends: a backend's or the results folder's refusal, or a
+    plant that raised, in one line with exit 2 (:func:`fail`); an interrupt while a cluster
+    starts or stops, exit 130 (nothing was lost). ``mc run`` and ``mc run --part`` both."""
+    try:
+        yield
     except (backends.BackendError, storage.StorageError) as exc:
         fail(str(exc))
     except work.PlantFailed as exc:
         fail(f"{exc}. The batches written before are kept; fix the function and run the same "
              "command again")
-    except KeyboardInterrupt:  # while a cluster starts or stops: nothing was lost
+    except KeyboardInterrupt:
         say("interrupted", error=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None
-    _summarise(study, folder, summary)
 
 
 def _summarise(study: Study, folder: storage.ResultsDir, summary: runner.RunSummary, *,
