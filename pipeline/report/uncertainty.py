@@ -194,17 +194,26 @@ def decrease_ci(resnet: Sequence[float] | np.ndarray,
     def statistic(r: np.ndarray, o: np.ndarray, axis: int = -1) -> np.ndarray:
         return _decrease(run_median(r, axis), run_median(o, axis))
 
-    result = _bootstrap_result([resnet, other], statistic)
-    values = np.asarray(result.bootstrap_distribution, dtype=float)
-    undefined = int(np.isnan(values).sum())
+    return two_sample_ci(resnet, other, statistic, upper=100.0)
+
+
+def two_sample_ci(x: np.ndarray, y: np.ndarray, statistic: Callable[..., np.ndarray], *,
+                  upper: float = math.inf) -> Interval:
+    """The 95 % percentile bootstrap of ``statistic(x, y)``, each sample resampled on its own
+    (independent draws), seeded :data:`SEED`. A resample where the statistic is undefined
+    (NaN: both median runs diverged) is taken as -inf for the lower bound and as ``upper``
+    for the upper, from the same resamples, and the method says in how many; ``n`` the
+    smaller sample, with no level below :data:`MIN_ORDER_N` runs on a side."""
+    n = min(len(x), len(y))
+    result = _bootstrap_result([x, y], statistic)
+    undefined = int(np.isnan(np.asarray(result.bootstrap_distribution, dtype=float)).sum())
     level = CONFIDENCE if n >= MIN_ORDER_N else None
     few = "" if level else f"; fewer than {MIN_ORDER_N} runs on a side, so no level"
     if not undefined:
         low, high = result.confidence_interval
         return Interval(float(low), float(high), BOOTSTRAP + few, level, n)
-    # the same resamples (the same seed) with the undefined ones at either end
-    low = _bootstrap_result([resnet, other], _at(statistic, -math.inf)).confidence_interval[0]
-    high = _bootstrap_result([resnet, other], _at(statistic, 100.0)).confidence_interval[1]
+    low = _bootstrap_result([x, y], _at(statistic, -math.inf)).confidence_interval[0]
+    high = _bootstrap_result([x, y], _at(statistic, upper)).confidence_interval[1]
     method = (f"{BOOTSTRAP}; in {undefined} of {N_RESAMPLES} resamples both median runs "
               f"diverged, taken at either end{few}")
     return Interval(float(low), float(high), method, level, n)

@@ -31,19 +31,15 @@ import pandas as pd
 
 from resnet_mc.pipeline.report.selection import plant_keys, plant_value
 from resnet_mc.pipeline.report.uncertainty import (
-    BOOTSTRAP,
     CONFIDENCE,
     CONSTANT,
-    MIN_ORDER_N,
-    N_RESAMPLES,
     Interval,
-    _at,
-    _bootstrap_result,
     decrease_ci,
     median_ci,
     p_lower,
     run_median,
     run_values,
+    two_sample_ci,
 )
 
 #: The interval's columns: ``<v>_lo``, ``_hi``, ``_method``, ``_level``, ``_n``.
@@ -75,18 +71,7 @@ def difference_ci(b: Sequence[float] | np.ndarray, a: Sequence[float] | np.ndarr
     def statistic(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
         return _difference(run_median(x, axis), run_median(y, axis))
 
-    result = _bootstrap_result([b, a], statistic)
-    undefined = int(np.isnan(np.asarray(result.bootstrap_distribution)).sum())
-    level = CONFIDENCE if n >= MIN_ORDER_N else None
-    few = "" if level else f"; fewer than {MIN_ORDER_N} runs on a side, so no level"
-    if not undefined:
-        low, high = result.confidence_interval
-        return Interval(float(low), float(high), BOOTSTRAP + few, level, n)
-    low = _bootstrap_result([b, a], _at(statistic, -math.inf)).confidence_interval[0]
-    high = _bootstrap_result([b, a], _at(statistic, math.inf)).confidence_interval[1]
-    method = (f"{BOOTSTRAP}; in {undefined} of {N_RESAMPLES} resamples both median runs "
-              f"diverged, taken at either end{few}")
-    return Interval(float(low), float(high), method, level, n)
+    return two_sample_ci(b, a, statistic)
 
 
 def relative_ci(b: Sequence[float] | np.ndarray, a: Sequence[float] | np.ndarray) -> Interval:
