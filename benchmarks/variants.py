@@ -9,7 +9,9 @@ probe calls its kernel once (compiling it, or loading it from Numba's cache), th
 next call in CPU time (``time.process_time``: the kernels are single-threaded, and on a
 shared machine the wall time is mostly the others' load). Printed: medians in µs per
 simulated run-step of the paper's ResNet (n = 10, 10 blocks of width 10, plant seed 0) in
-the batched (64 runs) and the per-run kernel (4 runs), before and after; then, after only,
+the batched (64 runs) and the per-run kernel (4 runs), before and after, bare and with
+measurement noise and a per-run disturbance on the same plant (``noisy-batched``: issue 29
+made those run-time data of the paper's kernel, which must cost under 2 %); then, after only,
 the per-run kernel with each variant (the sat and tanh robust terms, the projection law, on
 the same plant), and the input gain on the harvested predator–prey plant (n = 2, the same
 ResNet shape), as seconds per 10 s run (10⁴ steps of dt = 1e-3).
@@ -61,10 +63,18 @@ def _probe(case: str) -> float:
     else:
         layout = network_layout("resnet", 10, blocks=10, hidden_layers=1, width=10)
         plant = draw_plant(0, 10)
-        runs = 64 if case == "paper-batched" else 4
+        batched = case in ("paper-batched", "noisy-batched")
+        runs = 64 if batched else 4
         theta0 = initial_weights(range(runs), layout.n_weights, 0.05)
         args = (layout, plant.A, plant.x0, plant.omega, theta0)
-        kw = dict(gains, method="batched" if case == "paper-batched" else "per-run")
+        kw = dict(gains, method="batched" if batched else "per-run")
+        if case == "noisy-batched":
+            from resnet_mc.kernels import Scenario
+
+            rng = np.random.default_rng(0)
+            kw["scenario"] = Scenario(
+                disturbance=rng.normal(size=(runs, STEPS, 10)) * 0.1,
+                measurement_noise=rng.normal(size=(runs, STEPS, 10)) * 0.01)
         kw |= {"sat": dict(robust="sat", robust_width=0.05),
                "tanh": dict(robust="tanh", robust_width=0.05),
                "projection": dict(adaptation="projection", theta_bar=0.6)}.get(case, {})
@@ -104,7 +114,7 @@ def main() -> None:
         package = package_of(args.baseline, Path(tmp)) if args.baseline else None
         for rep in range(args.repeats):
             print(f"repeat {rep + 1}/{args.repeats}", file=sys.stderr)
-            for case in ("paper-batched", "paper-per-run"):
+            for case in ("paper-batched", "paper-per-run", "noisy-batched"):
                 for label, pkg in (("before", package), ("after", None)):
                     if label == "before" and pkg is None:
                         continue
@@ -114,7 +124,7 @@ def main() -> None:
     medians = {key: statistics.median(v) for key, v in samples.items()}
     print(json.dumps({f"{c} {lab}": v for (c, lab), v in medians.items()}, indent=1))
     print("| kernel | before µs/step | after µs/step | after / before |\n|---|---|---|---|")
-    for case in ("paper-batched", "paper-per-run"):
+    for case in ("paper-batched", "paper-per-run", "noisy-batched"):
         before, after = medians.get((case, "before")), medians[(case, "after")]
         ratio = f"{after / before:.3f}" if before else "n/a"
         print(f"| {case} | {before or float('nan'):.3f} | {after:.3f} | {ratio} |")

@@ -41,9 +41,10 @@ How it is made fast
   shared by all runs is tabulated once per call and gathered per lane.
 - tanh, sin and sech are :mod:`~resnet_mc.kernels.elementary`'s vectorizable versions.
 
-Scenarios (:mod:`~resnet_mc.kernels.scenario`) are compile-time choices too: the factory
-builds one kernel per (n, w, lanes, :class:`~resnet_mc.kernels.scenario.Variant`), and the
-paper's variant compiles to the code it was before they existed. A user's plant is called
+Scenarios (:mod:`~resnet_mc.kernels.scenario`): the plant's kind is a compile-time choice
+(the factory builds one kernel per (n, w, lanes, :class:`~resnet_mc.kernels.scenario.Variant`)),
+a given reference, a disturbance and measurement noise are run-time data, tested once per
+step outside the loops over lanes (their cost: docs/speed.md). A user's plant is called
 once per busy lane and step (it is scalar code), through the C callback after the scenario's
 arrays (:mod:`~resnet_mc.kernels.user_plant`): a function argument, not a closure, so the
 kernel is cached like the others; a lane whose plant fails stops its run with
@@ -68,15 +69,15 @@ from resnet_mc.kernels.batched_network import forward_pass, reverse_pass, work_a
 from resnet_mc.kernels.batched_plant import basis_drift, reference_table, user_drift
 from resnet_mc.kernels.closed_loop import (
     ESCAPE_NORM,
+    disturbance_kind,
     write_diverged,
     write_finished,
     write_plant_fault,
 )
 from resnet_mc.kernels.scenario import (
+    NO_DISTURBANCE,
     PAPER,
-    RUN_DISTURBANCE,
     SHARED_DISTURBANCE,
-    TABLE_REFERENCE,
     USER_PLANT,
     Variant,
 )
@@ -132,19 +133,21 @@ def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES, variant: Va
 
     Every matrix of a layout built by :func:`~resnet_mc.kernels.layout.network_layout`
     is n×w (a block's first), w×w (middle) or w×n (last); the returned kernel has these
-    sizes, and the choices of ``variant``, as compile-time constants. Built once per
-    (n, w, lanes, variant) and process; its machine code is loaded from Numba's cache after
-    the first process, a :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too (the
-    user's plant is an argument, :mod:`~resnet_mc.kernels.user_plant`).
+    sizes, the activation and the plant's kind (``variant``) as compile-time constants.
+    A given reference, a disturbance and measurement noise are run-time data: one kernel
+    runs every scenario of a network and plant kind. Built once per (n, w, lanes, variant)
+    and process; its machine code is loaded from Numba's cache after the first process, a
+    :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too (the user's plant is an
+    argument, :mod:`~resnet_mc.kernels.user_plant`).
     """
-    key = (int(n), int(width), int(lanes), *(int(v) for v in variant[:5]))  # batched_variant
+    key = (int(n), int(width), int(lanes), int(variant.activation), int(variant.plant))
     if key not in _KERNELS:
         _KERNELS[key] = _make_batch_kernel(*key)
     return _KERNELS[key]
 
 
 def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C901 - one loop
-                       plant: int, reference: int, disturbance: int, noise: int):
+                       plant: int):
     signal_rows = max(n, w)  # the packing of the reverse pass's signals (batched_network)
     decay_row = 2 * signal_rows  # of backprop_in
     norm_row = signal_rows  # of backprop_out: ‖Δθ̂‖²
@@ -160,16 +163,17 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
         (:func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`). ``fan_in`` and
         ``fan_out`` must follow the n×w, w×w, w×n pattern the kernel was built for.
         """
-        # The scenario's arrays and scratch exist only in the variants that use them (every
-        # branch on a variant's constant is pruned before typing): the paper's kernel is the
-        # code it was.
+        # A scenario's parts are run-time data, read where their arrays are not empty
+        # (scenario_arrays); each is tested once per step, outside the loops over lanes.
         n_runs = theta0.shape[0]
         n_weights = theta0.shape[1]
         layout_arrays = (fan_in, fan_out, offset, block_start, act_offset)
-        if reference == TABLE_REFERENCE:
+        if scenario[1].shape[0] > 0:
             xd_table, xd_dot_table = scenario[1], scenario[2]
         else:
             xd_table, xd_dot_table = reference_table(omega, dt, n_steps)
+        disturbance = disturbance_kind(scenario[3], scenario[4])
+        noise = scenario[5].shape[0] > 0
         theta = zeros_aligned(n_weights * lanes)
         x = zeros_aligned(n * lanes)
         e = zeros_aligned(n * lanes)
@@ -179,12 +183,10 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
         phi = zeros_aligned(n * lanes)
         f = zeros_aligned(n * lanes)
         y = zeros_aligned(6 * n * lanes)
-        if noise:
-            x_seen = zeros_aligned(n * lanes)  # x̂ = x + v, ê = x̂ − x_d
-            e_seen = zeros_aligned(n * lanes)
-            e_seen_sq = np.zeros(lanes)
-        if disturbance == SHARED_DISTURBANCE or disturbance == RUN_DISTURBANCE:
-            d = zeros_aligned(n * lanes)  # each lane's d(t_i)
+        x_seen = zeros_aligned(n * lanes)  # x̂ = x + v, ê = x̂ − x_d under noise
+        e_seen = zeros_aligned(n * lanes)
+        e_seen_sq = np.zeros(lanes)
+        d = zeros_aligned(n * lanes)  # each lane's d(t_i)
         if plant == USER_PLANT:
             x_lane = np.zeros(n)
             f_lane = np.zeros(n)
@@ -200,6 +202,10 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
         u_sq = np.zeros(lanes)
         f_tilde_sq = np.zeros(lanes)
         x_sq = np.zeros(lanes)
+        # what the controller sees: x̂, ê and ‖ê‖² under noise, else x, e and ‖e‖²
+        x_control = x_seen if noise else x
+        e_control = e_seen if noise else e
+        e_control_sq = e_seen_sq if noise else e_sq
         lane_step = np.zeros(lanes, dtype=np.int64)  # steps taken by the lane's run
         lane_run = np.full(lanes, -1, dtype=np.int64)  # -1: idle
         theta_bound = np.zeros(lanes)  # per lane: an upper bound of ‖θ̂‖ (see below)
@@ -241,12 +247,8 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                         e_seen[j * lanes + s] = ej
                         e_seen_sq[s] += ej * ej
             # ---- network Φ(x; θ̂) and plant f = A y(x) ----
-            if noise:
-                forward_pass(theta, x_seen, phi, work, slopes, layout_arrays, shortcut,
-                             activation, n, w, lanes)
-            else:
-                forward_pass(theta, x, phi, work, slopes, layout_arrays, shortcut, activation,
-                             n, w, lanes)
+            forward_pass(theta, x_control, phi, work, slopes, layout_arrays, shortcut,
+                         activation, n, w, lanes)
             if plant == USER_PLANT:
                 user_drift(scenario[6], scenario[0], x, x_lane, f_lane, f, n, lanes, lane_run,
                            lane_fault, scenario[7], lane_step, dt)
@@ -255,10 +257,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
             # ---- control law and running sums ----
             for j in range(n):
                 for s in range(lanes):
-                    if noise:
-                        ej = e_seen[j * lanes + s]
-                    else:
-                        ej = e[j * lanes + s]
+                    ej = e_control[j * lanes + s]
                     sgn_e = 1.0 if ej > 0.0 else (-1.0 if ej < 0.0 else 0.0)
                     uj = xd_dot[j * lanes + s] - phi[j * lanes + s] - sigma_e * ej \
                         - sigma_s * sgn_e
@@ -275,37 +274,30 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                     sums[_TAIL_MAX * lanes + s] = max(sums[_TAIL_MAX * lanes + s],
                                                       math.sqrt(e_sq[s]))
             # ---- adaptation law: reverse pass fused with the update ----
-            if adaptation == 1 and noise:
+            if adaptation == 1:
                 for s in range(lanes):
                     backprop_in[decay_row * lanes + s] = \
-                        1.0 - dt * sigma_theta * math.sqrt(e_seen_sq[s])
-            elif adaptation == 1:
-                for s in range(lanes):
-                    backprop_in[decay_row * lanes + s] = \
-                        1.0 - dt * sigma_theta * math.sqrt(e_sq[s])
+                        1.0 - dt * sigma_theta * math.sqrt(e_control_sq[s])
             elif adaptation == 2:
                 for s in range(lanes):
                     backprop_in[decay_row * lanes + s] = 1.0 - dt * sigma_theta
             for s in range(lanes):
                 backprop_out[norm_row * lanes + s] = 0.0
-            if noise:
-                e_control = e_seen
-            else:
-                e_control = e
             if adaptation != 0 or dt_gamma != 0.0:  # γ = 0: a frozen network keeps θ̂(0)
                 reverse_pass(theta, e_control, work, slopes, layout_arrays, shortcut,
                              activation, dt_gamma, gradient_layout, n, w, signal_rows, lanes)
             # ---- Euler step of the plant ----
             for s in range(lanes):
                 x_sq[s] = 0.0
-            if disturbance == SHARED_DISTURBANCE or disturbance == RUN_DISTURBANCE:
+            if disturbance != NO_DISTURBANCE:
                 for s in range(lanes):  # gather each lane's d(t_i), like x_d
                     run = max(lane_run[s], 0)
                     row = lane_step[s]
-                    for j in range(n):
-                        if disturbance == SHARED_DISTURBANCE:
+                    if disturbance == SHARED_DISTURBANCE:
+                        for j in range(n):
                             d[j * lanes + s] = scenario[3][row, j]
-                        else:
+                    else:
+                        for j in range(n):
                             d[j * lanes + s] = scenario[4][run, row, j]
                 for j in range(n):
                     for s in range(lanes):

@@ -43,11 +43,12 @@ Beyond the paper (per-run kernel only, :func:`~resnet_mc.kernels.scenario.batche
   :data:`GAIN_SINGULAR`.
 
 A :class:`~resnet_mc.kernels.scenario.Scenario` may replace the plant, the reference, add a
-disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module); the
-kernel is then built for its :class:`~resnet_mc.kernels.scenario.Variant`
-(:func:`per_run_kernel_for`), the choices made at compile time as in the batched kernel. A
-user's plant arrives as an argument, its C callback (:mod:`~resnet_mc.kernels.user_plant`),
-so that this kernel too is cached by Numba across processes.
+disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module). The
+kernel is built per :class:`~resnet_mc.kernels.scenario.Variant` (:func:`per_run_kernel_for`:
+the activation, the plant's kind, an input gain); the reference, the disturbance, the noise,
+the robust term and the law are run-time data. A user's plant arrives as an argument, its C
+callback (:mod:`~resnet_mc.kernels.user_plant`), so that this kernel too is cached by Numba
+across processes.
 """
 
 from __future__ import annotations
@@ -61,10 +62,10 @@ from resnet_mc.kernels.controller import project, robust_term, solve_gain
 from resnet_mc.kernels.network import forward_kernel, max_width, reverse_kernel
 from resnet_mc.kernels.plant import drift_kernel
 from resnet_mc.kernels.scenario import (
+    NO_DISTURBANCE,
     PAPER,
     RUN_DISTURBANCE,
     SHARED_DISTURBANCE,
-    TABLE_REFERENCE,
     USER_PLANT,
     Variant,
 )
@@ -96,6 +97,18 @@ def sgn(v):
     if v < 0.0:
         return -1.0
     return 0.0
+
+
+@jit
+def disturbance_kind(d_shared, d_runs):
+    """Which disturbance a scenario's arrays hold (:func:`~.scenario.scenario_arrays`):
+    :data:`~.scenario.SHARED_DISTURBANCE` (a (N, n) table), :data:`~.scenario.RUN_DISTURBANCE`
+    (one per run) or :data:`~.scenario.NO_DISTURBANCE` (both empty)."""
+    if d_shared.shape[0] > 0:
+        return SHARED_DISTURBANCE
+    if d_runs.shape[0] > 0:
+        return RUN_DISTURBANCE
+    return NO_DISTURBANCE
 
 
 @jit
@@ -169,18 +182,17 @@ def per_run_kernel_for(variant: Variant = PAPER):
     Built once per variant and process; its machine code is cached by Numba across
     processes, a :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too.
     """
-    key = tuple(int(v) for v in variant)
+    key = (int(variant.activation), int(variant.plant), int(variant.input_gain))
     if key not in _KERNELS:
         _KERNELS[key] = _make_per_run_kernel(*key)
     return _KERNELS[key]
 
 
-def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbance: int,  # noqa: C901
-                         noise: int, robust: int, input_gain: int):
+def _make_per_run_kernel(activation: int, plant: int, input_gain: int):  # noqa: C901
     @jit
     def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
                    act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                   gradient_layout, q, r, robust_width, theta_bar, record_every,
+                   gradient_layout, q, r, robust, robust_width, theta_bar, record_every,
                    weight_indices, rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, rec_inputs,
                    metrics, scenario):
         """Every row of ``theta0`` (B, P), one run after the other, one step at a time.
@@ -192,7 +204,8 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         (u, v, d)`` (3 × n; v = u without an input gain, d = 0 without a disturbance)
         (meant for B = 1). Returns the number of samples recorded of the last run.
         ``adaptation``: 0 gradient, 1 e-mod, 2 σ-mod, 3 projection onto ‖θ̂‖ ≤ ``theta_bar``;
-        ``robust_width`` ε of a boundary-layer robust term; ``gradient_layout``: 0
+        ``robust``: ρ of the control law, 0 sgn, 1 sat, 2 tanh, with ``robust_width`` ε of
+        a boundary layer; ``gradient_layout``: 0
         consistent, 1 authors-code; ``scenario``: the arrays of
         :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says,
         and for a user's plant its C callback after them, then a (B, n) array that receives
@@ -200,6 +213,10 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         """
         params, xd_given, xd_dot_given = scenario[0], scenario[1], scenario[2]
         d_shared, d_runs, noise_runs = scenario[3], scenario[4], scenario[5]
+        # a scenario's parts are run-time data, read where their arrays are not empty
+        given_reference = xd_given.shape[0] > 0
+        disturbance = disturbance_kind(d_shared, d_runs)
+        noise = noise_runs.shape[0] > 0
         n = x0.shape[0]
         n_weights = theta0.shape[1]
         width = max_width(fan_in, fan_out, n)
@@ -225,11 +242,14 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
         g_out = np.zeros(n)
         g_z = np.zeros(width)
         g_h = np.zeros(width)
+        e_control = e_seen if noise else e  # what the controller sees: ê, or e
+        g_plant = g_true if noise else g_seen  # the g the plant steps with: g(x, t)
         step = dt * gamma
         theta_bar_sq = theta_bar * theta_bar
         n_rec = 0
         for row in range(theta0.shape[0]):
             x = x0.copy()
+            x_control = x_seen if noise else x  # x̂, or x
             theta = theta0[row].copy()
             cost = 0.0
             ee_sum = 0.0
@@ -240,7 +260,7 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
             diverged = False
             for i in range(n_steps):
                 t = i * dt
-                if reference == TABLE_REFERENCE:
+                if given_reference:
                     for j in range(n):
                         xd[j] = xd_given[i, j]
                         xd_dot[j] = xd_dot_given[i, j]
@@ -260,11 +280,8 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                         x_seen[j] = x[j] + noise_runs[row, i, j]
                         e_seen[j] = x_seen[j] - xd[j]
                         ee_seen += e_seen[j] * e_seen[j]
-                    forward_kernel(x_seen, theta, layout_arrays, shortcut, activation,
-                                   layer_inputs, layer_slopes, block_out, phi)
-                else:
-                    forward_kernel(x, theta, layout_arrays, shortcut, activation,
-                                   layer_inputs, layer_slopes, block_out, phi)
+                forward_kernel(x_control, theta, layout_arrays, shortcut, activation,
+                               layer_inputs, layer_slopes, block_out, phi)
                 if plant == USER_PLANT:  # f = drift(x, t, params); a failure stops the run here
                     fault = plant_fault(scenario[6](x.ctypes, n, t, params.ctypes,
                                                     params.shape[0], f.ctypes), f)
@@ -280,14 +297,13 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                 ff = 0.0
                 if input_gain:
                     for j in range(n):
-                        ej = e_seen[j] if noise else e[j]
+                        ej = e_control[j]
                         v[j] = xd_dot[j] - phi[j] - sigma_e * ej \
                             - sigma_s * robust_term(ej, robust, robust_width)
                         ft = f[j] - phi[j]
                         ff += ft * ft
                     # u = g(x̂, t)⁻¹ v; the plant receives g(x, t) u
-                    fault = gain_at(scenario[8], x_seen if noise else x, n, t, params, g_seen,
-                                    g_lu, v, u)
+                    fault = gain_at(scenario[8], x_control, n, t, params, g_seen, g_lu, v, u)
                     if fault == 0 and noise:
                         if scenario[8](x.ctypes, n, t, params.ctypes, params.shape[0],
                                        g_true.ctypes) != 0:
@@ -305,11 +321,11 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                         uu += u[j] * u[j]
                         acc = 0.0
                         for k in range(n):
-                            acc += (g_true[j * n + k] if noise else g_seen[j * n + k]) * u[k]
+                            acc += g_plant[j * n + k] * u[k]
                         gu[j] = acc
                 else:
                     for j in range(n):
-                        ej = e_seen[j] if noise else e[j]
+                        ej = e_control[j]
                         u[j] = xd_dot[j] - phi[j] - sigma_e * ej \
                             - sigma_s * robust_term(ej, robust, robust_width)
                         uu += u[j] * u[j]
@@ -346,14 +362,14 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
                 else:
                     decay = 1.0
                 if n_weights > 0 and adaptation == PROJECTION:  # Λ = γ Φ′ᵀê, then proj
-                    reverse_kernel(e_seen if noise else e, theta, layout_arrays, shortcut,
-                                   activation, layer_inputs, layer_slopes, gradient_layout,
-                                   0.0, gamma, g_out, g_z, g_h, lam)
+                    reverse_kernel(e_control, theta, layout_arrays, shortcut, activation,
+                                   layer_inputs, layer_slopes, gradient_layout, 0.0, gamma,
+                                   g_out, g_z, g_h, lam)
                     project(theta, lam, theta_bar_sq, dt)
                 elif n_weights > 0 and (step != 0.0 or adaptation != 0):  # γ = 0: θ̂ = θ̂(0)
-                    reverse_kernel(e_seen if noise else e, theta, layout_arrays, shortcut,
-                                   activation, layer_inputs, layer_slopes, gradient_layout,
-                                   decay, step, g_out, g_z, g_h, theta)
+                    reverse_kernel(e_control, theta, layout_arrays, shortcut, activation,
+                                   layer_inputs, layer_slopes, gradient_layout, decay, step,
+                                   g_out, g_z, g_h, theta)
                 xx = 0.0
                 for j in range(n):
                     uj = gu[j] if input_gain else u[j]
@@ -376,7 +392,7 @@ def _make_per_run_kernel(activation: int, plant: int, reference: int, disturbanc
             t = n_steps * dt
             ee = 0.0
             for j in range(n):
-                if reference == TABLE_REFERENCE:
+                if given_reference:
                     ej = x[j] - xd_given[n_steps, j]
                 else:
                     ej = x[j] - (0.5 + math.sin(omega[j] * t))

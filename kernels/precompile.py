@@ -3,9 +3,10 @@
 Numba compiles a kernel on its first call in a process, or loads the machine code an earlier
 process left in its cache (``cache=True``, see :mod:`~resnet_mc.kernels._jit`). Calls that
 share a :class:`KernelKey` share one compiled kernel and one entry of that cache:
-:func:`batched_kernel_key` names the kernel :func:`~resnet_mc.kernels.simulate` (batched) calls
-for a layout and scenario, :func:`per_run_kernel_key` the one
-:func:`~resnet_mc.kernels.simulate_trace` calls, so that ``mc warm`` compiles each once.
+:func:`simulate_kernel_key` names the kernel :func:`~resnet_mc.kernels.simulate` (batched)
+calls for a layout, scenario and controller (:func:`batched_kernel_key` where that is the
+batched one), :func:`per_run_kernel_key` the one :func:`~resnet_mc.kernels.simulate_trace`
+calls, so that ``mc warm`` compiles each once.
 :func:`watch_compiles` records what Numba compiles while a block runs (its ``numba:compile``
 events): nothing, where every kernel the block called was in memory or in the cache.
 """
@@ -22,12 +23,10 @@ from numba.core import event
 from resnet_mc.kernels.batched import DEFAULT_LANES
 from resnet_mc.kernels.layout import NetworkLayout
 from resnet_mc.kernels.scenario import (
-    NO_DISTURBANCE,
-    SHARED_DISTURBANCE,
-    TABLE_REFERENCE,
     USER_PLANT,
     Scenario,
     Variant,
+    batched_variant,
     variant_of,
 )
 from resnet_mc.kernels.simulate import _hidden_width
@@ -40,7 +39,8 @@ class KernelKey:
 
     ``n``, ``width`` and ``lanes`` are the batched kernel's constants (None for the per-run
     kernel, which takes any size). A user's plant function is not part of it: the kernels
-    take it as an argument (:mod:`~resnet_mc.kernels.user_plant`).
+    take it as an argument (:mod:`~resnet_mc.kernels.user_plant`); nor are a scenario's
+    reference, disturbance and noise, the robust term or the law: run-time data.
     """
 
     method: str
@@ -55,13 +55,8 @@ class KernelKey:
         parts = [ACTIVATIONS[v.activation]]
         if v.plant == USER_PLANT:
             parts.append("user plant")
-        if v.reference == TABLE_REFERENCE:
-            parts.append("given reference")
-        if v.disturbance != NO_DISTURBANCE:
-            parts.append("shared disturbance" if v.disturbance == SHARED_DISTURBANCE
-                         else "per-run disturbance")
-        if v.noise:
-            parts.append("measurement noise")
+        if v.input_gain:
+            parts.append("input gain")
         sizes = f" n={self.n} w={self.width} L={self.lanes}" if self.method == "batched" else ""
         return f"{self.method} kernel{sizes}, {', '.join(parts)}"
 
@@ -76,6 +71,19 @@ def batched_kernel_key(layout: NetworkLayout, scenario: Scenario | None,
 def per_run_kernel_key(layout: NetworkLayout, scenario: Scenario | None) -> KernelKey:
     """The per-run kernel that ``simulate_trace(layout, ..., scenario=scenario)`` calls."""
     return KernelKey("per-run", variant_of(layout.activation_code, scenario))
+
+
+def simulate_kernel_key(layout: NetworkLayout, scenario: Scenario | None, *,
+                        robust: str = "sgn", adaptation: str = "gradient",
+                        lanes: int = DEFAULT_LANES) -> KernelKey:
+    """The kernel ``simulate(layout, ..., scenario=scenario, robust=robust,
+    adaptation=adaptation)`` calls: the batched one, or the per-run one where the batched
+    kernel does not hold the controller (a boundary layer, the projection law) or the
+    scenario (an input gain)."""
+    if robust == "sgn" and adaptation != "projection" \
+            and batched_variant(variant_of(layout.activation_code, scenario)):
+        return batched_kernel_key(layout, scenario, lanes)
+    return per_run_kernel_key(layout, scenario)
 
 
 @dataclass

@@ -20,9 +20,11 @@ tanh networks. A :class:`Scenario` replaces any part of it, as arrays and a func
   and the divergence test of x.
 
 The kernels take no randomness: noise arrives drawn (``resnet_mc.pipeline.randomness``).
-Which parts are replaced, and the activation, are the :class:`Variant`, a compile-time
-choice: each variant is its own compiled kernel, so the paper's one (:data:`PAPER`) is the
-code it always was. :func:`checked_scenario` validates one for a call of the kernels and
+What a kernel is compiled for is its :class:`Variant`: the activation, whether the plant is
+the user's and whether it has an input gain (the kinds of function the kernel calls). A
+given reference, a disturbance, measurement noise and the robust term are run-time data: one
+compiled kernel runs all of them, each part read where its array is not empty.
+:func:`checked_scenario` validates a scenario for a call of the kernels and
 :func:`scenario_arrays` packs it for their last argument.
 """
 
@@ -34,12 +36,10 @@ import numpy as np
 
 #: Variant.plant: f(x) = A·y(x), or the user's ``drift(x, params)``.
 BASIS_PLANT, USER_PLANT = 0, 1
-#: Variant.reference: the sinusoid of ω, or given tables.
-SINUSOID_REFERENCE, TABLE_REFERENCE = 0, 1
-#: Variant.disturbance: none, one table for all runs, or one per run.
+#: The disturbance the kernels read (run-time): none, one table for all runs, or one per run.
 NO_DISTURBANCE, SHARED_DISTURBANCE, RUN_DISTURBANCE = 0, 1, 2
-#: Variant.robust: ρ(e) = sgn(e) (the paper's), clip(e/ε, −1, 1), tanh(e/ε)
-#: (:data:`~resnet_mc.kernels.vocabulary.ROBUST_TERMS`).
+#: The robust term's code (run-time): ρ(e) = sgn(e) (the paper's), clip(e/ε, −1, 1),
+#: tanh(e/ε) (:data:`~resnet_mc.kernels.vocabulary.ROBUST_TERMS`).
 ROBUST_SGN, ROBUST_SAT, ROBUST_TANH = 0, 1, 2
 
 
@@ -72,45 +72,36 @@ class Scenario(NamedTuple):
 
 
 class Variant(NamedTuple):
-    """The compile-time choices of one closed-loop kernel (codes, see the module constants).
+    """The compile-time choices of one closed-loop kernel (codes, see the module constants):
+    what its argument types differ by (a user's plant and its input gain arrive as C
+    callbacks) and the activation of its network.
 
-    ``robust`` and ``input_gain`` exist in the per-run kernel alone
-    (:func:`batched_variant`): a variant with either runs one run at a time.
+    ``input_gain`` exists in the per-run kernel alone (:func:`batched_variant`).
     """
 
     activation: int = 0
     plant: int = BASIS_PLANT
-    reference: int = SINUSOID_REFERENCE
-    disturbance: int = NO_DISTURBANCE
-    noise: bool = False
-    robust: int = ROBUST_SGN
     input_gain: bool = False
 
 
 def batched_variant(variant: Variant) -> bool:
-    """Whether the batched kernel holds ``variant``: the paper's robust term sgn(e) and no
-    input gain (the boundary layers and u = g⁻¹v are the per-run kernel's)."""
-    return variant.robust == ROBUST_SGN and not variant.input_gain
+    """Whether the batched kernel holds ``variant``: no input gain (u = g⁻¹v is the per-run
+    kernel's, as are the boundary layers and the projection law)."""
+    return not variant.input_gain
 
 
-#: The paper's closed loop: every kernel built for it is the code it was before scenarios.
+#: The paper's closed loop's variant (a scenario's reference, disturbance and noise share it).
 PAPER = Variant()
 
 
-def variant_of(activation: int, scenario: Scenario | None, robust: int = ROBUST_SGN) -> Variant:
-    """The :class:`Variant` of a network's activation code, a scenario (None: the paper's)
-    and the robust term's code."""
+def variant_of(activation: int, scenario: Scenario | None) -> Variant:
+    """The :class:`Variant` of a network's activation code and a scenario (None: the
+    paper's)."""
     if scenario is None:
-        return Variant(activation=activation, robust=robust)
-    disturbance = (NO_DISTURBANCE if scenario.disturbance is None
-                   else SHARED_DISTURBANCE if scenario.disturbance.ndim == 2 else RUN_DISTURBANCE)
+        return Variant(activation=activation)
     return Variant(
         activation=activation,
         plant=BASIS_PLANT if scenario.drift is None else USER_PLANT,
-        reference=SINUSOID_REFERENCE if scenario.reference is None else TABLE_REFERENCE,
-        disturbance=disturbance,
-        noise=scenario.measurement_noise is not None,
-        robust=robust,
         input_gain=scenario.input_gain is not None,
     )
 
@@ -118,7 +109,7 @@ def variant_of(activation: int, scenario: Scenario | None, robust: int = ROBUST_
 def scenario_arrays(scenario: Scenario | None) -> tuple[np.ndarray, ...]:
     """``(params, x_d, ẋ_d, shared d, per-run d, v)``, an empty array for each part not given.
 
-    One tuple type for every variant: the kernels read only the parts their variant uses.
+    One tuple type for every scenario: the kernels read a part where its array is not empty.
     ``params`` is a float64 vector (a tuple's values in order), as the kernels pass it to a
     user's plant (:mod:`~resnet_mc.kernels.user_plant` rebuilds the tuple for ``drift``).
     """

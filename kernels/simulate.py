@@ -100,13 +100,21 @@ class _Controller(NamedTuple):
     gradient_layout: int
     q: float
     r: float
+    robust: int = 0
     robust_width: float = 0.0
     theta_bar: float = 0.0
 
     @property
     def paper(self) -> tuple:
-        """The arguments the batched kernel takes (it has no robust width, no θ̄)."""
+        """The arguments the batched kernel takes (ρ = sgn: no robust term's code or width,
+        no θ̄)."""
         return tuple(self)[:10]
+
+    @property
+    def batched(self) -> bool:
+        """Whether the batched kernel holds this controller: ρ = sgn, not the projection
+        law."""
+        return self.robust == 0 and self.adaptation != ADAPTATION_LAWS.index("projection")
 
 
 def _finite(name: str, value: float, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -146,6 +154,7 @@ def _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
         gradient_layout=gradient_layout_code(gradient_layout),
         q=_finite("q", q),
         r=_finite("r", r),
+        robust=ROBUST_TERMS.index(robust),
         robust_width=_finite("robust_width", robust_width),
         theta_bar=_finite("theta_bar", theta_bar),
     )
@@ -301,12 +310,12 @@ def simulate(
     metrics = np.zeros((theta0.shape[0], N_METRICS))
     if theta0.shape[0] == 0:
         return RunMetrics.from_array(metrics)
-    variant = variant_of(layout.activation_code, scenario, ROBUST_TERMS.index(robust))
+    variant = variant_of(layout.activation_code, scenario)
     arrays = _kernel_scenario(scenario, theta0.shape[0], layout.n)
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
-    if method == "batched" and batched_variant(variant) and adaptation != "projection":
+    if method == "batched" and batched_variant(variant) and ctl.batched:
         kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes), variant)
         kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl.paper, metrics, arrays)
     else:
@@ -406,8 +415,7 @@ def simulate_trace(
     recording = _recording((ctl.n_steps + k - 1) // k, layout.n, weight_indices.shape[0])
     rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, rec_inputs = recording
     metrics = np.zeros((1, N_METRICS))
-    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario,
-                                           ROBUST_TERMS.index(robust)))
+    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario))
     arrays = _kernel_scenario(scenario, 1, layout.n)
     got = kernel(A, x0, omega, theta0[None, :], *_layout_args(layout), *ctl, k, weight_indices,
                  *recording, metrics, arrays)

@@ -31,8 +31,8 @@ import typer
 from resnet_mc import kernels
 from resnet_mc.kernels.precompile import (
     KernelKey,
-    batched_kernel_key,
     per_run_kernel_key,
+    simulate_kernel_key,
     watch_compiles,
 )
 from resnet_mc.pipeline import trace as tracing
@@ -155,8 +155,9 @@ def kernels_of(studies: Sequence[Study]) -> list[Kernel]:
             layout = kernels.network_layout(arch.kind, task.plant.n, **arch.layout_args())
             scenario = kernel_inputs(task.plant, task.scenario, simulation, task.seeds).scenario
             point = replace(study.grid_points()[task.point].study, simulation=simulation)
-            for key, per_run in ((batched_kernel_key(layout, scenario), False),
-                                 (per_run_kernel_key(layout, scenario), True)):
+            batched = simulate_kernel_key(layout, scenario, robust=arch.controller.robust,
+                                          adaptation=arch.controller.adaptation)
+            for key, per_run in ((batched, False), (per_run_kernel_key(layout, scenario), True)):
                 kernel = found.setdefault(key, Kernel(key, {}, Job(task, point, per_run)))
                 users = kernel.users.setdefault(study.name, [])
                 if arch.name not in users:

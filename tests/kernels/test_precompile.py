@@ -9,6 +9,7 @@ from resnet_mc.kernels import Scenario, network_layout
 from resnet_mc.kernels.precompile import (
     batched_kernel_key,
     per_run_kernel_key,
+    simulate_kernel_key,
     watch_compiles,
 )
 
@@ -31,10 +32,23 @@ def test_the_per_run_kernel_is_one_per_variant_whatever_the_sizes():
             for n, w in ((4, 4), (10, 100))}
     assert len(keys) == 1
     sigmoid = network_layout("resnet", 4, blocks=1, width=4, activation="sigmoid")
-    noise = Scenario(measurement_noise=np.zeros((1, 2, 4)), disturbance=np.zeros((2, 4)))
-    key = per_run_kernel_key(sigmoid, noise)
+    key = per_run_kernel_key(sigmoid, None)
     assert key not in keys
-    assert key.describe() == "per-run kernel, sigmoid, shared disturbance, measurement noise"
+    assert key.describe() == "per-run kernel, sigmoid"
+    # a scenario's arrays are run-time data: the same kernel
+    noise = Scenario(measurement_noise=np.zeros((1, 2, 4)), disturbance=np.zeros((2, 4)))
+    assert per_run_kernel_key(sigmoid, noise) == key
+    assert batched_kernel_key(sigmoid, noise) == batched_kernel_key(sigmoid, None)
+
+
+def test_the_kernel_simulate_calls_is_named_by_its_controller_too():
+    resnet = network_layout("resnet", 4, blocks=1, width=4)
+    assert simulate_kernel_key(resnet, None) == batched_kernel_key(resnet, None)
+    for controller in (dict(robust="sat"), dict(robust="tanh"), dict(adaptation="projection")):
+        assert simulate_kernel_key(resnet, None, **controller) == \
+            per_run_kernel_key(resnet, None)
+    assert simulate_kernel_key(resnet, None, adaptation="e-mod", lanes=8) == \
+        batched_kernel_key(resnet, None, lanes=8)
 
 
 def test_watch_compiles_sees_a_first_call_and_not_a_second():

@@ -15,6 +15,7 @@ import pytest
 from numba import njit
 
 from resnet_mc.kernels import Scenario, network_layout, simulate, simulate_trace
+from resnet_mc.kernels.precompile import watch_compiles
 
 from . import naive
 from .cases import make_problem, random_theta
@@ -162,6 +163,38 @@ def test_everything_at_once_with_diverging_runs_and_idle_lanes():
                              reference=_reference_function(*args), disturbance=d[row],
                              noise=v[row])
         assert_row_matches(batched, row, ref, NAIVE_RTOL)
+
+
+def test_a_scenario_compiles_nothing_beyond_the_papers_kernels():
+    """A given reference, a disturbance (shared or per run), measurement noise, a robust term
+    and another law are run-time data: once the paper's two kernels of a network exist, every
+    such call runs them and Numba compiles nothing (issue 29)."""
+    layout, _ = _nets()
+    prob = make_problem(3, seed=14)
+    theta0 = random_theta(layout.n_weights, seed=15, scale=0.3, rows=3)
+    for method in ("batched", "per-run"):  # compiled, or loaded from the cache, here
+        simulate(layout, *prob, theta0, method=method, **SIM)
+    simulate_trace(layout, *prob, theta0[0], **SIM)
+    rng = np.random.default_rng(16)
+    tables = _sinusoid(0.1, 1.0, np.array([1.0, 2.0, 3.0]), 0.0)
+    scenarios = [Scenario(reference=tables), Scenario(disturbance=rng.normal(size=(N_STEPS, 3))),
+                 Scenario(disturbance=rng.normal(size=(3, N_STEPS, 3))),
+                 Scenario(measurement_noise=rng.normal(size=(3, N_STEPS, 3)) * 0.01),
+                 Scenario(reference=tables, disturbance=rng.normal(size=(3, N_STEPS, 3)),
+                          measurement_noise=rng.normal(size=(3, N_STEPS, 3)) * 0.01)]
+    with watch_compiles() as compiles:
+        for scenario in scenarios:
+            for method in ("batched", "per-run"):
+                simulate(layout, *prob, theta0, method=method, scenario=scenario, **SIM)
+        for controller in (dict(robust="sat", robust_width=0.1),
+                           dict(robust="tanh", robust_width=0.1),
+                           dict(adaptation="projection", theta_bar=5.0),
+                           dict(adaptation="e-mod", sigma_theta=0.5)):
+            simulate(layout, *prob, theta0, scenario=scenarios[-1], **SIM, **controller)
+        simulate_trace(layout, *prob, theta0[0], scenario=Scenario(
+            measurement_noise=rng.normal(size=(1, N_STEPS, 3))), robust="sat",
+            robust_width=0.1, **SIM)
+    assert [f.py_func.__qualname__ for f in compiles.functions] == []
 
 
 @pytest.mark.parametrize(("scenario", "words"), [
