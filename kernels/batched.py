@@ -41,10 +41,11 @@ How it is made fast
   shared by all runs is tabulated once per call and gathered per lane.
 - tanh, sin and sech are :mod:`~resnet_mc.kernels.elementary`'s vectorizable versions.
 
-Scenarios (:mod:`~resnet_mc.kernels.scenario`): the plant's kind is a compile-time choice
-(the factory builds one kernel per (n, w, lanes, :class:`~resnet_mc.kernels.scenario.Variant`)),
-a given reference, a disturbance and measurement noise are run-time data, tested once per
-step outside the loops over lanes (their cost: docs/speed.md). A user's plant is called
+Scenarios (:mod:`~resnet_mc.kernels.scenario`) are run-time data: the factory builds one
+kernel per (n, w, lanes, :class:`~resnet_mc.kernels.scenario.Variant`), and a user's plant, a
+given reference, a disturbance and measurement noise are read from the scenario's arrays,
+each tested once per step outside the loops over lanes (their cost: docs/speed.md), so that
+a new plant of compiled shapes compiles no kernel. A user's plant is called
 once per busy lane and step (it is scalar code), through the C callback after the scenario's
 arrays (:mod:`~resnet_mc.kernels.user_plant`): a function argument, not a closure, so the
 kernel is cached like the others; a lane whose plant fails stops its run with
@@ -78,7 +79,6 @@ from resnet_mc.kernels.scenario import (
     NO_DISTURBANCE,
     PAPER,
     SHARED_DISTURBANCE,
-    USER_PLANT,
     Variant,
 )
 from resnet_mc.kernels.vocabulary import DEFAULT_LANES
@@ -133,21 +133,19 @@ def batch_kernel_for(n: int, width: int, lanes: int = DEFAULT_LANES, variant: Va
 
     Every matrix of a layout built by :func:`~resnet_mc.kernels.layout.network_layout`
     is n×w (a block's first), w×w (middle) or w×n (last); the returned kernel has these
-    sizes, the activation and the plant's kind (``variant``) as compile-time constants.
-    A given reference, a disturbance and measurement noise are run-time data: one kernel
-    runs every scenario of a network and plant kind. Built once per (n, w, lanes, variant)
-    and process; its machine code is loaded from Numba's cache after the first process, a
-    :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too (the user's plant is an
+    sizes and the activation (``variant``) as compile-time constants. A user's plant, a
+    given reference, a disturbance and measurement noise are run-time data: one kernel runs
+    every scenario of a network. Built once per (n, w, lanes, variant) and process; its
+    machine code is loaded from Numba's cache after the first process (a user's plant is an
     argument, :mod:`~resnet_mc.kernels.user_plant`).
     """
-    key = (int(n), int(width), int(lanes), int(variant.activation), int(variant.plant))
+    key = (int(n), int(width), int(lanes), int(variant.activation))
     if key not in _KERNELS:
         _KERNELS[key] = _make_batch_kernel(*key)
     return _KERNELS[key]
 
 
-def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C901 - one loop
-                       plant: int):
+def _make_batch_kernel(n: int, w: int, lanes: int, activation: int):  # noqa: C901 - one loop
     signal_rows = max(n, w)  # the packing of the reverse pass's signals (batched_network)
     decay_row = 2 * signal_rows  # of backprop_in
     norm_row = signal_rows  # of backprop_out: ‖Δθ̂‖²
@@ -174,6 +172,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
             xd_table, xd_dot_table = reference_table(omega, dt, n_steps)
         disturbance = disturbance_kind(scenario[3], scenario[4])
         noise = scenario[5].shape[0] > 0
+        user_plant = scenario[9][0] != 0  # f = drift(x, t, params) through scenario[6]
         theta = zeros_aligned(n_weights * lanes)
         x = zeros_aligned(n * lanes)
         e = zeros_aligned(n * lanes)
@@ -187,10 +186,9 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
         e_seen = zeros_aligned(n * lanes)
         e_seen_sq = np.zeros(lanes)
         d = zeros_aligned(n * lanes)  # each lane's d(t_i)
-        if plant == USER_PLANT:
-            x_lane = np.zeros(n)
-            f_lane = np.zeros(n)
-            lane_fault = np.zeros(lanes, dtype=np.int64)  # its plant failed this step
+        x_lane = np.zeros(n)  # a user's plant's x and f of one lane
+        f_lane = np.zeros(n)
+        lane_fault = np.zeros(lanes, dtype=np.int64)  # its plant failed this step
         work = work_arrays(act_offset[act_offset.shape[0] - 1], n, signal_rows, lanes)
         if activation == TANH:
             slopes = work[0]  # never read: tanh's φ′ comes from φ
@@ -249,7 +247,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
             # ---- network Φ(x; θ̂) and plant f = A y(x) ----
             forward_pass(theta, x_control, phi, work, slopes, layout_arrays, shortcut,
                          activation, n, w, lanes)
-            if plant == USER_PLANT:
+            if user_plant:
                 user_drift(scenario[6], scenario[0], x, x_lane, f_lane, f, n, lanes, lane_run,
                            lane_fault, scenario[7], lane_step, dt)
             else:
@@ -329,11 +327,8 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int,  # noqa: C90
                 escaped = not (math.sqrt(x_sq[s]) <= ESCAPE_NORM and bound <= ESCAPE_NORM)
                 if lane_run[s] < 0:
                     done = escaped  # idle lane: only keep its dummy state bounded
-                elif escaped:
-                    if plant == USER_PLANT:  # a failed plant call escapes x (NaN or ±inf)
-                        _write_stopped(metrics, lane_run[s], i, dt, lane_fault, s)
-                    else:
-                        write_diverged(metrics, lane_run[s], i + 1, dt)
+                elif escaped:  # diverged, or a user's plant failed (x is then NaN or ±inf)
+                    _write_stopped(metrics, lane_run[s], i, dt, lane_fault, s)
                     done = True
                 elif i + 1 == n_steps:
                     e_final_sq = 0.0

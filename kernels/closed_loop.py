@@ -25,7 +25,7 @@ completed before it), ``t_end = i·dt`` (the t the plant was called at), every o
 :func:`~resnet_mc.kernels.simulate.simulate`). The paper's plant A·y(x) is finite for
 every finite x below the escape threshold, and is not checked.
 
-Beyond the paper (per-run kernel only, :func:`~resnet_mc.kernels.scenario.batched_variant`):
+Beyond the paper (per-run kernel only, :func:`~resnet_mc.kernels.simulate.batched_holds`):
 
 - robust term: σ_s ρ(e) in place of the sliding-mode term σ_s sgn(e) of eq:u, ρ(e) =
   clip(e/ε, −1, 1) (``sat``) or tanh(e/ε) (``tanh``), elementwise, ε = ``robust_width``: a
@@ -45,8 +45,8 @@ Beyond the paper (per-run kernel only, :func:`~resnet_mc.kernels.scenario.batche
 A :class:`~resnet_mc.kernels.scenario.Scenario` may replace the plant, the reference, add a
 disturbance d (x ← x + dt (f(x) + u + d)) and measurement noise (see that module). The
 kernel is built per :class:`~resnet_mc.kernels.scenario.Variant` (:func:`per_run_kernel_for`:
-the activation, the plant's kind, an input gain); the reference, the disturbance, the noise,
-the robust term and the law are run-time data. A user's plant arrives as an argument, its C
+the activation); the plant, its input gain, the reference, the disturbance, the noise, the
+robust term and the law are run-time data. A user's plant arrives as an argument, its C
 callback (:mod:`~resnet_mc.kernels.user_plant`), so that this kernel too is cached by Numba
 across processes.
 """
@@ -66,7 +66,6 @@ from resnet_mc.kernels.scenario import (
     PAPER,
     RUN_DISTURBANCE,
     SHARED_DISTURBANCE,
-    USER_PLANT,
     Variant,
 )
 from resnet_mc.kernels.vocabulary import GAIN_SINGULAR
@@ -180,15 +179,16 @@ def per_run_kernel_for(variant: Variant = PAPER):
     """The per-run closed-loop kernel of ``variant``.
 
     Built once per variant and process; its machine code is cached by Numba across
-    processes, a :data:`~resnet_mc.kernels.scenario.USER_PLANT` variant's too.
+    processes. A user's plant and its input gain are run-time data, as the rest of a
+    scenario.
     """
-    key = (int(variant.activation), int(variant.plant), int(variant.input_gain))
+    key = (int(variant.activation),)
     if key not in _KERNELS:
         _KERNELS[key] = _make_per_run_kernel(*key)
     return _KERNELS[key]
 
 
-def _make_per_run_kernel(activation: int, plant: int, input_gain: int):  # noqa: C901
+def _make_per_run_kernel(activation: int):  # noqa: C901
     @jit
     def run_kernel(A, x0, omega, theta0, fan_in, fan_out, offset, block_start, shortcut,
                    act_offset, dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
@@ -205,11 +205,11 @@ def _make_per_run_kernel(activation: int, plant: int, input_gain: int):  # noqa:
         (meant for B = 1). Returns the number of samples recorded of the last run.
         ``adaptation``: 0 gradient, 1 e-mod, 2 σ-mod, 3 projection onto ‖θ̂‖ ≤ ``theta_bar``;
         ``robust``: ρ of the control law, 0 sgn, 1 sat, 2 tanh, with ``robust_width`` ε of
-        a boundary layer; ``gradient_layout``: 0
-        consistent, 1 authors-code; ``scenario``: the arrays of
-        :func:`~resnet_mc.kernels.scenario.scenario_arrays`, read as the variant says,
-        and for a user's plant its C callback after them, then a (B, n) array that receives
-        the x of a run whose plant failed, then an input gain's C callback.
+        a boundary layer; ``gradient_layout``: 0 consistent, 1 authors-code; ``scenario``:
+        the arrays of :func:`~resnet_mc.kernels.scenario.scenario_arrays` (each read where
+        it is not empty), then the plant's C callback, a (B, n) array that receives the x of
+        a run whose plant failed, the input gain's C callback and which of the two are the
+        user's, ``[plant, gain]`` (:func:`~resnet_mc.kernels.simulate.kernel_scenario`).
         """
         params, xd_given, xd_dot_given = scenario[0], scenario[1], scenario[2]
         d_shared, d_runs, noise_runs = scenario[3], scenario[4], scenario[5]
@@ -217,6 +217,8 @@ def _make_per_run_kernel(activation: int, plant: int, input_gain: int):  # noqa:
         given_reference = xd_given.shape[0] > 0
         disturbance = disturbance_kind(d_shared, d_runs)
         noise = noise_runs.shape[0] > 0
+        user_plant = scenario[9][0] != 0  # f = drift(x, t, params) through scenario[6]
+        input_gain = scenario[9][1] != 0  # g(x, t) through scenario[8]
         n = x0.shape[0]
         n_weights = theta0.shape[1]
         width = max_width(fan_in, fan_out, n)
@@ -282,7 +284,7 @@ def _make_per_run_kernel(activation: int, plant: int, input_gain: int):  # noqa:
                         ee_seen += e_seen[j] * e_seen[j]
                 forward_kernel(x_control, theta, layout_arrays, shortcut, activation,
                                layer_inputs, layer_slopes, block_out, phi)
-                if plant == USER_PLANT:  # f = drift(x, t, params); a failure stops the run here
+                if user_plant:  # f = drift(x, t, params); a failure stops the run here
                     fault = plant_fault(scenario[6](x.ctypes, n, t, params.ctypes,
                                                     params.shape[0], f.ctypes), f)
                     if fault != 0:

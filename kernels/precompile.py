@@ -22,14 +22,8 @@ from numba.core import event
 
 from resnet_mc.kernels.batched import DEFAULT_LANES
 from resnet_mc.kernels.layout import NetworkLayout
-from resnet_mc.kernels.scenario import (
-    USER_PLANT,
-    Scenario,
-    Variant,
-    batched_variant,
-    variant_of,
-)
-from resnet_mc.kernels.simulate import _hidden_width
+from resnet_mc.kernels.scenario import Scenario, Variant, variant_of
+from resnet_mc.kernels.simulate import _hidden_width, batched_holds
 from resnet_mc.kernels.vocabulary import ACTIVATIONS
 
 
@@ -38,9 +32,9 @@ class KernelKey:
     """One compiled closed-loop kernel: its method, compile-time sizes and variant.
 
     ``n``, ``width`` and ``lanes`` are the batched kernel's constants (None for the per-run
-    kernel, which takes any size). A user's plant function is not part of it: the kernels
-    take it as an argument (:mod:`~resnet_mc.kernels.user_plant`); nor are a scenario's
-    reference, disturbance and noise, the robust term or the law: run-time data.
+    kernel, which takes any size). No part of a scenario is in it, nor the robust term or
+    the law: run-time data (a user's plant and input gain are arguments,
+    :mod:`~resnet_mc.kernels.user_plant`).
     """
 
     method: str
@@ -50,27 +44,23 @@ class KernelKey:
     lanes: int | None = None
 
     def describe(self) -> str:
-        """``batched kernel n=10 w=10 L=32, tanh`` and the variant's other choices."""
-        v = self.variant
-        parts = [ACTIVATIONS[v.activation]]
-        if v.plant == USER_PLANT:
-            parts.append("user plant")
-        if v.input_gain:
-            parts.append("input gain")
+        """``batched kernel n=10 w=10 L=32, tanh``: the method, its sizes, the activation."""
+        activation = ACTIVATIONS[self.variant.activation]
         sizes = f" n={self.n} w={self.width} L={self.lanes}" if self.method == "batched" else ""
-        return f"{self.method} kernel{sizes}, {', '.join(parts)}"
+        return f"{self.method} kernel{sizes}, {activation}"
 
 
-def batched_kernel_key(layout: NetworkLayout, scenario: Scenario | None,
-                       lanes: int = DEFAULT_LANES) -> KernelKey:
-    """The batched kernel that ``simulate(layout, ..., scenario=scenario, lanes=lanes)`` calls."""
-    return KernelKey("batched", variant_of(layout.activation_code, scenario), n=layout.n,
+def batched_kernel_key(layout: NetworkLayout, lanes: int = DEFAULT_LANES) -> KernelKey:
+    """The batched kernel that ``simulate(layout, ..., lanes=lanes)`` calls, whatever the
+    scenario."""
+    return KernelKey("batched", variant_of(layout.activation_code), n=layout.n,
                      width=_hidden_width(layout), lanes=int(lanes))
 
 
-def per_run_kernel_key(layout: NetworkLayout, scenario: Scenario | None) -> KernelKey:
-    """The per-run kernel that ``simulate_trace(layout, ..., scenario=scenario)`` calls."""
-    return KernelKey("per-run", variant_of(layout.activation_code, scenario))
+def per_run_kernel_key(layout: NetworkLayout) -> KernelKey:
+    """The per-run kernel that ``simulate_trace(layout, ...)`` calls, whatever the
+    scenario."""
+    return KernelKey("per-run", variant_of(layout.activation_code))
 
 
 def simulate_kernel_key(layout: NetworkLayout, scenario: Scenario | None, *,
@@ -79,11 +69,10 @@ def simulate_kernel_key(layout: NetworkLayout, scenario: Scenario | None, *,
     """The kernel ``simulate(layout, ..., scenario=scenario, robust=robust,
     adaptation=adaptation)`` calls: the batched one, or the per-run one where the batched
     kernel does not hold the controller (a boundary layer, the projection law) or the
-    scenario (an input gain)."""
-    if robust == "sgn" and adaptation != "projection" \
-            and batched_variant(variant_of(layout.activation_code, scenario)):
-        return batched_kernel_key(layout, scenario, lanes)
-    return per_run_kernel_key(layout, scenario)
+    scenario (an input gain): :func:`~resnet_mc.kernels.simulate.batched_holds`."""
+    if batched_holds(scenario, robust, adaptation):
+        return batched_kernel_key(layout, lanes)
+    return per_run_kernel_key(layout)
 
 
 @dataclass

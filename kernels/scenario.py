@@ -20,10 +20,10 @@ tanh networks. A :class:`Scenario` replaces any part of it, as arrays and a func
   and the divergence test of x.
 
 The kernels take no randomness: noise arrives drawn (``resnet_mc.pipeline.randomness``).
-What a kernel is compiled for is its :class:`Variant`: the activation, whether the plant is
-the user's and whether it has an input gain (the kinds of function the kernel calls). A
-given reference, a disturbance, measurement noise and the robust term are run-time data: one
-compiled kernel runs all of them, each part read where its array is not empty.
+What a kernel is compiled for is its :class:`Variant`, the activation of its network
+(and the batched kernel's sizes). Every part of a scenario is run-time data: one compiled
+kernel runs the paper's loop and every scenario of a network, each part read where its
+array is not empty, a user's plant and input gain called through C callbacks of one type.
 :func:`checked_scenario` validates a scenario for a call of the kernels and
 :func:`scenario_arrays` packs it for their last argument.
 """
@@ -34,8 +34,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-#: Variant.plant: f(x) = A·y(x), or the user's ``drift(x, params)``.
-BASIS_PLANT, USER_PLANT = 0, 1
 #: The disturbance the kernels read (run-time): none, one table for all runs, or one per run.
 NO_DISTURBANCE, SHARED_DISTURBANCE, RUN_DISTURBANCE = 0, 1, 2
 #: The robust term's code (run-time): ρ(e) = sgn(e) (the paper's), clip(e/ε, −1, 1),
@@ -72,38 +70,19 @@ class Scenario(NamedTuple):
 
 
 class Variant(NamedTuple):
-    """The compile-time choices of one closed-loop kernel (codes, see the module constants):
-    what its argument types differ by (a user's plant and its input gain arrive as C
-    callbacks) and the activation of its network.
-
-    ``input_gain`` exists in the per-run kernel alone (:func:`batched_variant`).
-    """
+    """The compile-time choice of one closed-loop kernel beyond its sizes: the activation
+    code of its network (:data:`~resnet_mc.kernels.vocabulary.ACTIVATIONS`)."""
 
     activation: int = 0
-    plant: int = BASIS_PLANT
-    input_gain: bool = False
 
 
-def batched_variant(variant: Variant) -> bool:
-    """Whether the batched kernel holds ``variant``: no input gain (u = g⁻¹v is the per-run
-    kernel's, as are the boundary layers and the projection law)."""
-    return not variant.input_gain
-
-
-#: The paper's closed loop's variant (a scenario's reference, disturbance and noise share it).
+#: The paper's networks' variant (tanh), which every scenario of them shares.
 PAPER = Variant()
 
 
-def variant_of(activation: int, scenario: Scenario | None) -> Variant:
-    """The :class:`Variant` of a network's activation code and a scenario (None: the
-    paper's)."""
-    if scenario is None:
-        return Variant(activation=activation)
-    return Variant(
-        activation=activation,
-        plant=BASIS_PLANT if scenario.drift is None else USER_PLANT,
-        input_gain=scenario.input_gain is not None,
-    )
+def variant_of(activation: int) -> Variant:
+    """The :class:`Variant` of a network's activation code."""
+    return Variant(activation=activation)
 
 
 def scenario_arrays(scenario: Scenario | None) -> tuple[np.ndarray, ...]:

@@ -30,13 +30,18 @@ from resnet_mc.kernels.closed_loop import (
 from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
 from resnet_mc.kernels.scenario import (
     Scenario,
-    batched_variant,
     checked_scenario,
     finite_array,
     scenario_arrays,
     variant_of,
 )
-from resnet_mc.kernels.user_plant import PlantRaised, gain_callback, plant_callback, raised_at
+from resnet_mc.kernels.user_plant import (
+    PlantRaised,
+    gain_callback,
+    no_function,
+    plant_callback,
+    raised_at,
+)
 from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS, DEFAULT_LANES, ROBUST_TERMS
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
@@ -109,12 +114,6 @@ class _Controller(NamedTuple):
         """The arguments the batched kernel takes (ρ = sgn: no robust term's code or width,
         no θ̄)."""
         return tuple(self)[:10]
-
-    @property
-    def batched(self) -> bool:
-        """Whether the batched kernel holds this controller: ρ = sgn, not the projection
-        law."""
-        return self.robust == 0 and self.adaptation != ADAPTATION_LAWS.index("projection")
 
 
 def _finite(name: str, value: float, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -310,12 +309,12 @@ def simulate(
     metrics = np.zeros((theta0.shape[0], N_METRICS))
     if theta0.shape[0] == 0:
         return RunMetrics.from_array(metrics)
-    variant = variant_of(layout.activation_code, scenario)
-    arrays = _kernel_scenario(scenario, theta0.shape[0], layout.n)
+    variant = variant_of(layout.activation_code)
+    arrays = kernel_scenario(scenario, theta0.shape[0], layout.n)
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
-    if method == "batched" and batched_variant(variant) and ctl.batched:
+    if method == "batched" and batched_holds(scenario, robust, adaptation):
         kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes), variant)
         kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl.paper, metrics, arrays)
     else:
@@ -326,16 +325,26 @@ def simulate(
     return RunMetrics.from_array(metrics)
 
 
-def _kernel_scenario(scenario: Scenario | None, runs: int, n: int) -> tuple:
-    """The kernels' last argument: the scenario's arrays, then a user's plant's C callback
-    and the (runs, n) array of the x a failed call of it saw."""
+def kernel_scenario(scenario: Scenario | None, runs: int, n: int) -> tuple:
+    """The kernels' last argument, of one type for every scenario: the scenario's arrays,
+    the plant's C callback, the (runs, n) array of the x a failed call of it saw, the input
+    gain's C callback and ``[plant, gain]``, 1 where that callback is the user's (else it is
+    :func:`~resnet_mc.kernels.user_plant.no_function`, never called)."""
     arrays = scenario_arrays(scenario)
-    if scenario is None or scenario.drift is None:
-        return arrays
-    plant = (*arrays, plant_callback(scenario.drift, scenario.params), np.zeros((runs, n)))
-    if scenario.input_gain is None:
-        return plant
-    return (*plant, gain_callback(scenario.input_gain, scenario.params))
+    scenario = scenario or Scenario()
+    drift, gain = scenario.drift, scenario.input_gain
+    return (*arrays,
+            no_function() if drift is None else plant_callback(drift, scenario.params),
+            np.zeros((runs if drift is not None else 0, n)),
+            no_function() if gain is None else gain_callback(gain, scenario.params),
+            np.array([drift is not None, gain is not None], dtype=np.int64))
+
+
+def batched_holds(scenario: Scenario | None, robust: str, adaptation: str) -> bool:
+    """Whether the batched kernel holds this controller and scenario: ρ = sgn, a law other
+    than projection and no input gain (those run in the per-run kernel)."""
+    return robust == "sgn" and adaptation != "projection" \
+        and (scenario is None or scenario.input_gain is None)
 
 
 def _raise_for_plant(metrics: np.ndarray, scenario: Scenario | None, arrays: tuple) -> None:
@@ -415,8 +424,8 @@ def simulate_trace(
     recording = _recording((ctl.n_steps + k - 1) // k, layout.n, weight_indices.shape[0])
     rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, rec_inputs = recording
     metrics = np.zeros((1, N_METRICS))
-    kernel = per_run_kernel_for(variant_of(layout.activation_code, scenario))
-    arrays = _kernel_scenario(scenario, 1, layout.n)
+    kernel = per_run_kernel_for(variant_of(layout.activation_code))
+    arrays = kernel_scenario(scenario, 1, layout.n)
     got = kernel(A, x0, omega, theta0[None, :], *_layout_args(layout), *ctl, k, weight_indices,
                  *recording, metrics, arrays)
     _raise_for_plant(metrics, scenario, arrays)

@@ -24,6 +24,7 @@ for it.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numba
@@ -31,7 +32,7 @@ import numpy as np
 from numba import types
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from resnet_mc.kernels._jit import callback, jit_per_process
+from resnet_mc.kernels._jit import JIT_OPTIONS, callback, jit_per_process
 
 #: ``plant(x, n, t, params, k, f)``: f[:n] = drift(x[:n], t, params built from params[:k])
 #: (``drift(x, params)`` for a plant without t); returns 0, or 1 where ``drift`` raised (f
@@ -41,6 +42,20 @@ PLANT_SIGNATURE = types.intc(types.CPointer(types.float64), types.intp, types.fl
                              types.CPointer(types.float64))
 
 _CALLBACKS: dict[tuple, Any] = {}
+
+
+@functools.cache
+def no_function() -> Any:
+    """The C callback of :data:`PLANT_SIGNATURE` that stands where a scenario has no plant
+    (or no input gain) of the user's: the kernels take one argument type for every scenario
+    (:func:`~resnet_mc.kernels.simulate.kernel_scenario`) and never call it. It returns 1
+    (raised), so a call that should not happen stops its run. Cached by Numba like a kernel."""
+
+    @numba.cfunc(PLANT_SIGNATURE, **JIT_OPTIONS)
+    def none(x, n, t, params, k, f):
+        return 1
+
+    return none
 
 
 class PlantRaised(ValueError):

@@ -157,7 +157,7 @@ def kernels_of(studies: Sequence[Study]) -> list[Kernel]:
             point = replace(study.grid_points()[task.point].study, simulation=simulation)
             batched = simulate_kernel_key(layout, scenario, robust=arch.controller.robust,
                                           adaptation=arch.controller.adaptation)
-            for key, per_run in ((batched, False), (per_run_kernel_key(layout, scenario), True)):
+            for key, per_run in ((batched, False), (per_run_kernel_key(layout), True)):
                 kernel = found.setdefault(key, Kernel(key, {}, Job(task, point, per_run)))
                 users = kernel.users.setdefault(study.name, [])
                 if arch.name not in users:

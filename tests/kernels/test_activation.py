@@ -30,6 +30,9 @@ NETS = [("resnet", 3, dict(blocks=2, hidden_layers=2, width=4)),
         ("fully-connected", 3, dict(blocks=2, hidden_layers=1, width=5)),
         ("shallow", 4, dict(width=6))]
 SIM = dict(dt=1e-3, n_steps=150, sigma_e=2.0, sigma_s=1.0, gamma=4.0)
+#: The closed loop's nets: a ResNet and a fully-connected net of one hidden width, so that
+#: each activation compiles one batched kernel (n = 3, w = 4) for both, not one per net.
+LOOP_NETS = [NETS[0], ("fully-connected", 3, dict(blocks=2, hidden_layers=1, width=4))]
 
 
 def _nets(kind, n, kw, activation):
@@ -72,7 +75,7 @@ def test_jacobian_against_finite_differences_and_naive(net_case, activation):
 
 
 @pytest.mark.parametrize("activation", ACTIVATIONS)
-@pytest.mark.parametrize("net_case", NETS[:2], ids=[c[0] for c in NETS[:2]])
+@pytest.mark.parametrize("net_case", LOOP_NETS, ids=[c[0] for c in LOOP_NETS])
 def test_closed_loop_against_naive(net_case, activation):
     kind, n, kw = net_case
     layout, net = _nets(kind, n, kw, activation)

@@ -501,14 +501,14 @@ def test_a_new_process_loads_the_batched_kernel_from_numbas_cache(tmp_path):
             "from resnet_mc.kernels import network_layout\n"
             "from resnet_mc.kernels.batched import batch_kernel_for\n"
             "from resnet_mc.kernels.closed_loop import N_METRICS\n"
-            "from resnet_mc.kernels.scenario import scenario_arrays\n"
+            "from resnet_mc.kernels.simulate import kernel_scenario\n"
             "lay = network_layout('resnet', 2, blocks=1, hidden_layers=1, width=3)\n"
             "k = batch_kernel_for(2, 3, 8)\n"
             "m = np.zeros((1, N_METRICS))\n"
             "k(np.zeros((2, 12)), np.ones(2), np.ones(2), np.zeros((1, lay.n_weights)),\n"
             "  lay.fan_in, lay.fan_out, lay.offset, lay.block_start, lay.shortcut,\n"
             "  lay.act_offset, 1e-3, 3, 2.0, 2.0, 1.0, 0, 0.0, 0, 1.0, 0.01, m,\n"
-            "  scenario_arrays(None))\n"
+            "  kernel_scenario(None, 1, 2))\n"
             "print(sum(k.stats.cache_hits.values()), sum(k.stats.cache_misses.values()))\n")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,

@@ -240,3 +240,44 @@ def test_a_time_varying_plant_is_called_at_t_i_in_both_kernels():
         for name in ("cost", "e_rms", "f_tilde_rms", "u_rms", "e_final"):
             np.testing.assert_allclose(getattr(got["batched"], name)[row], getattr(ref, name),
                                        rtol=NAIVE_RTOL)
+
+
+def test_a_new_plant_of_compiled_shapes_compiles_only_its_callback():
+    """The plant, its input gain and every other part of a scenario are run-time data: once
+    a network's kernels exist (here from the paper's plant), a user's plant with that
+    network, and one with an input gain, compile no kernel, only the code around the
+    user's functions that no cache keeps (issue 29)."""
+    from resnet_mc.kernels import simulate_trace
+    from resnet_mc.kernels.precompile import watch_compiles
+
+    layout = network_layout("shallow", 2, width=2)
+    theta0 = np.linspace(-0.2, 0.2, 3 * layout.n_weights).reshape(3, layout.n_weights)
+    sim = dict(dt=1e-3, n_steps=20, sigma_e=3.0, sigma_s=1.0, gamma=2.0, lanes=4)
+    A = np.zeros((2, 12))
+    A[0, 0] = A[1, 1] = -0.5
+    x0, omega = np.array([0.2, -0.1]), np.ones(2)
+    basis = {m: simulate(layout, A, x0, omega, theta0, method=m, **sim)
+             for m in ("batched", "per-run")}
+    simulate_trace(layout, A, x0, omega, theta0[0], **{k: v for k, v in sim.items()
+                                                       if k != "lanes"})
+
+    @njit
+    def linear(x, params):
+        return -params[0] * x
+
+    @njit
+    def unit_gain(x, t, params):
+        return np.eye(2)
+
+    plant = Scenario(drift=linear, params=np.array([0.5]))
+    gained = Scenario(drift=linear, params=np.array([0.5]), input_gain=unit_gain)
+    with watch_compiles() as compiles:
+        user = {m: simulate(layout, None, x0, omega, theta0, method=m, scenario=plant, **sim)
+                for m in ("batched", "per-run")}
+        with_gain = simulate(layout, None, x0, omega, theta0, scenario=gained, **sim)
+    assert compiles.cached == [], [f.py_func.__qualname__ for f in compiles.cached]
+    assert compiles.per_process  # the callbacks around linear and unit_gain
+    # f = −0.5 x is the basis plant A·y(x) here, and g = I: the same bits
+    for m in ("batched", "per-run"):
+        np.testing.assert_array_equal(user[m].cost, basis[m].cost)
+    np.testing.assert_array_equal(with_gain.cost, basis["per-run"].cost)
