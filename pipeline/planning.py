@@ -39,9 +39,11 @@ MAX_AUTO_BATCH = 4 * DEFAULT_LANES
 #: One core's work (seconds, :func:`estimated_work_s`) below which ``mc run`` without
 #: ``--jobs`` runs its batches in its own process: worker processes cost about a CPU-second
 #: each to start (spawn, imports, Numba's target and the cached kernels), spent on cores the
-#: parent and the other worker want, so below this they lose more than they gain
-#: (``make bench``'s jobs table, docs/speed.md).
-SERIAL_WORK_S = 3.0
+#: parent and the other worker want, so below this they lose more than they gain. On a
+#: quiet 2-core host ``make bench``'s jobs table has the break-even near 0.7 s (``--jobs 1``
+#: and ``--jobs 2`` within 2 % at 0.69 and 0.74 s estimated; at 3.0 s two workers take 0.8×
+#: the time of one process), docs/speed.md.
+SERIAL_WORK_S = 1.0
 #: Seconds per flop of an Euler step of one run, batched: from the batched ResNet's 1.45 µs
 #: per step on an AVX2 core (docs/speed.md).
 STEP_S_PER_FLOP = 1.0e-10

@@ -19,7 +19,7 @@ folder (``NUMBA_CACHE_DIR``), empty at the start:
 New cache entries are the ``*.nbc`` files the step added to the cache folder. With
 ``--baseline CHECKOUT`` the baseline's ``mc`` runs the same steps with a cache folder of
 its own, step by step beside this tree's (the order of the trees alternating). A quick
-pass runs the first three steps on the usual cache: their numbers mean nothing.
+pass runs every step on the usual cache: its numbers mean nothing.
 """
 
 from __future__ import annotations
@@ -75,6 +75,11 @@ module = "{LORENZ}"
 function = "drift"
 params = {{ sigma = 10.0, rho = 28.0, beta = 2.6666666666666665 }}
 x0 = [0.0, 1.0, 0.0]
+
+[reference]
+offset = [0.0, 0.0, 25.0]
+amplitude = 5.0
+omega = [1.0, 1.0, 2.0]
 """ + NETWORKS
 COLD_TARGET_S = 20.0
 NEW_PLANT_RATIO = 3.0
@@ -134,7 +139,7 @@ def _steps(folder: Path, cache: Path, package: Path | None, quick: bool
              ("warm", step(first, "warm", one)),
              ("new-plant", step(user, "user", one)),
              ("new-plant-again", step(user, "user-again", one)), ("smoke", smoke)]
-    return steps[:3] if quick else steps
+    return steps
 
 
 def measure_first_result(config: Config, baseline: Path | None = None) -> FirstResult:

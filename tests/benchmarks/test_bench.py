@@ -275,10 +275,13 @@ def test_quick_report_has_issue_29s_first_result_jobs_and_lanes(quick_run):
     assert first[0] == ["step", "first batch s", "command s", "new cache entries", "target"]
     assert [row[0] for row in first[1:]] == [
         "cold, `--seeds 0:1` (empty cache)", "… then the whole study (63 seeds more)",
-        "warm, `--seeds 0:1`, fresh results"]
+        "warm, `--seeds 0:1`, fresh results",
+        "a new plant (Lorenz) of cached shapes, `--seeds 0:1`", "… the same batch again",
+        "smoke without `--jobs`, warm"]
     assert first[2][4] == "0 new entries"  # seeds 0:1 then the rest compile nothing
     assert all(NUMBER.match(cell) for row in first[1:] for cell in row[1:4]), first
-    assert set(report["first_result"]["steps"]) == {"cold", "whole", "warm"}
+    assert set(report["first_result"]["steps"]) == {"cold", "whole", "warm", "new-plant",
+                                                    "new-plant-again", "smoke"}
     jobs = section(found, "Jobs")
     assert jobs[0][:5] == ["study", "runs", "--jobs 1 s", "--jobs 2 s", "default s"]
     assert jobs[1][:2] == ["smoke", "32"] and jobs[1][5] == "mc's process"
