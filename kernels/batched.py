@@ -162,7 +162,7 @@ def _make_batch_kernel(n: int, w: int, lanes: int, activation: int):  # noqa: C9
         ``fan_out`` must follow the n×w, w×w, w×n pattern the kernel was built for.
         """
         # A scenario's parts are run-time data, read where their arrays are not empty
-        # (scenario_arrays); each is tested once per step, outside the loops over lanes.
+        # (simulate.kernel_scenario); each is tested once per step, outside the lane loops.
         n_runs = theta0.shape[0]
         n_weights = theta0.shape[1]
         layout_arrays = (fan_in, fan_out, offset, block_start, act_offset)

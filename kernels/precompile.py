@@ -20,10 +20,11 @@ from typing import Any
 
 from numba.core import event
 
+from resnet_mc.kernels.arguments import hidden_width
 from resnet_mc.kernels.batched import DEFAULT_LANES
 from resnet_mc.kernels.layout import NetworkLayout
 from resnet_mc.kernels.scenario import Scenario, Variant, variant_of
-from resnet_mc.kernels.simulate import _hidden_width, batched_holds
+from resnet_mc.kernels.simulate import batched_holds
 from resnet_mc.kernels.vocabulary import ACTIVATIONS
 
 
@@ -54,7 +55,7 @@ def batched_kernel_key(layout: NetworkLayout, lanes: int = DEFAULT_LANES) -> Ker
     """The batched kernel that ``simulate(layout, ..., lanes=lanes)`` calls, whatever the
     scenario."""
     return KernelKey("batched", variant_of(layout.activation_code), n=layout.n,
-                     width=_hidden_width(layout), lanes=int(lanes))
+                     width=hidden_width(layout), lanes=int(lanes))
 
 
 def per_run_kernel_key(layout: NetworkLayout) -> KernelKey:

@@ -2,7 +2,8 @@
 
 :func:`simulate` runs a batch of Monte Carlo runs (one row of initial weights each) on one
 plant and returns their metrics; :func:`simulate_trace` re-runs one of them with its time
-series recorded. Both only check and convert their arguments before calling down to the
+series recorded. Both only check and convert their arguments
+(:mod:`~resnet_mc.kernels.arguments`) before calling down to the
 kernel of their :class:`~resnet_mc.kernels.scenario.Variant`
 (:func:`~resnet_mc.kernels.batched.batch_kernel_for`,
 :func:`~resnet_mc.kernels.closed_loop.per_run_kernel_for`); a user's plant goes to them as
@@ -15,11 +16,16 @@ runs in the per-run kernel whatever ``method`` says (same equations, one run at 
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
+from resnet_mc.kernels.arguments import (
+    checked_controller,
+    checked_plant,
+    hidden_width,
+    layout_args,
+)
 from resnet_mc.kernels.batched import batch_kernel_for
 from resnet_mc.kernels.closed_loop import (
     METRIC_FIELDS,
@@ -27,7 +33,7 @@ from resnet_mc.kernels.closed_loop import (
     PLANT_RAISED,
     per_run_kernel_for,
 )
-from resnet_mc.kernels.layout import NetworkLayout, gradient_layout_code
+from resnet_mc.kernels.layout import NetworkLayout
 from resnet_mc.kernels.scenario import (
     Scenario,
     checked_scenario,
@@ -42,7 +48,7 @@ from resnet_mc.kernels.user_plant import (
     plant_callback,
     raised_at,
 )
-from resnet_mc.kernels.vocabulary import ADAPTATION_LAWS, DEFAULT_LANES, ROBUST_TERMS
+from resnet_mc.kernels.vocabulary import DEFAULT_LANES
 
 METHODS: tuple[str, ...] = ("batched", "per-run")
 
@@ -92,124 +98,6 @@ class Trace(NamedTuple):
     u: np.ndarray | None = None
     v: np.ndarray | None = None
     d: np.ndarray | None = None
-
-
-class _Controller(NamedTuple):
-    dt: float
-    n_steps: int
-    sigma_e: float
-    sigma_s: float
-    gamma: float
-    adaptation: int
-    sigma_theta: float
-    gradient_layout: int
-    q: float
-    r: float
-    robust: int = 0
-    robust_width: float = 0.0
-    theta_bar: float = 0.0
-
-    @property
-    def paper(self) -> tuple:
-        """The arguments the batched kernel takes (ρ = sgn: no robust term's code or width,
-        no θ̄)."""
-        return tuple(self)[:10]
-
-
-def _finite(name: str, value: float, *, positive: bool = False, nonneg: bool = False) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and v <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonneg and v < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
-
-
-def _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
-                gradient_layout, q, r, robust="sgn", robust_width=0.0,
-                theta_bar=0.0) -> _Controller:
-    if robust not in ROBUST_TERMS:
-        raise ValueError(f"robust must be one of {', '.join(ROBUST_TERMS)}; got {robust!r}")
-    if robust != "sgn":
-        _finite("robust_width", robust_width, positive=True)
-    if adaptation == "projection":
-        _finite("theta_bar", theta_bar, positive=True)
-    if adaptation not in ADAPTATION_LAWS:
-        raise ValueError(
-            f"adaptation must be one of {', '.join(ADAPTATION_LAWS)}; got {adaptation!r}"
-        )
-    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-        raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
-    return _Controller(
-        dt=_finite("dt", dt, positive=True),
-        n_steps=int(n_steps),
-        sigma_e=_finite("sigma_e", sigma_e),
-        sigma_s=_finite("sigma_s", sigma_s),
-        gamma=_finite("gamma", gamma),
-        adaptation=ADAPTATION_LAWS.index(adaptation),
-        sigma_theta=_finite("sigma_theta", sigma_theta),
-        gradient_layout=gradient_layout_code(gradient_layout),
-        q=_finite("q", q),
-        r=_finite("r", r),
-        robust=ROBUST_TERMS.index(robust),
-        robust_width=_finite("robust_width", robust_width),
-        theta_bar=_finite("theta_bar", theta_bar),
-    )
-
-
-def _plant(layout: NetworkLayout, A, x0, omega,
-           scenario: Scenario | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A, x0 and ω checked; A (ω) may be None where the scenario has a drift (a reference)."""
-    n = layout.n
-    x0 = np.ascontiguousarray(x0, dtype=np.float64)
-    if x0.shape != (n,):
-        raise ValueError(f"x0 must have shape ({n},), got {x0.shape}")
-    arrays = [("x0", x0)]
-    if A is None and (scenario is None or scenario.drift is None):
-        raise ValueError("A is None: give A, or a scenario with a drift")
-    if A is None:
-        A = np.zeros((0, 0))
-    else:
-        A = np.ascontiguousarray(A, dtype=np.float64)
-        if A.shape != (n, 6 * n):
-            raise ValueError(f"A must have shape ({n}, {6 * n}), got {A.shape}")
-        arrays.insert(0, ("A", A))
-    if omega is None and (scenario is None or scenario.reference is None):
-        raise ValueError("omega is None: give omega, or a scenario with a reference")
-    if omega is None:
-        omega = np.zeros(0)
-    else:
-        omega = np.ascontiguousarray(omega, dtype=np.float64)
-        if omega.shape != (n,):
-            raise ValueError(f"omega must have shape ({n},), got {omega.shape}")
-        arrays.append(("omega", omega))
-    for name, arr in arrays:
-        finite_array(name, arr)
-    return A, x0, omega
-
-
-def _hidden_width(layout: NetworkLayout) -> int:
-    """The hidden width w of a layout whose matrices are n×w, w×w, …, w×n per block."""
-    if layout.n_matrices == 0:
-        return layout.n
-    w = int(layout.fan_out[0])
-    for p in range(layout.n_blocks):
-        first, last = int(layout.block_start[p]), int(layout.block_start[p + 1]) - 1
-        for m in range(first, last + 1):
-            want = (layout.n if m == first else w, layout.n if m == last else w)
-            if (int(layout.fan_in[m]), int(layout.fan_out[m])) != want:
-                raise ValueError(
-                    "the batched kernel needs blocks of n×w, w×w, …, w×n matrices as built "
-                    "by network_layout; use method='per-run' for other layouts"
-                )
-    return w
-
-
-def _layout_args(layout: NetworkLayout) -> tuple:
-    return (layout.fan_in, layout.fan_out, layout.offset, layout.block_start,
-            layout.shortcut, layout.act_offset)
 
 
 def simulate(
@@ -290,7 +178,7 @@ def simulate(
         A scenario's ``drift`` raised in a run (the first such row: its t, x and the
         exception); a ``ValueError``.
     """
-    ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+    ctl = checked_controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
                       gradient_layout, q, r, robust, robust_width, theta_bar)
     theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
     if theta0.ndim == 1:
@@ -302,7 +190,7 @@ def simulate(
         )
     scenario = checked_scenario(scenario, n=layout.n, runs=theta0.shape[0],
                                 n_steps=ctl.n_steps)
-    A, x0, omega = _plant(layout, A, x0, omega, scenario)
+    A, x0, omega = checked_plant(layout, A, x0, omega, scenario)
     finite_array("theta0", theta0)
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
@@ -315,13 +203,13 @@ def simulate(
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
     if method == "batched" and batched_holds(scenario, robust, adaptation):
-        kernel = batch_kernel_for(layout.n, _hidden_width(layout), int(lanes), variant)
-        kernel(A, x0, omega, theta0, *_layout_args(layout), *ctl.paper, metrics, arrays)
+        kernel = batch_kernel_for(layout.n, hidden_width(layout), int(lanes), variant)
+        kernel(A, x0, omega, theta0, *layout_args(layout), *ctl.paper, metrics, arrays)
     else:
         per_run_kernel_for(variant)(
-            A, x0, omega, theta0, *_layout_args(layout), *ctl, 0, np.zeros(0, dtype=np.int64),
+            A, x0, omega, theta0, *layout_args(layout), *ctl, 0, np.zeros(0, dtype=np.int64),
             *_recording(0, layout.n, 0), metrics, arrays)
-    _raise_for_plant(metrics, scenario, arrays)
+    _raise_forchecked_plant(metrics, scenario, arrays)
     return RunMetrics.from_array(metrics)
 
 
@@ -347,7 +235,7 @@ def batched_holds(scenario: Scenario | None, robust: str, adaptation: str) -> bo
         and (scenario is None or scenario.input_gain is None)
 
 
-def _raise_for_plant(metrics: np.ndarray, scenario: Scenario | None, arrays: tuple) -> None:
+def _raise_forchecked_plant(metrics: np.ndarray, scenario: Scenario | None, arrays: tuple) -> None:
     """:class:`PlantRaised` for the first run whose plant raised, if any."""
     if scenario is None or scenario.drift is None:
         return
@@ -402,10 +290,10 @@ def simulate_trace(
     the last step it took. Same arguments as :func:`simulate` for one run (a scenario's
     per-run arrays have one row); the core is jit-compiled.
     """
-    ctl = _controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
+    ctl = checked_controller(dt, n_steps, sigma_e, sigma_s, gamma, adaptation, sigma_theta,
                       gradient_layout, q, r, robust, robust_width, theta_bar)
     scenario = checked_scenario(scenario, n=layout.n, runs=1, n_steps=ctl.n_steps)
-    A, x0, omega = _plant(layout, A, x0, omega, scenario)
+    A, x0, omega = checked_plant(layout, A, x0, omega, scenario)
     theta0 = np.ascontiguousarray(theta0, dtype=np.float64)
     if theta0.shape != (layout.n_weights,):
         raise ValueError(f"theta0 must have shape ({layout.n_weights},), got {theta0.shape}")
@@ -426,9 +314,9 @@ def simulate_trace(
     metrics = np.zeros((1, N_METRICS))
     kernel = per_run_kernel_for(variant_of(layout.activation_code))
     arrays = kernel_scenario(scenario, 1, layout.n)
-    got = kernel(A, x0, omega, theta0[None, :], *_layout_args(layout), *ctl, k, weight_indices,
+    got = kernel(A, x0, omega, theta0[None, :], *layout_args(layout), *ctl, k, weight_indices,
                  *recording, metrics, arrays)
-    _raise_for_plant(metrics, scenario, arrays)
+    _raise_forchecked_plant(metrics, scenario, arrays)
     return Trace(
         t=rec_t[:got],
         e_norm=rec_norms[:got, 0].copy(),
