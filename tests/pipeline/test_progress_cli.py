@@ -15,8 +15,13 @@ from .conftest import TINY_STUDY, run_mc
 
 #: The paper's plant at n = 10 (seed 0) without a network diverges at these gains within
 #: the horizon in some runs, not in others; and a small ResNet that does not.
+#: The tiny study on the paper's plant size with networks of the paper's hidden width, whose
+#: kernels ``make venv`` compiled (n = w = 10): some of its runs diverge (the shallow net's
+#: and ``none``'s), not all (the ResNet's).
 DIVERGING = TINY_STUDY.replace('name = "tiny"', 'name = "diverging"').replace(
-    "seed = 3\nn = 3", "seed = 0\nn = 10").replace("t_final = 0.3", "t_final = 1.0")
+    "seed = 3\nn = 3", "seed = 0\nn = 10").replace("t_final = 0.3", "t_final = 1.0").replace(
+    "width = 3", "width = 10").replace('name = "shallow-4"\nkind = "shallow"\nwidth = 4',
+                                       'name = "shallow-10"\nkind = "shallow"\nwidth = 10')
 
 BAR = re.compile(r"(?P<stored>\d+)/(?P<total>\d+) runs, (?P<diverged>\d+) diverged"
                  r"(.*?(?P<rate>[\d,]+\.\d) runs/s)?")
