@@ -89,16 +89,6 @@ PROJECTION = 3
 
 
 @jit
-def sgn(v):
-    """The signum function with sgn(0) = 0 (numpy.sign)."""
-    if v > 0.0:
-        return 1.0
-    if v < 0.0:
-        return -1.0
-    return 0.0
-
-
-@jit
 def disturbance_kind(d_shared, d_runs):
     """Which disturbance a scenario's arrays hold (:func:`~.scenario.scenario_arrays`):
     :data:`~.scenario.SHARED_DISTURBANCE` (a (N, n) table), :data:`~.scenario.RUN_DISTURBANCE`

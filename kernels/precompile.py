@@ -23,7 +23,7 @@ from numba.core import event
 from resnet_mc.kernels.arguments import hidden_width
 from resnet_mc.kernels.batched import DEFAULT_LANES
 from resnet_mc.kernels.layout import NetworkLayout
-from resnet_mc.kernels.scenario import Scenario, Variant, variant_of
+from resnet_mc.kernels.scenario import Scenario, Variant
 from resnet_mc.kernels.simulate import batched_holds
 from resnet_mc.kernels.vocabulary import ACTIVATIONS
 
@@ -54,14 +54,14 @@ class KernelKey:
 def batched_kernel_key(layout: NetworkLayout, lanes: int = DEFAULT_LANES) -> KernelKey:
     """The batched kernel that ``simulate(layout, ..., lanes=lanes)`` calls, whatever the
     scenario."""
-    return KernelKey("batched", variant_of(layout.activation_code), n=layout.n,
+    return KernelKey("batched", Variant(layout.activation_code), n=layout.n,
                      width=hidden_width(layout), lanes=int(lanes))
 
 
 def per_run_kernel_key(layout: NetworkLayout) -> KernelKey:
     """The per-run kernel that ``simulate_trace(layout, ...)`` calls, whatever the
     scenario."""
-    return KernelKey("per-run", variant_of(layout.activation_code))
+    return KernelKey("per-run", Variant(layout.activation_code))
 
 
 def simulate_kernel_key(layout: NetworkLayout, scenario: Scenario | None, *,

@@ -80,11 +80,6 @@ class Variant(NamedTuple):
 PAPER = Variant()
 
 
-def variant_of(activation: int) -> Variant:
-    """The :class:`Variant` of a network's activation code."""
-    return Variant(activation=activation)
-
-
 def scenario_arrays(scenario: Scenario | None) -> tuple[np.ndarray, ...]:
     """``(params, x_d, ẋ_d, shared d, per-run d, v)``, an empty array for each part not given.
 

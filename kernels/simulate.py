@@ -36,10 +36,10 @@ from resnet_mc.kernels.closed_loop import (
 from resnet_mc.kernels.layout import NetworkLayout
 from resnet_mc.kernels.scenario import (
     Scenario,
+    Variant,
     checked_scenario,
     finite_array,
     scenario_arrays,
-    variant_of,
 )
 from resnet_mc.kernels.user_plant import (
     PlantRaised,
@@ -197,7 +197,7 @@ def simulate(
     metrics = np.zeros((theta0.shape[0], N_METRICS))
     if theta0.shape[0] == 0:
         return RunMetrics.from_array(metrics)
-    variant = variant_of(layout.activation_code)
+    variant = Variant(layout.activation_code)
     arrays = kernel_scenario(scenario, theta0.shape[0], layout.n)
     if method == "batched":
         if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
@@ -312,7 +312,7 @@ def simulate_trace(
     recording = _recording((ctl.n_steps + k - 1) // k, layout.n, weight_indices.shape[0])
     rec_t, rec_norms, rec_e, rec_x, rec_xd, rec_w, rec_inputs = recording
     metrics = np.zeros((1, N_METRICS))
-    kernel = per_run_kernel_for(variant_of(layout.activation_code))
+    kernel = per_run_kernel_for(Variant(layout.activation_code))
     arrays = kernel_scenario(scenario, 1, layout.n)
     got = kernel(A, x0, omega, theta0[None, :], *layout_args(layout), *ctl, k, weight_indices,
                  *recording, metrics, arrays)

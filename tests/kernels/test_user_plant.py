@@ -24,7 +24,9 @@ from resnet_mc.kernels import (
     Scenario,
     network_layout,
     simulate,
+    simulate_trace,
 )
+from resnet_mc.kernels.precompile import watch_compiles
 from resnet_mc.kernels.user_plant import plant_callback
 
 from . import naive
@@ -247,9 +249,6 @@ def test_a_new_plant_of_compiled_shapes_compiles_only_its_callback():
     a network's kernels exist (here from the paper's plant), a user's plant with that
     network, and one with an input gain, compile no kernel, only the code around the
     user's functions that no cache keeps (issue 29)."""
-    from resnet_mc.kernels import simulate_trace
-    from resnet_mc.kernels.precompile import watch_compiles
-
     layout = network_layout("shallow", 2, width=2)
     theta0 = np.linspace(-0.2, 0.2, 3 * layout.n_weights).reshape(3, layout.n_weights)
     sim = dict(dt=1e-3, n_steps=20, sigma_e=3.0, sigma_s=1.0, gamma=2.0, lanes=4)
