@@ -24,13 +24,14 @@ driver, whatever the backend.
 
 Every worker process is a long-lived Python process that loads the compiled kernels (from
 Numba's cache) the first time it runs a batch and reuses them for every later batch. The
-loky workers start when :func:`use_backend` is entered, in the background: they spawn and
-load Numba (:func:`start_worker`) while ``mc run`` checks the results folder and plans; they
-are ended when it is left (one lost before the runner takes the pool is replaced). The
+loky workers start when :func:`use_backend` is entered, in the background
+(:mod:`.local_pool`, which also says what Ctrl-C does to them): they spawn and load Numba
+while ``mc run`` checks the results folder and plans; they are ended when it is left (one
+lost before the runner takes the pool is replaced). The
 worker processes started here get one OpenMP/BLAS/Numba thread each (:data:`THREAD_ENV`),
 so ``jobs`` processes use ``jobs`` cores; workers of a running cluster are configured where
 they are started (see docs/clusters.md). A loky worker exits when ``mc run`` dies
-(:func:`exit_with_parent`, from its start), and a lost helper process of loky's pool (its
+(:func:`.work.exit_with_parent`, from its start), and a lost helper process of loky's pool (its
 resource tracker) is reported as one note (:mod:`~resnet_mc.pipeline.loky_tracker`).
 
 joblib is imported when a backend is entered, so that the command line names the backends
@@ -44,13 +45,11 @@ import logging
 import os
 import signal
 import threading
-import time
 import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future
 from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import cache
 from types import ModuleType
 from typing import Any
 
@@ -167,102 +166,16 @@ def use_backend(backend: str, *, jobs: int | None = None, scheduler: str | None 
 _TRACKER_RELAUNCHED = "resource_tracker: process died unexpectedly"
 
 
-def _start_pool(count: int) -> Any:
-    """Make loky spawn the ``count`` workers of the pool now, without waiting for them.
-
-    One trivial task is sent through a ``joblib.Parallel`` whose generator is returned
-    unread: loky spawns every worker for it, and they start (:func:`start_worker`) while
-    ``mc run`` checks the results folder and plans; the runner's own ``joblib.Parallel``
-    then reuses the pool (joblib reuses a pool started with equal settings). A worker lost
-    before the runner takes the pool only breaks this one: the runner's gets a new pool.
-    The caller closes the generator when it is done, in this thread.
-    """
-    import joblib
-
-    # Spawned with Ctrl-C ignored, which they inherit: it is mc run's, and it ends the pool
-    # (a worker interrupted in its start-up would print a traceback). Only where the handler
-    # can be put back: in the main thread, a handler set from Python.
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.getsignal(signal.SIGINT) if main else None
-    if previous is not None:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        # A configuration of its own: joblib's Parallel calls share the backend object of
-        # theirs, and the runner's would reset this one's under it.
-        with joblib.parallel_config(**_loky_config()):
-            return joblib.Parallel(n_jobs=count, return_as="generator_unordered")(
-                [joblib.delayed(os.getpid)()])
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-
-
-def _stop_pool() -> None:
-    """End the pool's workers at once, idle or still starting: the interpreter's exit would
-    otherwise wait for a worker that is still loading Numba (≈ 1 s after a refusal, or a run
-    of a study whose runs are all stored)."""
-    from joblib.externals.loky import get_reusable_executor
-
-    get_reusable_executor(reuse=True).shutdown(wait=False, kill_workers=True)
-
-
-def _loky_count(jobs: int | None, work_s: float | None = None) -> int:
-    if jobs:
-        return jobs
-    import joblib
-
-    from resnet_mc.pipeline.planning import default_jobs
-
-    cores = joblib.cpu_count()
-    return cores if work_s is None else default_jobs(work_s, cores)
-
-
-def _loky_description(count: int, jobs: int | None, work_s: float | None) -> str:
-    if count > 1 or jobs:
-        return f"{count} local worker process{'es' if count > 1 else ''} (loky)"
-    why = "" if work_s is None else \
-        (f" (about {work_s:.2g} s of work on one core: too little for worker processes to pay "
-         "off; --jobs N starts N)")
-    return f"this process{why}"
-
-
-def _loky_config() -> dict[str, Any]:
-    """The ``joblib.parallel_config`` of the local workers, equal in every thread (joblib
-    reuses a pool whose settings compare equal)."""
-    return {"backend": "loky", "inner_max_num_threads": 1, "initializer": start_worker,
-            "initargs": (os.getpid(),)}
-
-
-def start_worker(parent: int) -> None:
-    """What each local worker process runs when it starts (loky's initializer).
-
-    Leaves Ctrl-C to ``mc run`` (see :func:`_start_pool`), starts the watchdog of
-    :func:`exit_with_parent`, then imports what a batch needs (:mod:`.work`) and loads
-    Numba's CPU target (a worker's first kernel call would otherwise do it: ≈ 0.4 s, with
-    the SciPy BLAS check of Numba's linear algebra), so that a worker started by
-    :func:`use_backend` is ready when the first batch comes.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # also in a worker loky starts again later
-    exit_with_parent(parent)
-    try:  # a head start only: a batch that fails to import raises the real error itself
-        from resnet_mc.kernels import elementary
-        from resnet_mc.pipeline import work  # noqa: F401
-
-        elementary.tanh(0.0)  # any cached kernel: loads the target, then its machine code
-    except Exception:  # noqa: BLE001, S110
-        pass
-
-
 @contextmanager
 def _loky(jobs: int | None, note: Callable[[str], None] | None,
           work_s: float | None = None) -> Iterator[Workers]:
     import joblib
     from joblib.externals.loky.process_executor import TerminatedWorkerError
 
-    from resnet_mc.pipeline import loky_tracker
+    from resnet_mc.pipeline import local_pool, loky_tracker
 
     loky_tracker.install()
-    count = _loky_count(jobs, work_s)
+    count = local_pool.worker_count(jobs, work_s)
     shown = warnings.showwarning
 
     def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
@@ -276,10 +189,10 @@ def _loky(jobs: int | None, note: Callable[[str], None] | None,
     warnings.showwarning = show
     started = None
     try:
-        with joblib.parallel_config(**_loky_config()):
+        with joblib.parallel_config(**local_pool.pool_config()):
             if count > 1:
-                started = _start_pool(count)
-            yield Workers(count, _loky_description(count, jobs, work_s),
+                started = local_pool.start_pool(count)
+            yield Workers(count, local_pool.describe(count, jobs, work_s),
                           (TerminatedWorkerError,))
     finally:
         warnings.showwarning = shown
@@ -287,25 +200,7 @@ def _loky(jobs: int | None, note: Callable[[str], None] | None,
             with warnings.catch_warnings():  # was refused); joblib warns of the unread task
                 warnings.simplefilter("ignore")
                 started.close()
-            _stop_pool()
-
-
-@cache
-def exit_with_parent(parent: int | None = None) -> None:
-    """Start (once per process) a thread that ends this process when its parent is gone.
-
-    Each loky worker runs it when it starts, with the pid of ``mc run`` (which may be gone
-    already), and :func:`.work.run_batch` in a worker of any backend, without (the parent
-    it has now), so that a killed ``mc run`` leaves no worker behind, busy or idle.
-    """
-    parent = os.getppid() if parent is None else parent
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+            local_pool.stop_pool()
 
 
 @contextmanager

@@ -5,7 +5,7 @@ from the runner so that a worker imports what a batch needs (numpy, Numba, the k
 the study's settings) and nothing of the parent's (Parquet writing, the progress display,
 the results folder's checks): a worker that starts sooner puts the first batch on disk
 sooner (issue 18's start-up figure, ``make bench``'s first-batch section). What a local
-worker does when it starts is :func:`.backends.start_worker`.
+worker does when it starts is :func:`.local_pool.start_worker`.
 
 A user's function that raises in a batch (a Python plant's ``drift``, a Python reference's
 ``xd``) ends the batch with :class:`PlantFailed`, one line for the user (what it raised,
@@ -16,15 +16,15 @@ the machine.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from resnet_mc import kernels
-from resnet_mc.pipeline.backends import exit_with_parent
 from resnet_mc.pipeline.randomness import initial_weights
 from resnet_mc.pipeline.study.inputs import kernel_inputs
 from resnet_mc.pipeline.study.user_code import UserCodeError
@@ -47,6 +47,24 @@ class BatchResult:
     wall_s: float
 
 
+@cache
+def exit_with_parent(parent: int | None = None) -> None:
+    """Start (once per process) a thread that ends this process when its parent is gone.
+
+    Each loky worker runs it when it starts, with the pid of ``mc run`` (which may be gone
+    already), and :func:`run_batch` in a worker of any backend, without (the parent it has
+    now), so that a killed ``mc run`` leaves no worker behind, busy or idle.
+    """
+    parent = os.getppid() if parent is None else parent
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 @lru_cache(maxsize=64)
 def _layout(arch: Architecture, n: int) -> kernels.NetworkLayout:
     return kernels.network_layout(arch.kind, n, **arch.layout_args())
@@ -61,7 +79,7 @@ def run_batch(task: BatchTask, *, driver_pid: int | None = None) -> BatchResult:
     driver_pid : int, optional
         Process id of the ``mc run`` that sent the task. In any other process (a worker),
         a watchdog is started once that ends the worker when its parent dies
-        (:func:`.backends.exit_with_parent`), so that a killed ``mc run`` leaves no workers
+        (:func:`exit_with_parent`), so that a killed ``mc run`` leaves no workers
         behind.
 
     Returns

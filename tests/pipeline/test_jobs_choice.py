@@ -15,7 +15,7 @@ import joblib
 import pandas as pd
 import pytest
 
-from resnet_mc.pipeline import backends, planning
+from resnet_mc.pipeline import local_pool, planning
 from resnet_mc.pipeline.study import load_study
 
 from .conftest import rows, run_mc
@@ -62,13 +62,13 @@ def test_the_estimate_is_the_documented_step_cost():
 
 def test_smoke_is_run_in_process_and_table1_on_every_core():
     assert _work(load_study(SMOKE)) < planning.SERIAL_WORK_S
-    assert backends._loky_count(None, _work(load_study(SMOKE))) == 1
+    assert local_pool.worker_count(None, _work(load_study(SMOKE))) == 1
     table1 = _work(load_study(TABLE1))
     assert table1 > planning.SERIAL_WORK_S
-    assert backends._loky_count(None, table1) == joblib.cpu_count()
+    assert local_pool.worker_count(None, table1) == joblib.cpu_count()
     # An explicit --jobs is what it says, whatever the work; no estimate: every core.
-    assert backends._loky_count(2, 0.0) == 2
-    assert backends._loky_count(None, None) == joblib.cpu_count()
+    assert local_pool.worker_count(2, 0.0) == 2
+    assert local_pool.worker_count(None, None) == joblib.cpu_count()
 
 
 def test_a_small_study_without_jobs_runs_in_mc_and_gives_the_rows_of_two_workers(tmp_path):
