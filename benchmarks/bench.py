@@ -243,7 +243,7 @@ def run(argv: Sequence[str] | None = None,
     compile_bench = None
     if "compile" in sections:
         compile_bench = CompileBench(compile_targets(archs, config.compile_all),
-                                     config.compile_repeats)
+                                     config.compile_repeats, config.cold_caches)
         if config.overlap_compile:
             compile_bench.start()
     dgemm = measure_dgemm(config.dgemm_size, config.repeats)

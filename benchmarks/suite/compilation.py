@@ -123,9 +123,10 @@ class CompileProbe:
 class CompileBench:
     """Cold (empty cache) and warm (populated cache) first calls, ``repeats`` of each."""
 
-    def __init__(self, targets: list[dict[str, Any]], repeats: int):
+    def __init__(self, targets: list[dict[str, Any]], repeats: int, cold_caches: bool = True):
         self.targets = targets
         self.repeats = repeats
+        self.cold_caches = cold_caches  # False: mc warm runs on the cold probes' cache
         self._tmp = tempfile.TemporaryDirectory(prefix="resnet-mc-bench-numba-")
         self._dirs: list[Path] = []
         self._first: CompileProbe | None = None
@@ -174,9 +175,10 @@ class CompileBench:
 
     def _install(self) -> tuple[CompileResult, Path]:
         """``mc warm`` on an empty cache (the install's cost), then again on it (it loads):
-        its row, and the cache it filled."""
-        installed = Path(self._tmp.name) / "installed"
-        installed.mkdir()
+        its row, and the cache it filled. Without ``cold_caches`` (a quick pass) on the cold
+        probes' cache instead, which holds its kernels: the row's numbers are loads."""
+        installed = Path(self._tmp.name) / "installed" if self.cold_caches else self._dirs[-1]
+        installed.mkdir(exist_ok=True)
         command, what = install_command(self.targets, Path(self._tmp.name))
         log(f"compile: mc {' '.join(command[1:])} on an empty cache (as make venv runs it)")
         cold, summary = run_install(command, installed)

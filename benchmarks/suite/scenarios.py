@@ -206,7 +206,8 @@ def measure_scenarios(config: Config, baseline: Path | None) -> ScenariosResult:
     log("scenarios: a user's plant, with an empty Numba cache (its kernel compiles), then "
         "with that cache (it is loaded)")
     user_args = {"steps": steps, "runs": USER_RUNS, "networks": list(config.user_networks)}
-    with tempfile.TemporaryDirectory(prefix="bench-numba-cache-") as cache:
+    with tempfile.TemporaryDirectory(prefix="bench-numba-cache-") as empty:
+        cache = empty if config.cold_caches else None  # quick: the usual cache
         cold = _run_probe("user", {**user_args, "repeats": 0, "cases": list(CASES)}, None,
                           cache)
         warm = _run_probe("user", {**user_args, "repeats": repeats, "cases": list(CASES)},

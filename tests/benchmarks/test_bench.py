@@ -3,8 +3,9 @@
 The numbers of a quick pass mean nothing; this only checks that the benchmark runs end to
 end (kernels, numpy reference, compile probes, the real ``mc run``, its first batch, the
 scenarios' user plant) and reports all of it, the Targets table first. About a minute on a
-warm Numba cache (95 s at load 5 on two cores; the user plant's kernel compiles in every
-process).
+warm Numba cache (62 s on a quiet two-core machine): a quick pass compiles one kernel on an
+empty cache (the compile section's first probe), and its other "cold" steps reuse a filled
+one (``Config.cold_caches``).
 """
 
 from __future__ import annotations
