@@ -109,15 +109,15 @@ FULL = Config(mode="full", kernel_steps=2000, per_run_runs=8, batched_runs=128,
               mc_repeats=3, memory_seeds=4096, first_batch_repeats=5, first_batch_warmup=True,
               scenario_steps=2000, scenario_repeats=5, user_networks=("resnet", "shallow-100"),
               l2_passes=20_000,
-              dgemm_size=1024, overlap_compile=False, cold_caches=True, table1_seeds=None, table1_t_final=None,
-              table1_study_dt=True)
+              dgemm_size=1024, overlap_compile=False, cold_caches=True, table1_seeds=None,
+              table1_t_final=None, table1_study_dt=True)
 QUICK = Config(mode="quick", kernel_steps=20, per_run_runs=2, batched_runs=DEFAULT_LANES,
                lanes=(DEFAULT_LANES,), naive_steps=2, repeats=1, compile_repeats=1,
                compile_all=False, mc_seeds=8, mc_t_final=0.02, mc_jobs=(1, 2), mc_repeats=1,
                memory_seeds=32, first_batch_repeats=1, first_batch_warmup=False,
                scenario_steps=20, scenario_repeats=1, user_networks=("resnet",), l2_passes=200,
-               dgemm_size=128, overlap_compile=True, cold_caches=False, table1_seeds=4, table1_t_final=0.02,
-               table1_study_dt=False)
+               dgemm_size=128, overlap_compile=True, cold_caches=False, table1_seeds=4,
+               table1_t_final=0.02, table1_study_dt=False)
 
 
 def log(message: str) -> None:
