@@ -330,6 +330,8 @@ def _prepare(study: Study, results: ResultsDir, summary: RunSummary, *, seeds: r
 def _stored_statuses(stored: pa.Table, names: Sequence[str], seeds: range) -> tuple[int, int]:
     """Of the stored runs of the selection: how many diverged, how many stopped at a
     non-finite plant (each run is stored once: the integrity pass refuses a duplicate)."""
+    if stored.num_rows == 0:  # a new study: nothing to count (and Arrow's compute unloaded)
+        return 0, 0
     codes, values = encoded(stored.column("status"))
     codes = codes[_selected(stored, names, seeds)]
     diverged, nonfinite = (int(np.count_nonzero(codes == values.index(name)))

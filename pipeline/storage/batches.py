@@ -18,6 +18,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from resnet_mc.pipeline.storage.arrays import column
 from resnet_mc.pipeline.storage.locks import tag_of
 from resnet_mc.pipeline.storage.schema import (
     META_SCHEMA_VERSION,
@@ -59,9 +60,7 @@ def make_table(columns: Mapping[str, Any], study: Study,
         raise ValueError(f"batch columns differ from the study's schema: missing "
                          f"{names - set(columns)}, "
                          f"extra {set(columns) - names}")
-    arrays = [pa.array(columns[f.name], type=f.type) if not pa.types.is_dictionary(f.type)
-              else pa.array(columns[f.name], type=pa.string()).dictionary_encode()
-              for f in schema]
+    arrays = [column(columns[f.name], f.type) for f in schema]  # without pandas (.arrays)
     metadata = {META_STUDY_TOML: study.text.encode(), META_STUDY_HASH: study.hash.encode(),
                 META_SCHEMA_VERSION: str(SCHEMA_VERSION).encode()}
     return pa.Table.from_arrays(arrays, schema=schema.with_metadata(metadata))

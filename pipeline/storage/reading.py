@@ -44,8 +44,8 @@ def read_runs(results: ResultsDir, columns: list[str] | None = None,
     columns = list(full.names) if columns is None else columns
     schema = pa.schema([full.field(c) for c in columns])
     tables = inspect_batches(results, points, columns, scenario).intact()
-    if not tables:
-        return schema.empty_table()
+    if not tables:  # not schema.empty_table(), which imports pandas (through pa.array)
+        return pa.Table.from_batches([], schema=schema)
     return pa.concat_tables(tables).cast(schema)
 
 
