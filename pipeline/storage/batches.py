@@ -14,8 +14,8 @@ from collections.abc import Container, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage.arrays import column
@@ -77,8 +77,8 @@ def write_batch(results: ResultsDir, architecture: str, table: pa.Table,
     """
     folder = results.partition(architecture)
     folder.mkdir(parents=True, exist_ok=True)
-    seeds = pc.min_max(table.column("seed")).as_py()
-    name = f"part-{seeds['min']:06d}-{seeds['max']:06d}-{uuid.uuid4().hex[:8]}"
+    seeds = np.concatenate([np.from_dlpack(c) for c in table.column("seed").chunks])
+    name = f"part-{seeds.min():06d}-{seeds.max():06d}-{uuid.uuid4().hex[:8]}"
     if tag is not None:
         name += f"-{tag}"
     temporary = folder / f".{name}.tmp"

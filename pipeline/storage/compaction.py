@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage.batches import fsync_dir, remove_temporary_files
@@ -241,6 +240,8 @@ def _merges(inspection: Inspection, only: set[Path] | None,
 
 def _merge(folder: Path, files: list[tuple[Path, pa.Table]]) -> Merge:
     """The merge of ``files``, named like a batch file after its first and last seed."""
+    import pyarrow.compute as pc  # here: mc run of a new study loads none of it (storage)
+
     seeds = pc.min_max(pa.chunked_array([t.column("seed") for _, t in files])).as_py()
     name = f"part-{seeds['min']:06d}-{seeds['max']:06d}-{uuid.uuid4().hex[:8]}.parquet"
     return Merge(folder, tuple(p for p, _ in files), sum(t.num_rows for _, t in files), name)

@@ -31,7 +31,6 @@ from typing import Literal
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage.batches import batch_files
@@ -296,6 +295,8 @@ def _rows_problem(results: ResultsDir, path: Path, table: pa.Table, architecture
                   points: Collection[str] | None) -> Damage | None:
     """Rows of a grid point the manifest does not record, or in another architecture's folder
     (``architecture``: the one the file's metadata records)."""
+    import pyarrow.compute as pc  # here: mc run of a new study loads none of it (storage)
+
     hashes = set(pc.unique(table.column("study_hash")).to_pylist())
     if points is not None and not hashes <= set(points):
         foreign = ", ".join(sorted(hashes - set(points)))
@@ -384,6 +385,8 @@ def _shared_runs(tables: list[pa.Table]) -> tuple[dict[int, set[int]], set[int]]
 
 
 def _nulls(column: pa.ChunkedArray) -> np.ndarray:
+    import pyarrow.compute as pc
+
     return np.from_dlpack(pc.cast(column.is_null().combine_chunks(), pa.uint8())).astype(bool)
 
 
