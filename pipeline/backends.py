@@ -88,7 +88,8 @@ class Workers:
         For the user: which backend, where, how many workers.
     lost : tuple of exception types
         What joblib raises when a worker process dies under a batch (and the backend gave
-        up on it): the batches written before are kept, a rerun does the rest.
+        up on it): the batches written before are kept, a rerun does the rest. None where
+        the batches run in ``mc run``'s own process.
     """
 
     count: int
@@ -169,13 +170,18 @@ _TRACKER_RELAUNCHED = "resource_tracker: process died unexpectedly"
 @contextmanager
 def _loky(jobs: int | None, note: Callable[[str], None] | None,
           work_s: float | None = None) -> Iterator[Workers]:
+    from resnet_mc.pipeline import local_pool
+
+    count = local_pool.worker_count(jobs, work_s)
+    if count == 1:  # the batches run in this process (runner.execute): no pool, no joblib
+        yield Workers(1, local_pool.describe(1, jobs, work_s), ())
+        return
     import joblib
     from joblib.externals.loky.process_executor import TerminatedWorkerError
 
-    from resnet_mc.pipeline import local_pool, loky_tracker
+    from resnet_mc.pipeline import loky_tracker
 
     loky_tracker.install()
-    count = local_pool.worker_count(jobs, work_s)
     shown = warnings.showwarning
 
     def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,

@@ -28,11 +28,13 @@ from typing import Any
 def worker_count(jobs: int | None, work_s: float | None = None) -> int:
     """Worker processes for ``--jobs`` (None: not given) and the run's estimated work on one
     core: ``jobs``, else :func:`~.planning.default_jobs` of the work, else one per core."""
+    from resnet_mc.pipeline.planning import default_jobs, runs_in_process
+
     if jobs:
         return jobs
+    if work_s is not None and runs_in_process(work_s):
+        return 1  # on any number of cores: joblib, which counts them, stays unloaded
     import joblib
-
-    from resnet_mc.pipeline.planning import default_jobs
 
     cores = joblib.cpu_count()
     return cores if work_s is None else default_jobs(work_s, cores)

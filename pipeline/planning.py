@@ -156,8 +156,13 @@ def estimated_work_s(study: Study, *, seeds: range, architectures: Sequence[str]
     return draws * flops * STEP_S_PER_FLOP
 
 
+def runs_in_process(work_s: float) -> bool:
+    """Whether ``mc run`` without ``--jobs`` runs the batches in its own process (no worker
+    starts): below :data:`SERIAL_WORK_S` of estimated work."""
+    return work_s < SERIAL_WORK_S
+
+
 def default_jobs(work_s: float, cores: int) -> int:
-    """Workers for ``mc run`` without ``--jobs``: 1 (the batches run in ``mc run``'s own
-    process, no worker starts) below :data:`SERIAL_WORK_S` of estimated work, else one per
-    core."""
-    return 1 if work_s < SERIAL_WORK_S else max(1, cores)
+    """Workers for ``mc run`` without ``--jobs``: 1 where :func:`runs_in_process`, else one
+    per core."""
+    return 1 if runs_in_process(work_s) else max(1, cores)

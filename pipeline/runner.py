@@ -65,11 +65,13 @@ def execute(tasks: Iterable[BatchTask], jobs: int) -> Generator[BatchResult, Non
     the first result is asked for. With ``jobs = 1`` the batches run in this process, one
     per result asked for.
     """
+    driver = os.getpid()
+    if jobs == 1:  # as joblib would run them, without loading it (≈ 50 ms of a first batch)
+        return (run_batch(task, driver_pid=driver) for task in tasks)
     import joblib  # here: a run with nothing left to run never loads it
 
     parallel = joblib.Parallel(n_jobs=jobs, return_as="generator_unordered", batch_size=1,
                                pre_dispatch="2*n_jobs")
-    driver = os.getpid()
     return parallel(joblib.delayed(run_batch)(task, driver_pid=driver) for task in tasks)
 
 

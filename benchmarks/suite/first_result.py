@@ -14,7 +14,8 @@ folder (``NUMBA_CACHE_DIR``), empty at the start:
    ``studies/plants/lorenz.py``, n = 3), ``--seeds 0:1``: only its callback is new (target:
    within 3× of the same batch run again, warm, 5.);
 6. *smoke's first batch*: ``mc run studies/smoke.toml`` without ``--jobs``, warm (an untimed
-   run first). Target: within 1.0 s.
+   run first), the median of ``first_batch_repeats`` runs (a quick pass: one). Target:
+   within 1.0 s.
 
 New cache entries are the ``*.nbc`` files the step added to the cache folder. With
 ``--baseline CHECKOUT`` the baseline's ``mc`` runs the same steps with a cache folder of
@@ -29,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import ROOT, Config, log
+from .config import ROOT, Config, log, median
 from .environment import package_of
 from .first_batch import time_first_batch
 from .machine import git_revision, load_average
@@ -112,7 +113,7 @@ def _entries(cache: Path) -> int:
     return sum(1 for _ in cache.rglob("*.nbc"))
 
 
-def _steps(folder: Path, cache: Path, package: Path | None, quick: bool
+def _steps(folder: Path, cache: Path, package: Path | None, quick: bool, repeats: int = 1
            ) -> list[tuple[str, Callable[[], Step]]]:
     first, user = folder / "first.toml", folder / "first-user.toml"
     first.write_text(FIRST_STUDY)
@@ -131,9 +132,12 @@ def _steps(folder: Path, cache: Path, package: Path | None, quick: bool
         return run
 
     def smoke() -> Step:
+        """The median of ``repeats`` first batches (about 1 s each: one would be noise)."""
         time_first_batch(SMOKE, folder / "smoke-warm-up", None, package=package,
                          env_extra=env)
-        return step(SMOKE, "smoke")()
+        runs = [step(SMOKE, f"smoke-{i}")() for i in range(repeats)]
+        return Step(median([r.first_batch_s for r in runs]), median([r.total_s for r in runs]),
+                    sum(r.new_entries for r in runs))
 
     steps = [("cold", step(first, "first", one)), ("whole", step(first, "first")),
              ("warm", step(first, "warm", one)),
@@ -156,7 +160,7 @@ def measure_first_result(config: Config, baseline: Path | None = None) -> FirstR
         for found, package, folder in trees:
             (folder / "cache").mkdir(parents=True)
             plans.append((found, _steps(folder, folder / "cache", package,
-                                        config.mode == "quick")))
+                                        config.mode == "quick", config.first_batch_repeats)))
         for index in range(len(plans[0][1])):
             order = plans if index % 2 == 0 else plans[::-1]
             for found, steps in order:
@@ -189,7 +193,7 @@ def markdown(result: FirstResult) -> str:
         "warm": "warm, `--seeds 0:1`, fresh results",
         "new-plant": "a new plant (Lorenz) of cached shapes, `--seeds 0:1`",
         "new-plant-again": "… the same batch again",
-        "smoke": "smoke without `--jobs`, warm",
+        "smoke": "smoke without `--jobs`, warm (median of the repeats)",
     }
     headers = ["step", "first batch s", "command s", "new cache entries"]
     if result.baseline:

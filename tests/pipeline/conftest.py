@@ -120,6 +120,29 @@ def start_mc(*args: str | Path) -> subprocess.Popen[str]:
                             preexec_fn=_default_sigint)
 
 
+#: Runs mc's CLI in this interpreter on argv[2:], then prints its exit code and which of the
+#: modules named in argv[1] (comma-separated) it loaded.
+_LOADED_PROBE = """\
+import sys
+from resnet_mc.pipeline.cli import app
+modules = sys.argv.pop(1).split(",")
+try:
+    app(prog_name="mc")
+except SystemExit as end:
+    print(end.code, *sorted(m for m in modules if m in sys.modules))
+"""
+
+
+def loaded_by_mc(modules: list[str], *args: str | Path) -> tuple[int, list[str]]:
+    """``mc ARGS`` in a fresh interpreter: its exit code, and which of ``modules`` it
+    imported."""
+    done = subprocess.run([sys.executable, "-c", _LOADED_PROBE, ",".join(modules),
+                           *map(str, args)], capture_output=True, text=True, timeout=300,
+                          env=_env(), check=False)
+    code, *loaded = done.stdout.strip().splitlines()[-1].split()
+    return int(code), loaded
+
+
 def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 

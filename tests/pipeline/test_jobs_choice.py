@@ -18,7 +18,7 @@ import pytest
 from resnet_mc.pipeline import local_pool, planning
 from resnet_mc.pipeline.study import load_study
 
-from .conftest import rows, run_mc
+from .conftest import loaded_by_mc, rows, run_mc
 
 ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "studies" / "smoke.toml"
@@ -83,3 +83,12 @@ def test_a_small_study_without_jobs_runs_in_mc_and_gives_the_rows_of_two_workers
     assert two.returncode == 0, two.stderr
     pd.testing.assert_frame_equal(rows(tmp_path / "default", "smoke"),
                                   rows(tmp_path / "two", "smoke"), check_exact=True)
+
+
+def test_batches_run_in_process_load_no_joblib(tmp_path):
+    """In its own process ``mc run`` runs the batches as joblib would with one job, without
+    loading joblib and loky (≈ 50 ms of the first batch); with workers it loads them."""
+    assert loaded_by_mc(["joblib"], "run", SMOKE, "--results", tmp_path / "alone",
+                        "--quiet") == (0, [])
+    assert loaded_by_mc(["joblib"], "run", SMOKE, "--results", tmp_path / "two", "--jobs", "2",
+                        "--quiet") == (0, ["joblib"])

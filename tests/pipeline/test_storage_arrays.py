@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -14,6 +12,8 @@ import pytest
 
 from resnet_mc.pipeline.storage import SCHEMA
 from resnet_mc.pipeline.storage.arrays import column
+
+from .conftest import loaded_by_mc
 
 ROOT = Path(__file__).resolve().parents[2]
 WHEN = datetime(2026, 12, 22, 11, 59, 58, 123456, tzinfo=UTC)
@@ -70,11 +70,5 @@ def test_every_column_type_of_the_schema_has_a_layout():
 
 def test_mc_run_of_a_new_study_never_imports_pandas(tmp_path):
     # pa.array and an empty table's construction import pandas: ≈ 0.2 s of the first batch
-    probe = ("import sys\nfrom resnet_mc.pipeline.cli import app\n"
-             "try:\n    app(prog_name='mc')\nexcept SystemExit as end:\n"
-             "    print('pandas' in sys.modules, end.code)\n")
-    done = subprocess.run([sys.executable, "-c", probe, "run", str(ROOT / "studies" /
-                                                                  "smoke.toml"),
-                           "--results", str(tmp_path), "--quiet"],
-                          capture_output=True, text=True, timeout=300, check=False)
-    assert done.stdout.strip().splitlines()[-1] == "False 0", done.stdout + done.stderr
+    assert loaded_by_mc(["pandas"], "run", ROOT / "studies" / "smoke.toml",
+                        "--results", tmp_path, "--quiet") == (0, [])
