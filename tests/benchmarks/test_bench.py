@@ -278,7 +278,7 @@ def test_quick_report_has_issue_29s_first_result_jobs_and_lanes(quick_run):
         "cold, `--seeds 0:1` (empty cache)", "… then the whole study (63 seeds more)",
         "warm, `--seeds 0:1`, fresh results",
         "a new plant (Lorenz) of cached shapes, `--seeds 0:1`", "… the same batch again",
-        "smoke without `--jobs`, warm"]
+        "smoke without `--jobs`, warm (median of the repeats)"]
     assert first[2][4] == "0 new entries"  # seeds 0:1 then the rest compile nothing
     assert all(NUMBER.match(cell) for row in first[1:] for cell in row[1:4]), first
     assert set(report["first_result"]["steps"]) == {"cold", "whole", "warm", "new-plant",
