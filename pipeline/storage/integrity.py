@@ -23,18 +23,17 @@ from __future__ import annotations
 
 import json
 import os
-from collections import defaultdict
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from resnet_mc.pipeline.storage.batches import batch_files
 from resnet_mc.pipeline.storage.provenance import package_version
+from resnet_mc.pipeline.storage.run_owners import shared_runs
 from resnet_mc.pipeline.storage.schema import (
     KEY_COLUMNS,
     META_ARCHITECTURE,
@@ -313,7 +312,7 @@ def _rows_problem(results: ResultsDir, path: Path, table: pa.Table, architecture
 
 def _stored_twice(paths: list[Path], tables: list[pa.Table]) -> list[Damage]:
     """Damage of the files that hold a run another file (or the same one) holds too."""
-    shared, twice = _shared_runs(tables)
+    shared, twice = shared_runs(tables)
     rows: dict[int, dict[RunKey, tuple[str, ...]]] = {}
     damage = []
     for i in sorted(set(shared) | twice):
@@ -338,62 +337,6 @@ def _stored_twice(paths: list[Path], tables: list[pa.Table]) -> list[Damage]:
             damage.append(Damage(paths[i], "conflict", "holds runs that are also stored, with "
                                                        f"other values, in {where}"))
     return damage
-
-
-def _shared_runs(tables: list[pa.Table]) -> tuple[dict[int, set[int]], set[int]]:
-    """Which files share a run: file index -> the other files holding one of its runs, and
-    the files that hold a run twice themselves."""
-    counts = [t.num_rows for t in tables]
-    if sum(counts) == 0:
-        return {}, set()
-    owner = np.repeat(np.arange(len(tables)), counts)
-    ids: dict[str, int] = {}  # study hash or architecture -> a number, the same in all files
-
-    def numbered(name: str) -> np.ndarray:
-        """The column's strings as numbers, file by file (each file has one or a few)."""
-        parts = []
-        for table in tables:
-            column = table.column(name).combine_chunks()
-            if not pa.types.is_dictionary(column.type):
-                column = column.dictionary_encode()
-            mapping = np.array([ids.setdefault(v, len(ids)) for v in
-                                column.dictionary.to_pylist()], dtype=np.int64)
-            parts.append(mapping[np.from_dlpack(column.indices)])
-        return np.concatenate(parts)
-
-    plant = [t.column("plant_seed") for t in tables]
-    codes = [
-        numbered("study_hash"),
-        numbered("architecture"),
-        np.concatenate([_nulls(p) for p in plant]),
-        np.concatenate([_filled(p) for p in plant]),
-        np.concatenate([np.from_dlpack(t.column("seed").combine_chunks()) for t in tables]),
-    ]
-    order = np.lexsort(codes[::-1])
-    keys = np.stack([c[order].astype(np.int64) for c in codes])
-    starts = np.flatnonzero(np.r_[True, np.any(keys[:, 1:] != keys[:, :-1], axis=0)])
-    sizes = np.diff(np.r_[starts, len(order)])
-    shared: dict[int, set[int]] = defaultdict(set)
-    twice: set[int] = set()
-    for start, size in zip(starts[sizes > 1], sizes[sizes > 1], strict=True):
-        holders = owner[order[start:start + size]].tolist()
-        unique = set(holders)
-        twice |= {i for i in unique if holders.count(i) > 1}
-        for i in unique:
-            shared[i] |= unique - {i}
-    return {i: others for i, others in shared.items() if others}, twice
-
-
-def _nulls(column: pa.ChunkedArray) -> np.ndarray:
-    import pyarrow.compute as pc
-
-    return np.from_dlpack(pc.cast(column.is_null().combine_chunks(), pa.uint8())).astype(bool)
-
-
-def _filled(column: pa.ChunkedArray) -> np.ndarray:
-    array = column.combine_chunks()
-    values = np.frombuffer(array.buffers()[1], np.int64, len(array), array.offset * 8)
-    return np.where(_nulls(column), 0, values)
 
 
 def _full_rows(path: Path) -> dict[RunKey, tuple[str, ...]]:
