@@ -321,14 +321,15 @@ def save(fig: Figure, folder: Path, stem: str, *,
          formats: Sequence[str] = FORMATS) -> list[Path]:
     """Write ``fig`` as ``stem.png`` (palette, optimised: :func:`write_png`), ``stem.pdf``
     and ``stem.svg`` in ``folder`` (or only the ``formats`` asked for, in the order of
-    :data:`FORMATS`); return the paths, the PNG first. Each file is the same bytes when the
-    same figure is saved again (no dates; the SVG's ids salted by ``svg.hashsalt``)."""
+    :data:`FORMATS`); return the paths, the PNG first. The figure is laid out once, for the
+    first file: the others keep its layout. Each file is the same bytes when the same figure
+    is saved again (no dates; the SVG's ids salted by ``svg.hashsalt``)."""
     unknown = sorted(set(formats) - set(FORMATS))
     if unknown:
         raise ValueError(f"save: unknown formats {unknown}; use some of {FORMATS}")
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    with plt.rc_context(RC):
+    with plt.rc_context(RC), _laid_out_once(fig):
         for suffix in (f for f in FORMATS if f in formats):
             path = folder / f"{stem}.{suffix}"
             if suffix == "png":
@@ -346,7 +347,19 @@ def save(fig: Figure, folder: Path, stem: str, *,
             else:
                 fig.savefig(path, dpi=DPI, metadata=_metadata(f".{suffix}"))
             paths.append(path)
+            fig.set_layout_engine("none")  # the next formats keep this one's layout
     return paths
+
+
+@contextmanager
+def _laid_out_once(fig: Figure):
+    """While saved, ``fig`` may drop its layout engine after the first file (the constrained
+    layout is the costliest part of drawing a figure again); it has it back afterwards."""
+    engine = fig.get_layout_engine()
+    try:
+        yield
+    finally:
+        fig.set_layout_engine(engine)
 
 
 @contextmanager

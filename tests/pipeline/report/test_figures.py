@@ -267,6 +267,23 @@ def test_every_figure_is_written_as_svg_too_the_same_bytes_when_remade(tmp_path)
     assert first[2].stat().st_size < figures.SVG_LIMIT
 
 
+def test_a_figure_is_laid_out_once_for_its_three_files(tmp_path):
+    """The PDF and the SVG keep the PNG's constrained layout (computing it is most of what
+    a second and third save would cost again); the figure has its layout engine back."""
+    from resnet_mc.pipeline.report import timeseries
+
+    fig = timeseries.errors_figure(_runs(), "test", t_final=10.0)
+    engine = fig.get_layout_engine()
+    laid_out = []
+    execute = engine.execute
+    engine.execute = lambda f: laid_out.append(f) or execute(f)
+    figures.save(fig, tmp_path, "fig1-errors")
+    assert laid_out == [fig]
+    assert fig.get_layout_engine() is engine
+    figures.save(fig, tmp_path, "again", formats=("svg",))
+    assert len(laid_out) == 2
+
+
 def test_a_dense_figures_svg_draws_its_curves_as_an_image(tmp_path):
     """Four lines of 40,000 points of noise (megabytes as SVG vectors): the curves become an
     image inside the SVG, which stays under SVG_LIMIT; the text stays text."""
