@@ -30,9 +30,10 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # One pytest process per core (pytest-xdist), each test file whole on one of them (its
-# module fixtures run once; the kernels its studies share compile once, in that process).
+# module fixtures run once; the kernels its studies share compile once, in that process),
+# and the report tests that share a built study together on one (tests/conftest.py).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(JOBS) --dist loadfile tests
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist loadgroup tests
 
 # pyproject.toml's lower bounds, held to: .venv-lowest gets exactly the lowest version of each
 # direct dependency (.ci/lowest_constraints.py writes them as pins), on Python 3.11, and runs

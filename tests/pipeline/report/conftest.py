@@ -1,4 +1,10 @@
-"""Shared helpers of the report tests: small studies and the real ``mc`` command."""
+"""Shared helpers of the report tests: small studies and the real ``mc`` command.
+
+The session fixtures (``smoke``, ``emod``, ``plants``, ``sweep``, ``ablation``) run and report
+a study once per test process; ``make test`` runs every test file that uses one of them in
+the same process (tests/conftest.py), so that each is built once per suite. A test that would
+change one of their folders works on a copy.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +19,8 @@ import pytest
 from typer.testing import CliRunner
 
 from resnet_mc.pipeline.cli import app
+
+from .decomposition_naive import STUDY as ABLATION_STUDY
 
 STUDIES = Path(__file__).resolve().parents[3] / "studies"
 
@@ -92,6 +100,60 @@ width = 4
 """
 
 
+#: 2 gains x 2 plant draws x 3 seeds x 4 architectures = 48 runs, a few seconds. With no
+#: sliding-mode term and wide initial weights, at sigma_e = 0.8 the fully-connected DNN
+#: (whose output is nearly zero) and the robust controller alone diverge in every run on
+#: plant 23 and finish on plant 22, the shallow net diverges in 2 of its 3 runs on plant 23
+#: (its median run diverged, its best did not); at sigma_e = 5 every run finishes.
+SWEEP_STUDY = """\
+name = "tiny-sweep"
+description = "sensitivity report test"
+
+[plant]
+n = 4
+
+[simulation]
+t_final = 1.0
+dt = 1e-3
+
+[controller]
+sigma_s = 0.0
+gamma = 1.0
+
+[monte_carlo]
+seeds = 3
+weight_init = 0.3
+
+[sweep]
+sigma_e = [0.8, 5.0]
+plant_seed = [22, 23]
+
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "fully-connected"
+kind = "fully-connected"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "shallow-8"
+kind = "shallow"
+width = 8
+
+[[architecture]]
+name = "none"
+kind = "none"
+
+[report]                # a sweep of the paper's settings: its claim is quoted
+reference = "paper-table1"
+"""
+
+
 def run_mc(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     """Run the installed ``mc ARGS`` to completion and capture its output."""
     script = shutil.which("mc", path=str(Path(sys.executable).parent))
@@ -155,6 +217,32 @@ def plants(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess[st
     results = folder / "results"
     run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
     return study, results, run_ok("report", study, "--results", results)
+
+
+@pytest.fixture(scope="session")
+def sweep(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess[str]]:
+    """The tiny sweep (2 gains x 2 plant draws x 3 seeds x 4 networks) run and reported."""
+    folder = tmp_path_factory.mktemp("sweep")
+    study = folder / "tiny-sweep.toml"
+    study.write_text(SWEEP_STUDY)
+    results = folder / "results"
+    run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
+    return study, results, run_ok("report", study, "--results", results)
+
+
+@pytest.fixture(scope="session")
+def ablation(tmp_path_factory) -> tuple[Path, Path, Invoked]:
+    """The tiny ablation sweep (identity and the frozen ResNet beside the paper's nets; its
+    report has the decomposition) run and reported in this process."""
+    folder = tmp_path_factory.mktemp("ablation")
+    study = folder / "tiny-ablation.toml"
+    study.write_text(ABLATION_STUDY)
+    results = folder / "results"
+    done = invoke("run", study, "--results", results, "--jobs", "1", "--quiet")
+    assert done.returncode == 0, done.stdout + done.stderr
+    done = invoke("report", study, "--results", results)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return study, results, done
 
 
 def check_figures(folder: Path, stems) -> None:

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from .conftest import invoke
-from .test_decomposition import STUDY
+from .decomposition_naive import STUDY
 
 DECOMPOSITION_FILES = ("decomposition.md", "decomposition.csv", "decomposition_spread.csv",
                        "decomposition-e_rms.png", "decomposition-e_rms.pdf",
@@ -18,24 +18,21 @@ DECOMPOSITION_FILES = ("decomposition.md", "decomposition.csv", "decomposition_s
 
 
 @pytest.fixture(scope="module")
-def reported(tmp_path_factory):
+def reported(ablation, tmp_path_factory):
     """(the report folder, mc report's stdout) of the tiny ablation, and of it without
     identity (no decomposition)."""
-    made = {}
-    for label, text in (("ablation", STUDY),
-                        ("without identity", STUDY.replace(
-                            '[[architecture]]\nname = "identity"\nkind = "identity"\n', "")
-                         .replace('name = "tiny-ablation"', 'name = "tiny-sweep"'))):
-        folder = tmp_path_factory.mktemp(label.replace(" ", "-"))
-        path = folder / "study.toml"
-        path.write_text(text)
-        results = folder / "results"
-        for command in ("run", "report"):
-            extra = ("--jobs", "1", "--quiet") if command == "run" else ()
-            done = invoke(command, path, "--results", results, *extra)
-            assert done.returncode == 0, done.stdout + done.stderr
-        name = "tiny-ablation" if label == "ablation" else "tiny-sweep"
-        made[label] = (results / name / "report", done.stdout)
+    _, results, done = ablation
+    made = {"ablation": (results / "tiny-ablation" / "report", done.stdout)}
+    folder = tmp_path_factory.mktemp("without-identity")
+    path = folder / "study.toml"
+    path.write_text(STUDY.replace('[[architecture]]\nname = "identity"\nkind = "identity"\n', "")
+                    .replace('name = "tiny-ablation"', 'name = "tiny-sweep"'))
+    results = folder / "results"
+    for command in ("run", "report"):
+        extra = ("--jobs", "1", "--quiet") if command == "run" else ()
+        done = invoke(command, path, "--results", results, *extra)
+        assert done.returncode == 0, done.stdout + done.stderr
+    made["without identity"] = (results / "tiny-sweep" / "report", done.stdout)
     return made
 
 

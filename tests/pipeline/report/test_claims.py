@@ -148,13 +148,14 @@ def test_a_corrupted_claim_is_found(smoke, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def swept(tmp_path_factory):
+def swept(ablation, tmp_path_factory):
     """The tiny ablation (a sweep of 2 gains × 2 plant draws with identity and the frozen
     ResNet) and the same without identity, run and reported: their report folders."""
     from tests.pipeline.report.conftest import invoke
-    from tests.pipeline.report.test_decomposition import STUDY
+    from tests.pipeline.report.decomposition_naive import STUDY
 
-    folders = []
+    _, results, _ = ablation
+    folders = [results / "tiny-ablation" / "report"]
     user = STUDY[:STUDY.index("[report]")]  # a user's study: no reference, no paper numbers
     sweep = user.replace('[[architecture]]\nname = "identity"\nkind = "identity"\n', "")
     no_dense = sweep.replace('name = "tiny-ablation"', 'name = "no-dense"')
@@ -162,8 +163,7 @@ def swept(tmp_path_factory):
         block for block in no_dense[no_dense.index("[[architecture]]"):].split("\n\n")
         if 'kind = "fully-connected"' not in block and "[report]" not in block
         and "comparator" not in block)
-    for name, text in (("tiny-ablation", STUDY),
-                       ("tiny-sweep", sweep.replace('name = "tiny-ablation"',
+    for name, text in (("tiny-sweep", sweep.replace('name = "tiny-ablation"',
                                                     'name = "tiny-sweep"')),
                        ("no-dense", no_dense)):
         folder = tmp_path_factory.mktemp(name)

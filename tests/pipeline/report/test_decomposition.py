@@ -22,13 +22,12 @@ from resnet_mc.pipeline.report.selection import read_frame
 from resnet_mc.pipeline.storage import ResultsDir
 from resnet_mc.pipeline.study import load_study
 
-from .conftest import check_figures, invoke
+from .conftest import check_figures
 from .decomposition_naive import (
     DOCTOR,
     KEY,
     METRICS,
     STEPS,
-    STUDY,
     doctored,
     expected_table,
     rescued,
@@ -36,18 +35,12 @@ from .decomposition_naive import (
 
 
 @pytest.fixture(scope="module")
-def ran(tmp_path_factory):
+def ran(ablation):
     """The study run: (study, results root, its stored rows as pandas reads them)."""
-    folder = tmp_path_factory.mktemp("ablation")
-    path = folder / "tiny-ablation.toml"
-    path.write_text(STUDY)
-    results = folder / "results"
-    done = invoke("run", path, "--results", results, "--jobs", "1", "--quiet")
-    assert done.returncode == 0, done.stdout + done.stderr
+    path, results, _ = ablation
     rows = pd.read_parquet(results / "tiny-ablation" / "runs")
     rows["architecture"] = rows["architecture"].astype(str)
     return load_study(path), results, rows
-
 
 
 @pytest.fixture(scope="module", params=list(DOCTOR))

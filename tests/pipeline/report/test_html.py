@@ -25,7 +25,6 @@ from resnet_mc.pipeline.report.page.markdown import markdown_html
 from resnet_mc.pipeline.report.swap import swapped_in
 
 from .conftest import invoke
-from .test_sensitivity import SWEEP_STUDY
 
 
 class Page(HTMLParser):
@@ -187,16 +186,9 @@ def test_a_page_embeds_its_figures_shows_its_documents_and_marks_a_mismatch(tmp_
 
 
 @pytest.fixture(scope="module")
-def sweep_report(tmp_path_factory) -> Path:
-    """test_sensitivity's sweep, run and reported in this process: its report folder."""
-    folder = tmp_path_factory.mktemp("sweep-html")
-    study = folder / "tiny-sweep.toml"
-    study.write_text(SWEEP_STUDY)
-    results = folder / "results"
-    for args in (("run", study, "--results", results, "--jobs", "1", "--quiet"),
-                 ("report", study, "--results", results)):
-        done = invoke(*args)
-        assert done.returncode == 0, done.stdout + done.stderr
+def sweep_report(sweep) -> Path:
+    """test_sensitivity's sweep, run and reported: its report folder."""
+    _, results, _ = sweep
     return results / "tiny-sweep" / "report"
 
 

@@ -25,8 +25,6 @@ import pytest
 from resnet_mc.pipeline.report.claims.verdict import VERDICT_LINES
 from resnet_mc.pipeline.report.page.html import report_page
 
-from .conftest import invoke
-from .decomposition_naive import STUDY as ABLATION_STUDY
 from .test_html import md_tables
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -186,23 +184,7 @@ def page_problems(folder: Path, html: str, *, made_now: bool = True) -> list[str
     return problems
 
 
-@pytest.fixture(scope="module")
-def ablation(tmp_path_factory) -> Path:
-    """The tiny ablation sweep (with the decomposition), run and reported: its folder."""
-    folder = tmp_path_factory.mktemp("page-ablation")
-    study = folder / "tiny-ablation.toml"
-    study.write_text(ABLATION_STUDY)
-    results = folder / "results"
-    for args in (("run", study, "--results", results, "--jobs", "1", "--quiet"),
-                 ("report", study, "--results", results)):
-        done = invoke(*args)
-        assert done.returncode == 0, done.stdout + done.stderr
-    return results / "tiny-ablation" / "report"
-
-
 def _fresh(request, name: str) -> Path:
-    if name == "ablation":
-        return request.getfixturevalue("ablation")
     study, results, _ = request.getfixturevalue(name)
     return results / study.stem / "report"
 

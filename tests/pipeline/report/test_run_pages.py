@@ -22,8 +22,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from tests.pipeline.report.conftest import invoke, run_mc, run_ok
-from tests.pipeline.report.test_sensitivity import SWEEP_STUDY
+from tests.pipeline.report.conftest import SWEEP_STUDY, invoke, run_mc
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -204,22 +203,10 @@ def test_the_command_of_a_page_reproduces_its_stored_J(plants, which, tmp_path):
 # --- a sweep ------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def sweep(tmp_path_factory) -> tuple[Path, Path]:
-    """The tiny sweep (2 gains x 2 plant draws x 3 seeds x 4 networks) run and reported."""
-    folder = tmp_path_factory.mktemp("sweep-pages")
-    study = folder / "tiny-sweep.toml"
-    study.write_text(SWEEP_STUDY)
-    results = folder / "results"
-    run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
-    run_ok("report", study, "--results", results)
-    return study, results
-
-
 def test_a_sweep_names_each_grid_points_best_runs(sweep):
     """At each gain, on the first plant draw, each network's best-J run (its longest-lasting
     where every run diverged): sensitivity.csv's best_seed, one page each."""
-    _, results = sweep
+    _, results, _ = sweep
     frame = pd.read_parquet(results / "tiny-sweep" / "runs")
     table = pd.read_csv(results / "tiny-sweep" / "report" / "sensitivity.csv")
     expected = set()
@@ -236,7 +223,7 @@ def test_a_sweep_names_each_grid_points_best_runs(sweep):
 
 
 def test_a_sweep_pages_command_traces_its_grid_point(sweep, tmp_path):
-    _, results = sweep
+    _, results, _ = sweep
     folder = results / "tiny-sweep" / "report" / "runs"
     for name in ("resnet", "none"):  # the subject and the baseline, at the weak gain
         (path,) = folder.glob(f"{name}-seed*-plant22-sigma_e=0.8.html")
@@ -256,7 +243,7 @@ def test_a_sweep_pages_command_traces_its_grid_point(sweep, tmp_path):
 
 
 def test_trace_at_a_grid_point_writes_beside_the_other_traces(sweep):
-    study, results = sweep
+    study, results, _ = sweep
     done = invoke("trace", study, "--arch", "resnet", "--seed", "1", "--plant-seed", "23",
                   "--at", "sigma_e=5", "--results", results, "--weights", "0")
     assert done.returncode == 0, done.stdout + done.stderr
@@ -280,7 +267,7 @@ def test_trace_at_a_grid_point_writes_beside_the_other_traces(sweep):
      "--at plant_seed=22: plant draws are not grid points; name one with --plant-seed 22"),
 ])
 def test_trace_refuses_what_names_no_grid_point(sweep, args, message, tmp_path):
-    study, _ = sweep
+    study, _, _ = sweep
     done = run_mc("trace", study, "--arch", "resnet", "--seed", "0", "--plant-seed", "22",
                   *args, "--results", tmp_path)
     assert done.returncode == 2, done.stdout + done.stderr

@@ -16,60 +16,7 @@ import pytest
 
 from resnet_mc.pipeline.report import paper_claim
 
-from .conftest import check_figures, invoke, run_ok
-
-#: 2 gains x 2 plant draws x 3 seeds x 4 architectures = 48 runs, a few seconds. With no
-#: sliding-mode term and wide initial weights, at sigma_e = 0.8 the fully-connected DNN
-#: (whose output is nearly zero) and the robust controller alone diverge in every run on
-#: plant 23 and finish on plant 22, the shallow net diverges in 2 of its 3 runs on plant 23
-#: (its median run diverged, its best did not); at sigma_e = 5 every run finishes.
-SWEEP_STUDY = """\
-name = "tiny-sweep"
-description = "sensitivity report test"
-
-[plant]
-n = 4
-
-[simulation]
-t_final = 1.0
-dt = 1e-3
-
-[controller]
-sigma_s = 0.0
-gamma = 1.0
-
-[monte_carlo]
-seeds = 3
-weight_init = 0.3
-
-[sweep]
-sigma_e = [0.8, 5.0]
-plant_seed = [22, 23]
-
-[[architecture]]
-name = "resnet"
-kind = "resnet"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "fully-connected"
-kind = "fully-connected"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "shallow-8"
-kind = "shallow"
-width = 8
-
-[[architecture]]
-name = "none"
-kind = "none"
-
-[report]                # a sweep of the paper's settings: its claim is quoted
-reference = "paper-table1"
-"""
+from .conftest import check_figures, invoke
 
 CELL = ["sigma_e", "plant_seed", "architecture"]
 OTHERS = ["fully-connected", "shallow-8"]  # what the ResNet is compared with (not none)
@@ -77,14 +24,9 @@ FIGURES = ["sensitivity-improvement-sigma_e", "sensitivity-diverged-sigma_e"]
 
 
 @pytest.fixture(scope="module")
-def swept(tmp_path_factory):
-    """The sweep run and reported: (study file, report folder, mc report's output)."""
-    folder = tmp_path_factory.mktemp("sweep")
-    study = folder / "tiny-sweep.toml"
-    study.write_text(SWEEP_STUDY)
-    results = folder / "results"
-    run_ok("run", study, "--results", results, "--jobs", "1", "--quiet")
-    done = run_ok("report", study, "--results", results)
+def swept(sweep):
+    """The sweep run and reported: (study file, results, report folder, mc report's output)."""
+    study, results, done = sweep
     return study, results, results / "tiny-sweep" / "report", done
 
 
