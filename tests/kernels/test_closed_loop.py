@@ -38,7 +38,7 @@ LOOP_CASES = [
     ("resnet", 3, dict(blocks=2, hidden_layers=1, width=3), 300),
     ("resnet", 4, dict(blocks=3, hidden_layers=2, width=5), 200),
     ("fully-connected", 5, dict(blocks=2, hidden_layers=1, width=4), 200),
-    ("shallow", 6, dict(width=8), 150),
+    ("shallow", 4, dict(width=8), 150),  # smoke's w = 8 kernel: none to compile
     ("resnet", 10, dict(blocks=2, hidden_layers=1, width=10), 100),
     ("identity", 3, {}, 300),
     ("none", 3, {}, 300),
@@ -306,7 +306,7 @@ def test_mixed_batch_matches_naive():
 #: One network of each kind, (kind, n, layout keywords), for the batched-vs-per-run tests.
 BATCHED_CASES = [("resnet", 4, dict(blocks=2, hidden_layers=1, width=5)),
                  ("fully-connected", 3, dict(blocks=3, hidden_layers=2, width=3)),
-                 ("shallow", 5, dict(width=7)),
+                 ("shallow", 5, dict(width=4)),  # n > w, as LOOP_CASES' n = 5
                  ("identity", 4, {}),
                  ("none", 3, {})]
 

@@ -54,11 +54,17 @@ def _naive_scenario(name: str, seed: int, dt: float, n: int, steps: int) -> dict
                 disturbance=np.repeat(0.5 * np.sin(2 * np.pi * 0.5 * t), n, axis=1))
 
 
+#: The hidden width of each example's ResNet here: the tiny study's n = 3, w = 4 kernel and
+#: the n = 2, w = 2 one of the pipeline's plant tests.
+NAIVE_WIDTHS = {"lorenz": 4, "van-der-pol": 2}
+
+
 @pytest.mark.parametrize("name", ["lorenz", "van-der-pol"])
 def test_example_study_against_the_naive_euler_loop(name):
     study = load_study(STUDIES / f"{name}.toml")
     arch = study.architecture("resnet")
-    kw = dict(blocks=2, hidden_layers=1, width=4)  # the study's kind, a net naive can afford
+    # the study's kind, a net naive can afford, of shapes other tests compile too
+    kw = dict(blocks=2, hidden_layers=1, width=NAIVE_WIDTHS[name])
     layout = kernels.network_layout(arch.kind, study.plant.n, **kw)
     net = naive.describe(arch.kind, study.plant.n, **kw)
     theta0 = initial_weights(SEEDS, layout.n_weights, study.monte_carlo.weight_init)

@@ -22,7 +22,7 @@ from .conftest import TINY_STUDY, rows, run_mc
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 #: The Lorenz plant under white noise and measurement noise: 4 seeds of a small ResNet and of
-#: no network, 0.2 s at dt = 1e-3.
+#: no network, 0.2 s at dt = 1e-3 (n = 3, w = 4, sigmoid: test_activation's kernel).
 NOISY_LORENZ = """\
 name = "noisy-lorenz"
 
@@ -59,7 +59,7 @@ weight_init = 0.05
 name = "resnet"
 kind = "resnet"
 blocks = 2
-width = 3
+width = 4
 activation = "sigmoid"
 
 [[architecture]]
