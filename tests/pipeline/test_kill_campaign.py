@@ -292,11 +292,13 @@ class Campaign:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    """The campaign's study, run without interruption."""
+    """The campaign's study, run without interruption, in one process and full batches (a
+    fifth of the time of the campaign's batches of 2 seeds, and the same bits)."""
     folder = tmp_path_factory.mktemp("campaign-reference")
     study = folder / "campaign.toml"
     study.write_text(CAMPAIGN_STUDY)
-    done = run_mc("run", study, "--results", folder / "results", *RUN, timeout=600)
+    done = run_mc("run", study, "--results", folder / "results", "--jobs", "1", "--quiet",
+                  timeout=600)
     assert done.returncode == 0, done.stderr
     return study, rows(folder / "results", "campaign").drop(columns=["version"])
 
