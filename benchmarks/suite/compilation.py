@@ -89,12 +89,18 @@ def install_command(targets: Sequence[dict[str, Any]], folder: Path) -> tuple[li
     return [*command, str(study)], "of the ResNet alone (quick: make venv warms the paper's)"
 
 
-def run_install(command: list[str], cache_dir: Path) -> tuple[float, str]:
-    """Run ``command`` (``mc warm``) with ``cache_dir`` as Numba's cache: its wall time and
-    its summary line."""
+def _cache_env(cache_dir: Path | None) -> dict[str, str]:
+    """The caller's environment with ``cache_dir`` as Numba's cache (None: the caller's)."""
+    return dict(CALLER_ENV) if cache_dir is None else \
+        dict(CALLER_ENV, NUMBA_CACHE_DIR=str(cache_dir))
+
+
+def run_install(command: list[str], cache_dir: Path | None) -> tuple[float, str]:
+    """Run ``command`` (``mc warm``) with ``cache_dir`` as Numba's cache (None: the caller's):
+    its wall time and its summary line."""
     start = time.perf_counter()
-    done = subprocess.run(command, env=dict(CALLER_ENV, NUMBA_CACHE_DIR=str(cache_dir)),
-                          cwd=ROOT, capture_output=True, text=True)
+    done = subprocess.run(command, env=_cache_env(cache_dir), cwd=ROOT, capture_output=True,
+                          text=True)
     wall = time.perf_counter() - start
     if done.returncode != 0:
         raise RuntimeError(f"mc warm failed ({done.returncode}):\n{done.stderr}")
@@ -104,11 +110,10 @@ def run_install(command: list[str], cache_dir: Path) -> tuple[float, str]:
 class CompileProbe:
     """The compile probe (``compile_probe.py``) in a subprocess with its own Numba cache."""
 
-    def __init__(self, targets: list[dict[str, Any]], cache_dir: Path):
-        env = dict(CALLER_ENV, NUMBA_CACHE_DIR=str(cache_dir))
+    def __init__(self, targets: list[dict[str, Any]], cache_dir: Path | None):
         self.start = time.perf_counter()
         self.proc = subprocess.Popen([sys.executable, str(PROBE_PATH), json.dumps(targets)],
-                                     env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                                     env=_cache_env(cache_dir), cwd=ROOT, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True)
 
     def result(self) -> dict[str, Any]:
@@ -126,7 +131,7 @@ class CompileBench:
     def __init__(self, targets: list[dict[str, Any]], repeats: int, cold_caches: bool = True):
         self.targets = targets
         self.repeats = repeats
-        self.cold_caches = cold_caches  # False: mc warm runs on the cold probes' cache
+        self.cold_caches = cold_caches  # False: mc warm runs on the caller's Numba cache
         self._tmp = tempfile.TemporaryDirectory(prefix="resnet-mc-bench-numba-")
         self._dirs: list[Path] = []
         self._first: CompileProbe | None = None
@@ -173,14 +178,17 @@ class CompileBench:
         *probed, whole = results.values()
         return [*probed, install, whole]
 
-    def _install(self) -> tuple[CompileResult, Path]:
+    def _install(self) -> tuple[CompileResult, Path | None]:
         """``mc warm`` on an empty cache (the install's cost), then again on it (it loads):
-        its row, and the cache it filled. Without ``cold_caches`` (a quick pass) on the cold
-        probes' cache instead, which holds its kernels: the row's numbers are loads."""
-        installed = Path(self._tmp.name) / "installed" if self.cold_caches else self._dirs[-1]
-        installed.mkdir(exist_ok=True)
+        its row, and the cache it filled. Without ``cold_caches`` (a quick pass) on the
+        caller's Numba cache instead (None), which make venv filled: the row's numbers are
+        loads."""
+        installed = Path(self._tmp.name) / "installed" if self.cold_caches else None
+        if installed is not None:
+            installed.mkdir()
         command, what = install_command(self.targets, Path(self._tmp.name))
-        log(f"compile: mc {' '.join(command[1:])} on an empty cache (as make venv runs it)")
+        log(f"compile: mc {' '.join(command[1:])} on "
+            f"{'an empty cache (as make venv runs it)' if installed else 'the usual cache'}")
         cold, summary = run_install(command, installed)
         warm, _ = run_install(command, installed)
         found = WARM_SUMMARY.search(summary)

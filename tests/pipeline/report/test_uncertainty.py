@@ -284,6 +284,8 @@ def test_the_robustness_intervals_are_over_plant_draws(plants):
 # --- a median over few plant draws ---------------------------------------------------------
 
 SMALL_TRIALS = 4000
+#: ... of which this many are compared with scipy's interval (the ranks depend on n alone).
+SCIPY_TRIALS = 200
 
 
 @pytest.mark.parametrize("n", range(6, 11))
@@ -291,15 +293,17 @@ def test_order_statistic_interval_covers_the_median_at_small_n(n):
     """4000 samples of n log-normal values: the interval covers the true median (1) in at
     least 95 % of them, less three binomial standard deviations (1.0 %). Its exact coverage,
     1 - 2 P(Bin(n, 1/2) <= k - 1) (96.9 % for n = 6, 97.9 % for n = 10), is at least 95 %
-    by construction, and the simulated share agrees with it within the same allowance."""
+    by construction, and the simulated share agrees with it within the same allowance. The
+    first :data:`SCIPY_TRIALS` intervals are scipy's (its 4000 calls took 5 s per n)."""
     rng = np.random.default_rng(100 + n)
     samples = rng.lognormal(0.0, 1.0, size=(SMALL_TRIALS, n))
     allowance = 3 * math.sqrt(0.95 * 0.05 / SMALL_TRIALS)
     covered = 0
-    for values in samples:
+    for trial, values in enumerate(samples):
         interval = plant_median_ci(values)
         assert (interval.method, interval.level, interval.n) == ("order statistics", 0.95, n)
-        assert (interval.lo, interval.hi) == _order_interval(values)
+        if trial < SCIPY_TRIALS:
+            assert (interval.lo, interval.hi) == _order_interval(values)
         covered += interval.lo <= 1.0 <= interval.hi
     k = uncertainty.order_statistic_ranks(n)[0]
     exact = 1 - 2 * stats.binom.cdf(k - 1, n, 0.5)
