@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import matplotlib
 
@@ -333,9 +334,7 @@ def save(fig: Figure, folder: Path, stem: str, *,
         for suffix in (f for f in FORMATS if f in formats):
             path = folder / f"{stem}.{suffix}"
             if suffix == "png":
-                buffer = io.BytesIO()
-                fig.savefig(buffer, format="png", dpi=DPI)
-                write_png(buffer.getvalue(), path)
+                write_png(fig, DPI, path)
             elif suffix == "svg":
                 buffer = io.BytesIO()
                 fig.savefig(buffer, format="svg", dpi=DPI, metadata=_metadata(".svg"))
@@ -387,18 +386,24 @@ def _points(artist) -> int:
     return sum(len(p.vertices) for p in paths)
 
 
-def write_png(rendered: bytes, path: Path) -> Path:
-    """The PNG matplotlib rendered, as a palette PNG of :data:`PALETTE_COLOURS` colours
-    (median cut, no dithering: the lines stay solid), optimised, with no date in it."""
-    with Image.open(io.BytesIO(rendered)) as image:
+def write_png(fig: Figure, dpi: float, target: Path | BinaryIO) -> None:
+    """Draw ``fig`` at ``dpi`` and write it to ``target`` as a palette PNG of
+    :data:`PALETTE_COLOURS` colours (median cut, no dithering: the lines stay solid),
+    optimised, with no date in it. It is drawn to raw RGBA pixels: a PNG of matplotlib's
+    would be encoded only to be decoded again (0.1 s of a figure's 0.7 s)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="raw", dpi=dpi)
+    size = (int(fig.get_figwidth() * dpi), int(fig.get_figheight() * dpi))  # as Agg sizes it
+    if buffer.tell() != 4 * size[0] * size[1]:
+        raise RuntimeError(f"write_png: {buffer.tell()} bytes of RGBA for {size} pixels")
+    with Image.frombuffer("RGBA", size, buffer.getbuffer(), "raw", "RGBA", 0, 1) as image:
         rgb = image.convert("RGB")  # the figure's background is opaque white
     # 0, 0: Image.Quantize.MEDIANCUT, Image.Dither.NONE (the enums are Pillow >= 9.1's)
     palette = rgb.quantize(PALETTE_COLOURS, method=0, dither=0)
     info = PngImagePlugin.PngInfo()
     for key, value in _metadata(".png").items():
         info.add_text(key, value)
-    palette.save(path, format="PNG", optimize=True, pnginfo=info)
-    return path
+    palette.save(target, format="PNG", optimize=True, pnginfo=info)
 
 
 def _metadata(suffix: str) -> dict[str, str | None]:

@@ -73,11 +73,9 @@ def run_figure(trace: Trace, title: str, t_final: float, diverged_at: float | No
 def save_run_figure(fig, svg: Path) -> bytes:
     """Write ``fig`` as the SVG ``svg`` (no date in it); return its palette PNG's bytes."""
     svg.parent.mkdir(parents=True, exist_ok=True)
+    png = io.BytesIO()
     with plt.rc_context(figures.RC):
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=PAGE_DPI)
+        figures.write_png(fig, PAGE_DPI, png)
         fig.set_layout_engine("none")  # laid out once: the SVG keeps the PNG's layout
         fig.savefig(svg, format="svg", metadata={"Date": None})
-    png = io.BytesIO()
-    figures.write_png(buffer.getvalue(), png)
     return png.getvalue()
