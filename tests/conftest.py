@@ -64,7 +64,8 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 @pytest.hookimpl(tryfirst=True)  # before xdist reads the groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Each test file's group (``--dist loadgroup``): its own path, or :data:`SHARED_GROUP`
-    where one of its tests uses a shared build."""
+    where one of its tests uses a shared build (as an argument of the test or of one of its
+    fixtures: a fixture only looked up with ``request.getfixturevalue`` is not seen)."""
     files: dict[Path, list[pytest.Item]] = defaultdict(list)
     for item in items:
         files[item.path].append(item)

@@ -5,10 +5,10 @@ stay out of git), so a link that works where ``mc report`` ran can be broken on 
 clone or on the repository's web page. Every relative link and image of every committed
 ``results/*/report/index.md``, and of the Markdown documents it links, must name a file
 that ``git ls-files`` lists, and every committed PNG is at most :data:`MAX_PNG` bytes.
-Reports are re-made by hand, so the same is checked on reports made here and now (a Table
-I report over two plant draws and a sweep with the ablation's steps): committed under the
-project's ``.gitignore`` in a scratch repository, each reads whole, as the committed ones
-must once they are re-made.
+Reports are re-made by hand, so the same is checked on reports made here and now (the
+report tests' Table I report over three plant draws and their sweep with the ablation's
+steps): committed under the project's ``.gitignore`` in a scratch repository, each reads
+whole, as the committed ones must once they are re-made.
 """
 
 from __future__ import annotations
@@ -17,14 +17,11 @@ import posixpath
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from tests.pipeline.report.decomposition_naive import STUDY as ABLATION_STUDY
-
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 #: The most bytes a committed figure may have.
 MAX_PNG = 150 * 1024
 _LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
@@ -150,73 +147,17 @@ def test_a_dense_figure_is_saved_small(tmp_path):
 
 # --- reports made here ------------------------------------------------------------------
 
-TABLE1_STUDY = """\
-name = "fresh-table1"
-
-[plant]
-seed = [0, 2]
-n = 4
-
-[simulation]
-t_final = 0.5
-dt = 1e-3
-
-[controller]
-sigma_e = 2.0
-sigma_s = 2.0
-gamma = 1.0
-
-[monte_carlo]
-seeds = 3
-weight_init = 0.05
-
-[[architecture]]
-name = "resnet"
-kind = "resnet"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "fully-connected"
-kind = "fully-connected"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "shallow-8"
-kind = "shallow"
-width = 8
-
-[[architecture]]
-name = "none"
-kind = "none"
-"""
-
-#: A sweep with the ablation's steps (identity, the frozen ResNet): the sensitivity
-#: report's figures and the decomposition's (the decomposition test's tiny ablation).
-SWEEP_STUDY = ABLATION_STUDY.replace('name = "tiny-ablation"', 'name = "fresh-ablation"')
-
-
-def _mc(*args: str | Path) -> None:
-    script = shutil.which("mc", path=str(Path(sys.executable).parent))
-    if script is None:
-        pytest.fail("the mc console script is not installed; run pip install -e '.[test]'")
-    done = subprocess.run([script, *map(str, args)], capture_output=True, text=True,
-                          timeout=600)
-    assert done.returncode == 0, done.stdout + done.stderr
-
-
-@pytest.fixture(scope="module", params=[TABLE1_STUDY, SWEEP_STUDY], ids=["table1", "sweep"])
-def fresh(request, tmp_path_factory) -> tuple[Path, str]:
-    """A report made now, its results folder laid out in a scratch git repository under
-    the project's ``.gitignore`` and added whole: (the repository, the study's name)."""
-    name = re.search(r'^name = "(.+)"', request.param, re.M).group(1)
-    folder = tmp_path_factory.mktemp(name)
-    study = folder / f"{name}.toml"
-    study.write_text(request.param)
-    repo = folder / "repo"
-    _mc("run", study, "--results", repo / "results", "--jobs", "1", "--quiet")
-    _mc("report", study, "--results", repo / "results")
+@pytest.fixture(scope="module", params=["plants", "ablation"], ids=["table1", "sweep"])
+def fresh(request, plants, ablation, tmp_path_factory) -> tuple[Path, str]:
+    """A report made in this session (the ``plants`` or ``ablation`` fixture), its study's
+    results folder laid out in a scratch git repository under the project's ``.gitignore``
+    and added whole: (the repository, the study's name). The traces other tests wrote
+    beside it are left out: a fresh ``mc run`` and ``mc report`` write none."""
+    study, results, _ = {"plants": plants, "ablation": ablation}[request.param]
+    name = study.stem
+    repo = tmp_path_factory.mktemp(name) / "repo"
+    shutil.copytree(results / name, repo / "results" / name,
+                    ignore=shutil.ignore_patterns("traces"))
     shutil.copy(ROOT / ".gitignore", repo / ".gitignore")
     assert _git("init", "-q", cwd=repo).returncode == 0
     done = _git("add", "-A", cwd=repo)
@@ -234,7 +175,7 @@ def test_a_fresh_report_links_only_what_would_be_committed(fresh):
                         if (repo / p).is_file() else None)
     targets = sorted({t for ts in docs.values() for t in ts})
     assert any(t.endswith(".png") for t in targets)
-    if name == "fresh-table1":
+    if name == "plants":
         assert f"{report}/table1.tex" in targets
     missing = [t for t in targets if not (repo / t).is_file()]
     assert not missing, f"links to files the report did not write: {missing}"
