@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 
-from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report import figure_files, figures
 from resnet_mc.pipeline.report.decomposition.steps import NEVER, STEP_NAMES, STEPS
 from resnet_mc.pipeline.report.figures import RC, Style, new_figure
 from resnet_mc.pipeline.report.reference import Reference
@@ -156,4 +156,4 @@ def decomposition_figure(study: Study, spread: pd.DataFrame, reference: Referenc
                    "grey, crossed: none, the ResNet diverged too), at the best-J runs left and the "
                    "median runs right" if ended else "")
                + ("; the pale amber band: the paper's settings." if paper else "."))
-    return STEM, caption, figures.save(fig, folder, STEM)
+    return STEM, caption, figure_files.save(fig, folder, STEM)

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.ticker import NullFormatter
 
 from resnet_mc.kernels import Trace
-from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report import figure_files, figures
 
 #: The PNG's resolution: 6.4 x 4.4 in at 100 dpi, 640 x 440 px (about 30 to 50 KB).
 PAGE_DPI = 100
@@ -75,7 +75,7 @@ def save_run_figure(fig, svg: Path) -> bytes:
     svg.parent.mkdir(parents=True, exist_ok=True)
     png = io.BytesIO()
     with plt.rc_context(figures.RC):
-        figures.write_png(fig, PAGE_DPI, png)
+        figure_files.write_png(fig, PAGE_DPI, png)
         fig.set_layout_engine("none")  # laid out once: the SVG keeps the PNG's layout
         fig.savefig(svg, format="svg", metadata={"Date": None})
     return png.getvalue()

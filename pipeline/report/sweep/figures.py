@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report import figure_files, figures
 from resnet_mc.pipeline.report.figures import RC, Style, new_figure
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
 from resnet_mc.pipeline.report.reference import Reference
@@ -270,7 +270,7 @@ def sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.DataF
                          "Under each value: the plant draws where both the ResNet and the "
                          "fully-connected DNN finished a run, of all (on the others one of "
                          "them diverged in every run; see the divergence figure).",
-                         figures.save(sweep_figure(
+                         figure_files.save(sweep_figure(
                              x, sym if notes is None else f"{sym} (under it: plant draws "
                                                           "compared)", panels,
                              f"ResNet's decrease of the norms vs {sym}{at}", mark=mark,
@@ -293,7 +293,7 @@ def sensitivity_figures(study: Study, spread: pd.DataFrame, divergence: pd.DataF
                      f"runs that diverged (all plant draws together; whiskers: {band} of the "
                      "share on each plant draw, the curves set slightly apart); below, the "
                      "share of plant draws on which every run diverged.",
-                     figures.save(sweep_figure(
+                     figure_files.save(sweep_figure(
                          x, sym, [SweepPanel("runs, %", runs_lines, ylim=(-3, 103),
                                                      title="runs diverged"),
                                   SweepPanel("plant draws, %", plant_lines,

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from resnet_mc.pipeline import trace
-from resnet_mc.pipeline.report import figures, timeseries
+from resnet_mc.pipeline.report import figure_files, figures, timeseries
 from resnet_mc.pipeline.report.checks import FigureRun
 from resnet_mc.pipeline.report.metrics import METRIC_NAMES
 from resnet_mc.pipeline.report.reference import Reference, paper_runs
@@ -50,7 +50,7 @@ def table1_figures(study: Study, rows: Sequence[BestRun], frame: pd.DataFrame,
                                  run.trace, diverged_at=run.diverged_at)
 
     def add(stem: str, caption: str, fig) -> None:
-        made.append((stem, caption, figures.save(fig, folder, stem)))
+        made.append((stem, caption, figure_files.save(fig, folder, stem)))
 
     how = ("best-J runs; an architecture whose every run diverged is shown by its "
            "longest-lasting run, up to its divergence")

@@ -123,7 +123,7 @@ def test_a_dense_figure_is_saved_small(tmp_path):
     import numpy as np
     from PIL import Image
 
-    from resnet_mc.pipeline.report import figures
+    from resnet_mc.pipeline.report import figure_files, figures
 
     rng = np.random.default_rng(0)
     fig, axes = figures.new_figure(2, 1, sharex=True)
@@ -135,13 +135,13 @@ def test_a_dense_figure_is_saved_small(tmp_path):
                 ax.plot(t, (1 + k) * np.abs(np.cumsum(rng.normal(0.0, 1.0, len(t)))),
                         color=style.color, linestyle=style.linestyle, label=kind)
         axes[0, 0].legend()
-    png, pdf, svg = figures.save(fig, tmp_path, "dense")
+    png, pdf, svg = figure_files.save(fig, tmp_path, "dense")
     assert png.stat().st_size <= MAX_PNG, f"{png.stat().st_size:,} bytes"
     with Image.open(png) as image:
         assert image.mode == "P" and image.size == figures.pixel_size()
         assert image.info.get("Software") == "resnet-mc"
-    assert pdf.read_bytes()[:5] == b"%PDF-" and svg.stat().st_size <= figures.SVG_LIMIT
-    again, _, _ = figures.save(fig, tmp_path / "again", "dense")
+    assert pdf.read_bytes()[:5] == b"%PDF-" and svg.stat().st_size <= figure_files.SVG_LIMIT
+    again, _, _ = figure_files.save(fig, tmp_path / "again", "dense")
     assert again.read_bytes() == png.read_bytes()  # no date, no random palette
 
 

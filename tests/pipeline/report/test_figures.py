@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from resnet_mc.pipeline.report import figures  # selects the Agg backend
+from resnet_mc.pipeline.report import figure_files, figures  # figures: the Agg backend
 
 
 def _stars(ax) -> list[tuple[float, float]]:
@@ -215,8 +215,8 @@ def test_the_decomposition_keeps_the_paper_band_apart_from_diverged(tmp_path, mo
     from resnet_mc.pipeline.report.reference import load_reference
     from resnet_mc.pipeline.study import load_study
 
-    drawn, save = [], figures.save
-    monkeypatch.setattr(figures, "save", lambda fig, *a, **k: drawn.append(fig) or save(
+    drawn, save = [], figure_files.save
+    monkeypatch.setattr(figure_files, "save", lambda fig, *a, **k: drawn.append(fig) or save(
         fig, *a, **k))
     study = load_study(Path(__file__).parents[3] / "studies" / "ablation.toml")
     rows = []
@@ -253,7 +253,7 @@ def _remake(tmp_path, name: str):
     made = []
     for k in range(2):
         fig = timeseries.errors_figure(_runs(), "test", t_final=10.0)
-        made.append(figures.save(fig, tmp_path / f"{name}{k}", "fig1-errors"))
+        made.append(figure_files.save(fig, tmp_path / f"{name}{k}", "fig1-errors"))
     return made
 
 
@@ -264,7 +264,7 @@ def test_every_figure_is_written_as_svg_too_the_same_bytes_when_remade(tmp_path)
         assert a.read_bytes() == b.read_bytes(), a.name
     svg = first[2].read_text(encoding="utf-8")
     assert svg.startswith("<?xml") and "<svg" in svg and "<dc:date>" not in svg
-    assert first[2].stat().st_size < figures.SVG_LIMIT
+    assert first[2].stat().st_size < figure_files.SVG_LIMIT
 
 
 def test_a_figure_is_laid_out_once_for_its_three_files(tmp_path):
@@ -277,10 +277,10 @@ def test_a_figure_is_laid_out_once_for_its_three_files(tmp_path):
     laid_out = []
     execute = engine.execute
     engine.execute = lambda f: laid_out.append(f) or execute(f)
-    figures.save(fig, tmp_path, "fig1-errors")
+    figure_files.save(fig, tmp_path, "fig1-errors")
     assert laid_out == [fig]
     assert fig.get_layout_engine() is engine
-    figures.save(fig, tmp_path, "again", formats=("svg",))
+    figure_files.save(fig, tmp_path, "again", formats=("svg",))
     assert len(laid_out) == 2
 
 
@@ -296,7 +296,7 @@ def test_a_dense_figures_svg_draws_its_curves_as_an_image(tmp_path):
             axes[0, 0].plot(rng.normal(size=40_000),
                             color=figures.style_for(kind).color)
         axes[0, 0].set_xlabel("time")
-    [svg] = figures.save(fig, tmp_path, "dense", formats=("svg",))
+    [svg] = figure_files.save(fig, tmp_path, "dense", formats=("svg",))
     text = svg.read_text(encoding="utf-8")
-    assert svg.stat().st_size < figures.SVG_LIMIT and "<image" in text and ">time<" in text
+    assert svg.stat().st_size < figure_files.SVG_LIMIT and "<image" in text and ">time<" in text
     assert all(not line.get_rasterized() for line in axes[0, 0].get_lines())  # restored
