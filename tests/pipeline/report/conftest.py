@@ -24,6 +24,30 @@ from .decomposition_naive import STUDY as ABLATION_STUDY
 
 STUDIES = Path(__file__).resolve().parents[3] / "studies"
 
+#: The networks of PLANTS_STUDY and SWEEP_STUDY: the paper's three kinds, small, and none.
+NETWORKS = """\
+[[architecture]]
+name = "resnet"
+kind = "resnet"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "fully-connected"
+kind = "fully-connected"
+blocks = 3
+width = 4
+
+[[architecture]]
+name = "shallow-8"
+kind = "shallow"
+width = 8
+
+[[architecture]]
+name = "none"
+kind = "none"
+"""
+
 #: Three plant draws of a small loop with a weak feedback gain and no sliding-mode term, so
 #: that the robust controller alone (and with it the fully-connected net, whose output is
 #: nearly zero) diverges in every run on plants 3 and 4, and finishes on plant 5.
@@ -47,27 +71,7 @@ gamma = 1.0
 seeds = 4
 weight_init = 0.05
 
-[[architecture]]
-name = "resnet"
-kind = "resnet"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "fully-connected"
-kind = "fully-connected"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "shallow-8"
-kind = "shallow"
-width = 8
-
-[[architecture]]
-name = "none"
-kind = "none"
-"""
+""" + NETWORKS
 
 #: The smoke study's ResNet under e-modification (the paper's e-mod settings).
 EMOD_STUDY = """\
@@ -128,27 +132,7 @@ weight_init = 0.3
 sigma_e = [0.8, 5.0]
 plant_seed = [22, 23]
 
-[[architecture]]
-name = "resnet"
-kind = "resnet"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "fully-connected"
-kind = "fully-connected"
-blocks = 3
-width = 4
-
-[[architecture]]
-name = "shallow-8"
-kind = "shallow"
-width = 8
-
-[[architecture]]
-name = "none"
-kind = "none"
-
+""" + NETWORKS + """
 [report]                # a sweep of the paper's settings: its claim is quoted
 reference = "paper-table1"
 """
