@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from resnet_mc.pipeline.report import figures
+from resnet_mc.pipeline.report import figure_files
 from resnet_mc.pipeline.report.checks import Check, check_lines
 from resnet_mc.pipeline.report.page.html import report_page
 from resnet_mc.pipeline.report.page.markdown import markdown_html
@@ -284,7 +284,7 @@ def test_a_failed_report_leaves_the_previous_one_and_a_new_one_replaces_it(smoke
         raise RuntimeError("planted: a figure could not be written")
 
     with monkeypatch.context() as patch:
-        patch.setattr(figures, "save", broken)
+        patch.setattr(figure_files, "save", broken)
         with pytest.raises(RuntimeError, match="planted"):
             invoke("report", study, "--results", copy)
     assert _files(report) == before
